@@ -1,0 +1,7 @@
+#pragma once
+#include <pybind11/pybind11.h>
+
+namespace vmserv::bind {
+void bindTypes(pybind11::module_ &m);
+void bindGeometry(pybind11::module_ &m);
+} // namespace vmserv::bind

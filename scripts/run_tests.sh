@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# The whole test suite on a fresh machine: set-up, lint, C++ tests (ctest), Python tests (pytest).
+set -euo pipefail
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+cd "$root"
+bash scripts/setup.sh
+venv=${VMSERV_VENV:-$root/.venv}
+export PATH="$venv/bin:$PATH"
+echo "== lint: ruff, clang-format"
+ruff check python tests benchmarks
+ruff format --check python tests benchmarks
+clang-format --dry-run --Werror cpp/include/vmserv/*.hpp cpp/src/*.cpp bindings/*.cpp bindings/*.hpp tests/cpp/*.cpp tests/cpp/*.hpp
+echo "== C++ tests (ctest)"
+build_dir=build/py  # pyproject.toml: tool.scikit-build.build-dir
+ctest --test-dir "$build_dir" --output-on-failure -j2
+echo "== Python tests (pytest)"
+python -m pytest -q "$@"

@@ -1,0 +1,6 @@
+find_package(GTest REQUIRED)
+file(GLOB VMSERV_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
+add_executable(vmserv_tests ${VMSERV_TEST_SOURCES})
+target_link_libraries(vmserv_tests PRIVATE vmserv::core GTest::gtest GTest::gtest_main)
+include(GoogleTest)
+gtest_discover_tests(vmserv_tests DISCOVERY_TIMEOUT 60)
