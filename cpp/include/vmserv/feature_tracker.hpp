@@ -1,0 +1,46 @@
+#pragma once
+/** \file feature_tracker.hpp
+ *  \brief KLT point tracking (ViSP's vpKltOpencv) from a reference frame to the current one, with a
+ *  photometric check: a track whose patch no longer looks like its reference patch (zero-mean
+ *  normalized cross-correlation below a threshold, e.g. occluded or on a blank frame) is dropped.
+ */
+#include <opencv2/core.hpp>
+
+#include <memory>
+#include <vector>
+
+class vpKltOpencv;
+
+namespace vmserv {
+
+/** \brief Settings of the tracker. */
+struct TrackerParams {
+  int window = 15;       ///< KLT window [px]
+  int levels = 3;        ///< pyramid levels
+  double minEig = 1e-4;  ///< KLT minimum eigenvalue threshold
+  int maxFeatures = 400; ///< capacity
+  int patch = 11;        ///< side of the patch of the photometric check [px]
+  double minNcc = 0.7;   ///< tracks with a lower zero-mean NCC are dropped
+};
+
+/** \brief Tracks a set of identified points from a reference image into a new image. */
+class FeatureTracker {
+public:
+  explicit FeatureTracker(const TrackerParams &params = {});
+  ~FeatureTracker();
+
+  /** \brief Track \p points (with \p ids) of \p reference into \p current. Lost, out-of-image and
+   *  photometrically inconsistent tracks are dropped: the survivors are in outIds/outPoints. */
+  void track(const cv::Mat &reference, const std::vector<cv::Point2f> &points, const std::vector<long> &ids,
+             const cv::Mat &current, std::vector<long> &outIds, std::vector<cv::Point2f> &outPoints);
+
+private:
+  TrackerParams m_params;
+  std::unique_ptr<vpKltOpencv> m_klt;
+};
+
+/** \brief Zero-mean normalized cross-correlation of the \p side x \p side patches of \p a at \p pa
+ *  and \p b at \p pb (bilinear); -1 for a flat patch. */
+double patchNcc(const cv::Mat &a, cv::Point2f pa, const cv::Mat &b, cv::Point2f pb, int side);
+
+} // namespace vmserv

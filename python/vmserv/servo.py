@@ -1,0 +1,163 @@
+"""The closed loop: render -> controller step -> apply the twist to the robot -> repeat.
+
+The run's log keeps, per step, the camera pose (ground truth from the simulator), the twist, the
+status and the controller's figures. The ground-truth errors of the summary come from the
+simulator, never from the controller.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+#: statuses after which the loop stops
+TERMINAL = {"CONVERGED", "STALLED"}
+#: statuses in which the controller holds the camera still, waiting to recover
+HOLDING = {"FEATURES_LOST", "COLLINEATION_FAILED", "NON_POSITIVE_DEPTH", "NUMERICAL_FAILURE"}
+
+
+class Robot(Protocol):
+    """What the loop drives: a camera whose pose can be read and which follows a twist."""
+
+    def pose(self) -> np.ndarray:
+        """(4, 4) wMc, the camera pose in the world."""
+
+    def apply_twist(self, twist: np.ndarray, dt: float) -> Any:
+        """Follow the camera-frame twist [vx vy vz wx wy wz] (m/s, rad/s) for dt seconds."""
+
+
+def rotation_angle(R: np.ndarray) -> float:
+    """Angle (rad) of a rotation matrix."""
+    return float(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
+
+
+def pose_error(wMc: np.ndarray, wMg: np.ndarray) -> tuple[float, float]:
+    """(translation m, rotation deg) between two poses."""
+    cMg = np.linalg.inv(wMc) @ wMg
+    return float(np.linalg.norm(cMg[:3, 3])), float(np.degrees(rotation_angle(cMg[:3, :3])))
+
+
+@dataclass
+class ServoRun:
+    """The outcome and log of a closed-loop run."""
+
+    status: str
+    steps: list[dict] = field(default_factory=list)
+    poses: list[np.ndarray] = field(default_factory=list)
+    goal: np.ndarray | None = None
+    wall_time_s: float = 0.0
+
+    def summary(self) -> dict:
+        poses = np.array(self.poses) if self.poses else np.zeros((0, 4, 4))
+        length = float(np.sum(np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1)))
+        rot = 0.0
+        for a, b in zip(poses[:-1], poses[1:]):
+            rot += rotation_angle(a[:3, :3].T @ b[:3, :3])
+        out: dict[str, Any] = {
+            "status": self.status,
+            "iterations": len(self.steps),
+            "path_length_m": length,
+            "total_rotation_deg": float(np.degrees(rot)),
+            "min_visible_points": int(min((s["num_tracked"] for s in self.steps), default=0)),
+            "max_linear_speed_m_s": float(
+                max((np.linalg.norm(s["twist"][:3]) for s in self.steps), default=0.0)
+            ),
+            "wall_time_s": self.wall_time_s,
+        }
+        if self.goal is not None and len(poses):
+            t_err, r_err = pose_error(poses[-1], self.goal)
+            out["final_translation_error_m"] = t_err
+            out["final_rotation_error_deg"] = r_err
+        return out
+
+    def save(self, out_dir: str | Path) -> Path:
+        """Write ``log.json`` (per-step figures), ``poses.npy`` and ``summary.json``."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        np.save(out / "poses.npy", np.array(self.poses))
+        with open(out / "log.json", "w") as f:
+            json.dump([_jsonable(s) for s in self.steps], f)
+        with open(out / "summary.json", "w") as f:
+            json.dump(self.summary(), f, indent=2)
+        return out
+
+
+def _jsonable(d: dict) -> dict:
+    return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in d.items()}
+
+
+def run_servo(
+    controller: Any,
+    robot: Robot,
+    render: Callable[[np.ndarray], np.ndarray],
+    *,
+    dt: float = 0.04,
+    max_steps: int = 4000,
+    goal: np.ndarray | None = None,
+    max_holding_steps: int = 100,
+    frame_filter: Callable[[int, np.ndarray], np.ndarray] | None = None,
+    on_step: Callable[[int, dict, np.ndarray, np.ndarray], None] | None = None,
+    progress: bool = False,
+) -> ServoRun:
+    """Run the loop until CONVERGED, STALLED, too long a hold, or ``max_steps``.
+
+    Parameters
+    ----------
+    controller
+        A bound ``vmserv._core.Controller`` (or anything with ``step(image) -> dict``).
+    robot
+        The robot; its ``pose()`` is the ground truth logged.
+    render
+        wMc (4, 4) -> (H, W) uint8 camera image.
+    frame_filter
+        Optional (step, image) -> image, to inject faults (occlusion, noise, blank frames).
+    on_step
+        Optional callback (step, result, wMc, image), e.g. to write video frames.
+    """
+    run = ServoRun(status="RUNNING", goal=goal)
+    holding = 0
+    t0 = time.perf_counter()
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=max_steps, desc="servo", unit="step", leave=False)
+    try:
+        for k in range(max_steps):
+            wMc = robot.pose()
+            image = render(wMc)
+            if frame_filter is not None:
+                image = frame_filter(k, image)
+            res = controller.step(image)
+            twist = np.asarray(res["twist"], dtype=float)
+            if not np.all(np.isfinite(twist)):  # the controller guarantees this; check anyway
+                raise RuntimeError(f"step {k}: non-finite twist {twist}")
+            run.poses.append(np.array(wMc))
+            run.steps.append(dict(res))
+            if on_step is not None:
+                on_step(k, res, wMc, image)
+            status = res["status"]
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix_str(f"{status} a={res['attracted']} tracked={res['num_tracked']}")
+            if status in TERMINAL:
+                run.status = status
+                break
+            holding = holding + 1 if status in HOLDING or status == "INVALID_INPUT" else 0
+            if holding > max_holding_steps:
+                run.status = status
+                break
+            robot.apply_twist(twist, dt)
+        else:
+            run.status = "MAX_STEPS"
+    finally:
+        if bar is not None:
+            bar.close()
+    run.wall_time_s = time.perf_counter() - t0
+    return run

@@ -1,0 +1,115 @@
+"""Ground-truth tools for testing and benchmarking the controller in isolation.
+
+:func:`ground_truth_path` builds an :class:`~vmserv.image_path.ImagePath` from rendered views of a
+planar scene whose poses are known: Harris points are detected in each view, lifted to the plane
+z = 0 with the true pose, and given one id per world point. The consecutive homographies are then
+estimated robustly from those correspondences, as the memory would. This isolates the controller
+from retrieval and matching; the method itself never uses ground truth.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import cv2
+import numpy as np
+
+from . import _core
+from .image_path import ImagePath
+
+
+def harris_points(image: np.ndarray, max_points: int = 400, min_distance: int = 8) -> np.ndarray:
+    """(N, 2) float64 pixel positions of Harris corners of a grey image."""
+    pts = cv2.goodFeaturesToTrack(
+        image,
+        maxCorners=max_points,
+        qualityLevel=0.01,
+        minDistance=min_distance,
+        blockSize=5,
+        useHarrisDetector=True,
+        k=0.04,
+    )
+    if pts is None:
+        return np.zeros((0, 2))
+    pts = cv2.cornerSubPix(
+        image,
+        pts.astype(np.float32),
+        (5, 5),
+        (-1, -1),
+        (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01),
+    )
+    return pts.reshape(-1, 2).astype(np.float64)
+
+
+def lift_to_plane(pixels: np.ndarray, wMc: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """World (x, y) on z = 0 of pixel rays of a camera wMc; (N, 2)."""
+    rays = np.linalg.solve(K, np.column_stack([pixels, np.ones(len(pixels))]).T)  # camera frame
+    d = wMc[:3, :3] @ rays
+    o = wMc[:3, 3]
+    s = -o[2] / d[2]
+    return (o[:, None] + d * s).T[:, :2]
+
+
+def project_plane(world_xy: np.ndarray, wMc: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """Pixels of world points (x, y, 0) in camera wMc; (N, 2)."""
+    cMw = np.linalg.inv(wMc)
+    pw = np.column_stack([world_xy, np.zeros(len(world_xy))])
+    pc = pw @ cMw[:3, :3].T + cMw[:3, 3]
+    q = pc @ K.T
+    return q[:, :2] / q[:, 2:3]
+
+
+def ground_truth_path(
+    render: Callable[[np.ndarray], np.ndarray],
+    poses: Sequence[np.ndarray],
+    camera: dict,
+    *,
+    max_points: int = 400,
+    merge_radius_m: float = 0.003,
+    seed: int = 0,
+) -> ImagePath:
+    """An image path through ``poses`` (wMc), ids from ground truth, homographies estimated."""
+    K = np.array([[camera["px"], 0, camera["u0"]], [0, camera["py"], camera["v0"]], [0, 0, 1.0]])
+    images = [render(P) for P in poses]
+    world: list[np.ndarray] = []  # world xy of each id
+    points, ids = [], []
+    for img, P in zip(images, poses):
+        px = harris_points(img, max_points)
+        xy = lift_to_plane(px, P, K)
+        these = []
+        W = np.array(world) if world else np.zeros((0, 2))
+        used: set[int] = set()
+        for p in xy:
+            j = -1
+            if len(W):
+                dist = np.linalg.norm(W - p, axis=1)
+                j = int(np.argmin(dist))
+                if dist[j] > merge_radius_m or j in used:
+                    j = -1
+            if j < 0:
+                world.append(p)
+                j = len(world) - 1
+            used.add(j)
+            these.append(j)
+        points.append(px)
+        ids.append(np.array(these, dtype=np.int64))
+    Gs = []
+    for i in range(len(poses) - 1):
+        common, ia, ib = np.intersect1d(ids[i], ids[i + 1], return_indices=True)
+        if len(common) < 8:
+            raise ValueError(
+                f"ground-truth path: views {i} and {i + 1} share only {len(common)} points"
+            )
+        fit = _core.estimate_homography(
+            points[i + 1][ib], points[i][ia], threshold_px=2.0, seed=seed
+        )
+        Gs.append(fit.G)
+    return ImagePath(
+        names=[f"view{i}" for i in range(len(poses))],
+        points=points,
+        point_ids=ids,
+        collineations=Gs,
+        camera=dict(camera),
+        images=images,
+        meta={"ground_truth_poses": [np.asarray(P).tolist() for P in poses]},
+    )
