@@ -310,6 +310,22 @@ class PybulletArm:
         # Singular values are unchanged by the rotation world -> flange frame.
         return float(np.linalg.svd(self._world_jacobian(self._ee, q), compute_uv=False)[-1])
 
+    def _approaching_singularity(self, v_e: np.ndarray, sigma: float) -> bool:
+        """Whether the flange twist ``v_e`` (6,) (flange frame) moves toward the singularity.
+
+        As MoveIt Servo: the task direction of the smallest singular value (u, world frame)
+        is signed by a small joint step along its joint direction (does sigma grow or shrink?),
+        and the motion approaches the singularity when its twist has a component toward it.
+        """
+        jw = self._world_jacobian(self._ee, self._q)
+        u_svd, _, vt = np.linalg.svd(jw, full_matrices=False)
+        u, dq = u_svd[:, -1], vt[-1]  # jw @ dq = sigma * u
+        plus, minus = self._sigma_min(self._q + 0.01 * dq), self._sigma_min(self._q - 0.01 * dq)
+        toward = u if plus < minus else -u
+        w_r_e = self._link_pose(self._ee)[:3, :3]
+        v_w = np.concatenate([w_r_e @ v_e[:3], w_r_e @ v_e[3:]])
+        return float(toward @ v_w) > 0.0
+
     # ------------------------------------------------------------------ twist -> joints
     def _joint_velocity(
         self, e_j_e: np.ndarray, v_e: np.ndarray, sigma: float, posture: bool = True
@@ -321,12 +337,13 @@ class PybulletArm:
         qdot = np.zeros(self._n)
         for _ in range(2):  # second pass: fade the joints heading into their soft zone
             jw = e_j_e * w
-            a = jw @ e_j_e.T + (lam2 + 1e-12) * np.eye(6)
-            qdot_task = jw.T @ np.linalg.solve(a, v_e)
+            jwj = jw @ e_j_e.T
+            qdot_task = jw.T @ np.linalg.solve(jwj + (lam2 + 1e-12) * np.eye(6), v_e)
             z = self._limit_repulsion()
             if posture:
                 z = z + self._posture_gain * self._null_gain * (self._rest - self._q)
-            proj = np.eye(self._n) - jw.T @ np.linalg.solve(a, e_j_e)
+            # Undamped projector: the posture term must not leak into the task near singularities.
+            proj = np.eye(self._n) - jw.T @ np.linalg.solve(jwj + 1e-12 * np.eye(6), e_j_e)
             qdot = qdot_task + proj @ z
             fade = self._fade(qdot)
             if np.all(fade >= 1.0):
@@ -373,9 +390,7 @@ class PybulletArm:
         status, scale, who = RobotStatus.OK, 1.0, None
         # Singularity: slow down (linearly in sigma) and halt, only when approaching it.
         if sigma < self._sigma_slow and np.any(v_c):
-            probe = min(dt, 0.05)
-            approaching = self._sigma_min(self._q + qdot0 * probe) < sigma + 1e-9
-            if approaching:
+            if self._approaching_singularity(self._e_v_c @ v_c, sigma):
                 if sigma <= self._sigma_halt:
                     self._last = ArmStepReport(RobotStatus.SINGULARITY_HALT, 0.0, sigma, None, 0)
                     self._trail.append(w_m_c0[:3, 3])
@@ -386,7 +401,7 @@ class PybulletArm:
                 status = RobotStatus.SINGULARITY_SLOWDOWN
         s_lim, who_i = self._limit_scale(qdot0 * scale, dt)
         if s_lim < 1.0 - 1e-9:
-            scale *= s_lim
+            scale *= 0.97 * s_lim  # a little headroom: the sub-steps' joint velocities vary
             status, who = RobotStatus.JOINT_LIMIT, self.joint_names[who_i]
 
         n_sub = max(1, math.ceil(dt / self._max_substep - 1e-9))
