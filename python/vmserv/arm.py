@@ -645,7 +645,8 @@ class PybulletArm:
 
             uv = self.project_external(self.trajectory, width, height, **view)
             pts = np.round(uv * 4).astype(np.int32).reshape(-1, 1, 2)
-            cv2.polylines(rgb, [pts], False, (255, 40, 40), 1, cv2.LINE_AA, shift=2)
+            thick = max(1, width // 320)
+            cv2.polylines(rgb, [pts], False, (255, 40, 40), thick, cv2.LINE_AA, shift=2)
         return rgb
 
 
