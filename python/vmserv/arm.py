@@ -468,7 +468,7 @@ class PybulletArm:
         q = self._rest.copy()
         self._set_q(q)
         w_m_c = self.pose()
-        yaw = so3_yaw(inverse(w_m_c) @ target)
+        yaw = _yaw_about_z(inverse(w_m_c) @ target)
         q[-1] = np.clip(q[-1] + yaw, self._bound_lo[-1], self._bound_hi[-1])
         self._set_q(q)
         shift = target[:2, 3] - self.pose()[:2, 3]
@@ -650,6 +650,6 @@ class PybulletArm:
         return rgb
 
 
-def so3_yaw(m: np.ndarray) -> float:
+def _yaw_about_z(m: np.ndarray) -> float:
     """Rotation angle (rad) of the pose ``m`` about its own z axis (from its x axis)."""
     return float(math.atan2(m[1, 0], m[0, 0]))
