@@ -12,7 +12,7 @@ option(VMSERV_BUILD_TESTS "Build the C++ unit tests (ctest)" ON)
 option(VMSERV_BUILD_PYTHON "Build the pybind11 module vmserv._core" ON)
 
 # ViSP 3.5 (Debian 12) or 3.6 (Debian 13). Only the components the core links.
-find_package(VISP REQUIRED COMPONENTS core vision klt robot vs)
+find_package(VISP REQUIRED COMPONENTS core vision klt robot vs visual_features)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc video calib3d)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 
