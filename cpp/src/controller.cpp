@@ -379,6 +379,66 @@ StepResult Controller::step(const unsigned char *data, int width, int height, st
         // degenerate or no consensus for this image: it will be composed
       }
     }
+    if (numDirect == 0) {
+      // No image has N_h of its own points tracked: estimate tG_b for the image b with the most,
+      // from every track, each transferred into psi_b from the image it came from (eq. 4 applied
+      // to the measurements rather than to the collineations).
+      int b = 0, most = -1;
+      for (int i = 0; i <= N; ++i) {
+        int c = 0;
+        for (long id : tIds)
+          c += m_path.rowOf(i, id) >= 0 ? 1 : 0;
+        if (c > most) {
+          most = c;
+          b = i;
+        }
+      }
+      std::vector<int> tracks;
+      std::vector<Eigen::Vector2d> refs;
+      for (std::size_t k = 0; k < tIds.size(); ++k) {
+        int src = m_path.rowOf(b, tIds[k]) >= 0 ? b : -1;
+        if (src < 0) {
+          const auto it = srcOf.find(tIds[k]);
+          if (it != srcOf.end() && m_path.rowOf(it->second, tIds[k]) >= 0)
+            src = it->second;
+        }
+        if (src < 0)
+          continue;
+        const int row = m_path.rowOf(src, tIds[k]);
+        bool ok = true;
+        const Eigen::Vector3d q =
+            src == b ? Eigen::Vector3d(m_path.image(b).pixels(row, 0), m_path.image(b).pixels(row, 1), 1.0)
+                     : transferPixel(m_path.between(b, src), m_path.image(src).pixels(row, 0),
+                                     m_path.image(src).pixels(row, 1), ok);
+        if (!ok)
+          continue;
+        tracks.push_back(static_cast<int>(k));
+        refs.emplace_back(q.x(), q.y());
+      }
+      if (static_cast<int>(tracks.size()) >= m_params.minTracked) {
+        Points2 pb(tracks.size(), 2), pa(tracks.size(), 2);
+        for (std::size_t k = 0; k < tracks.size(); ++k) {
+          pb.row(k) = refs[k].transpose();
+          pa(k, 0) = tPts[tracks[k]].x;
+          pa(k, 1) = tPts[tracks[k]].y;
+        }
+        RansacOptions ro;
+        ro.thresholdPx = m_params.ransacThresholdPx;
+        ro.seed = m_params.seed + 104729u;
+        ro.minInliers = m_params.minTracked;
+        ro.maxIterations = 500;
+        try {
+          const HomographyFit fit = estimateHomography(pb, pa, ro);
+          tG[b] = normalizeCollineation(fit.aGb);
+          direct[b] = true;
+          numDirect = 1;
+          for (std::size_t k = 0; k < tracks.size(); ++k)
+            if (!fit.inliers[k])
+              outlier[tracks[k]] = 1;
+        } catch (const InvalidInput &) {
+        }
+      }
+    }
     res.numDirect = numDirect;
     if (numDirect == 0) {
       res.numRemoved = removed;
