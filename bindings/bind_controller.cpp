@@ -77,6 +77,10 @@ py::dict resultDict(const StepResult &r) {
 } // namespace
 
 void bindController(py::module_ &m) {
+  py::enum_<Method>(m, "Method")
+      .value("PROPOSED", Method::Proposed)
+      .value("INTERPOLATION", Method::Interpolation)
+      .value("SWITCHING", Method::Switching);
   py::enum_<ControlMode>(m, "ControlMode")
       .value("PAPER", ControlMode::Paper)
       .value("DEFAULT", ControlMode::Default);
@@ -84,7 +88,10 @@ void bindController(py::module_ &m) {
   py::class_<ControllerParams> p(m, "ControllerParams", "Parameters of the controller (see controller.hpp).");
   p.def(py::init<>());
 #define VMSERV_FIELD(py_name, member) p.def_readwrite(py_name, &ControllerParams::member)
+  VMSERV_FIELD("method", method);
   VMSERV_FIELD("mode", mode);
+  VMSERV_FIELD("dt", dt);
+  VMSERV_FIELD("intermediate_tolerance_px", intermediateTolerancePx);
   VMSERV_FIELD("eps", eps);
   VMSERV_FIELD("k", k);
   VMSERV_FIELD("t", t);

@@ -212,6 +212,30 @@ PlanarMotion decomposeCollineation(const Eigen::Matrix3d &aHb, const Decompositi
   return sols[best];
 }
 
+PlanarMotion decomposeWithNormal(const Eigen::Matrix3d &aHb, const Eigen::Vector3d &nB) {
+  const Eigen::Matrix3d H = normalizeCollineation(aHb);
+  requireFinite(nB, "normal");
+  if (!(nB.norm() > 0.0))
+    throw InvalidInput("decomposition: the plane normal must be non-zero");
+  const Eigen::Vector3d n = nB.normalized();
+  // an orthonormal basis (u1, u2, n)
+  const Eigen::Vector3d helper = std::abs(n.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
+  const Eigen::Vector3d u1 = n.cross(helper).normalized(), u2 = n.cross(u1);
+  Eigen::Matrix3d B, A;
+  B << u1, u2, n;
+  const Eigen::Vector3d a = H * u1, b = H * u2; // R u = H u for directions u in the plane
+  A << a, b, a.cross(b);
+  // closest rotation R with R B = A (orthogonal Procrustes)
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(A * B.transpose(), Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
+  D(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0.0 ? -1.0 : 1.0;
+  PlanarMotion m;
+  m.R = svd.matrixU() * D * svd.matrixV().transpose();
+  m.n = n;
+  m.tOverD = H * n - m.R * n;
+  return m;
+}
+
 Eigen::VectorXd depthRatios(const PlanarMotion &aMb, const Points2 &metricA) {
   requireFinite(metricA, "points");
   const Eigen::Vector3d na = aMb.R * aMb.n;

@@ -1,5 +1,7 @@
 #include "vmserv/controller.hpp"
 
+#include "controller_impl.hpp"
+
 #include "vmserv/feature_tracker.hpp"
 #include "vmserv/homography.hpp"
 #include "vmserv/interaction.hpp"
@@ -87,7 +89,7 @@ double saturateTwist(Vector6 &twist, double maxLinear, double maxAngular) {
   return scale;
 }
 
-namespace {
+namespace detail {
 
 Eigen::Vector3d transferPixel(const Eigen::Matrix3d &G, double u, double v, bool &ok) {
   const Eigen::Vector3d q = G * Eigen::Vector3d(u, v, 1.0);
@@ -160,37 +162,34 @@ bool refinePrediction(const cv::Mat &pathGrey, const Eigen::Matrix3d &tGi, const
   return true;
 }
 
-} // namespace
+StepResult stopped(StepResult res, ControllerStatus status, const std::string &why, int numTracked) {
+  res.status = status;
+  res.message = why;
+  res.twist.setZero();
+  res.numTracked = numTracked;
+  return res;
+}
 
-struct Controller::Impl {
-  FeatureTracker tracker;
-  bool initialized = false;
-  bool stalled = false;
-  bool converged = false;
-  bool finalStage = false;
-  int step = 0;
-  cv::Mat lastImage;     // the last good frame
-  std::vector<long> ids; // tracks in lastImage
-  std::vector<cv::Point2f> pts;
-  std::vector<int> sources;                       // path image each track was reprojected from
-  std::vector<std::optional<Eigen::Matrix3d>> tG; // current pixel homographies tG_i
-  std::vector<bool> direct;
-  std::vector<std::optional<PlanarMotion>> lastMotion; // decompositions, for continuity
-  int reached = 0; // default mode: highest matching set considered reached
-  // progress bookkeeping
-  int bestKey = -1;
-  double bestMetric = std::numeric_limits<double>::infinity();
-  int sinceProgress = 0;
-  int sinceDecrease = 0;
-  double bestPotential = std::numeric_limits<double>::infinity();
-  int potentialOf = -1;
-  Vector6 filteredX = Vector6::Zero();
-  bool haveFiltered = false;
-  int belowThreshold = 0;
+StepResult finished(StepResult res, ControllerStatus status, const ControllerParams &p, bool stalled,
+                    int numTracked) {
+  res.saturation = saturateTwist(res.twist, p.maxLinearSpeed, p.maxAngularSpeed);
+  if (res.saturation == 0.0)
+    return stopped(res, ControllerStatus::NumericalFailure, "the law gave a non-finite twist: stopped",
+                   numTracked);
+  if (stalled) {
+    std::ostringstream os;
+    os << "no progress for " << p.stallSteps << " steps: stopped";
+    return stopped(res, ControllerStatus::Stalled, os.str(), numTracked);
+  }
+  res.status = status;
+  return res;
+}
 
-  explicit Impl(const TrackerParams &tp)
-      : tracker(tp) {}
-};
+} // namespace detail
+
+using detail::pseudoInverse;
+using detail::refinePrediction;
+using detail::transferPixel;
 
 Controller::Controller(ImagePathData path, ControllerParams params)
     : m_path(std::move(path))
@@ -268,11 +267,7 @@ StepResult Controller::step(const unsigned char *data, int width, int height, st
   const CameraIntrinsics &cam = m_path.camera();
   const int N = m_path.last();
   auto stop = [&](ControllerStatus st, const std::string &why) {
-    res.status = st;
-    res.message = why;
-    res.twist.setZero();
-    res.numTracked = static_cast<int>(S.ids.size());
-    return res;
+    return detail::stopped(res, st, why, static_cast<int>(S.ids.size()));
   };
   if (data == nullptr || width <= 0 || height <= 0)
     return stop(ControllerStatus::InvalidInput, "image: empty");
@@ -546,10 +541,11 @@ StepResult Controller::step(const unsigned char *data, int width, int height, st
   res.numTracked = static_cast<int>(ids.size());
 
   // V_i: tracked points of I_i inside C_free
-  std::unordered_map<long, cv::Point2f> posOf;
+  S.visible.clear();
   for (std::size_t k = 0; k < ids.size(); ++k)
     if (m_potential.contains(pts[k].x, pts[k].y))
-      posOf.emplace(ids[k], pts[k]);
+      S.visible.emplace(ids[k], pts[k]);
+  const std::unordered_map<long, cv::Point2f> &posOf = S.visible;
   res.visiblePerImage.assign(N + 1, 0);
   for (int i = 0; i <= N; ++i)
     for (long id : m_path.image(i).ids)
@@ -566,29 +562,11 @@ StepResult Controller::step(const unsigned char *data, int width, int height, st
       iStar = i;
   }
   res.iStar = iStar;
+  if (m_params.method != Method::Proposed)
+    return baselineStep(res);
 
-  auto progress = [&](int key, double metric) {
-    if (key > S.bestKey || metric < S.bestMetric - 1e-6 * std::max(1.0, std::abs(S.bestMetric))) {
-      if (key > S.bestKey)
-        S.bestMetric = std::numeric_limits<double>::infinity();
-      S.bestKey = std::max(S.bestKey, key);
-      S.bestMetric = std::min(S.bestMetric, metric);
-      S.sinceProgress = 0;
-    } else if (++S.sinceProgress > m_params.stallSteps) {
-      S.stalled = true;
-    }
-  };
   auto finish = [&](ControllerStatus st) {
-    res.saturation = saturateTwist(res.twist, m_params.maxLinearSpeed, m_params.maxAngularSpeed);
-    if (res.saturation == 0.0)
-      return stop(ControllerStatus::NumericalFailure, "the law gave a non-finite twist: stopped");
-    if (S.stalled) {
-      std::ostringstream os;
-      os << "no progress for " << m_params.stallSteps << " steps: stopped";
-      return stop(ControllerStatus::Stalled, os.str());
-    }
-    res.status = st;
-    return res;
+    return detail::finished(res, st, m_params, S.stalled, static_cast<int>(S.ids.size()));
   };
 
   // ---- 7. desired position convergence: hybrid servo on X ---------------------------------------
@@ -600,40 +578,18 @@ StepResult Controller::step(const unsigned char *data, int width, int height, st
   if (!S.finalStage && visibleDesired >= needDesired)
     S.finalStage = true;
   if (S.finalStage) {
-    const Eigen::Matrix3d H = normalizeCollineation(cam.Kinv() * *S.tG[N] * cam.K());
-    DecompositionPrior prior;
-    if (S.lastMotion[N])
-      prior.previous = S.lastMotion[N];
-    else
-      prior.normal = Eigen::Vector3d(0.0, 0.0, 1.0);
-    PlanarMotion m;
-    try {
-      m = decomposeCollineation(H, prior);
-    } catch (const InvalidInput &e) {
-      return stop(ControllerStatus::CollineationFailed, std::string("final stage: ") + e.what());
-    }
-    S.lastMotion[N] = m;
-    const Vector6 X = partialPose(m);
-    S.filteredX =
-        S.haveFiltered
-            ? Vector6((1.0 - m_params.convergenceFilter) * S.filteredX + m_params.convergenceFilter * X)
-            : X;
-    S.haveFiltered = true;
+    std::string why;
+    const std::optional<PlanarMotion> m = S.decompose(N, *S.tG[N], cam, why);
+    if (!m)
+      return stop(ControllerStatus::CollineationFailed, "final stage: " + why);
+    const Vector6 X = partialPose(*m);
     res.errorNorm = X.norm();
     res.attracted = N;
-    const double tErr = S.filteredX.head<3>().norm() * m_params.planeDistance;
-    const double rErr = S.filteredX.tail<3>().norm() * 180.0 / M_PI;
-    if (tErr < m_params.convergedTranslation && rErr < m_params.convergedRotationDeg) {
-      if (++S.belowThreshold >= m_params.convergedSteps) {
-        S.converged = true;
-        return stop(ControllerStatus::Converged, "");
-      }
-    } else {
-      S.belowThreshold = 0;
-    }
+    if (S.convergence(X, m_params))
+      return stop(ControllerStatus::Converged, "");
     res.twist.head<3>() = -m_params.finalGain * m_params.planeDistance * X.head<3>();
     res.twist.tail<3>() = -m_params.finalGain * X.tail<3>();
-    progress(2 * N + 1, X.norm());
+    S.progress(2 * N + 1, X.norm(), m_params.stallSteps);
     res.conditionNumber = 1.0;
     return finish(ControllerStatus::FinalApproach);
   }
@@ -683,19 +639,11 @@ StepResult Controller::step(const unsigned char *data, int width, int height, st
   res.potential = V;
 
   // the decomposition of tH_r gives the depth ratios (and, in default mode, the held DOF)
-  const Eigen::Matrix3d Hr = normalizeCollineation(cam.Kinv() * Gr * cam.K());
-  DecompositionPrior prior;
-  if (S.lastMotion[r])
-    prior.previous = S.lastMotion[r];
-  else
-    prior.normal = Eigen::Vector3d(0.0, 0.0, 1.0);
-  PlanarMotion m;
-  try {
-    m = decomposeCollineation(Hr, prior);
-  } catch (const InvalidInput &e) {
-    return stop(ControllerStatus::CollineationFailed, std::string("potential stage: ") + e.what());
-  }
-  S.lastMotion[r] = m;
+  std::string why;
+  const std::optional<PlanarMotion> decomposed = S.decompose(r, Gr, cam, why);
+  if (!decomposed)
+    return stop(ControllerStatus::CollineationFailed, "potential stage: " + why);
+  const PlanarMotion &m = *decomposed;
   const Points2 metric = cam.toMetric(pix);
   Eigen::VectorXd rho;
   try {
@@ -745,7 +693,7 @@ StepResult Controller::step(const unsigned char *data, int width, int height, st
     }
   }
   res.conditionNumber = cond;
-  progress(2 * a, V);
+  S.progress(2 * a, V, m_params.stallSteps);
   return finish(ControllerStatus::Running);
 }
 

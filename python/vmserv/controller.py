@@ -13,10 +13,18 @@ from . import _core
 from .image_path import ImagePath
 
 MODES = {"default": _core.ControlMode.DEFAULT, "paper": _core.ControlMode.PAPER}
+METHODS = {
+    "proposed": _core.Method.PROPOSED,
+    "interpolation": _core.Method.INTERPOLATION,
+    "switching": _core.Method.SWITCHING,
+}
 
 
-def controller_params(mode: str = "default", **overrides: Any) -> _core.ControllerParams:
-    """Controller parameters: the defaults of controller.hpp, ``mode`` and any field overridden.
+def controller_params(
+    mode: str = "default", method: str = "proposed", **overrides: Any
+) -> _core.ControllerParams:
+    """Controller parameters: the defaults of controller.hpp, ``mode``, ``method`` and any field
+    overridden.
 
     Raises
     ------
@@ -25,10 +33,13 @@ def controller_params(mode: str = "default", **overrides: Any) -> _core.Controll
     """
     if mode not in MODES:
         raise ValueError(f"controller mode: expected one of {sorted(MODES)}, got {mode!r}")
+    if method not in METHODS:
+        raise ValueError(f"controller method: expected one of {sorted(METHODS)}, got {method!r}")
     params = _core.ControllerParams()
     params.mode = MODES[mode]
+    params.method = METHODS[method]
     for name, value in overrides.items():
-        if name.startswith("_") or not hasattr(params, name) or name in ("mode", "validate"):
+        if name.startswith("_") or not hasattr(params, name) or name == "validate":
             raise ValueError(f"controller parameter: unknown name {name!r}")
         try:
             setattr(params, name, value)
@@ -53,9 +64,11 @@ def camera_from_dict(camera: dict) -> _core.CameraIntrinsics:
         raise ValueError(f"camera intrinsics: missing field {exc}") from exc
 
 
-def make_controller(path: ImagePath, mode: str = "default", **overrides: Any) -> _core.Controller:
+def make_controller(
+    path: ImagePath, mode: str = "default", method: str = "proposed", **overrides: Any
+) -> _core.Controller:
     """The controller for ``path``; see :func:`controller_params` for the parameters."""
-    params = controller_params(mode, **overrides)
+    params = controller_params(mode, method, **overrides)
     return _core.Controller(
         path.points,
         path.point_ids,

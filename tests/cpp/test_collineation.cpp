@@ -262,3 +262,15 @@ TEST(Collineation, SeededEstimationIsRepeatable) {
   EXPECT_EQ((f1.aGb - f2.aGb).norm(), 0.0);
   EXPECT_EQ(f1.numInliers, 70);
 }
+
+TEST(Collineation, DecompositionWithAKnownNormalIsExactEvenForTinyMotions) {
+  std::mt19937 rng(21);
+  for (int trial = 0; trial < 20; ++trial) {
+    TwoViews v = makeViews(rng);
+    if (trial % 2) // a tiny translation: the general decomposition's normal is undetermined
+      v.truth.tOverD *= 1e-4;
+    const PlanarMotion s = decomposeWithNormal(collineationFromMotion(v.truth), v.truth.n);
+    EXPECT_LT(rotationAngleDeg(s.R, v.truth.R), 1e-6);
+    EXPECT_LT((s.tOverD - v.truth.tOverD).norm(), 1e-9);
+  }
+}

@@ -60,6 +60,11 @@ std::vector<PlanarMotion> decomposeCollineationAll(const Eigen::Matrix3d &aHb,
  *  default normal (0, 0, 1)). Throws InvalidInput when no solution is physically valid. */
 PlanarMotion decomposeCollineation(const Eigen::Matrix3d &aHb, const DecompositionPrior &prior = {});
 
+/** \brief The decomposition of \p aHb for a known plane normal \p nB (frame b): R maps the plane's
+ *  directions as H does (closest rotation), t/d = H n - R n. Well-posed even when t/d is tiny, where
+ *  the normal of the general decomposition is undetermined. */
+PlanarMotion decomposeWithNormal(const Eigen::Matrix3d &aHb, const Eigen::Vector3d &nB);
+
 /** \brief Depth ratios rho_j = Z_{a,j} / d_b of eq. (1) for metric points of image a:
  *  rho = (1 + n_b^T aRb^T (atb/d_b)) / (n_b^T aRb^T m_a). Throws InvalidInput if a depth is not
  *  positive (the point is not on the plane in front of camera a). */
