@@ -4,4 +4,5 @@
 namespace vmserv::bind {
 void bindTypes(pybind11::module_ &m);
 void bindGeometry(pybind11::module_ &m);
+void bindScene(pybind11::module_ &m);
 } // namespace vmserv::bind

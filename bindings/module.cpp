@@ -20,4 +20,5 @@ PYBIND11_MODULE(_core, m) {
   });
   vmserv::bind::bindTypes(m);
   vmserv::bind::bindGeometry(m);
+  vmserv::bind::bindScene(m);
 }
