@@ -107,6 +107,7 @@ std::size_t SceneRenderer::addTexture(const vpImage<unsigned char> &image,
   tex->sim = std::make_unique<vpImageSimulator>(vpImageSimulator::COLORED);
   tex->sim->setInterpolationType(vpImageSimulator::BILINEAR_INTERPOLATION);
   tex->sim->init(padded, X);
+  std::lock_guard<std::mutex> lock(*m_mutex);
   m_textures.push_back(std::move(tex));
   return m_textures.size() - 1;
 }
@@ -133,9 +134,8 @@ void SceneRenderer::render(const Pose &wMc, const CameraIntrinsics &cam, vpImage
   const int W = cam.width, H = cam.height;
   if (out.getWidth() != static_cast<unsigned int>(W) || out.getHeight() != static_cast<unsigned int>(H))
     out.resize(static_cast<unsigned int>(H), static_cast<unsigned int>(W));
-  out = m_background;
-
   std::lock_guard<std::mutex> lock(*m_mutex);
+  out = m_background;
   // One extra row and column: vpImageSimulator never writes the last row and column of its output.
   if (m_scratch.getWidth() != static_cast<unsigned int>(W + 1) ||
       m_scratch.getHeight() != static_cast<unsigned int>(H + 1))

@@ -40,7 +40,8 @@ using TextureCorners = Eigen::Matrix<double, 4, 3, Eigen::RowMajor>;
  *  renders into an image one pixel larger than asked and composites with the mask, so that the
  *  texture's edges fall where its corners project, antialiased over one texel.
  *
- *  render() may be called from several threads; they are serialized by an internal mutex.
+ *  All methods may be called from several threads: render(), addTexture() and setBackground()
+ *  are serialized by an internal mutex.
  */
 class SceneRenderer {
 public:
@@ -58,7 +59,10 @@ public:
   std::size_t addTexture(const vpImage<unsigned char> &image, const TextureCorners &cornersWorld);
 
   /** \brief The grey level where no texture is seen (default 128). */
-  void setBackground(std::uint8_t level) { m_background = level; }
+  void setBackground(std::uint8_t level) {
+    std::lock_guard<std::mutex> lock(*m_mutex);
+    m_background = level;
+  }
   std::uint8_t background() const { return m_background; }
 
   std::size_t textureCount() const { return m_textures.size(); }
