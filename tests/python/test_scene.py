@@ -406,3 +406,50 @@ def test_cli_errors_and_help(tmp_path):
     for cmd in (["scene"], ["scene", "render"], ["scene", "acquire"], ["scene", "top"]):
         h = run_cli(*cmd, "--help")
         assert h.returncode == 0 and "usage: vmserv scene" in h.stdout, cmd
+
+
+def expected_paper_mask(wMc, half, margin):
+    """Per pixel: does the ray hit the plane z = 0 inside the square |x|, |y| < half? And is that
+    answer robust (hit point farther than margin from the square's edge, ray not grazing)?"""
+    u, v = np.meshgrid(np.arange(CAM.width), np.arange(CAM.height))
+    rays = np.stack([(u - CAM.u0) / CAM.px, (v - CAM.v0) / CAM.py, np.ones_like(u, float)], -1)
+    rw = rays @ wMc[:3, :3].T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = -wMc[2, 3] / rw[..., 2]
+    hits = lam > 0
+    xy = wMc[:2, 3] + np.where(hits, lam, 0)[..., None] * rw[..., :2]
+    dist = half - np.abs(xy).max(axis=-1)  # > 0 inside the square
+    paper = hits & (dist > 0)
+    robust = (~hits & (rw[..., 2] > 0.02)) | (hits & (np.abs(dist) > margin) & (lam < 50))
+    return paper, robust
+
+
+@pytest.mark.parametrize("tilt, horizon_in_view", [(0.9, False), (1.3, True), (1.5, True)])
+def test_views_toward_the_horizon_clip_the_texture_behind_the_camera(tilt, horizon_in_view):
+    # A 20 m square under a camera 0.5 m up that looks almost horizontally: part of the texture
+    # is behind the camera (the renderer's near-clipping path).
+    img = np.full((200, 200), PAPER, np.uint8)
+    scene = Scene(CAM, [texture(img, (0.0, 0.0), 20.0)], background=BACKGROUND)
+    wMc = look_down_pose(0.0, 0.0, 0.5, yaw=0.4, tilt=(-tilt, 0.05))
+    view = scene.render(wMc)
+    paper, robust = expected_paper_mask(wMc, 10.0, margin=0.2)
+    assert robust.mean() > 0.9 and paper[robust].any()
+    assert (~paper[robust]).any() == horizon_in_view
+    got = view == PAPER
+    assert np.array_equal(got[robust], paper[robust])
+
+
+def test_random_poses_render_and_nothing_is_seen_from_below():
+    scene = Scene.default()
+    rng = np.random.default_rng(11)
+    for _ in range(150):
+        tu = rng.normal(size=3)
+        tu *= rng.uniform(0, math.pi) / np.linalg.norm(tu)
+        z = rng.choice([rng.uniform(0.01, 2.0), rng.uniform(-1.0, -0.01)])
+        wMc = np.eye(4)
+        wMc[:3, :3] = cv2.Rodrigues(tu)[0]
+        wMc[:3, 3] = [*rng.uniform(-1, 3, 2), z]
+        view = scene.render(wMc)
+        assert view.shape == (480, 640)
+        if z < 0:  # the photographs face up: from below only their backs, which are not drawn
+            assert np.all(view == scene.background)
