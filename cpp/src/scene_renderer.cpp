@@ -13,6 +13,10 @@ namespace vmserv {
 struct SceneRenderer::Texture {
   TextureCorners corners;       // outer corners, as given
   TextureCorners paddedCentres; // centres of the corner texels of the padded texture (ViSP's corners)
+  // Texel coordinates of a plane point P: column c = (P - tl).Eu - 1/2, row r = (P - tl).Ev - 1/2,
+  // so that texel (r, c) of the image has its centre at integer (r, c).
+  Eigen::Vector3d tl, Eu, Ev;
+  double w = 0.0, h = 0.0; // texels
   std::unique_ptr<vpImageSimulator> sim;
 };
 
@@ -69,19 +73,17 @@ std::size_t SceneRenderer::addTexture(const vpImage<unsigned char> &image,
   const unsigned int w = image.getWidth(), h = image.getHeight(), p = kPadTexels;
   const unsigned int W = w + 2 * p, H = h + 2 * p;
 
-  // Padded texture: R = grey (edges replicated into the padding, so that interpolation near an edge
-  // does not mix in another level), G = coverage (255 on the image, 0 on the padding), B unused.
-  vpImage<vpRGBa> padded(H, W);
+  // Padded texture: the image with its edge texels replicated kPadTexels times on every side, so
+  // that interpolation near an edge does not mix in another level. What of it is drawn is decided
+  // by the coverage computed in render().
+  vpImage<unsigned char> padded(H, W);
   for (unsigned int i = 0; i < H; ++i) {
     const unsigned int si =
         std::min(h - 1, static_cast<unsigned int>(std::max(0, static_cast<int>(i) - static_cast<int>(p))));
-    const bool rowIn = i >= p && i < h + p;
     for (unsigned int j = 0; j < W; ++j) {
       const unsigned int sj =
           std::min(w - 1, static_cast<unsigned int>(std::max(0, static_cast<int>(j) - static_cast<int>(p))));
-      const bool in = rowIn && j >= p && j < w + p;
-      const unsigned char g = image[si][sj];
-      padded[i][j] = vpRGBa(g, in ? 255 : 0, 0);
+      padded[i][j] = image[si][sj];
     }
   }
 
@@ -97,6 +99,11 @@ std::size_t SceneRenderer::addTexture(const vpImage<unsigned char> &image,
   tex->paddedCentres.row(1) = tl + c1 * eu + r0 * ev;
   tex->paddedCentres.row(2) = tl + c1 * eu + r1 * ev;
   tex->paddedCentres.row(3) = tl + c0 * eu + r1 * ev;
+  tex->tl = tl.transpose();
+  tex->Eu = eu.transpose() / eu.squaredNorm();
+  tex->Ev = ev.transpose() / ev.squaredNorm();
+  tex->w = w;
+  tex->h = h;
 
   vpColVector X[4];
   for (int k = 0; k < 4; ++k) {
@@ -104,7 +111,7 @@ std::size_t SceneRenderer::addTexture(const vpImage<unsigned char> &image,
     for (int d = 0; d < 3; ++d)
       X[k][d] = tex->paddedCentres(k, d);
   }
-  tex->sim = std::make_unique<vpImageSimulator>(vpImageSimulator::COLORED);
+  tex->sim = std::make_unique<vpImageSimulator>(vpImageSimulator::GRAY_SCALED);
   tex->sim->setInterpolationType(vpImageSimulator::BILINEAR_INTERPOLATION);
   tex->sim->init(padded, X);
   std::lock_guard<std::mutex> lock(*m_mutex);
@@ -129,18 +136,24 @@ vpImage<unsigned char> SceneRenderer::render(const Pose &wMc, const CameraIntrin
 
 void SceneRenderer::render(const Pose &wMc, const CameraIntrinsics &cam, vpImage<unsigned char> &out) const {
   cam.validate();
-  const vpHomogeneousMatrix cMw = toVisp(wMc, "wMc").inverse();
-  const Pose cMwE = fromVisp(cMw);
+  const vpHomogeneousMatrix wMcV = toVisp(wMc, "wMc");
+  const vpHomogeneousMatrix cMw = wMcV.inverse();
+  const Pose M = fromVisp(wMcV), cMwE = fromVisp(cMw);
   const int W = cam.width, H = cam.height;
   if (out.getWidth() != static_cast<unsigned int>(W) || out.getHeight() != static_cast<unsigned int>(H))
     out.resize(static_cast<unsigned int>(H), static_cast<unsigned int>(W));
   std::lock_guard<std::mutex> lock(*m_mutex);
   out = m_background;
+  // Every texture faces up (+z): from below the plane none is seen.
+  const Eigen::Vector3d centre = M.topRightCorner<3, 1>();
+  if (!(centre.z() > 0.0))
+    return;
   // One extra row and column: vpImageSimulator never writes the last row and column of its output.
   if (m_scratch.getWidth() != static_cast<unsigned int>(W + 1) ||
       m_scratch.getHeight() != static_cast<unsigned int>(H + 1))
     m_scratch.resize(static_cast<unsigned int>(H + 1), static_cast<unsigned int>(W + 1));
   const vpCameraParameters vcam(cam.px, cam.py, cam.u0, cam.v0);
+  const Eigen::Matrix3d R = M.topLeftCorner<3, 3>();
 
   for (const auto &tex : m_textures) {
     // Region of interest: the bounding box of the padded texture's projection, or the whole image
@@ -171,21 +184,40 @@ void SceneRenderer::render(const Pose &wMc, const CameraIntrinsics &cam, vpImage
       i0 = std::max(0, static_cast<int>(std::floor(vmin)) - 1);
       i1 = std::min(H - 1, static_cast<int>(std::ceil(vmax)) + 1);
     }
+    // Where the simulator leaves a pixel unwritten, the composite below then keeps what is there.
     for (int i = i0; i <= i1; ++i)
-      std::fill(m_scratch[i] + j0, m_scratch[i] + j1 + 1, vpRGBa(0, 0, 0, 0));
+      std::copy(out[i] + j0, out[i] + j1 + 1, m_scratch[i] + j0);
 
     tex->sim->setCameraPosition(cMw);
     tex->sim->getImage(m_scratch, vcam);
 
+    // Coverage of each pixel: the bilinear interpolation of "1 on the image's texels, 0 on the
+    // padding" at the point where the pixel's ray meets the plane, computed exactly from the ray.
+    const double c0 = (centre - tex->tl).dot(tex->Eu) - 0.5, r0 = (centre - tex->tl).dot(tex->Ev) - 0.5;
+    const Eigen::Vector3d ex = R.col(0) / cam.px, ey = R.col(1) / cam.py;
+    const Eigen::Vector3d e0 = R.col(2) - cam.u0 * ex - cam.v0 * ey; // ray of pixel (0, 0)
+    // Along a row the ray d = e0 + i ey + j ex, hence its z and its dot products with Eu and Ev,
+    // are affine in j.
+    const double exz = ex.z(), exu = ex.dot(tex->Eu), exv = ex.dot(tex->Ev);
+    const double w = tex->w, h = tex->h, cz = centre.z();
     for (int i = i0; i <= i1; ++i) {
-      const vpRGBa *s = m_scratch[i];
+      const unsigned char *s = m_scratch[i];
       unsigned char *o = out[i];
+      const Eigen::Vector3d rowRay = e0 + i * ey;
+      const double rz = rowRay.z(), ru = rowRay.dot(tex->Eu), rv = rowRay.dot(tex->Ev);
       for (int j = j0; j <= j1; ++j) {
-        const unsigned int a = s[j].G;
-        if (a == 255u)
-          o[j] = s[j].R;
-        else if (a != 0u)
-          o[j] = static_cast<unsigned char>((s[j].R * a + o[j] * (255u - a) + 127u) / 255u);
+        const double dz = rz + j * exz;
+        if (!(dz < 0.0))
+          continue; // the ray does not meet the plane in front of the camera
+        const double lambda = -cz / dz;
+        const double c = c0 + lambda * (ru + j * exu), r = r0 + lambda * (rv + j * exv);
+        const double fc = std::min(std::clamp(c + 1.0, 0.0, 1.0), std::clamp(w - c, 0.0, 1.0));
+        const double fr = std::min(std::clamp(r + 1.0, 0.0, 1.0), std::clamp(h - r, 0.0, 1.0));
+        const double a = fc * fr;
+        if (a >= 1.0)
+          o[j] = s[j];
+        else if (a > 0.0)
+          o[j] = static_cast<unsigned char>(a * s[j] + (1.0 - a) * o[j] + 0.5);
       }
     }
   }

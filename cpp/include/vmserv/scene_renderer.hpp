@@ -12,7 +12,6 @@
 #include <vector>
 
 #include <visp3/core/vpImage.h>
-#include <visp3/core/vpRGBa.h>
 
 class vpImageSimulator;
 
@@ -33,12 +32,14 @@ using TextureCorners = Eigen::Matrix<double, 4, 3, Eigen::RowMajor>;
  *  Pixel (u, v) = (column, row) samples the scene along the ray through u = px x + u0,
  *  v = py y + v0 (pixel centres at integer coordinates, as in ViSP).
  *
- *  Each texture is drawn by its own vpImageSimulator. Two details of that class are handled here:
- *  it maps the corners to the centres of the corner texels, and it leaves out the last row and
- *  column of a texture's bounding box (and of the image). The renderer therefore surrounds every
- *  texture with a few transparent texels (a coverage mask carried in a second colour channel),
- *  renders into an image one pixel larger than asked and composites with the mask, so that the
- *  texture's edges fall where its corners project, antialiased over one texel.
+ *  Each texture is drawn by its own vpImageSimulator (grey, bilinear). Two details of that class
+ *  are handled here: it maps the corners to the centres of the corner texels, and it leaves out
+ *  the last row and column of a texture's bounding box (and of the image). The renderer therefore
+ *  gives the simulator the texture grown by kPadTexels replicated texels on every side, renders
+ *  into an image one pixel larger than asked, and composites each pixel with its exact coverage
+ *  (the bilinear interpolation of 1 on the image's texels and 0 around them, at the point where
+ *  the pixel's ray meets the plane). A texture's edges thus fall where its corners project,
+ *  antialiased over one texel. Textures entirely behind the camera are skipped.
  *
  *  All methods may be called from several threads: render(), addTexture() and setBackground()
  *  are serialized by an internal mutex.
@@ -76,14 +77,14 @@ public:
   void render(const Pose &wMc, const CameraIntrinsics &cam, vpImage<unsigned char> &out) const;
 
   /** \brief Transparent texels added around each texture (see the class description). */
-  static constexpr unsigned int kPadTexels = 4;
+  static constexpr unsigned int kPadTexels = 8;
 
 private:
   struct Texture;
   std::vector<std::unique_ptr<Texture>> m_textures;
   std::uint8_t m_background = 128;
   mutable std::unique_ptr<std::mutex> m_mutex;
-  mutable vpImage<vpRGBa> m_scratch; // the simulators' output: R grey, G coverage
+  mutable vpImage<unsigned char> m_scratch; // the simulators' output, one pixel larger
 };
 
 } // namespace vmserv
