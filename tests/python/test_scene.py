@@ -453,3 +453,18 @@ def test_random_poses_render_and_nothing_is_seen_from_below():
         assert view.shape == (480, 640)
         if z < 0:  # the photographs face up: from below only their backs, which are not drawn
             assert np.all(view == scene.background)
+
+
+def test_a_render_does_not_depend_on_earlier_renders_or_threads():
+    from concurrent.futures import ThreadPoolExecutor
+
+    scene = Scene.default()
+    poses = [scene.demo["start"], look_down_pose(1.0, 0.3, 0.7, yaw=0.4, tilt=(0.1, 0.0)),
+             look_down_pose(1.9, 0.9, 1.2, yaw=-2.0), scene.demo["goal"]]  # fmt: skip
+    fresh = [Scene.default().render(p) for p in poses]
+    for p, expected in zip(poses[::-1], fresh[::-1]):  # other order, same renderer
+        np.testing.assert_array_equal(scene.render(p), expected)
+    with ThreadPoolExecutor(4) as pool:  # the GIL is released; renders are serialized inside
+        got = list(pool.map(scene.render, poses * 3))
+    for k, image in enumerate(got):
+        np.testing.assert_array_equal(image, fresh[k % len(poses)])
