@@ -139,7 +139,7 @@ def _camera_from(block: Any, where: str = "camera") -> _core.CameraIntrinsics:
 # --------------------------------------------------------------------------- the scene
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Texture:
     """A photograph lying face up on the plane z = 0.
 

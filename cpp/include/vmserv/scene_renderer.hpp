@@ -12,8 +12,7 @@
 #include <vector>
 
 #include <visp3/core/vpImage.h>
-
-class vpImageSimulator;
+#include <visp3/robot/vpImageSimulator.h>
 
 namespace vmserv {
 

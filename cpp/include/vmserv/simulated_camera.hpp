@@ -7,7 +7,7 @@
 
 #include <memory>
 
-class vpSimulatorCamera;
+#include <visp3/robot/vpSimulatorCamera.h>
 
 namespace vmserv {
 
