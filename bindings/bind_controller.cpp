@@ -102,6 +102,7 @@ void bindController(py::module_ &m) {
   VMSERV_FIELD("max_linear_speed", maxLinearSpeed);
   VMSERV_FIELD("max_angular_speed", maxAngularSpeed);
   VMSERV_FIELD("hold_gain", holdGain);
+  VMSERV_FIELD("potential_yaw", potentialYaw);
   VMSERV_FIELD("final_gain", finalGain);
   VMSERV_FIELD("final_min_points", finalMinPoints);
   VMSERV_FIELD("converged_translation", convergedTranslation);

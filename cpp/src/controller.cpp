@@ -664,11 +664,13 @@ StepResult Controller::step(const unsigned char *data, int width, int height, st
     // Addition 1 (docs/method.md): only (vx, vy, wz) follow the potential; with the full 6-DOF
     // pseudo-inverse, rotations about x and y are the cheapest answer for far points and the
     // camera tilts and dives.
-    Eigen::MatrixXd Ls(L.rows(), 3);
+    Eigen::MatrixXd Ls(L.rows(), m_params.potentialYaw ? 3 : 2);
     Ls.col(0) = L.col(0);
     Ls.col(1) = L.col(1);
-    Ls.col(2) = L.col(5);
-    const Eigen::Vector3d ts = -m_params.eps * pseudoInverse(Ls, cond) * gm;
+    if (m_params.potentialYaw)
+      Ls.col(2) = L.col(5);
+    const Eigen::VectorXd tsub = -m_params.eps * pseudoInverse(Ls, cond) * gm;
+    const Eigen::Vector3d ts(tsub(0), tsub(1), m_params.potentialYaw ? tsub(2) : 0.0);
     // Addition 2: (vz, wx, wy) keep the camera facing the plane at the next view's altitude,
     // from the decomposition of tH_r (scale-free): n_t -> e_z and d_t / d_r -> 1.
     const Eigen::Vector3d nt = m.R * m.n;

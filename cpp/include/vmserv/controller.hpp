@@ -52,16 +52,18 @@ const char *statusName(ControllerStatus s);
 struct ControllerParams {
   Method method = Method::Proposed;
   ControlMode mode = ControlMode::Default;
-  double eps = 2e-5;                    ///< gain of the potential stage [m/s per unit gradient]
+  double eps = 2e-3;                    ///< gain of the potential stage [m/s per unit gradient]
   double k = 1.0;                       ///< potential sharpness [1/px]
   double t = 0.5;                       ///< potential offset (no effect on the gradient)
-  int nM = 10;                          ///< N_M: visible points of a matching set for it to count in i*
+  int nM = 6;                           ///< N_M: visible points of a matching set for it to count in i*
   int nH = 25;                          ///< N_h: tracked points of an image for a direct collineation
   double freeMarginPx = 20.0;           ///< C_free = the image shrunk by this margin [px]
   double planeDistance = 0.8;           ///< the assumed distance d from the path views to the plane [m]
   double maxLinearSpeed = 0.1;          ///< [m/s]
   double maxAngularSpeed = 0.4;         ///< [rad/s]
   double holdGain = 1.0;                ///< default mode: gain holding (vz, wx, wy) [1/s]
+  bool potentialYaw = false;            ///< default mode: the potential also drives wz (else wz = 0
+                                        ///< until the final stage; see docs/method.md)
   double finalGain = 1.0;               ///< gain of the final hybrid servo [1/s]
   int finalMinPoints = 25;              ///< tracked points of the desired image to start the final stage
   double convergedTranslation = 1e-3;   ///< |t/d| * planeDistance under which it is at the goal [m]
