@@ -91,6 +91,7 @@ void bindController(py::module_ &m) {
   VMSERV_FIELD("method", method);
   VMSERV_FIELD("mode", mode);
   VMSERV_FIELD("dt", dt);
+  VMSERV_FIELD("tracking_noise_px", trackingNoisePx);
   VMSERV_FIELD("intermediate_tolerance_px", intermediateTolerancePx);
   VMSERV_FIELD("eps", eps);
   VMSERV_FIELD("k", k);

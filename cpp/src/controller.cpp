@@ -60,6 +60,12 @@ void ControllerParams::validate() const {
   positive(convergedTranslation, "converged_translation");
   positive(convergedRotationDeg, "converged_rotation_deg");
   positive(ransacThresholdPx, "ransac_threshold_px");
+  positive(dt, "dt");
+  positive(intermediateTolerancePx, "intermediate_tolerance_px");
+  if (!(trackingNoisePx >= 0.0) || !std::isfinite(trackingNoisePx))
+    throw InvalidInput("controller parameter tracking_noise_px must be >= 0");
+  if (refineRadius < 0 || !(refineMinScore > 0.0 && refineMinScore <= 1.0))
+    throw InvalidInput("controller parameters: refine_radius >= 0, refine_min_score in (0, 1]");
   if (!(freeMarginPx >= 0.0) || !std::isfinite(freeMarginPx))
     throw InvalidInput("controller parameter free_margin_px must be >= 0");
   if (!(convergenceFilter > 0.0 && convergenceFilter <= 1.0))
@@ -218,6 +224,7 @@ void Controller::reset() {
   tp.maxFeatures = m_params.maxTracked;
   tp.minNcc = m_params.minNcc;
   m_impl = std::make_unique<Impl>(tp);
+  m_impl->noise.seed(m_params.seed);
   const int n = m_path.numImages();
   m_impl->tG.assign(n, std::nullopt);
   m_impl->direct.assign(n, false);
@@ -311,6 +318,13 @@ StepResult Controller::step(const unsigned char *data, int width, int height, st
     std::vector<long> tIds;
     std::vector<cv::Point2f> tPts;
     S.tracker.track(S.lastImage, S.pts, S.ids, frame, tIds, tPts);
+    if (m_params.trackingNoisePx > 0.0) {
+      std::normal_distribution<float> g(0.0f, static_cast<float>(m_params.trackingNoisePx));
+      for (cv::Point2f &q : tPts) {
+        q.x += g(S.noise);
+        q.y += g(S.noise);
+      }
+    }
     res.numLost = static_cast<int>(S.ids.size() - tIds.size());
     removed += res.numLost;
     if (static_cast<int>(tIds.size()) < m_params.minTracked) {

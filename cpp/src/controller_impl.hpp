@@ -7,6 +7,7 @@
 #include <cmath>
 #include <limits>
 #include <optional>
+#include <random>
 #include <unordered_map>
 #include <vector>
 
@@ -116,6 +117,8 @@ struct Controller::Impl {
       stalled = true;
     }
   }
+
+  std::mt19937 noise; // fault injection of tracking noise
 
   explicit Impl(const TrackerParams &tp)
       : tracker(tp) {}

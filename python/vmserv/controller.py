@@ -64,6 +64,11 @@ def camera_from_dict(camera: dict) -> _core.CameraIntrinsics:
         raise ValueError(f"camera intrinsics: missing field {exc}") from exc
 
 
+def camera_to_dict(camera: _core.CameraIntrinsics) -> dict:
+    """CameraIntrinsics -> ``{"px", "py", "u0", "v0", "width", "height"}``."""
+    return {k: getattr(camera, k) for k in ("px", "py", "u0", "v0", "width", "height")}
+
+
 def make_controller(
     path: ImagePath, mode: str = "default", method: str = "proposed", **overrides: Any
 ) -> _core.Controller:

@@ -62,13 +62,15 @@ def project_plane(world_xy: np.ndarray, wMc: np.ndarray, K: np.ndarray) -> np.nd
 def ground_truth_path(
     render: Callable[[np.ndarray], np.ndarray],
     poses: Sequence[np.ndarray],
-    camera: dict,
+    camera: dict | _core.CameraIntrinsics,
     *,
     max_points: int = 400,
     merge_radius_m: float = 0.003,
     seed: int = 0,
 ) -> ImagePath:
     """An image path through ``poses`` (wMc), ids from ground truth, homographies estimated."""
+    if not isinstance(camera, dict):
+        camera = {k: getattr(camera, k) for k in ("px", "py", "u0", "v0", "width", "height")}
     K = np.array([[camera["px"], 0, camera["u0"]], [0, camera["py"], camera["v0"]], [0, 0, 1.0]])
     images = [render(P) for P in poses]
     world: list[np.ndarray] = []  # world xy of each id

@@ -83,6 +83,8 @@ struct ControllerParams {
                                         ///< points [px]; 0 disables it
   double refineMinScore = 0.8;          ///< a reprojected point is added only if its path-image patch,
                                         ///< warped by tG_i, matches this well (NCC)
+  double trackingNoisePx = 0.0;         ///< fault injection: Gaussian noise added to every KLT
+                                        ///< measurement (seeded) [px]; 0 in normal use
   double dt = 0.04;                     ///< control period, for the timing of method (a) [s]
   double intermediateTolerancePx = 1.0; ///< (a): mean feature error at which an intermediate image
                                         ///< is reached [px]

@@ -1,0 +1,44 @@
+"""Shared fixtures: the default scene and ground-truth image paths through it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import vmserv
+from vmserv.poses import look_down_pose
+from vmserv.scene import Scene
+from vmserv.testing import ground_truth_path
+
+
+@pytest.fixture(scope="session")
+def scene() -> Scene:
+    return Scene.load("default")
+
+
+class FreeCamera:
+    """The servo loop's robot: ViSP's free-flying camera."""
+
+    def __init__(self, wMc: np.ndarray) -> None:
+        self.cam = vmserv.SimulatedCamera(wMc)
+
+    def pose(self) -> np.ndarray:
+        return self.cam.pose
+
+    def apply_twist(self, twist: np.ndarray, dt: float) -> None:
+        self.cam.apply_twist(twist, dt)
+
+
+@pytest.fixture(scope="session")
+def gt_path_cache(scene):
+    cache: dict = {}
+
+    def get(route: tuple, yaw_goal: float = 0.0):
+        key = (route, yaw_goal)
+        if key not in cache:
+            views = [look_down_pose(x, y, 0.8) for x, y in route]
+            views[-1] = look_down_pose(route[-1][0], route[-1][1], 0.8, yaw=yaw_goal)
+            cache[key] = (ground_truth_path(scene.render, views, scene.camera), views)
+        return cache[key]
+
+    return get
