@@ -11,7 +11,7 @@ import importlib
 import sys
 
 # Modules that contribute commands, in the order of ``vmserv --help``.
-COMMAND_MODULES: list[str] = []
+COMMAND_MODULES: list[str] = ["vmserv.memory", "vmserv.planning"]
 
 
 def build_parser() -> argparse.ArgumentParser:
