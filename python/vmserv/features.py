@@ -149,8 +149,12 @@ def detect_harris(image: np.ndarray, settings: FeatureSettings | None = None) ->
     if corners is None:
         return np.zeros((0, 2))
     criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 20, 0.03)
-    corners = cv2.cornerSubPix(image, corners.astype(np.float32), (3, 3), (-1, -1), criteria)
-    pts = corners.reshape(-1, 2).astype(np.float64)
+    start = corners.reshape(-1, 2).astype(np.float64)
+    refined = cv2.cornerSubPix(image, corners.astype(np.float32), (3, 3), (-1, -1), criteria)
+    pts = refined.reshape(-1, 2).astype(np.float64)
+    # A refinement that wanders off (weak corner) keeps the detected pixel.
+    wandered = np.linalg.norm(pts - start, axis=1) > 1.0
+    pts[wandered] = start[wandered]
     keep = (pts[:, 0] >= b) & (pts[:, 0] < w - b) & (pts[:, 1] >= b) & (pts[:, 1] < h - b)
     return pts[keep]
 
