@@ -41,7 +41,7 @@ def test_store_settings(clean):
     with VisualMemory.open(mem) as m:
         assert m.camera["px"] == 600.0 and m.camera["width"] == 640
         assert len(m.names) == 8 and m.graph.number_of_nodes() == 8
-        for a, b, d in m.graph.edges(data=True):
+        for _, _, d in m.graph.edges(data=True):
             assert d["weight"] == pytest.approx(1.0 / d["matches"])
             assert d["matches"] >= m.match_settings.min_matches
         assert m.image(m.names[0]).shape == (480, 640)
