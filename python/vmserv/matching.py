@@ -225,6 +225,21 @@ def match_features(
     return verify_matches(a.points, b.points, putative, s, seed)
 
 
+def homography_overlap(G: np.ndarray, width: int, height: int, step: int = 16) -> float:
+    """Fraction of image a seen by image b, by the homography p_a ~ aGb p_b.
+
+    A grid of pixels of a (every ``step`` pixels) is mapped to b by aGb^-1; the fraction that
+    falls inside b's width x height frame (in front) is returned.
+    """
+    u, v = np.meshgrid(np.arange(step / 2, width, step), np.arange(step / 2, height, step))
+    pa = np.stack([u.ravel(), v.ravel(), np.ones(u.size)])
+    pb = np.linalg.solve(G, pa)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ub, vb = pb[0] / pb[2], pb[1] / pb[2]
+    inside = (ub >= 0) & (ub < width) & (vb >= 0) & (vb < height)
+    return float(np.mean(inside))
+
+
 def build_graph(names: list[str], edges: dict[tuple[str, str], int]) -> nx.Graph:
     """The base graph: a node per image, an edge per verified pair, weight 1 / #matches.
 

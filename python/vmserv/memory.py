@@ -26,7 +26,14 @@ import networkx as nx
 import numpy as np
 
 from .features import Features, FeatureSettings, as_grey, extract_features
-from .matching import MatchSettings, PairMatch, build_graph, match_features, pair_seed
+from .matching import (
+    MatchSettings,
+    PairMatch,
+    build_graph,
+    homography_overlap,
+    match_features,
+    pair_seed,
+)
 from .retrieval import RetrievalIndex, Vote
 from .store import MemoryStore
 
@@ -306,11 +313,15 @@ class Location:
         query (a) to base (b): p_query ~ G p_base.
     features : Features
         The query's features.
+    overlap : dict
+        ``{base name: fraction}`` of the query's frame that each verified base image sees,
+        estimated through the verified homography.
     """
 
     ranked: list[Vote]
     verified: dict[str, PairMatch]
     features: Features
+    overlap: dict[str, float] = field(default_factory=dict)
 
     @property
     def located(self) -> bool:
@@ -321,10 +332,15 @@ class Location:
         return "located" if self.located else "not_located"
 
     def best(self) -> str:
-        """The verified base image with the most matches (NotLocatedError when none)."""
+        """The verified base image that sees most of the query (geometric re-ranking of the
+        voted candidates by the overlap their homography gives; NotLocatedError when none)."""
         if not self.verified:
             raise NotLocatedError("not located: the query matches no base image")
-        return max(self.verified, key=lambda n: (self.verified[n].num_matches, n))
+        return max(self.verified, key=lambda n: (self.overlap.get(n, 0.0), n))
+
+    def ranked_by_overlap(self) -> list[str]:
+        """Verified base images, most overlap first."""
+        return sorted(self.verified, key=lambda n: (-self.overlap.get(n, 0.0), n))
 
 
 class VisualMemory:
@@ -405,7 +421,7 @@ class VisualMemory:
         image: np.ndarray | Features,
         *,
         k: int = 5,
-        candidates: int = 5,
+        candidates: int = 8,
         seed_name: str = "query",
     ) -> Location:
         """Rank the base images by k-NN votes, then verify the best ``candidates`` robustly.
@@ -434,7 +450,9 @@ class VisualMemory:
             pm = match_features(feats, base, self.match_settings, seed=pair_seed(seed_name, v.name))
             if pm.is_edge(self.match_settings.min_matches):
                 verified[v.name] = pm
-        return Location(ranked, verified, feats)
+        w, h = int(self.camera["width"]), int(self.camera["height"])
+        overlap = {n: homography_overlap(pm.G, w, h) for n, pm in verified.items()}
+        return Location(ranked, verified, feats, overlap)
 
 
 # --- the graph picture --------------------------------------------------------------------
@@ -542,12 +560,16 @@ def _cmd_locate(args: argparse.Namespace) -> int:
         "image": args.image,
         "status": loc.status,
         "ranked": [{"name": v.name, "votes": v.votes} for v in loc.ranked[: args.top]],
-        "verified": {n: pm.num_matches for n, pm in loc.verified.items()},
+        "best": loc.best() if loc.located else None,
+        "verified": [
+            {"name": n, "matches": loc.verified[n].num_matches, "overlap": loc.overlap[n]}
+            for n in loc.ranked_by_overlap()
+        ],
     }
     if args.json:
         print(json.dumps(result, indent=1))
     else:
-        print(f"{args.image}: {loc.status}")
+        print(f"{args.image}: {loc.status}" + (f", best {loc.best()}" if loc.located else ""))
         for v in loc.ranked[: args.top]:
             m = loc.verified.get(v.name)
             print(f"  {v.name}  {v.votes} votes" + (f", {m.num_matches} matches" if m else ""))
@@ -622,7 +644,7 @@ def register(subparsers) -> None:
     loc.add_argument("image", help="query image file")
     loc.add_argument("--json", action="store_true", help="print JSON")
     loc.add_argument("--k", type=int, default=5, help="neighbours a descriptor votes for")
-    loc.add_argument("--candidates", type=int, default=5, help="top images verified robustly")
+    loc.add_argument("--candidates", type=int, default=8, help="top images verified robustly")
     loc.add_argument("--top", type=int, default=10, help="ranked images printed")
     loc.set_defaults(func=_cmd_locate)
 

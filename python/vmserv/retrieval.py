@@ -64,7 +64,7 @@ class RetrievalIndex:
         self.backend = backend
         self.checks = int(checks)
         self._flann = None
-        self._bf = None
+        self._sq: np.ndarray | None = None
         if len(self.descriptors) == 0:
             return
         if backend == "flann":
@@ -73,7 +73,7 @@ class RetrievalIndex:
             cv2.setRNGSeed(0)
             self._flann = cv2.flann_Index(self.descriptors, {"algorithm": 1, "trees": int(trees)})
         else:
-            self._bf = cv2.BFMatcher(cv2.NORM_L2)
+            self._sq = np.einsum("ij,ij->i", self.descriptors, self.descriptors)
 
     @property
     def num_images(self) -> int:
@@ -89,8 +89,13 @@ class RetrievalIndex:
         if self._flann is not None:
             idx, _ = self._flann.knnSearch(q, k, params={"checks": self.checks})
             return np.asarray(idx, np.int64).reshape(len(q), k)
-        out = self._bf.knnMatch(q, self.descriptors, k=k)
-        return np.array([[m.trainIdx for m in row] for row in out], np.int64)
+        out = np.empty((len(q), k), np.int64)
+        for s in range(0, len(q), 256):  # exact: squared distances by blocks of queries
+            d2 = self._sq[None, :] - 2.0 * (q[s : s + 256] @ self.descriptors.T)
+            part = np.argpartition(d2, k - 1, axis=1)[:, :k]
+            order = np.take_along_axis(d2, part, axis=1).argsort(axis=1)
+            out[s : s + 256] = np.take_along_axis(part, order, axis=1)
+        return out
 
     def votes(self, query: np.ndarray, k: int = 5) -> np.ndarray:
         """(num_images,) int64 votes: each query descriptor votes once for each image among its

@@ -164,5 +164,9 @@ def test_cli_build_and_locate(dataset, tmp_path, capsys):
     assert cli.main(["memory", "locate", str(mem), str(dataset / "images" / "0002.png"),
                      "--json"]) == 0  # fmt: skip
     res = json.loads(capsys.readouterr().out)
-    assert res["status"] == "located" and res["ranked"][0]["name"] == "0002.png"
+    assert (
+        res["status"] == "located"
+        and res["ranked"][0]["name"] == "0002.png"
+        and res["best"] == "0002.png"
+    )
     assert os.path.exists(mem / "memory.sqlite")
