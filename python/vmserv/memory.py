@@ -421,7 +421,7 @@ class VisualMemory:
         image: np.ndarray | Features,
         *,
         k: int = 5,
-        candidates: int = 8,
+        candidates: int = 16,
         seed_name: str = "query",
     ) -> Location:
         """Rank the base images by k-NN votes, then verify the best ``candidates`` robustly.
@@ -644,7 +644,7 @@ def register(subparsers) -> None:
     loc.add_argument("image", help="query image file")
     loc.add_argument("--json", action="store_true", help="print JSON")
     loc.add_argument("--k", type=int, default=5, help="neighbours a descriptor votes for")
-    loc.add_argument("--candidates", type=int, default=8, help="top images verified robustly")
+    loc.add_argument("--candidates", type=int, default=16, help="top images verified robustly")
     loc.add_argument("--top", type=int, default=10, help="ranked images printed")
     loc.set_defaults(func=_cmd_locate)
 

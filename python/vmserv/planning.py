@@ -107,7 +107,7 @@ def plan_path(
     initial_name: str = "initial",
     desired_name: str = "desired",
     k: int = 5,
-    candidates: int = 8,
+    candidates: int = 16,
     include_images: bool = True,
 ) -> ImagePath:
     """Plan the image path from an initial to a desired image through the memory.
@@ -291,7 +291,7 @@ def register(subparsers) -> None:
     p.add_argument("--initial-name", help="name of the initial image in the path (default: file)")
     p.add_argument("--desired-name", help="name of the desired image in the path (default: file)")
     p.add_argument("--k", type=int, default=5, help="neighbours a descriptor votes for")
-    p.add_argument("--candidates", type=int, default=8, help="top images verified robustly")
+    p.add_argument("--candidates", type=int, default=16, help="top images verified robustly")
     p.set_defaults(func=_cmd_plan)
 
 
