@@ -21,6 +21,7 @@ import numpy as np
 from ._se3 import velocity_twist_matrix
 
 __all__ = [
+    "FreeFlyingCamera",
     "Robot",
     "RobotStatus",
     "check_twist",
@@ -123,12 +124,37 @@ def robot_kinds() -> list[str]:
 def make_robot(kind: str, start_wMc: np.ndarray, **options: Any) -> Robot:
     """A robot of the given kind with its camera at ``start_wMc`` (4, 4).
 
-    ``kind="arm"``: :class:`vmserv.arm.PybulletArm` (``options`` are its keyword arguments).
+    ``kind="arm"``: :class:`vmserv.arm.PybulletArm` (``options`` are its keyword arguments);
+    ``kind="camera"``: :class:`FreeFlyingCamera`.
     ``ValueError`` for an unknown kind or an unreachable start pose.
     """
     if kind not in _FACTORIES:
         raise ValueError(f"unknown robot kind {kind!r}; known kinds: {', '.join(robot_kinds())}")
     return _FACTORIES[kind](check_pose(start_wMc, "start_wMc"), **options)
+
+
+class FreeFlyingCamera:
+    """The free-flying camera: ViSP's simulated camera (``vmserv.SimulatedCamera``), which follows
+    every twist exactly (``wMc @ expmap(twist * dt)``)."""
+
+    def __init__(self, start_wMc: np.ndarray) -> None:
+        from . import _core
+
+        self._cam = _core.SimulatedCamera(check_pose(start_wMc, "start_wMc"))
+
+    def pose(self) -> np.ndarray:
+        return np.array(self._cam.pose)
+
+    def apply_twist(self, twist: np.ndarray, dt: float) -> RobotStatus:
+        v, step = check_twist(twist, dt)
+        self._cam.apply_twist(v, step)
+        return RobotStatus.OK
+
+    def reset(self, wMc: np.ndarray) -> None:
+        self._cam.set_pose(check_pose(wMc))
+
+    def close(self) -> None:
+        """Nothing to release (for symmetry with the arm)."""
 
 
 def _make_arm(start_wMc: np.ndarray, **options: Any) -> Robot:
@@ -144,6 +170,7 @@ def _make_arm(start_wMc: np.ndarray, **options: Any) -> Robot:
 
 
 register_robot_kind("arm", _make_arm)
+register_robot_kind("camera", lambda start_wMc: FreeFlyingCamera(start_wMc))
 
 
 def __getattr__(name: str) -> Any:

@@ -12,24 +12,16 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
+
+from .robots import Robot
 
 #: statuses after which the loop stops
 TERMINAL = {"CONVERGED", "STALLED"}
 #: statuses in which the controller holds the camera still, waiting to recover
 HOLDING = {"FEATURES_LOST", "COLLINEATION_FAILED", "NON_POSITIVE_DEPTH", "NUMERICAL_FAILURE"}
-
-
-class Robot(Protocol):
-    """What the loop drives: a camera whose pose can be read and which follows a twist."""
-
-    def pose(self) -> np.ndarray:
-        """(4, 4) wMc, the camera pose in the world."""
-
-    def apply_twist(self, twist: np.ndarray, dt: float) -> Any:
-        """Follow the camera-frame twist [vx vy vz wx wy wz] (m/s, rad/s) for dt seconds."""
 
 
 def rotation_angle(R: np.ndarray) -> float:

@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
-import vmserv
 from vmserv.poses import look_down_pose
 from vmserv.scene import Scene
 from vmserv.testing import ground_truth_path
@@ -14,19 +12,6 @@ from vmserv.testing import ground_truth_path
 @pytest.fixture(scope="session")
 def scene() -> Scene:
     return Scene.load("default")
-
-
-class FreeCamera:
-    """The servo loop's robot: ViSP's free-flying camera."""
-
-    def __init__(self, wMc: np.ndarray) -> None:
-        self.cam = vmserv.SimulatedCamera(wMc)
-
-    def pose(self) -> np.ndarray:
-        return self.cam.pose
-
-    def apply_twist(self, twist: np.ndarray, dt: float) -> None:
-        self.cam.apply_twist(twist, dt)
 
 
 @pytest.fixture(scope="session")
