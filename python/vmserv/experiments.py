@@ -414,6 +414,8 @@ def _run_one(job: _RunJob) -> dict:
     np.save(Path(job.scene_dir) / rel, np.array(run.poses))
     record["trajectory_file"] = str(Path("scenes") / job.scene / rel)
     record["trajectory_points"] = len(traj)
+    with open(Path(job.scene_dir) / rel.with_suffix(".json"), "w") as f:
+        json.dump(record, f, indent=1)
     return record
 
 
@@ -508,6 +510,7 @@ def run_experiments(
     }
     results["targets"] = evaluate_targets(results)
     results["settings"]["wall_time_s"] = time.perf_counter() - t0
+    (out / "results.json").write_text(json.dumps(results, indent=1) + "\n", encoding="utf-8")
     if figures and "default" in [s["scene"] for s in scenes]:
         results["figures"] = write_figures(out, results)
     results["settings"]["wall_time_s"] = time.perf_counter() - t0
@@ -803,9 +806,21 @@ def plot_methods_2d(
         for k, v in enumerate(views):
             ax.annotate(chr(ord("a") + k) if k < 26 else str(k), v[:2], xytext=(4, 4),
                         textcoords="offset points", fontsize=8)  # fmt: skip
+    box = None
+    if scene is not None:  # keep the scene in view; a trajectory leaving it is labelled so
+        xmin, ymin, xmax, ymax = scene.bounds()
+        box = (xmin - 0.3, ymin - 0.3, xmax + 0.3, ymax + 0.3)
     for name, tr in trajs.items():
-        style = (styles or {}).get(name, {})
-        ax.plot(tr[:, 0], tr[:, 1], label=name, lw=1.6, **style)
+        style = {"lw": 1.6, **(styles or {}).get(name, {})}
+        label = name
+        if box is not None and len(tr):
+            out = (tr[:, 0] < box[0]) | (tr[:, 1] < box[1]) | (tr[:, 0] > box[2])
+            if np.any(out | (tr[:, 1] > box[3])):
+                label += " (leaves the figure)"
+        ax.plot(tr[:, 0], tr[:, 1], label=label, **style)
+    if box is not None:
+        ax.set_xlim(box[0], box[2])
+        ax.set_ylim(box[1], box[3])
     ax.legend(fontsize=8, loc="best")
     ax.set_title(title, fontsize=10)
     fig.tight_layout()
