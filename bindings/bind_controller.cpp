@@ -2,6 +2,7 @@
 #include "convert.hpp"
 
 #include "vmserv/controller.hpp"
+#include "vmserv/feature_tracker.hpp"
 #include "vmserv/interaction.hpp"
 #include "vmserv/potential.hpp"
 
@@ -180,6 +181,54 @@ void bindController(py::module_ &m) {
         const auto &f = c.freeArea();
         return py::make_tuple(f.uMin, f.vMin, f.uMax, f.vMax);
       });
+
+  py::class_<FeatureTracker>(m, "FeatureTracker", "KLT tracking (vpKltOpencv) with a photometric check.")
+      .def(py::init([](int window, int levels, double minEig, double minNcc) {
+             TrackerParams p;
+             p.window = window;
+             p.levels = levels;
+             p.minEig = minEig;
+             p.minNcc = minNcc;
+             return std::make_unique<FeatureTracker>(p);
+           }),
+           py::arg("window") = 15, py::arg("levels") = 3, py::arg("min_eig") = 1e-4, py::arg("min_ncc") = 0.7)
+      .def(
+          "track",
+          [](FeatureTracker &t, py::handle ref, py::handle pts, py::handle cur) {
+            auto toMat = [](py::handle h, const char *name) {
+              py::array a = py::array::ensure(h);
+              if (!a || a.dtype().kind() != 'u' || a.itemsize() != 1 || a.ndim() != 2)
+                throw InvalidInput(std::string(name) + ": expected an (H, W) uint8 array");
+              auto img = py::array_t<unsigned char, py::array::c_style | py::array::forcecast>::ensure(a);
+              return cv::Mat(static_cast<int>(img.shape(0)), static_cast<int>(img.shape(1)), CV_8UC1,
+                             const_cast<unsigned char *>(img.data()))
+                  .clone();
+            };
+            const cv::Mat a = toMat(ref, "reference"), b = toMat(cur, "current");
+            const Points2 p = toPoints2(pts, "points");
+            std::vector<cv::Point2f> in;
+            std::vector<long> ids;
+            for (Eigen::Index i = 0; i < p.rows(); ++i) {
+              in.emplace_back(static_cast<float>(p(i, 0)), static_cast<float>(p(i, 1)));
+              ids.push_back(static_cast<long>(i));
+            }
+            std::vector<long> outIds;
+            std::vector<cv::Point2f> out;
+            {
+              py::gil_scoped_release release;
+              t.track(a, in, ids, b, outIds, out);
+            }
+            Points2 q(out.size(), 2);
+            py::array_t<long long> rows(static_cast<py::ssize_t>(out.size()));
+            for (std::size_t i = 0; i < out.size(); ++i) {
+              q(i, 0) = out[i].x;
+              q(i, 1) = out[i].y;
+              rows.mutable_data()[i] = outIds[i];
+            }
+            return py::make_tuple(rows, fromPoints2(q));
+          },
+          py::arg("reference"), py::arg("points"), py::arg("current"),
+          "Track (N, 2) points of the reference image into the current one: (rows kept, positions)");
 
   m.def(
       "saturate_twist",
