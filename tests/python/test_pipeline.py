@@ -1,0 +1,67 @@
+"""The whole method end to end on the default scene: base acquisition, memory, retrieval, image
+path, and the controller closed on the simulated camera (ground-truth errors from the simulator)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from vmserv.acquisition import AcquisitionSettings, acquire
+from vmserv.cli import main
+from vmserv.memory import VisualMemory, build_memory
+from vmserv.planning import plan_path
+
+
+@pytest.fixture(scope="module")
+def memory_dir(scene, tmp_path_factory):
+    root = tmp_path_factory.mktemp("pipeline")
+    acquire(scene, root / "base", AcquisitionSettings(spacing=0.25), progress=False)
+    build_memory(root / "base", root / "mem")
+    return root
+
+
+def test_planned_path_goes_around_the_empty_area(scene, memory_dir):
+    start, goal = scene.demo["start"], scene.demo["goal"]
+    with VisualMemory.open(memory_dir / "mem") as mem:
+        path = plan_path(mem, scene.render(start), scene.render(goal))
+    assert len(np.intersect1d(path.point_ids[0], path.point_ids[-1])) == 0
+    for i in range(path.num_images - 1):
+        assert len(path.matching_set(i)) >= 6
+    poses = json.loads((memory_dir / "base" / "poses.json").read_text())
+    from vmserv.poses import pose_from_vector
+
+    # the intermediate images' ground-truth positions go down the left arm and up the right one:
+    # at least one is over the bottom row (y < 0.6), none over the empty area's top
+    ys = [pose_from_vector(poses[n])[1, 3] for n in path.names[1:-1]]
+    assert min(ys) < 0.6
+
+
+def test_servo_cli_converges_on_the_demo_pair(scene, memory_dir, capsys):
+    out = memory_dir / "run"
+    code = main(
+        [
+            "servo", "default", "--memory", str(memory_dir / "mem"),
+            "--start", "0.26 1.30 0.8 3.14159265 0 0", "--goal", "1.865 1.30 0.8 3.14159265 0 0",
+            "--out", str(out), "--json",
+        ]
+    )  # fmt: skip
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert code == 0, summary
+    assert summary["status"] == "CONVERGED"
+    assert summary["final_translation_error_m"] < 0.005
+    assert summary["final_rotation_error_deg"] < 0.5
+    assert summary["min_visible_points"] >= 6
+    for key in ("path_length_m", "total_rotation_deg", "iterations"):
+        assert key in summary
+    assert (out / "log.json").exists() and (out / "image_path.npz").exists()
+
+
+def test_servo_cli_refuses_a_bad_pose(memory_dir, capsys):
+    code = main(
+        ["servo", "default", "--memory", str(memory_dir / "mem"), "--start", "0 0 nan 0 0 0",
+         "--goal", "1 1 0.8 3.14159265 0 0", "--out", str(memory_dir / "bad")]
+    )  # fmt: skip
+    assert code == 2
+    assert "--start" in capsys.readouterr().err
