@@ -7,8 +7,8 @@ bash scripts/setup.sh
 venv=${VMSERV_VENV:-$root/.venv}
 export PATH="$venv/bin:$PATH"
 echo "== lint: ruff, clang-format"
-ruff check python tests benchmarks
-ruff format --check python tests benchmarks
+ruff check python tests benchmarks examples
+ruff format --check python tests benchmarks examples
 clang-format --dry-run --Werror cpp/include/vmserv/*.hpp cpp/src/*.cpp bindings/*.cpp bindings/*.hpp tests/cpp/*.cpp tests/cpp/*.hpp
 echo "== C++ tests (ctest)"
 build_dir=build/py  # pyproject.toml: tool.scikit-build.build-dir

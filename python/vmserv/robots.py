@@ -14,7 +14,8 @@ pybullet), and the free-flying camera over ``vmserv.SimulatedCamera``. Use :func
 from __future__ import annotations
 
 import enum
-from typing import Any, Callable, Protocol, runtime_checkable
+from collections.abc import Callable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -32,7 +33,7 @@ __all__ = [
 ]
 
 
-class RobotStatus(str, enum.Enum):
+class RobotStatus(enum.StrEnum):
     """What a robot did with the last commanded twist (one status a step, as MoveIt Servo).
 
     ``OK``: the twist was followed exactly. ``JOINT_LIMIT``: the joint velocity vector was scaled
