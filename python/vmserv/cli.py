@@ -15,6 +15,7 @@ COMMAND_MODULES: list[str] = [
     "vmserv.scene",
     "vmserv.memory",
     "vmserv.planning",
+    "vmserv.servo",
     "vmserv.experiments",
 ]
 
