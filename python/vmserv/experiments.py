@@ -618,6 +618,10 @@ def evaluate_targets(results: dict) -> dict:
         "text": f"proposed path and rotation with rotated b, f within {TARGET_ROTATED_CHANGE:.0%}",
         "path_change": dp,
         "rotation_change": dr,
+        "path_change_m": prop["rotated"]["path_length_m"] - prop["plain"]["path_length_m"],
+        "rotation_change_deg": (
+            prop["rotated"]["total_rotation_deg"] - prop["plain"]["total_rotation_deg"]
+        ),
         "worst_scene_change": float(max(per_scene)),
         "met": bool(abs(dp) <= TARGET_ROTATED_CHANGE and abs(dr) <= TARGET_ROTATED_CHANGE),
     }
@@ -736,8 +740,9 @@ def write_results_markdown(results: dict, out_path: str | Path | None = None) ->
             )
         ri = t["rotated_invariance"]
         lines.append(
-            f"| {ri['text']} | path {100 * ri['path_change']:+.1f}%, rotation "
-            f"{100 * ri['rotation_change']:+.1f}% "
+            f"| {ri['text']} | path {100 * ri['path_change']:+.1f}% "
+            f"({ri['path_change_m']:+.3f} m), rotation {100 * ri['rotation_change']:+.1f}% "
+            f"({ri['rotation_change_deg']:+.2f} deg) "
             f"(worst scene {100 * ri['worst_scene_change']:.1f}%) | {yes(ri)} |"
         )
         if "baselines_rotate_more" in t:
@@ -982,7 +987,27 @@ def write_figures(out: Path, results: dict) -> dict[str, str]:
 # --------------------------------------------------------------------------- CLI
 
 
+def rewrite_outputs(out_dir: str | Path, figures: bool = True) -> dict:
+    """Recompute the targets and rewrite ``results.md`` (and the figures) from the
+    ``results.json`` and trajectories of an earlier run in ``out_dir``; no run is repeated."""
+    out = Path(out_dir)
+    f = out / "results.json"
+    if not f.exists():
+        raise FileNotFoundError(f"no results.json in {out}: run vmserv reproduce first")
+    results = json.loads(f.read_text(encoding="utf-8"))
+    results["targets"] = evaluate_targets(results)
+    if figures and "default" in [s["scene"] for s in results["scenes"]]:
+        results["figures"] = write_figures(out, results)
+    f.write_text(json.dumps(results, indent=1) + "\n", encoding="utf-8")
+    write_results_markdown(results, out / "results.md")
+    return results
+
+
 def _cmd_reproduce(args: argparse.Namespace) -> int:
+    if args.rewrite:
+        res = rewrite_outputs(args.out)
+        print(write_results_markdown(res))
+        return 0
     seeds = tuple(args.seeds)
     methods = tuple(args.methods)
     max_steps = args.max_steps
@@ -1016,6 +1041,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--quick",
         action="store_true",
         help="the default scene and the first seed only, <= 1500 steps a run",
+    )
+    p.add_argument(
+        "--rewrite",
+        action="store_true",
+        help="only rewrite results.md and the figures from OUT/results.json (no run)",
     )
     p.add_argument("--processes", type=int, default=None, help="worker processes (default 2)")
     p.add_argument("--max-steps", type=int, default=MAX_STEPS, help="cap on the steps of a run")

@@ -194,3 +194,17 @@ def test_reproduce_command_is_registered():
 
     args = build_parser().parse_args(["reproduce", "--out", "x", "--seeds", "1", "2", "--quick"])
     assert args.seeds == [1, 2] and args.quick and args.out == "x"
+
+
+def test_outputs_are_rewritten_from_results_json(tmp_path):
+    import json
+
+    from vmserv.experiments import rewrite_outputs
+
+    (tmp_path / "results.json").write_text(json.dumps(fake_results(2.6, 3.0, 2.4, 36.0, 6.0)))
+    res = rewrite_outputs(tmp_path, figures=False)
+    assert not res["targets"]["targets"]["path_vs_a"]["met"]
+    md = (tmp_path / "results.md").read_text()
+    assert "| mean proposed path <= 0.8 x (a) | proposed / (a) = 0.87 | **not met** |" in md
+    with pytest.raises(FileNotFoundError, match="run vmserv reproduce first"):
+        rewrite_outputs(tmp_path / "nothing")
