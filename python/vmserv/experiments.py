@@ -533,39 +533,45 @@ def _mean(values: list[float]) -> float:
     return float(np.mean(values)) if values else float("nan")
 
 
+def _means(runs: list[dict], scenes: list[str], method: str, rotated: bool) -> dict[str, float]:
+    rs = [_find(runs, s, method, rotated) for s in scenes]
+    keys = (
+        "path_length_m",
+        "total_rotation_deg",
+        "final_translation_error_m",
+        "final_rotation_error_deg",
+        "iterations",
+    )
+    return {k: _mean([r[k] for r in rs]) for k in keys}
+
+
 def evaluate_targets(results: dict) -> dict:
     """The means over scenes and whether each target of the paper's claims is met.
 
-    Means are taken over the scenes on which every method converged in both cases (plain and
-    rotated), so that a run stopped early does not count as a short path. Targets:
+    A run stopped early must not count as a short path, so each mean is taken over the scenes
+    on which the runs it compares all converged:
 
-    - ``path_vs_a``: mean proposed path <= 0.8 x method (a)'s (plain case);
-    - ``path_vs_b``: mean proposed path < method (b)'s (plain case);
-    - ``rotated_invariance``: the proposed mean path and mean total rotation change by at most 2%
-      when images b and f are rotated;
+    - ``path_vs_a``: mean proposed path <= 0.8 x method (a)'s, plain paths, over the scenes where
+      every method converged on the plain path (``scenes_plain``);
+    - ``path_vs_b``: mean proposed path < method (b)'s, same scenes;
+    - ``rotated_invariance``: the proposed method's mean path and mean total rotation change by at
+      most 2% when images b and f are rotated, over the scenes where it converged in both cases
+      (``scenes_proposed``);
     - ``baselines_rotate_more``: with b and f rotated, each baseline's mean total rotation is at
-      least 2x proposed's (and larger than its own plain mean).
+      least 2x proposed's and larger than its own plain mean, over the scenes where every method
+      converged in both cases (``scenes_both``).
     """
     runs = results["runs"]
     methods = [m for m in METHODS if any(r["method"] == m for r in runs)]
     scenes = [s["scene"] for s in results["scenes"]]
-    complete = []
-    for s in scenes:
-        rs = [_find(runs, s, m, rot) for m in methods for rot in (False, True)]
-        if all(r is not None and r["converged"] for r in rs):
-            complete.append(s)
-    means: dict[str, dict[str, dict[str, float]]] = {}
-    for m in methods:
-        means[m] = {}
-        for rot, case in ((False, "plain"), (True, "rotated")):
-            rs = [_find(runs, s, m, rot) for s in complete]
-            means[m][case] = {
-                "path_length_m": _mean([r["path_length_m"] for r in rs]),
-                "total_rotation_deg": _mean([r["total_rotation_deg"] for r in rs]),
-                "final_translation_error_m": _mean([r["final_translation_error_m"] for r in rs]),
-                "final_rotation_error_deg": _mean([r["final_rotation_error_deg"] for r in rs]),
-                "iterations": _mean([r["iterations"] for r in rs]),
-            }
+
+    def ok(s: str, ms: Sequence[str], cases: Sequence[bool]) -> bool:
+        rs = [_find(runs, s, m, rot) for m in ms for rot in cases]
+        return all(r is not None and r["converged"] for r in rs)
+
+    s_plain = [s for s in scenes if ok(s, methods, (False,))]
+    s_both = [s for s in scenes if ok(s, methods, (False, True))]
+    s_prop = [s for s in scenes if ok(s, ["proposed"], (False, True))]
     converged = {
         m: {
             case: sum(
@@ -576,15 +582,20 @@ def evaluate_targets(results: dict) -> dict:
         for m in methods
     }
     out: dict[str, Any] = {
-        "scenes_in_means": complete,
         "num_scenes": len(scenes),
+        "scenes_plain": s_plain,
+        "scenes_both": s_both,
+        "scenes_proposed": s_prop,
         "converged": converged,
-        "means": means,
+        "means_plain": {m: _means(runs, s_plain, m, False) for m in methods},
+        "means_both": {
+            m: {"plain": _means(runs, s_both, m, False), "rotated": _means(runs, s_both, m, True)}
+            for m in methods
+        },
         "targets": {},
     }
-    if "proposed" not in methods or not complete:
+    if "proposed" not in methods:
         return out
-    prop = means["proposed"]
 
     def ratio(a: float, b: float) -> float:
         return a / b if b > 0 else float("nan")
@@ -593,49 +604,51 @@ def evaluate_targets(results: dict) -> dict:
         return (a - b) / b if b > 0 else float("nan")
 
     t = out["targets"]
-    if "interpolation" in methods:
-        r = ratio(prop["plain"]["path_length_m"], means["interpolation"]["plain"]["path_length_m"])
+    mp = out["means_plain"]
+    if s_plain and "interpolation" in methods:
+        r = ratio(mp["proposed"]["path_length_m"], mp["interpolation"]["path_length_m"])
         t["path_vs_a"] = {
             "text": f"mean proposed path <= {TARGET_RATIO_A} x (a)",
             "value": r,
             "met": bool(r <= TARGET_RATIO_A),
         }
-    if "switching" in methods:
-        r = ratio(prop["plain"]["path_length_m"], means["switching"]["plain"]["path_length_m"])
+    if s_plain and "switching" in methods:
+        r = ratio(mp["proposed"]["path_length_m"], mp["switching"]["path_length_m"])
         t["path_vs_b"] = {"text": "mean proposed path < (b)", "value": r, "met": bool(r < 1.0)}
-    dp = change(prop["rotated"]["path_length_m"], prop["plain"]["path_length_m"])
-    dr = change(prop["rotated"]["total_rotation_deg"], prop["plain"]["total_rotation_deg"])
-    per_scene = []
-    for s in complete:
-        a, b = _find(runs, s, "proposed", False), _find(runs, s, "proposed", True)
-        per_scene.append(
-            max(
-                abs(change(b["path_length_m"], a["path_length_m"])),
-                abs(change(b["total_rotation_deg"], a["total_rotation_deg"])),
+    if s_prop:
+        a, b = _means(runs, s_prop, "proposed", False), _means(runs, s_prop, "proposed", True)
+        dp = change(b["path_length_m"], a["path_length_m"])
+        dr = change(b["total_rotation_deg"], a["total_rotation_deg"])
+        per_scene = []
+        for s in s_prop:
+            ra, rb = _find(runs, s, "proposed", False), _find(runs, s, "proposed", True)
+            per_scene.append(
+                max(
+                    abs(change(rb["path_length_m"], ra["path_length_m"])),
+                    abs(change(rb["total_rotation_deg"], ra["total_rotation_deg"])),
+                )
             )
-        )
-    t["rotated_invariance"] = {
-        "text": f"proposed path and rotation with rotated b, f within {TARGET_ROTATED_CHANGE:.0%}",
-        "path_change": dp,
-        "rotation_change": dr,
-        "path_change_m": prop["rotated"]["path_length_m"] - prop["plain"]["path_length_m"],
-        "rotation_change_deg": (
-            prop["rotated"]["total_rotation_deg"] - prop["plain"]["total_rotation_deg"]
-        ),
-        "worst_scene_change": float(max(per_scene)),
-        "met": bool(abs(dp) <= TARGET_ROTATED_CHANGE and abs(dr) <= TARGET_ROTATED_CHANGE),
-    }
+        t["rotated_invariance"] = {
+            "text": (
+                f"proposed path and rotation with rotated b, f within {TARGET_ROTATED_CHANGE:.0%}"
+            ),
+            "path_change": dp,
+            "rotation_change": dr,
+            "path_change_m": b["path_length_m"] - a["path_length_m"],
+            "rotation_change_deg": b["total_rotation_deg"] - a["total_rotation_deg"],
+            "worst_scene_change": float(max(per_scene)),
+            "met": bool(abs(dp) <= TARGET_ROTATED_CHANGE and abs(dr) <= TARGET_ROTATED_CHANGE),
+        }
     factors = {}
     met = True
+    mb = out["means_both"]
     for m in ("interpolation", "switching"):
-        if m not in methods:
+        if m not in methods or not s_both:
             continue
-        rot_m = means[m]["rotated"]["total_rotation_deg"]
-        f = ratio(rot_m, prop["rotated"]["total_rotation_deg"])
+        rot_m = mb[m]["rotated"]["total_rotation_deg"]
+        f = ratio(rot_m, mb["proposed"]["rotated"]["total_rotation_deg"])
         factors[m] = f
-        met = (
-            met and f >= TARGET_ROTATION_FACTOR and rot_m > means[m]["plain"]["total_rotation_deg"]
-        )
+        met = met and f >= TARGET_ROTATION_FACTOR and rot_m > mb[m]["plain"]["total_rotation_deg"]
     if factors:
         t["baselines_rotate_more"] = {
             "text": (
@@ -700,28 +713,42 @@ def write_results_markdown(results: dict, out_path: str | Path | None = None) ->
         "",
         "## Means over scenes",
         "",
-        f"Over the {len(ev['scenes_in_means'])} scenes on which every method converged in both "
-        f"cases ({', '.join(ev['scenes_in_means']) or 'none'}).",
+        f"Plain paths, over the {len(ev['scenes_plain'])} scenes on which every method converged "
+        f"({', '.join(ev['scenes_plain']) or 'none'}); converged: runs that converged out of "
+        f"{ev['num_scenes']} scenes.",
         "",
-        "| method | converged (plain, rotated) | path (m) | path, b and f rotated | "
-        "rotation (deg) | rotation, rotated | final error (mm, deg) | iterations |",
-        "|---|---|---|---|---|---|---|---|",
+        "| method | converged (plain, b and f rotated) | path (m) | rotation (deg) | "
+        "final error (mm, deg) | iterations |",
+        "|---|---|---|---|---|---|",
     ]
     for m in methods:
-        mp, mr = ev["means"][m]["plain"], ev["means"][m]["rotated"]
+        mp = ev["means_plain"][m]
         c = ev["converged"][m]
         lines.append(
-            f"| {METHOD_LABELS[m]} | {c['plain']}/{ev['num_scenes']}, "
-            f"{c['rotated']}/{ev['num_scenes']} | {_fmt(mp['path_length_m'])} | "
-            f"{_fmt(mr['path_length_m'])} | {_fmt(mp['total_rotation_deg'], 1)} | "
-            f"{_fmt(mr['total_rotation_deg'], 1)} | "
+            f"| {METHOD_LABELS[m]} | {c['plain']}, {c['rotated']} | {_fmt(mp['path_length_m'])} | "
+            f"{_fmt(mp['total_rotation_deg'], 1)} | "
             f"{_fmt(1000 * mp['final_translation_error_m'], 1)}, "
             f"{_fmt(mp['final_rotation_error_deg'], 2)} | {_fmt(mp['iterations'], 0)} |"
+        )
+    lines += [
+        "",
+        f"Plain and rotated, over the {len(ev['scenes_both'])} scenes on which every method "
+        f"converged in both cases ({', '.join(ev['scenes_both']) or 'none'}).",
+        "",
+        "| method | path (m) | path, b and f rotated | rotation (deg) | "
+        "rotation, b and f rotated |",
+        "|---|---|---|---|---|",
+    ]
+    for m in methods:
+        mp, mr = ev["means_both"][m]["plain"], ev["means_both"][m]["rotated"]
+        lines.append(
+            f"| {METHOD_LABELS[m]} | {_fmt(mp['path_length_m'])} | {_fmt(mr['path_length_m'])} | "
+            f"{_fmt(mp['total_rotation_deg'], 1)} | {_fmt(mr['total_rotation_deg'], 1)} |"
         )
     t = ev["targets"]
     lines += ["", "## Targets", ""]
     if not t:
-        lines.append("No target can be evaluated (no scene on which every run converged).")
+        lines.append("No target can be evaluated (no scene on which the runs converged).")
     else:
         lines += ["| target | measured | met |", "|---|---|---|"]
 
@@ -738,13 +765,14 @@ def write_results_markdown(results: dict, out_path: str | Path | None = None) ->
                 f"| {t['path_vs_b']['text']} | proposed / (b) = {_fmt(t['path_vs_b']['value'])} "
                 f"| {yes(t['path_vs_b'])} |"
             )
-        ri = t["rotated_invariance"]
-        lines.append(
-            f"| {ri['text']} | path {100 * ri['path_change']:+.1f}% "
-            f"({ri['path_change_m']:+.3f} m), rotation {100 * ri['rotation_change']:+.1f}% "
-            f"({ri['rotation_change_deg']:+.2f} deg) "
-            f"(worst scene {100 * ri['worst_scene_change']:.1f}%) | {yes(ri)} |"
-        )
+        ri = t.get("rotated_invariance")
+        if ri:
+            lines.append(
+                f"| {ri['text']} | path {100 * ri['path_change']:+.1f}% "
+                f"({ri['path_change_m']:+.3f} m), rotation {100 * ri['rotation_change']:+.1f}% "
+                f"({ri['rotation_change_deg']:+.2f} deg) "
+                f"(worst scene {100 * ri['worst_scene_change']:.1f}%) | {yes(ri)} |"
+            )
         if "baselines_rotate_more" in t:
             br = t["baselines_rotate_more"]
             fs = ", ".join(

@@ -154,7 +154,7 @@ def test_table_states_targets_met():
     res = fake_results(2.1, 3.0, 2.4, 36.0, 6.0)
     ev = evaluate_targets(res)
     t = ev["targets"]
-    assert ev["scenes_in_means"] == ["default", "seed1"]
+    assert ev["scenes_plain"] == ev["scenes_both"] == ["default", "seed1"]
     assert t["path_vs_a"]["met"] and t["path_vs_a"]["value"] == pytest.approx(0.7)
     assert t["path_vs_b"]["met"] and t["path_vs_b"]["value"] == pytest.approx(2.1 / 2.4)
     assert t["rotated_invariance"]["met"]
@@ -182,11 +182,12 @@ def test_table_states_targets_not_met():
 def test_unconverged_scene_is_left_out_of_the_means():
     res = fake_results(2.1, 3.0, 2.4, 36.0, 6.0, status="MAX_STEPS")
     ev = evaluate_targets(res)
-    assert ev["scenes_in_means"] == ["default"]
+    assert ev["scenes_plain"] == ev["scenes_proposed"] == ["default", "seed1"]
+    assert ev["scenes_both"] == ["default"]
     assert ev["converged"]["switching"] == {"plain": 2, "rotated": 1}
     md = write_results_markdown(res)
     assert "| seed1 | 8 | (b) switching IBVS | yes | MAX_STEPS |" in md
-    assert "1/2" in md
+    assert "| (b) switching IBVS | 2, 1 |" in md
 
 
 def test_reproduce_command_is_registered():
