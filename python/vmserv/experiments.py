@@ -396,13 +396,21 @@ def _run_one(job: _RunJob) -> dict:
     if job.rotated:
         path = with_rotated_views(path)
     start, goal = scene.demo["start"], scene.demo["goal"]
+    controller = make_controller(path, method=job.method)
+    homographies: list[np.ndarray] = []  # the controller's tG_0 a step, for Fig. 6
+
+    def record(k: int, result: dict, wMc: np.ndarray, image: np.ndarray) -> None:
+        G = controller.current_homography(0)
+        homographies.append(np.full((3, 3), np.nan) if G is None else np.array(G, float))
+
     run = run_servo(
-        make_controller(path, method=job.method),
+        controller,
         FreeFlyingCamera(start),
         scene.render,
         dt=DT,
         max_steps=job.max_steps,
         goal=goal,
+        on_step=record,
     )
     record = {"scene": job.scene, "method": job.method, "rotated": job.rotated, **run.summary()}
     record["converged"] = record["status"] == "CONVERGED"
@@ -412,6 +420,7 @@ def _run_one(job: _RunJob) -> dict:
     rel = Path("runs") / f"{job.method}_{case}.npy"
     (Path(job.scene_dir) / "runs").mkdir(parents=True, exist_ok=True)
     np.save(Path(job.scene_dir) / rel, np.array(run.poses))
+    np.save(Path(job.scene_dir) / rel.with_name(rel.stem + "_tG0.npy"), np.array(homographies))
     record["trajectory_file"] = str(Path("scenes") / job.scene / rel)
     record["trajectory_points"] = len(traj)
     with open(Path(job.scene_dir) / rel.with_suffix(".json"), "w") as f:
@@ -558,8 +567,10 @@ def evaluate_targets(results: dict) -> dict:
       most 2% when images b and f are rotated, over the scenes where it converged in both cases
       (``scenes_proposed``);
     - ``baselines_rotate_more``: with b and f rotated, each baseline's mean total rotation is at
-      least 2x proposed's and larger than its own plain mean, over the scenes where every method
-      converged in both cases (``scenes_both``).
+      least 2x proposed's and larger than its own plain mean, over ``scenes_proposed``. Here a
+      baseline's run that stopped (STALLED, FEATURES_LOST, MAX_STEPS) counts with the rotation it
+      made until it stopped: the total rotation only grows along a run, so that is a lower bound
+      (``means_rotated`` holds these means, over all runs of those scenes).
     """
     runs = results["runs"]
     methods = [m for m in METHODS if any(r["method"] == m for r in runs)]
@@ -588,8 +599,8 @@ def evaluate_targets(results: dict) -> dict:
         "scenes_proposed": s_prop,
         "converged": converged,
         "means_plain": {m: _means(runs, s_plain, m, False) for m in methods},
-        "means_both": {
-            m: {"plain": _means(runs, s_both, m, False), "rotated": _means(runs, s_both, m, True)}
+        "means_rotated": {
+            m: {"plain": _means(runs, s_prop, m, False), "rotated": _means(runs, s_prop, m, True)}
             for m in methods
         },
         "targets": {},
@@ -641,9 +652,9 @@ def evaluate_targets(results: dict) -> dict:
         }
     factors = {}
     met = True
-    mb = out["means_both"]
+    mb = out["means_rotated"]
     for m in ("interpolation", "switching"):
-        if m not in methods or not s_both:
+        if m not in methods or not s_prop:
             continue
         rot_m = mb[m]["rotated"]["total_rotation_deg"]
         f = ratio(rot_m, mb["proposed"]["rotated"]["total_rotation_deg"])
@@ -653,7 +664,7 @@ def evaluate_targets(results: dict) -> dict:
         t["baselines_rotate_more"] = {
             "text": (
                 f"with rotated b, f, (a) and (b) rotate >= {TARGET_ROTATION_FACTOR:g} x proposed "
-                "(and more than unrotated)"
+                "(and more than unrotated; stopped runs as lower bounds)"
             ),
             "factors": factors,
             "met": bool(met),
@@ -732,15 +743,17 @@ def write_results_markdown(results: dict, out_path: str | Path | None = None) ->
         )
     lines += [
         "",
-        f"Plain and rotated, over the {len(ev['scenes_both'])} scenes on which every method "
-        f"converged in both cases ({', '.join(ev['scenes_both']) or 'none'}).",
+        f"Plain and rotated, over the {len(ev['scenes_proposed'])} scenes on which the proposed "
+        f"method converged in both cases ({', '.join(ev['scenes_proposed']) or 'none'}), every "
+        "run included: a run that stopped counts with the path and rotation it made until it "
+        "stopped (lower bounds, since both only grow along a run).",
         "",
         "| method | path (m) | path, b and f rotated | rotation (deg) | "
         "rotation, b and f rotated |",
         "|---|---|---|---|---|",
     ]
     for m in methods:
-        mp, mr = ev["means_both"][m]["plain"], ev["means_both"][m]["rotated"]
+        mp, mr = ev["means_rotated"][m]["plain"], ev["means_rotated"][m]["rotated"]
         lines.append(
             f"| {METHOD_LABELS[m]} | {_fmt(mp['path_length_m'])} | {_fmt(mr['path_length_m'])} | "
             f"{_fmt(mp['total_rotation_deg'], 1)} | {_fmt(mr['total_rotation_deg'], 1)} |"
@@ -985,7 +998,13 @@ def write_figures(out: Path, results: dict) -> dict[str, str]:
         plot_reprojection_first_image(path, fig5)
     files["fig5"] = fig5.name
     P = traj("proposed", False)
-    if P is not None and len(P):
+    H_file = scene_dir / "runs" / "proposed_plain_tG0.npy"
+    has_shared = shared is not None and hasattr(shared, "plot_principal_point_trajectory")
+    if has_shared and H_file.exists():
+        Hs = [None if not np.isfinite(H).all() else H for H in np.load(H_file)]
+        shared.plot_principal_point_trajectory(path, Hs, fig6)
+        files["fig6"] = fig6.name
+    elif P is not None and len(P):
         plot_principal_point_first_image(path, P, fig6)
         files["fig6"] = fig6.name
     labels = {m: METHOD_LABELS[m] for m in METHODS}
