@@ -1,5 +1,6 @@
 #include "bindings.hpp"
 #include "convert.hpp"
+#include "convert_image.hpp"
 
 #include "vmserv/controller.hpp"
 #include "vmserv/feature_tracker.hpp"
@@ -32,16 +33,8 @@ ImagePathData pathFrom(const py::sequence &points, const py::sequence &ids, cons
     py::sequence gs = greys.cast<py::sequence>();
     if (gs.size() != 0 && gs.size() != images.size())
       throw InvalidInput("image path: images and points differ in length");
-    for (std::size_t i = 0; i < gs.size(); ++i) {
-      py::array a = py::array::ensure(gs[i]);
-      const std::string name = "image path: images[" + std::to_string(i) + "]";
-      if (!a || a.dtype().kind() != 'u' || a.itemsize() != 1 || a.ndim() != 2)
-        throw InvalidInput(name + ": expected an (H, W) uint8 array");
-      auto img = py::array_t<unsigned char, py::array::c_style | py::array::forcecast>::ensure(a);
-      images[i].grey = cv::Mat(static_cast<int>(img.shape(0)), static_cast<int>(img.shape(1)), CV_8UC1,
-                               const_cast<unsigned char *>(img.data()))
-                           .clone();
-    }
+    for (std::size_t i = 0; i < gs.size(); ++i)
+      images[i].grey = toGreyMat(gs[i], "image path: images[" + std::to_string(i) + "]");
   }
   std::vector<Eigen::Matrix3d> G;
   for (std::size_t i = 0; i < Gs.size(); ++i)
@@ -137,14 +130,7 @@ void bindController(py::module_ &m) {
       .def(
           "step",
           [](Controller &c, py::handle image) {
-            if (image.is_none())
-              throw InvalidInput("image: expected an (H, W) uint8 array, got None");
-            py::array a = py::array::ensure(image);
-            if (!a || a.dtype().kind() != 'u' || a.itemsize() != 1)
-              throw InvalidInput("image: expected dtype uint8");
-            if (a.ndim() != 2)
-              throw InvalidInput("image: expected shape (H, W), got " + shapeString(a));
-            auto img = py::array_t<unsigned char, py::array::c_style | py::array::forcecast>::ensure(a);
+            const auto img = checkedGreyArray(image, "image");
             StepResult r;
             {
               py::gil_scoped_release release;
@@ -195,16 +181,7 @@ void bindController(py::module_ &m) {
       .def(
           "track",
           [](FeatureTracker &t, py::handle ref, py::handle pts, py::handle cur) {
-            auto toMat = [](py::handle h, const char *name) {
-              py::array a = py::array::ensure(h);
-              if (!a || a.dtype().kind() != 'u' || a.itemsize() != 1 || a.ndim() != 2)
-                throw InvalidInput(std::string(name) + ": expected an (H, W) uint8 array");
-              auto img = py::array_t<unsigned char, py::array::c_style | py::array::forcecast>::ensure(a);
-              return cv::Mat(static_cast<int>(img.shape(0)), static_cast<int>(img.shape(1)), CV_8UC1,
-                             const_cast<unsigned char *>(img.data()))
-                  .clone();
-            };
-            const cv::Mat a = toMat(ref, "reference"), b = toMat(cur, "current");
+            const cv::Mat a = toGreyMat(ref, "reference"), b = toGreyMat(cur, "current");
             const Points2 p = toPoints2(pts, "points");
             std::vector<cv::Point2f> in;
             std::vector<long> ids;

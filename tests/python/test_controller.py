@@ -153,7 +153,10 @@ def test_bad_frames_give_invalid_input_and_a_zero_twist(scene, gt_path_cache):
     assert np.array_equal(r["twist"], np.zeros(6))
     with pytest.raises(ValueError, match="image: expected dtype uint8"):
         ctl.step(np.zeros((480, 640), np.float32))
-    with pytest.raises(ValueError, match=r"image: expected shape \(H, W\), got \(480, 640, 3\)"):
+    with pytest.raises(
+        ValueError,
+        match=r"image: expected a grey image of shape \(H, W\), got shape \(480, 640, 3\)",
+    ):
         ctl.step(np.zeros((480, 640, 3), np.uint8))
     # it still works afterwards
     assert ctl.step(scene.render(views[0]))["status"] == "RUNNING"
