@@ -11,7 +11,7 @@ import importlib
 import sys
 
 # Modules that contribute commands, in the order of ``vmserv --help``.
-COMMAND_MODULES: list[str] = ["vmserv.scene", "vmserv.memory", "vmserv.planning"]
+COMMAND_MODULES: list[str] = ["vmserv.scene", "vmserv.memory", "vmserv.planning", "vmserv.demo"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,156 @@
+"""The demo's pieces, fast: figures of a small synthetic path, the video writer, the overlay, the
+command line. The full demo (memory build, arm run) is not run here."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vmserv import figures
+from vmserv.cli import build_parser
+from vmserv.image_path import ImagePath
+from vmserv.video import GREEN, RED, YELLOW, FrameWriter, draw_eye_in_hand, side_by_side
+
+CAMERA = {"px": 600.0, "py": 600.0, "u0": 320.0, "v0": 240.0, "width": 640, "height": 480}
+
+
+def translation(du: float, dv: float) -> np.ndarray:
+    return np.array([[1.0, 0.0, du], [0.0, 1.0, dv], [0.0, 0.0, 1.0]])
+
+
+def synthetic_path(n: int = 4, shift: float = 200.0) -> ImagePath:
+    """n images, each seeing the scene shifted by ``shift`` pixels along u from the previous
+    one: p_i = p_{i+1} + (shift, 0), so iG_{i+1} is a translation."""
+    rng = np.random.default_rng(0)
+    points, ids = [], []
+    world = rng.uniform([0, 0], [640 + shift * (n - 1), 480], size=(400, 2))  # image-0 frame
+    for k in range(n):
+        p = world - [shift * k, 0.0]
+        inside = (p[:, 0] >= 0) & (p[:, 0] < 640)
+        points.append(p[inside])
+        ids.append(np.flatnonzero(inside))
+    Gs = [translation(shift, 0.0) for _ in range(n - 1)]
+    return ImagePath([f"im{k}" for k in range(n)], points, ids, Gs, dict(CAMERA))
+
+
+def png_size(path) -> tuple[int, int]:
+    import imageio.v2 as iio
+
+    im = iio.imread(path)
+    return im.shape[1], im.shape[0]
+
+
+def test_composed_collineations_chain_the_path():
+    path = synthetic_path(4, 200.0)
+    Gs = figures.composed_collineations(path)
+    assert len(Gs) == 4
+    np.testing.assert_allclose(Gs[0], np.eye(3))
+    np.testing.assert_allclose(Gs[3], translation(600.0, 0.0))
+    # Every point of image 3 lands where image 0 would see it.
+    p3 = figures.transfer(Gs[3], path.points[3])
+    np.testing.assert_allclose(p3, path.points[3] + [600.0, 0.0])
+
+
+def test_principal_point_trajectory_inverts_the_current_homography():
+    # The camera moved by +50 px along u with respect to image 0: p_t = p_0 - (50, 0).
+    Gs = [translation(-50.0 * k, 0.0) for k in range(3)] + [None, np.full((3, 3), np.nan)]
+    traj = figures.principal_point_trajectory(Gs, (320.0, 240.0))
+    np.testing.assert_allclose(traj[:3], [[320, 240], [370, 240], [420, 240]])
+    assert np.isnan(traj[3:]).all()
+
+
+def test_figures_are_small_pngs_of_the_asked_size(tmp_path, monkeypatch):
+    from vmserv.scene import Scene
+
+    path = synthetic_path()
+    scene = Scene.load("default")
+    poses = np.array([np.eye(4) for _ in range(30)])
+    poses[:, 2, 3] = 0.8
+    poses[:, 0, 3] = np.linspace(0.2, 1.8, 30)
+    poses[:, 1, 3] = 0.3
+    poses[:, :3, :3] = np.diag([1.0, -1.0, -1.0])  # looking down
+    views = poses[::10]
+    Gs = [translation(-20.0 * k, 0.0) for k in range(30)]
+    outs = [
+        figures.plot_reprojection_on_first_image(path, tmp_path / "a" / "fig5.png"),
+        figures.plot_principal_point_trajectory(path, Gs, tmp_path / "fig6.png"),
+        figures.plot_trajectories_2d(
+            {"run": poses, "other": poses[:, :3, 3] + 0.05}, tmp_path / "t2d.png", scene, views
+        ),
+        figures.plot_camera_path_3d(poses, tmp_path / "p3d.png", scene, views, goal=poses[-1]),
+    ]
+    for out in outs:
+        assert out.is_file()
+        assert 5_000 < out.stat().st_size < 200_000
+        assert png_size(out) == (640, 420) or png_size(out) == (640, 480)
+
+
+@pytest.mark.parametrize("gif", [False, True])
+def test_video_writer_writes_the_frames(tmp_path, gif):
+    import imageio.v2 as iio
+
+    with FrameWriter(tmp_path / "v.mp4", fps=10, force_gif=gif) as w:
+        for k in range(7):
+            frame = np.zeros((240, 645, 3), np.uint8)  # odd width: padded for H.264
+            frame[:, : 40 + 60 * k] = 200
+            w.append(frame)
+    assert w.frames_written == 7
+    assert w.path.suffix == (".gif" if gif else ".mp4")
+    if gif:
+        frames = list(iio.mimread(w.path))
+    else:
+        with iio.get_reader(w.path, format="FFMPEG") as reader:
+            frames = list(reader.iter_data())
+    assert len(frames) == 7
+    assert frames[0].shape[:2] == (240, 646)
+    # The content survives the encoding: the bright band grows.
+    bright = [int((f[120, :, 0] > 100).sum()) for f in frames]
+    assert bright == sorted(bright) and bright[-1] > bright[0] + 300
+
+
+def test_video_writer_refuses_bad_frames(tmp_path):
+    w = FrameWriter(tmp_path / "v.gif")
+    with pytest.raises(ValueError):
+        w.append(np.zeros((10, 10, 3), np.float32))
+    w.close()
+
+
+def test_overlay_draws_the_free_area_and_the_points():
+    image = np.full((480, 640), 128, np.uint8)
+    frame = draw_eye_in_hand(
+        image,
+        tracked=np.array([[320.0, 240.0]]),
+        reprojected=np.array([[600.0, 440.0], [5000.0, 5000.0], [np.nan, 1.0]]),
+        free_area=(64.0, 48.0, 576.0, 432.0),
+        text="step 0",
+        size=(320, 240),
+    )
+    assert frame.shape == (240, 320, 3) and frame.dtype == np.uint8
+
+    def near(colour, v, u, r=1):
+        patch = frame[v - r : v + r + 1, u - r : u + r + 1].reshape(-1, 3).astype(int)
+        return (np.abs(patch - colour).max(axis=1) < 60).any()
+
+    # The free area's rectangle at half scale: u 32..288, v 24..216.
+    assert near(YELLOW, 120, 32) and near(YELLOW, 120, 288)
+    assert near(YELLOW, 24, 160) and near(YELLOW, 216, 160)
+    assert not near(YELLOW, 120, 160, r=3)
+    assert near(GREEN, 120, 160)  # the tracked point, scaled
+    assert near(RED, 220, 300)  # the reprojected point, scaled
+    # The text band darkens the top rows; the middle stays grey.
+    assert frame[3, 200].max() < 80 and abs(int(frame[150, 60, 0]) - 128) < 3
+
+
+def test_side_by_side_joins_frames():
+    a = np.zeros((240, 320, 3), np.uint8)
+    out = side_by_side(a, a + 255, gap=4)
+    assert out.shape == (240, 644, 3)
+    assert out[0, 0, 0] == 0 and out[0, 643, 0] == 255
+
+
+def test_demo_command_is_registered():
+    args = build_parser().parse_args(["demo", "--out", "x", "--robot", "camera", "--rebuild"])
+    assert args.out == "x" and args.robot == "camera" and args.rebuild
+    assert callable(args.func)
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["demo", "--robot", "tank"])
