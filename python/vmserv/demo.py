@@ -40,6 +40,11 @@ FRAME_EVERY = 3
 VIDEO_FPS = 25.0
 #: Size of each half of the video frame.
 HALF_SIZE = (320, 240)
+#: Dark border around the eye-in-hand image (fraction a side) where the reprojected points of
+#: the next images show before they enter the field of view.
+EYE_MARGIN = 0.2
+#: Also save the frame of every this many steps as a PNG (frame_NNNN.png).
+KEEP_FRAME_EVERY = 150
 DT = 0.04
 MAX_STEPS = 4000
 
@@ -139,6 +144,8 @@ class DemoRecorder:
         self.frame_at: dict[int, np.ndarray] = {}
         self.keep_frames: set[int] = set()
         self.render_ms = 0.0
+        #: keywords of ``render_external`` (eye, target, fov_deg)
+        self.external_view: dict[str, Any] = {}
 
     def eye_in_hand(self, k: int, result: dict, image: np.ndarray) -> np.ndarray:
         from .video import draw_eye_in_hand
@@ -155,7 +162,8 @@ class DemoRecorder:
         rep_pts = np.vstack(rep) if rep else np.zeros((0, 2))
         text = [
             f"step {k}  {result['status']}  attracted {_attracted_text(result)}",
-            f"tracked {result['num_tracked']}  |X| {result.get('error_norm', float('nan')):.3f}",
+            f"tracked {result['num_tracked']}  i* {result.get('i_star')}  "
+            f"V {result.get('potential', float('nan')):.3g}",
         ]
         return draw_eye_in_hand(
             image,
@@ -164,6 +172,7 @@ class DemoRecorder:
             free_area=(u0, v0, u1, v1),
             text=text,
             size=HALF_SIZE,
+            margin=EYE_MARGIN,
         )
 
     def frame(self, k: int, result: dict, image: np.ndarray) -> np.ndarray:
@@ -172,7 +181,7 @@ class DemoRecorder:
         t0 = time.perf_counter()
         right = self.eye_in_hand(k, result, image)
         if hasattr(self.robot, "render_external"):
-            left = self.robot.render_external(*HALF_SIZE, trajectory=True)
+            left = self.robot.render_external(*HALF_SIZE, trajectory=True, **self.external_view)
         else:
             left = np.full((HALF_SIZE[1], HALF_SIZE[0], 3), 60, np.uint8)
         self.render_ms += 1e3 * (time.perf_counter() - t0)
@@ -196,6 +205,13 @@ class DemoRecorder:
                 self.frame_at[k] = f
             if self.writer is not None:
                 self.writer.append(f)
+
+
+def _external_view(scene: Any) -> dict[str, Any]:
+    """Viewpoint of the external view: in front of the scene, high enough to see the arm."""
+    xmin, ymin, xmax, ymax = scene.bounds()
+    bx, by = (xmin + xmax) / 2, (ymin + ymax) / 2
+    return {"eye": [bx + 0.3, by - 2.6, 2.4], "target": [bx, by + 0.2, 0.6], "fov_deg": 58.0}
 
 
 def _external_view_setup(arm: Any, scene: Any) -> None:
@@ -285,7 +301,9 @@ def run_demo(
 
     writer = FrameWriter(out / "demo.mp4", fps=VIDEO_FPS) if video else None
     recorder = DemoRecorder(ctl, rob, writer)
-    recorder.keep_frames = {0}
+    recorder.keep_frames = set(range(0, max_steps, KEEP_FRAME_EVERY))
+    if robot == "arm":
+        recorder.external_view = _external_view(sc)
     try:
         run = run_servo(
             ctl,
@@ -308,8 +326,8 @@ def run_demo(
 
     if recorder.last_frame is not None:
         cv2.imwrite(str(out / "frame_last.png"), recorder.last_frame[..., ::-1])
-    if 0 in recorder.frame_at:
-        cv2.imwrite(str(out / "frame_first.png"), recorder.frame_at[0][..., ::-1])
+    for k, f in sorted(recorder.frame_at.items()):
+        cv2.imwrite(str(out / f"frame_{k:04d}.png"), f[..., ::-1])
     np.save(out / "run" / "homographies_0.npy", _stack(recorder.homographies))
 
     # Ground truth of the path images, for the figures only.

@@ -327,6 +327,7 @@ def plot_camera_path_3d(
         pts += polys
     p = _positions(traj)
     ax.plot(p[:, 0], p[:, 1], p[:, 2], color="tab:blue", lw=1.5, label="camera")
+    ax.plot(p[:, 0], p[:, 1], 0 * p[:, 2], color="tab:blue", lw=0.8, ls="--", alpha=0.6)
     ax.scatter(*p[0], color="tab:green", s=20, label="start")
     ax.scatter(*p[-1], color="tab:blue", marker="*", s=40, label="end")
     pts.append(p)

@@ -138,6 +138,7 @@ def draw_eye_in_hand(
     free_area: tuple[float, float, float, float] | None = None,
     text: str | list[str] = "",
     size: tuple[int, int] = (320, 240),
+    margin: float = 0.0,
 ) -> np.ndarray:
     """The eye-in-hand frame (size[1], size[0], 3) uint8 RGB with the controller's state drawn.
 
@@ -150,6 +151,9 @@ def draw_eye_in_hand(
     free_area : (u_min, v_min, u_max, v_max) pixels, drawn as a yellow rectangle
     text : a line (or lines) written at the top left, white on a dark band
     size : (width, height) of the frame drawn
+    margin : a dark border around the camera image, as a fraction of the image's size on each
+        side, where points outside the camera's field of view (reprojected points of the next
+        images) show; 0: the image fills the frame
     """
     import cv2
 
@@ -157,18 +161,27 @@ def draw_eye_in_hand(
     h0, w0 = img.shape[:2]
     rgb = np.repeat(img[:, :, None], 3, axis=2) if img.ndim == 2 else img[..., :3]
     w, h = size
-    frame = np.ascontiguousarray(cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA))
-    sx, sy = w / w0, h / h0
+    iw, ih = int(round(w / (1 + 2 * margin))), int(round(h / (1 + 2 * margin)))
+    ox, oy = (w - iw) // 2, (h - ih) // 2
+    frame = np.full((h, w, 3), 35, np.uint8)
+    frame[oy : oy + ih, ox : ox + iw] = cv2.resize(rgb, (iw, ih), interpolation=cv2.INTER_AREA)
+    sx, sy = iw / w0, ih / h0
     shift = 2  # sub-pixel drawing: coordinates in 1/4 pixel
 
     def q(p: np.ndarray) -> tuple[int, int]:
-        return int(round(p[0] * 4)), int(round(p[1] * 4))
+        return int(round((p[0] + ox) * 4)), int(round((p[1] + oy) * 4))
+
+    if margin > 0:
+        cv2.rectangle(frame, (ox - 1, oy - 1), (ox + iw, oy + ih), (200, 200, 200), 1)
 
     if free_area is not None:
         a = np.array(free_area, dtype=float) * [sx, sy, sx, sy]
         cv2.rectangle(frame, q(a[:2]), q(a[2:]), YELLOW, 1, cv2.LINE_AA, shift)
     rep = _scaled(reprojected, sx, sy)
-    inside = (rep[:, 0] > -2) & (rep[:, 0] < w + 2) & (rep[:, 1] > -2) & (rep[:, 1] < h + 2)
+    inside = (
+        (rep[:, 0] > -ox - 2) & (rep[:, 0] < w - ox + 2) & (rep[:, 1] > -oy - 2)
+        & (rep[:, 1] < h - oy + 2)
+    )  # fmt: skip
     for p in rep[inside]:
         cv2.circle(frame, q(p), 4, RED, -1, cv2.LINE_AA, shift)
     for p in _scaled(tracked, sx, sy):

@@ -154,3 +154,17 @@ def test_demo_command_is_registered():
     assert callable(args.func)
     with pytest.raises(SystemExit):
         build_parser().parse_args(["demo", "--robot", "tank"])
+
+
+def test_overlay_margin_shows_points_outside_the_image():
+    image = np.full((480, 640), 128, np.uint8)
+    # margin 0.25: the image is drawn 320 / 1.5 = 213 px wide, offset 53 px; scale 1/3.
+    frame = draw_eye_in_hand(
+        image, reprojected=np.array([[-90.0, 240.0]]), size=(320, 240), margin=0.25
+    )
+    assert frame.shape == (240, 320, 3)
+    assert frame[10, 10].max() < 60  # the dark border
+    assert abs(int(frame[120, 160, 0]) - 128) < 3  # the image in the middle
+    u, v = 53 - 30, 40 + 80  # (-90, 240) scaled by 1/3, shifted by the offset
+    patch = frame[v - 1 : v + 2, u - 1 : u + 2].reshape(-1, 3).astype(int)
+    assert (np.abs(patch - RED).max(axis=1) < 60).any()
