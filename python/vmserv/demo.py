@@ -142,6 +142,7 @@ class DemoRecorder:
         self.robot_statuses: dict[str, int] = {}
         self.last_frame: np.ndarray | None = None
         self.frame_at: dict[int, np.ndarray] = {}
+        self.frames_drawn: list[int] = []
         self.keep_frames: set[int] = set()
         self.render_ms = 0.0
         #: keywords of ``render_external`` (eye, target, fov_deg)
@@ -200,6 +201,7 @@ class DemoRecorder:
             return
         if k % self.frame_every == 0 or terminal or k in self.keep_frames:
             f = self.frame(k, result, image)
+            self.frames_drawn.append(k)
             self.last_frame = f
             if k in self.keep_frames:
                 self.frame_at[k] = f
@@ -304,11 +306,19 @@ def run_demo(
     recorder.keep_frames = set(range(0, max_steps, KEEP_FRAME_EVERY))
     if robot == "arm":
         recorder.external_view = _external_view(sc)
+    render_times: list[float] = []
+
+    def render(wMc: np.ndarray) -> np.ndarray:
+        t = time.perf_counter()
+        image = sc.render(wMc)
+        render_times.append(time.perf_counter() - t)
+        return image
+
     try:
         run = run_servo(
             ctl,
             rob,
-            sc.render,
+            render,
             dt=DT,
             max_steps=max_steps,
             goal=goal,
@@ -363,6 +373,8 @@ def run_demo(
         planning_time_s=t_plan,
         video=str(video_path.name) if video_path else None,
         video_frames=writer.frames_written if writer is not None else 0,
+        eye_in_hand_render_ms_median=1e3 * float(np.median(render_times)) if render_times else 0,
+        video_frame_ms_mean=recorder.render_ms / max(len(recorder.frames_drawn), 1),
         total_wall_time_s=time.perf_counter() - t_start,
     )
     with open(out / "summary.json", "w") as f:

@@ -328,6 +328,8 @@ def plot_camera_path_3d(
     p = _positions(traj)
     ax.plot(p[:, 0], p[:, 1], p[:, 2], color="tab:blue", lw=1.5, label="camera")
     ax.plot(p[:, 0], p[:, 1], 0 * p[:, 2], color="tab:blue", lw=0.8, ls="--", alpha=0.6)
+    for q in (p[0], p[-1]):  # drop lines: where the path stands over the plane
+        ax.plot([q[0], q[0]], [q[1], q[1]], [0.0, q[2]], color="0.5", lw=0.6, ls=":")
     ax.scatter(*p[0], color="tab:green", s=20, label="start")
     ax.scatter(*p[-1], color="tab:blue", marker="*", s=40, label="end")
     pts.append(p)
@@ -350,7 +352,7 @@ def plot_camera_path_3d(
     ax.set_ylim(lo[1], hi[1])
     ax.set_zlim(lo[2], hi[2])
     ax.set_box_aspect(np.maximum(hi - lo, 1e-3))
-    ax.view_init(elev=35, azim=-70)
+    ax.view_init(elev=50, azim=-65)
     ax.set_xlabel("x (m)", fontsize=7)
     ax.set_ylabel("y (m)", fontsize=7)
     ax.set_zlabel("z (m)", fontsize=7)
