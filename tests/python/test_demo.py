@@ -168,3 +168,66 @@ def test_overlay_margin_shows_points_outside_the_image():
     u, v = 53 - 30, 40 + 80  # (-90, 240) scaled by 1/3, shifted by the offset
     patch = frame[v - 1 : v + 2, u - 1 : u + 2].reshape(-1, 3).astype(int)
     assert (np.abs(patch - RED).max(axis=1) < 60).any()
+
+
+class FakeController:
+    """What DemoRecorder reads of the bound controller: 3 path images, one point each."""
+
+    num_images = 3
+    free_area = (64.0, 48.0, 576.0, 432.0)
+
+    def __init__(self):
+        self.k = 0
+
+    def tracked_points(self):
+        return np.arange(2), np.array([[320.0, 240.0], [100.0, 100.0]]), np.zeros(2, int)
+
+    def reprojected(self, i):
+        return np.array([[320.0 + 300.0 * i, 240.0]])
+
+    def current_homography(self, i):
+        self.k += 1
+        return None if self.k == 2 else translation(-10.0 * self.k, 0.0)
+
+
+class FakeRobot:
+    def render_external(self, w, h, trajectory=True, **view):
+        return np.full((h, w, 3), 90, np.uint8)
+
+
+def test_recorder_writes_every_third_step_and_records_the_homographies(tmp_path):
+    import imageio.v2 as iio
+
+    from vmserv.demo import DemoRecorder
+
+    writer = FrameWriter(tmp_path / "d.mp4", fps=10)
+    rec = DemoRecorder(FakeController(), FakeRobot(), writer, frame_every=3)
+    rec.keep_frames = {3}
+    image = np.full((480, 640), 128, np.uint8)
+    for k in range(8):
+        status = "CONVERGED" if k == 7 else "RUNNING"
+        res = {"status": status, "attracted": 1, "num_tracked": 2, "i_star": 1, "potential": 1.0}
+        rec(k, res, np.eye(4), image)
+    assert writer.close().suffix == ".mp4"
+    assert rec.frames_drawn == [0, 3, 6, 7]  # every third step and the last one
+    assert len(rec.homographies) == 8 and rec.homographies[1] is None
+    assert set(rec.frame_at) == {3} and rec.frame_at[3].shape == (240, 644, 3)
+    with iio.get_reader(writer.path, format="FFMPEG") as reader:
+        assert sum(1 for _ in reader.iter_data()) == 4
+    # The left half is the external view, the right half the eye-in-hand view; the point of
+    # image 1 (the attracted one, u = 620: outside the free area) shows in red.
+    f = rec.frame_at[3]
+    assert abs(int(f[120, 100, 0]) - 90) < 3
+    right = f[:, 324:].reshape(-1, 3).astype(int)
+    assert (np.abs(right - RED).max(axis=1) < 40).any()
+
+
+def test_cache_key_follows_the_acquisition_settings():
+    from vmserv.acquisition import AcquisitionSettings
+    from vmserv.demo import _scene_key
+    from vmserv.scene import Scene
+
+    scene = Scene.load("default")
+    s = AcquisitionSettings.from_dict(scene.acquisition)
+    assert _scene_key(scene, s) == _scene_key(scene, s)
+    assert _scene_key(scene, s) != _scene_key(scene, s.replace(seed=s.seed + 1))
