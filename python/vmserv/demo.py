@@ -295,7 +295,11 @@ def run_demo(
     if robot == "arm":
         xmin, ymin, xmax, ymax = sc.bounds()
         rob = make_robot("arm", start, base_xy=((xmin + xmax) / 2, (ymin + ymax) / 2))
-        _external_view_setup(rob, sc)
+        try:
+            _external_view_setup(rob, sc)
+        except Exception:
+            rob.close()
+            raise
     elif robot == "camera":
         rob = make_robot("camera", start)
     else:
