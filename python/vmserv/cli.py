@@ -11,7 +11,13 @@ import importlib
 import sys
 
 # Modules that contribute commands, in the order of ``vmserv --help``.
-COMMAND_MODULES: list[str] = ["vmserv.scene", "vmserv.memory", "vmserv.planning", "vmserv.servo"]
+COMMAND_MODULES: list[str] = [
+    "vmserv.scene",
+    "vmserv.memory",
+    "vmserv.planning",
+    "vmserv.servo",
+    "vmserv.demo",
+]
 
 
 def build_parser() -> argparse.ArgumentParser:
