@@ -16,6 +16,7 @@ COMMAND_MODULES: list[str] = [
     "vmserv.memory",
     "vmserv.planning",
     "vmserv.servo",
+    "vmserv.demo",
     "vmserv.experiments",
 ]
 
