@@ -45,6 +45,10 @@ StepResult Controller::baselineStep(StepResult res) {
       ++S.target;
   const int k = S.target;
   res.attracted = k;
+  S.focus = k;
+  // servoing on the desired image: its points are re-measured against it (same perception as
+  // the proposed law's final stage)
+  S.finalStage = (k == N);
 
   // the features: tracked points of psi_k, current and desired
   const PathImage &im = m_path.image(k);

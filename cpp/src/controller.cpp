@@ -505,12 +505,35 @@ StepResult Controller::step(const unsigned char *data, int width, int height, st
     pts.swap(kPts);
     sources.swap(kSrc);
   }
+  // The tracker's capacity: when it is nearly full, the tracks of points that no upcoming image
+  // holds (their last path image is before the focus) make room for the points ahead.
+  const int focus = std::min(N, std::max(S.focus, 0));
+  if (static_cast<int>(ids.size()) > (3 * m_params.maxTracked) / 4) {
+    std::vector<long> kIds;
+    std::vector<cv::Point2f> kPts;
+    std::vector<int> kSrc;
+    for (std::size_t k = 0; k < ids.size(); ++k) {
+      if (m_path.lastImageOf(ids[k]) < focus) {
+        ++removed;
+        ++res.numLeft;
+        continue;
+      }
+      kIds.push_back(ids[k]);
+      kPts.push_back(pts[k]);
+      kSrc.push_back(sources[k]);
+    }
+    ids.swap(kIds);
+    pts.swap(kPts);
+    sources.swap(kSrc);
+  }
   std::unordered_set<long> tracked(ids.begin(), ids.end());
-  // Order of the images to reproject from: direct ones first, the nearest to the attracted set.
-  const int focus = std::min(N, std::max(S.reached + 1, 0));
+  // Order of the images to reproject from: upcoming before past ones, direct before composed,
+  // the nearest to the focus first.
   std::vector<int> order(N + 1);
   std::iota(order.begin(), order.end(), 0);
   std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
+    if ((a >= focus) != (b >= focus))
+      return a >= focus;
     if (S.direct[a] != S.direct[b])
       return static_cast<bool>(S.direct[a]);
     return std::abs(a - focus) < std::abs(b - focus);
@@ -599,6 +622,7 @@ StepResult Controller::step(const unsigned char *data, int width, int height, st
     const Vector6 X = partialPose(*m);
     res.errorNorm = X.norm();
     res.attracted = N;
+    S.focus = N;
     if (S.convergence(X, m_params))
       return stop(ControllerStatus::Converged, "");
     res.twist.head<3>() = -m_params.finalGain * m_params.planeDistance * X.head<3>();
@@ -616,6 +640,7 @@ StepResult Controller::step(const unsigned char *data, int width, int height, st
     a = std::min(N - 1, std::max(iStar + 1, S.reached + 1));
   }
   const int r = a + 1; // the reference image: M_a's points belong to I_{a+1}
+  S.focus = r;
   const std::vector<long> &Ma = m_path.matchingSet(a);
   res.attracted = a;
   res.numAttracted = static_cast<int>(Ma.size());

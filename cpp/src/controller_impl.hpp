@@ -47,6 +47,8 @@ struct Controller::Impl {
   std::vector<bool> direct;
   std::vector<std::optional<PlanarMotion>> lastMotion; // decompositions, for continuity
   int reached = 0; // default mode: highest matching set considered reached
+  int focus = 0;   // the image the law works toward (attracted set's, or the target): reprojection
+                   // and the tracker's capacity favour it
   // progress bookkeeping
   int bestKey = -1;
   double bestMetric = std::numeric_limits<double>::infinity();
@@ -107,7 +109,8 @@ struct Controller::Impl {
 
   /** Book-keeping of progress; sets stalled after stallSteps steps without progress. */
   void progress(int key, double metric, int stallSteps) {
-    if (key > bestKey || metric < bestMetric - 1e-6 * std::max(1.0, std::abs(bestMetric))) {
+    // progress: a later stage or set, or a relative decrease of the metric of at least 1e-3
+    if (key > bestKey || metric < bestMetric - 1e-3 * std::abs(bestMetric) - 1e-12) {
       if (key > bestKey)
         bestMetric = std::numeric_limits<double>::infinity();
       bestKey = std::max(bestKey, key);

@@ -117,7 +117,7 @@ struct StepResult {
   int numRemoved = 0;               ///< tracks removed (numLost + numOutliers + numLeft)
   int numLost = 0;                  ///< tracks lost by KLT or failing the photometric check
   int numOutliers = 0;              ///< tracks disagreeing with the current collineations
-  int numLeft = 0;                  ///< tracks that left C_free
+  int numLeft = 0;                  ///< tracks that left C_free, or that no upcoming image holds
   int numRejected = 0;              ///< reprojected points not added: their patch was not found
   int numDirect = 0;                ///< path images with a direct collineation
   double potential = 0.0;           ///< V of the attracted set

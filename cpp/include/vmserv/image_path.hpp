@@ -39,6 +39,11 @@ public:
   Eigen::Matrix3d between(int i, int k) const;
   /** \brief Row of point \p id in image \p i, or -1. */
   int rowOf(int i, long id) const;
+  /** \brief The last path image that holds point \p id (-1 if none). */
+  int lastImageOf(long id) const {
+    const auto it = m_last.find(id);
+    return it == m_last.end() ? -1 : it->second;
+  }
   /** \brief Ids of M_i, the points matched between psi_i and psi_{i+1}. */
   const std::vector<long> &matchingSet(int i) const { return m_matching.at(i); }
 
@@ -48,6 +53,7 @@ private:
   CameraIntrinsics m_cam;
   std::vector<std::unordered_map<long, int>> m_rows;
   std::vector<std::vector<long>> m_matching;
+  std::unordered_map<long, int> m_last;
 };
 
 } // namespace vmserv
