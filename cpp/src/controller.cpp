@@ -484,48 +484,35 @@ StepResult Controller::step(const unsigned char *data, int width, int height, st
   }
 
   // ---- 3. visible features update: leave C_free -> removed; reprojections entering it -> added --
-  {
-    const double keep = 0.5 * m_params.freeMarginPx; // hysteresis: removed a little outside C_free
-    std::vector<long> kIds;
-    std::vector<cv::Point2f> kPts;
-    std::vector<int> kSrc;
+  // Drops the tracks for which drop(k) holds; counts them as removed (and left).
+  auto dropTracks = [&](auto drop) {
+    std::size_t kept = 0;
     for (std::size_t k = 0; k < ids.size(); ++k) {
-      const double u = pts[k].x, v = pts[k].y;
-      if (u < m_potential.uMin - keep || u > m_potential.uMax + keep || v < m_potential.vMin - keep ||
-          v > m_potential.vMax + keep) {
+      if (drop(k)) {
         ++removed;
         ++res.numLeft;
         continue;
       }
-      kIds.push_back(ids[k]);
-      kPts.push_back(pts[k]);
-      kSrc.push_back(sources[k]);
+      ids[kept] = ids[k];
+      pts[kept] = pts[k];
+      sources[kept] = sources[k];
+      ++kept;
     }
-    ids.swap(kIds);
-    pts.swap(kPts);
-    sources.swap(kSrc);
-  }
+    ids.resize(kept);
+    pts.resize(kept);
+    sources.resize(kept);
+  };
+  const double keep = 0.5 * m_params.freeMarginPx; // hysteresis: removed a little outside C_free
+  dropTracks([&](std::size_t k) {
+    const double u = pts[k].x, v = pts[k].y;
+    return u < m_potential.uMin - keep || u > m_potential.uMax + keep || v < m_potential.vMin - keep ||
+           v > m_potential.vMax + keep;
+  });
   // The tracker's capacity: when it is nearly full, the tracks of points that no upcoming image
   // holds (their last path image is before the focus) make room for the points ahead.
   const int focus = std::min(N, std::max(S.focus, 0));
-  if (static_cast<int>(ids.size()) > (3 * m_params.maxTracked) / 4) {
-    std::vector<long> kIds;
-    std::vector<cv::Point2f> kPts;
-    std::vector<int> kSrc;
-    for (std::size_t k = 0; k < ids.size(); ++k) {
-      if (m_path.lastImageOf(ids[k]) < focus) {
-        ++removed;
-        ++res.numLeft;
-        continue;
-      }
-      kIds.push_back(ids[k]);
-      kPts.push_back(pts[k]);
-      kSrc.push_back(sources[k]);
-    }
-    ids.swap(kIds);
-    pts.swap(kPts);
-    sources.swap(kSrc);
-  }
+  if (static_cast<int>(ids.size()) > (3 * m_params.maxTracked) / 4)
+    dropTracks([&](std::size_t k) { return m_path.lastImageOf(ids[k]) < focus; });
   std::unordered_set<long> tracked(ids.begin(), ids.end());
   // Order of the images to reproject from: upcoming before past ones, direct before composed,
   // the nearest to the focus first.
