@@ -46,6 +46,7 @@ StepResult Controller::baselineStep(StepResult res) {
   const int k = S.target;
   res.attracted = k;
   S.focus = k;
+  S.behind = k - 1;
   // servoing on the desired image: its points are re-measured against it (same perception as
   // the proposed law's final stage)
   S.finalStage = (k == N);

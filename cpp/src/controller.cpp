@@ -508,11 +508,12 @@ StepResult Controller::step(const unsigned char *data, int width, int height, st
     return u < m_potential.uMin - keep || u > m_potential.uMax + keep || v < m_potential.vMin - keep ||
            v > m_potential.vMax + keep;
   });
-  // The tracker's capacity: when it is nearly full, the tracks of points that no upcoming image
-  // holds (their last path image is before the focus) make room for the points ahead.
+  // The tracker's capacity: when it is nearly full, the tracks of points that no image from the
+  // current one on holds make room for the points ahead; such points are not added again.
   const int focus = std::min(N, std::max(S.focus, 0));
+  const int behind = std::min(N, std::max(S.behind, 0));
   if (static_cast<int>(ids.size()) > (3 * m_params.maxTracked) / 4)
-    dropTracks([&](std::size_t k) { return m_path.lastImageOf(ids[k]) < focus; });
+    dropTracks([&](std::size_t k) { return m_path.lastImageOf(ids[k]) < behind; });
   std::unordered_set<long> tracked(ids.begin(), ids.end());
   // Order of the images to reproject from: upcoming before past ones, direct before composed,
   // the nearest to the focus first.
@@ -534,8 +535,8 @@ StepResult Controller::step(const unsigned char *data, int width, int height, st
       if (static_cast<int>(ids.size()) >= m_params.maxTracked)
         break;
       const long id = im.ids[r];
-      if (tracked.count(id))
-        continue;
+      if (tracked.count(id) || m_path.lastImageOf(id) < behind)
+        continue; // tracked already, or behind the camera along the path
       bool ok;
       const Eigen::Vector3d p = transferPixel(*S.tG[i], im.pixels(r, 0), im.pixels(r, 1), ok);
       if (!ok || !m_potential.contains(p.x(), p.y()))
@@ -610,6 +611,7 @@ StepResult Controller::step(const unsigned char *data, int width, int height, st
     res.errorNorm = X.norm();
     res.attracted = N;
     S.focus = N;
+    S.behind = N - 1;
     if (S.convergence(X, m_params))
       return stop(ControllerStatus::Converged, "");
     res.twist.head<3>() = -m_params.finalGain * m_params.planeDistance * X.head<3>();
@@ -628,6 +630,7 @@ StepResult Controller::step(const unsigned char *data, int width, int height, st
   }
   const int r = a + 1; // the reference image: M_a's points belong to I_{a+1}
   S.focus = r;
+  S.behind = std::max(0, iStar);
   const std::vector<long> &Ma = m_path.matchingSet(a);
   res.attracted = a;
   res.numAttracted = static_cast<int>(Ma.size());

@@ -48,7 +48,8 @@ struct Controller::Impl {
   std::vector<std::optional<PlanarMotion>> lastMotion; // decompositions, for continuity
   int reached = 0; // default mode: highest matching set considered reached
   int focus = 0;   // the image the law works toward (attracted set's, or the target): reprojection
-                   // and the tracker's capacity favour it
+                   // favours it
+  int behind = 0;  // points whose last path image is before this one are no longer needed
   // progress bookkeeping
   int bestKey = -1;
   double bestMetric = std::numeric_limits<double>::infinity();
