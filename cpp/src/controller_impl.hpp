@@ -82,7 +82,16 @@ struct Controller::Impl {
     else
       prior.normal = Eigen::Vector3d(0.0, 0.0, 1.0);
     try {
-      PlanarMotion m = decomposeCollineation(H, prior);
+      PlanarMotion m;
+      try {
+        m = decomposeCollineation(H, prior);
+      } catch (const InvalidInput &) {
+        // near the view (H close to a rotation) no general solution may pass the visibility
+        // test; the normal found earlier still determines the motion
+        if (!lastMotion[i])
+          throw;
+        m = decomposeWithNormal(H, lastMotion[i]->n);
+      }
       // Near the view (|t/d| small) the normal of the general decomposition is undetermined; the
       // plane's normal in frame i is a constant of the scene, so the one found earlier is kept.
       if (m.tOverD.norm() < kSmallTranslation)
