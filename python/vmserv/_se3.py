@@ -110,14 +110,6 @@ def vector_from_pose(m: np.ndarray) -> np.ndarray:
     return np.concatenate([m[:3, 3], so3_log(m[:3, :3])])
 
 
-def pose_error(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
-    """(translation distance in metres, rotation angle in degrees) between poses a and b."""
-    d = inverse(a) @ b
-    return float(np.linalg.norm(a[:3, 3] - b[:3, 3])), float(
-        np.degrees(np.linalg.norm(so3_log(d[:3, :3])))
-    )
-
-
 def rotation_from_quaternion(q: np.ndarray) -> np.ndarray:
     """Rotation matrix (3, 3) of the unit quaternion ``[x y z w]`` (pybullet's order)."""
     x, y, z, w = (float(c) for c in q)

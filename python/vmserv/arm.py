@@ -31,7 +31,6 @@ import pybullet_data
 
 from ._se3 import (
     inverse,
-    pose_error,
     quaternion_from_rotation,
     rotation_from_quaternion,
     se3_exp,
@@ -39,6 +38,7 @@ from ._se3 import (
     vector_from_pose,
     velocity_twist_matrix,
 )
+from .poses import pose_distance
 from .robots import RobotStatus, check_pose, check_twist
 
 __all__ = ["ArmStepReport", "PybulletArm", "URDF_PATH"]
@@ -444,7 +444,7 @@ class PybulletArm:
         best: tuple[float, float, np.ndarray] | None = None
         for seed in self._ik_seeds(target):
             q = self._refine(target, seed)
-            err_t, err_r = pose_error(self.pose(), target)
+            err_t, err_r = pose_distance(self.pose(), target)
             if best is None or err_t + err_r * 0.01 < best[0] + best[1] * 0.01:
                 best = (err_t, err_r, q)
             if err_t < 0.5e-3 and err_r < 0.05:

@@ -252,9 +252,10 @@ def run_demo(
     from .controller import make_controller
     from .memory import VisualMemory
     from .planning import plan_path
+    from .poses import pose_distance
     from .robots import make_robot
     from .scene import Scene
-    from .servo import pose_error, run_servo
+    from .servo import run_servo
     from .video import FrameWriter
 
     t_start = time.perf_counter()
@@ -364,7 +365,7 @@ def run_demo(
     )
 
     summary = run.summary()
-    t_err, r_err = pose_error(final_wMc, goal)
+    t_err, r_err = pose_distance(final_wMc, goal)
     summary.update(
         final_translation_error_m=t_err,
         final_rotation_error_deg=r_err,

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from .poses import pose_distance
 from .robots import Robot
 
 #: statuses after which the loop stops
@@ -27,12 +28,6 @@ HOLDING = {"FEATURES_LOST", "COLLINEATION_FAILED", "NON_POSITIVE_DEPTH", "NUMERI
 def rotation_angle(R: np.ndarray) -> float:
     """Angle (rad) of a rotation matrix."""
     return float(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
-
-
-def pose_error(wMc: np.ndarray, wMg: np.ndarray) -> tuple[float, float]:
-    """(translation m, rotation deg) between two poses."""
-    cMg = np.linalg.inv(wMc) @ wMg
-    return float(np.linalg.norm(cMg[:3, 3])), float(np.degrees(rotation_angle(cMg[:3, :3])))
 
 
 @dataclass
@@ -63,7 +58,7 @@ class ServoRun:
             "wall_time_s": self.wall_time_s,
         }
         if self.goal is not None and len(poses):
-            t_err, r_err = pose_error(poses[-1], self.goal)
+            t_err, r_err = pose_distance(poses[-1], self.goal)
             out["final_translation_error_m"] = t_err
             out["final_rotation_error_deg"] = r_err
         return out

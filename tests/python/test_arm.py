@@ -5,11 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from vmserv.poses import pose_distance
+
 pytest.importorskip("pybullet")
 
 from vmserv._se3 import (  # noqa: E402
     inverse,
-    pose_error,
     pose_from_vector,
     se3_exp,
     se3_log,
@@ -58,10 +59,10 @@ def test_twist_moves_camera_as_the_exponential_map(at_start, twist):
     statuses = {arm.apply_twist(v, dt) for _ in range(steps)}
     assert statuses == {RobotStatus.OK}
     expected = w_m_c0 @ se3_exp(v * dt * steps)
-    err_m, err_deg = pose_error(arm.pose(), expected)
+    err_m, err_deg = pose_distance(arm.pose(), expected)
     assert err_m < 1e-3 and err_deg < 0.1
     # The motion itself is large compared with the tolerance (a moving arm, not a frozen one).
-    moved_m, moved_deg = pose_error(w_m_c0, arm.pose())
+    moved_m, moved_deg = pose_distance(w_m_c0, arm.pose())
     assert moved_m > 0.02 or moved_deg > 5.0
 
 
@@ -70,7 +71,7 @@ def test_one_long_step_follows_the_exponential_map(at_start):
     w_m_c0 = arm.pose()
     assert arm.apply_twist(v, 0.5) is RobotStatus.OK
     assert arm.last_step.substeps >= 50
-    err_m, err_deg = pose_error(arm.pose(), w_m_c0 @ se3_exp(v * 0.5))
+    err_m, err_deg = pose_distance(arm.pose(), w_m_c0 @ se3_exp(v * 0.5))
     assert err_m < 1e-3 and err_deg < 0.1
 
 
@@ -136,7 +137,7 @@ def test_scaled_motion_keeps_the_commanded_direction(at_start):
     assert arm.apply_twist(v, 0.04) is RobotStatus.JOINT_LIMIT
     s = arm.last_step.scale
     assert 0.0 < s < 1.0
-    err_m, err_deg = pose_error(arm.pose(), w_m_c0 @ se3_exp(v * s * 0.04))
+    err_m, err_deg = pose_distance(arm.pose(), w_m_c0 @ se3_exp(v * s * 0.04))
     assert err_m < 1e-4 and err_deg < 0.01
 
 
@@ -184,7 +185,7 @@ def test_approaching_a_singularity_slows_then_halts(arm):
 def test_inverse_kinematics_reaches_a_reachable_pose(arm, pose):
     target = pose_from_vector(pose)
     arm.reset(target)
-    err_m, err_deg = pose_error(arm.pose(), target)
+    err_m, err_deg = pose_distance(arm.pose(), target)
     assert err_m < 0.5e-3 and err_deg < 0.05
     lower, upper = arm.joint_limits
     q = arm.joint_positions
@@ -224,7 +225,7 @@ def test_make_robot_arm():
     robot = make_robot("arm", START)
     try:
         assert isinstance(robot, PybulletArm)
-        assert pose_error(robot.pose(), START)[0] < 0.5e-3
+        assert pose_distance(robot.pose(), START)[0] < 0.5e-3
     finally:
         robot.close()
     with pytest.raises(ValueError, match="unknown robot kind"):
