@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vmserv._se3 import pose_from_vector
-from vmserv.arm import PybulletArm
+from vmserv.geometry._se3 import pose_from_vector
+from vmserv.robots.arm import PybulletArm
 
 
 def median_ms(fn, repeats: int) -> float:

@@ -13,10 +13,10 @@ import time
 import numpy as np
 
 import vmserv
-from vmserv.controller import make_controller
-from vmserv.poses import look_down_pose
-from vmserv.robots import FreeFlyingCamera
-from vmserv.scene import Scene
+from vmserv.control.controller import make_controller
+from vmserv.geometry.poses import look_down_pose
+from vmserv.robots.base import FreeFlyingCamera
+from vmserv.sim.scene import Scene
 from vmserv.testing import ground_truth_path
 
 

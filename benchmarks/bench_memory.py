@@ -2,7 +2,7 @@
 
 Prints figures; asserts nothing about time. Run: ``python benchmarks/bench_memory.py [--quick]``.
 
-Scene: when ``vmserv.scene`` is available and ``--scene default`` is given, ``vmserv scene
+Scene: when ``vmserv.sim.scene`` is available and ``--scene default`` is given, ``vmserv scene
 acquire``'s default scene; otherwise the synthetic planar scene of ``tests/python/planar_views``
 (photographs on a 2.0 m x 1.6 m rectangle, K = [600 0 320; 0 600 240], 640x480, 0.8 m above).
 """
@@ -21,10 +21,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "python"))
 import planar_views as pv  # noqa: E402
 
-from vmserv.features import FeatureSettings  # noqa: E402
-from vmserv.matching import match_features  # noqa: E402
-from vmserv.memory import VisualMemory, build_memory  # noqa: E402
-from vmserv.retrieval import RetrievalIndex  # noqa: E402
+from vmserv.memory.features import FeatureSettings  # noqa: E402
+from vmserv.memory.matching import match_features  # noqa: E402
+from vmserv.memory.retrieval import RetrievalIndex  # noqa: E402
+from vmserv.memory.visual_memory import VisualMemory, build_memory  # noqa: E402
 
 
 def folder_size(p: Path) -> int:

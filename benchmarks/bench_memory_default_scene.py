@@ -22,9 +22,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "python"))
 import planar_views as pv  # noqa: E402
 
-from vmserv.memory import VisualMemory, build_memory  # noqa: E402
-from vmserv.planning import plan_path, summary  # noqa: E402
-from vmserv.scene import Scene, look_down_pose, pose_from_vector  # noqa: E402
+from vmserv.memory.planning import plan_path, summary  # noqa: E402
+from vmserv.memory.visual_memory import VisualMemory, build_memory  # noqa: E402
+from vmserv.sim.scene import Scene, look_down_pose, pose_from_vector  # noqa: E402
 
 
 def main() -> None:
@@ -38,7 +38,7 @@ def main() -> None:
     if not (data / "poses.json").exists():
         subprocess.run([sys.executable, "-m", "vmserv.cli", "scene", "acquire", "default",
                         "--out", str(data), "--quiet"], check=True)  # fmt: skip
-    from vmserv.features import FeatureSettings
+    from vmserv.memory.features import FeatureSettings
 
     t = time.perf_counter()
     rep = build_memory(data, work / f"mem_{args.descriptor}",

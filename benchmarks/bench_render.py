@@ -12,8 +12,8 @@ import time
 import numpy as np
 
 import vmserv
-from vmserv.poses import look_down_pose
-from vmserv.scene import Scene
+from vmserv.geometry.poses import look_down_pose
+from vmserv.sim.scene import Scene
 
 
 def median_ms(fn, repeat: int) -> tuple[float, float]:

@@ -2,10 +2,10 @@
 #include "convert.hpp"
 #include "convert_image.hpp"
 
-#include "vmserv/controller.hpp"
-#include "vmserv/feature_tracker.hpp"
-#include "vmserv/interaction.hpp"
-#include "vmserv/potential.hpp"
+#include "vmserv/control/controller.hpp"
+#include "vmserv/control/feature_tracker.hpp"
+#include "vmserv/control/interaction.hpp"
+#include "vmserv/control/potential.hpp"
 
 #include <pybind11/stl.h>
 

@@ -1,8 +1,8 @@
 #include "bindings.hpp"
 #include "convert.hpp"
 
-#include "vmserv/collineation.hpp"
-#include "vmserv/homography.hpp"
+#include "vmserv/geometry/collineation.hpp"
+#include "vmserv/geometry/homography.hpp"
 
 #include <pybind11/stl.h>
 

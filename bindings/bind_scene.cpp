@@ -2,8 +2,8 @@
 #include "convert.hpp"
 #include "convert_image.hpp"
 
-#include "vmserv/scene_renderer.hpp"
-#include "vmserv/simulated_camera.hpp"
+#include "vmserv/sim/scene_renderer.hpp"
+#include "vmserv/sim/simulated_camera.hpp"
 
 namespace vmserv::bind {
 

@@ -1,4 +1,4 @@
-file(GLOB VMSERV_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+file(GLOB_RECURSE VMSERV_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 add_library(vmserv_core STATIC ${VMSERV_CORE_SOURCES})
 add_library(vmserv::core ALIAS vmserv_core)
 target_include_directories(vmserv_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

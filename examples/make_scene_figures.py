@@ -12,8 +12,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from vmserv.acquisition import AcquisitionSettings, plan_views
-from vmserv.scene import Scene
+from vmserv.sim.acquisition import AcquisitionSettings, plan_views
+from vmserv.sim.scene import Scene
 
 
 def project(wMc: np.ndarray, cam, pw: np.ndarray) -> np.ndarray:

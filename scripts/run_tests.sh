@@ -9,7 +9,7 @@ export PATH="$venv/bin:$PATH"
 echo "== lint: ruff, clang-format"
 ruff check python tests benchmarks examples
 ruff format --check python tests benchmarks examples
-clang-format --dry-run --Werror cpp/include/vmserv/*.hpp cpp/src/*.cpp bindings/*.cpp bindings/*.hpp tests/cpp/*.cpp tests/cpp/*.hpp
+find cpp bindings tests/cpp -name '*.cpp' -o -name '*.hpp' | sort | xargs clang-format --dry-run --Werror
 echo "== C++ tests (ctest)"
 build_dir=build/py  # pyproject.toml: tool.scikit-build.build-dir
 ctest --test-dir "$build_dir" --output-on-failure -j2

@@ -8,14 +8,14 @@ planning and the servo loop.
 from __future__ import annotations
 
 try:
-    from . import _core
+    from vmserv import _core
 except ImportError as exc:  # pragma: no cover - exercised only on a broken install
     raise ImportError(
         "vmserv's compiled module vmserv._core is missing or failed to load "
         f"({exc}). Build it with `bash scripts/setup.sh` (see README.md)."
     ) from exc
 
-from ._core import (
+from vmserv._core import (
     CameraIntrinsics,
     HomographyFit,
     PlanarMotion,

@@ -12,12 +12,12 @@ import sys
 
 # Modules that contribute commands, in the order of ``vmserv --help``.
 COMMAND_MODULES: list[str] = [
-    "vmserv.scene",
-    "vmserv.memory",
-    "vmserv.planning",
-    "vmserv.servo",
-    "vmserv.demo",
-    "vmserv.experiments",
+    "vmserv.sim.scene",
+    "vmserv.memory.visual_memory",
+    "vmserv.memory.planning",
+    "vmserv.control.servo",
+    "vmserv.experiments.demo",
+    "vmserv.experiments.reproduce",
 ]
 
 

@@ -1,10 +1,10 @@
 """Ground-truth tools for testing and benchmarking the controller in isolation.
 
-:func:`ground_truth_path` builds an :class:`~vmserv.image_path.ImagePath` from rendered views of a
-planar scene whose poses are known: Harris points are detected in each view, lifted to the plane
-z = 0 with the true pose, and given one id per world point. The consecutive homographies are then
-estimated robustly from those correspondences, as the memory would. This isolates the controller
-from retrieval and matching; the method itself never uses ground truth.
+:func:`ground_truth_path` builds an :class:`~vmserv.memory.image_path.ImagePath` from rendered
+views of a planar scene whose poses are known: Harris points are detected in each view, lifted to
+the plane z = 0 with the true pose, and given one id per world point. The consecutive homographies
+are then estimated robustly from those correspondences, as the memory would. This isolates the
+controller from retrieval and matching; the method itself never uses ground truth.
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ from collections.abc import Callable, Sequence
 import cv2
 import numpy as np
 
-from . import _core
-from .image_path import ImagePath
+from vmserv import _core
+from vmserv.memory.image_path import ImagePath
 
 
 def harris_points(image: np.ndarray, max_points: int = 400, min_distance: int = 8) -> np.ndarray:

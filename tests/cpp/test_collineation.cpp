@@ -1,8 +1,8 @@
 // Collineation geometry against the ground truth of a synthetic plane, ViSP and OpenCV.
 #include "synthetic.hpp"
 
-#include "vmserv/collineation.hpp"
-#include "vmserv/homography.hpp"
+#include "vmserv/geometry/collineation.hpp"
+#include "vmserv/geometry/homography.hpp"
 
 #include <gtest/gtest.h>
 #include <opencv2/calib3d.hpp>

@@ -2,10 +2,10 @@
 // ViSP's point interaction matrix and the true motion of the image points.
 #include "synthetic.hpp"
 
-#include "vmserv/collineation.hpp"
-#include "vmserv/controller.hpp"
-#include "vmserv/interaction.hpp"
-#include "vmserv/potential.hpp"
+#include "vmserv/control/controller.hpp"
+#include "vmserv/control/interaction.hpp"
+#include "vmserv/control/potential.hpp"
+#include "vmserv/geometry/collineation.hpp"
 
 #include <gtest/gtest.h>
 #include <visp3/core/vpExponentialMap.h>

@@ -2,8 +2,8 @@
 // computed from K and wMc, ViSP's exponential map.
 #include "synthetic.hpp"
 
-#include "vmserv/scene_renderer.hpp"
-#include "vmserv/simulated_camera.hpp"
+#include "vmserv/sim/scene_renderer.hpp"
+#include "vmserv/sim/simulated_camera.hpp"
 
 #include <gtest/gtest.h>
 #include <visp3/core/vpExponentialMap.h>

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from vmserv.poses import look_down_pose
-from vmserv.scene import Scene
+from vmserv.geometry.poses import look_down_pose
+from vmserv.sim.scene import Scene
 from vmserv.testing import ground_truth_path
 
 

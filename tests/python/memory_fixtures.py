@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 from planar_views import default_scene, grid_poses, write_dataset
 
-from vmserv.features import FeatureSettings
-from vmserv.store import MemoryStore
+from vmserv.memory.features import FeatureSettings
+from vmserv.memory.store import MemoryStore
 
 FAST = FeatureSettings(max_points=300)
 

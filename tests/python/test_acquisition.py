@@ -9,8 +9,8 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from vmserv.acquisition import AcquisitionSettings, acquire, load_camera, load_poses, plan_views
-from vmserv.scene import Scene
+from vmserv.sim.acquisition import AcquisitionSettings, acquire, load_camera, load_poses, plan_views
+from vmserv.sim.scene import Scene
 
 
 @pytest.fixture(scope="module")

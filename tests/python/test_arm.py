@@ -5,19 +5,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vmserv.poses import pose_distance
+from vmserv.geometry.poses import pose_distance
 
 pytest.importorskip("pybullet")
 
-from vmserv._se3 import (  # noqa: E402
+from vmserv.geometry._se3 import (  # noqa: E402
     inverse,
     pose_from_vector,
     se3_exp,
     se3_log,
     velocity_twist_matrix,
 )
-from vmserv.arm import PybulletArm  # noqa: E402
-from vmserv.robots import Robot, RobotStatus, make_robot  # noqa: E402
+from vmserv.robots.arm import PybulletArm  # noqa: E402
+from vmserv.robots.base import Robot, RobotStatus, make_robot  # noqa: E402
 
 # Camera 0.8 m above the plane looking straight down (theta-u [pi, 0, 0]).
 START = pose_from_vector([0.3, 0.2, 0.8, np.pi, 0.0, 0.0])

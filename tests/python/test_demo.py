@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vmserv import figures
 from vmserv.cli import build_parser
-from vmserv.image_path import ImagePath
-from vmserv.video import GREEN, RED, YELLOW, FrameWriter, draw_eye_in_hand, side_by_side
+from vmserv.experiments import figures
+from vmserv.experiments.video import GREEN, RED, YELLOW, FrameWriter, draw_eye_in_hand, side_by_side
+from vmserv.memory.image_path import ImagePath
 
 CAMERA = {"px": 600.0, "py": 600.0, "u0": 320.0, "v0": 240.0, "width": 640, "height": 480}
 
@@ -60,7 +60,7 @@ def test_principal_point_trajectory_inverts_the_current_homography():
 
 
 def test_figures_are_small_pngs_of_the_asked_size(tmp_path, monkeypatch):
-    from vmserv.scene import Scene
+    from vmserv.sim.scene import Scene
 
     path = synthetic_path()
     scene = Scene.load("default")
@@ -198,7 +198,7 @@ class FakeRobot:
 def test_recorder_writes_every_third_step_and_records_the_homographies(tmp_path):
     import imageio.v2 as iio
 
-    from vmserv.demo import DemoRecorder
+    from vmserv.experiments.demo import DemoRecorder
 
     writer = FrameWriter(tmp_path / "d.mp4", fps=10)
     rec = DemoRecorder(FakeController(), FakeRobot(), writer, frame_every=3)
@@ -223,9 +223,9 @@ def test_recorder_writes_every_third_step_and_records_the_homographies(tmp_path)
 
 
 def test_cache_key_follows_the_acquisition_settings():
-    from vmserv.acquisition import AcquisitionSettings
-    from vmserv.demo import _scene_key
-    from vmserv.scene import Scene
+    from vmserv.experiments.demo import _scene_key
+    from vmserv.sim.acquisition import AcquisitionSettings
+    from vmserv.sim.scene import Scene
 
     scene = Scene.load("default")
     s = AcquisitionSettings.from_dict(scene.acquisition)

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vmserv.experiments import (
+from vmserv.experiments.reproduce import (
     evaluate_targets,
     pixel_rotation,
     random_scene,
@@ -200,7 +200,7 @@ def test_reproduce_command_is_registered():
 def test_outputs_are_rewritten_from_results_json(tmp_path):
     import json
 
-    from vmserv.experiments import rewrite_outputs
+    from vmserv.experiments.reproduce import rewrite_outputs
 
     (tmp_path / "results.json").write_text(json.dumps(fake_results(2.6, 3.0, 2.4, 36.0, 6.0)))
     res = rewrite_outputs(tmp_path, figures=False)

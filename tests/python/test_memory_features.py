@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from planar_views import default_scene, down_pose
 
-from vmserv.features import (
+from vmserv.memory.features import (
     FeatureSettings,
     describe,
     detect_harris,

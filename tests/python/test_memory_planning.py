@@ -18,9 +18,9 @@ from planar_views import (
 )
 
 from vmserv import cli
-from vmserv.image_path import ImagePath
-from vmserv.memory import NotLocatedError, VisualMemory, build_memory
-from vmserv.planning import NoPathError, chain_point_ids, plan_path
+from vmserv.memory.image_path import ImagePath
+from vmserv.memory.planning import NoPathError, chain_point_ids, plan_path
+from vmserv.memory.visual_memory import NotLocatedError, VisualMemory, build_memory
 
 N_M = 10
 HOLE = (-0.5, 0.5, -0.4)  # the U's empty area: x0 < x < x1 and y > y0

@@ -13,9 +13,9 @@ import pytest
 from memory_fixtures import FAST, assert_same_memory, copy_dataset, small_dataset, snapshot
 
 from vmserv import cli
-from vmserv.matching import match_features
-from vmserv.memory import VisualMemory, build_memory
-from vmserv.store import SCHEMA_VERSION, MemoryStore, StoreVersionError
+from vmserv.memory.matching import match_features
+from vmserv.memory.store import SCHEMA_VERSION, MemoryStore, StoreVersionError
+from vmserv.memory.visual_memory import VisualMemory, build_memory
 
 
 @pytest.fixture(scope="module")
@@ -106,8 +106,8 @@ def test_resume_after_a_killed_process(clean, dataset, tmp_path):
         import os, signal, sys
         sys.path.insert(0, {str(Path(__file__).parent)!r})
         from memory_fixtures import FAST
-        from vmserv.matching import match_features
-        from vmserv.memory import build_memory
+        from vmserv.memory.matching import match_features
+        from vmserv.memory.visual_memory import build_memory
         n = [0]
         def match(*a, **k):
             n[0] += 1
@@ -140,7 +140,7 @@ def test_a_store_of_a_newer_schema_is_refused(clean, tmp_path, capsys):
 
 
 def test_other_settings_are_refused_on_resume(clean, dataset):
-    from vmserv.features import FeatureSettings
+    from vmserv.memory.features import FeatureSettings
 
     with pytest.raises(ValueError, match="another feature_settings"):
         build_memory(dataset, clean[0], feature_settings=FeatureSettings(max_points=100))

@@ -8,10 +8,10 @@ import json
 import numpy as np
 import pytest
 
-from vmserv.acquisition import AcquisitionSettings, acquire
 from vmserv.cli import main
-from vmserv.memory import VisualMemory, build_memory
-from vmserv.planning import plan_path
+from vmserv.memory.planning import plan_path
+from vmserv.memory.visual_memory import VisualMemory, build_memory
+from vmserv.sim.acquisition import AcquisitionSettings, acquire
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +30,7 @@ def test_planned_path_goes_around_the_empty_area(scene, memory_dir):
     for i in range(path.num_images - 1):
         assert len(path.matching_set(i)) >= 6
     poses = json.loads((memory_dir / "base" / "poses.json").read_text())
-    from vmserv.poses import pose_from_vector
+    from vmserv.geometry.poses import pose_from_vector
 
     # the intermediate images' ground-truth positions go down the left arm and up the right one:
     # at least one is over the bottom row (y < 0.6), none over the empty area's top

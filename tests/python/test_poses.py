@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import vmserv
-from vmserv.poses import (
+from vmserv.geometry.poses import (
     format_pose,
     invert_pose,
     look_down_pose,

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 import vmserv
-from vmserv.poses import look_down_pose, parse_pose
-from vmserv.scene import Scene, Texture, default_scene_path
+from vmserv.geometry.poses import look_down_pose, parse_pose
+from vmserv.sim.scene import Scene, Texture, default_scene_path
 
 CAM = vmserv.CameraIntrinsics(600.0, 600.0, 320.0, 240.0, 640, 480)
 BACKGROUND, PAPER = 30, 220

@@ -1,0 +1,68 @@
+#include "vmserv/control/feature_tracker.hpp"
+
+#include <cmath>
+#include <unordered_map>
+
+#include <opencv2/imgproc.hpp>
+#include <visp3/klt/vpKltOpencv.h>
+
+namespace vmserv {
+
+FeatureTracker::FeatureTracker(const TrackerParams &params)
+    : m_params(params)
+    , m_klt(std::make_unique<vpKltOpencv>()) {
+  m_klt->setMaxFeatures(params.maxFeatures);
+  m_klt->setWindowSize(params.window);
+  m_klt->setPyramidLevels(params.levels);
+  m_klt->setMinEigThreshold(params.minEig);
+  m_klt->setUseHarris(1);
+}
+
+FeatureTracker::~FeatureTracker() = default;
+
+double patchNcc(const cv::Mat &a, cv::Point2f pa, const cv::Mat &b, cv::Point2f pb, int side) {
+  cv::Mat qa, qb;
+  cv::getRectSubPix(a, cv::Size(side, side), pa, qa, CV_32F);
+  cv::getRectSubPix(b, cv::Size(side, side), pb, qb, CV_32F);
+  cv::Scalar ma, sa, mb, sb;
+  cv::meanStdDev(qa, ma, sa);
+  cv::meanStdDev(qb, mb, sb);
+  if (sa[0] < 1.0 || sb[0] < 1.0)
+    return -1.0; // flat: nothing to track
+  const double n = static_cast<double>(side) * side;
+  const double cov = (qa - ma[0]).dot(qb - mb[0]) / n;
+  return cov / (sa[0] * sb[0]);
+}
+
+void FeatureTracker::track(const cv::Mat &reference, const std::vector<cv::Point2f> &points,
+                           const std::vector<long> &ids, const cv::Mat &current, std::vector<long> &outIds,
+                           std::vector<cv::Point2f> &outPoints) {
+  outIds.clear();
+  outPoints.clear();
+  if (points.empty())
+    return;
+  std::unordered_map<long, cv::Point2f> before;
+  for (std::size_t i = 0; i < ids.size(); ++i)
+    before.emplace(ids[i], points[i]);
+  m_klt->initTracking(reference, points, ids);
+  m_klt->track(current);
+  const std::vector<cv::Point2f> pts = m_klt->getFeatures();
+  const std::vector<long> kept = m_klt->getFeaturesId();
+  const float border = 0.5f * m_params.patch + 1.0f;
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    const cv::Point2f &p = pts[i];
+    if (!(std::isfinite(p.x) && std::isfinite(p.y)))
+      continue;
+    if (p.x < border || p.y < border || p.x > current.cols - 1 - border || p.y > current.rows - 1 - border)
+      continue;
+    const auto it = before.find(kept[i]);
+    if (it == before.end())
+      continue;
+    if (patchNcc(reference, it->second, current, p, m_params.patch) < m_params.minNcc)
+      continue;
+    outIds.push_back(kept[i]);
+    outPoints.push_back(p);
+  }
+}
+
+} // namespace vmserv

@@ -1,0 +1,237 @@
+#include "vmserv/geometry/homography.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <random>
+#include <set>
+#include <sstream>
+#include <utility>
+
+#include <visp3/vision/vpHomography.h>
+
+namespace vmserv {
+namespace {
+
+// Smallest singular value of the centred point cloud relative to the largest: 0 for collinear points.
+double collinearity(const Points2 &p) {
+  const Eigen::RowVector2d mean = p.colwise().mean();
+  const Eigen::Matrix2d cov = (p.rowwise() - mean).transpose() * (p.rowwise() - mean);
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(cov);
+  const double lmax = es.eigenvalues()(1);
+  if (lmax <= 0.0)
+    return 0.0;
+  return std::sqrt(std::max(0.0, es.eigenvalues()(0)) / lmax);
+}
+
+int distinctCount(const Points2 &p, double tol) {
+  std::set<std::pair<long long, long long>> cells;
+  for (Eigen::Index i = 0; i < p.rows(); ++i)
+    cells.insert({std::llround(p(i, 0) / tol), std::llround(p(i, 1) / tol)});
+  return static_cast<int>(cells.size());
+}
+
+bool sampleDegenerate(const Points2 &p, const int idx[4]) {
+  // Any three of the four points (nearly) collinear makes the minimal problem ill-posed.
+  for (int a = 0; a < 4; ++a)
+    for (int b = a + 1; b < 4; ++b)
+      for (int c = b + 1; c < 4; ++c) {
+        const Eigen::Vector2d u = p.row(idx[b]) - p.row(idx[a]);
+        const Eigen::Vector2d v = p.row(idx[c]) - p.row(idx[a]);
+        const double area2 = std::abs(u.x() * v.y() - u.y() * v.x());
+        const double scale = std::max(u.squaredNorm(), v.squaredNorm());
+        if (scale <= 0.0 || area2 < 1e-3 * scale)
+          return true;
+      }
+  return false;
+}
+
+Eigen::Matrix3d fitDLT(const Points2 &pb, const Points2 &pa, const std::vector<int> &rows) {
+  std::vector<double> xb, yb, xa, ya;
+  xb.reserve(rows.size());
+  yb.reserve(rows.size());
+  xa.reserve(rows.size());
+  ya.reserve(rows.size());
+  for (int r : rows) {
+    xb.push_back(pb(r, 0));
+    yb.push_back(pb(r, 1));
+    xa.push_back(pa(r, 0));
+    ya.push_back(pa(r, 1));
+  }
+  vpHomography H;
+  vpHomography::DLT(xb, yb, xa, ya, H, true);
+  Eigen::Matrix3d G;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j)
+      G(i, j) = H[i][j];
+  const double n = G.norm();
+  if (!(n > 0.0) || !G.allFinite())
+    return Eigen::Matrix3d::Zero();
+  return G / n;
+}
+
+} // namespace
+
+void checkCorrespondences(const Points2 &pb, const Points2 &pa, int minCount) {
+  if (pb.rows() != pa.rows()) {
+    std::ostringstream os;
+    os << "correspondences: points_b has " << pb.rows() << " rows but points_a has " << pa.rows();
+    throw InvalidInput(os.str());
+  }
+  if (pb.rows() < minCount) {
+    std::ostringstream os;
+    os << "correspondences: need at least " << minCount << ", got " << pb.rows();
+    throw InvalidInput(os.str());
+  }
+  requireFinite(pb, "points_b");
+  requireFinite(pa, "points_a");
+  const char *names[2] = {"points_b", "points_a"};
+  const Points2 *sets[2] = {&pb, &pa};
+  for (int s = 0; s < 2; ++s) {
+    const Points2 &p = *sets[s];
+    const double extent = std::max(1e-12, (p.colwise().maxCoeff() - p.colwise().minCoeff()).maxCoeff());
+    if (distinctCount(p, 1e-9 * std::max(1.0, extent)) < 4) {
+      std::ostringstream os;
+      os << "correspondences: " << names[s] << " has fewer than 4 distinct points (repeated points)";
+      throw InvalidInput(os.str());
+    }
+    if (collinearity(p) < 1e-6) {
+      std::ostringstream os;
+      os << "correspondences: " << names[s] << " are all collinear (degenerate configuration)";
+      throw InvalidInput(os.str());
+    }
+  }
+}
+
+Eigen::Matrix3d homographyDLT(const Points2 &pb, const Points2 &pa) {
+  checkCorrespondences(pb, pa);
+  std::vector<int> rows(pb.rows());
+  for (int i = 0; i < static_cast<int>(rows.size()); ++i)
+    rows[i] = i;
+  const Eigen::Matrix3d G = fitDLT(pb, pa, rows);
+  if (G.isZero())
+    throw InvalidInput("homography: the DLT system is degenerate");
+  return G;
+}
+
+Eigen::VectorXd transferErrors(const Eigen::Matrix3d &aGb, const Points2 &pb, const Points2 &pa) {
+  Eigen::VectorXd e(pb.rows());
+  for (Eigen::Index i = 0; i < pb.rows(); ++i) {
+    const Eigen::Vector3d q = aGb * Eigen::Vector3d(pb(i, 0), pb(i, 1), 1.0);
+    if (std::abs(q.z()) < 1e-12) {
+      e(i) = std::numeric_limits<double>::infinity();
+      continue;
+    }
+    e(i) = std::hypot(q.x() / q.z() - pa(i, 0), q.y() / q.z() - pa(i, 1));
+  }
+  return e;
+}
+
+HomographyFit estimateHomography(const Points2 &pb, const Points2 &pa, const RansacOptions &opt) {
+  if (!(opt.thresholdPx > 0.0) || !std::isfinite(opt.thresholdPx))
+    throw InvalidInput("ransac options: threshold_px must be a positive finite number");
+  if (opt.maxIterations < 1)
+    throw InvalidInput("ransac options: max_iterations must be at least 1");
+  if (!(opt.confidence > 0.0 && opt.confidence < 1.0))
+    throw InvalidInput("ransac options: confidence must lie in (0, 1)");
+  checkCorrespondences(pb, pa, std::max(4, opt.minInliers));
+  const int n = static_cast<int>(pb.rows());
+  std::mt19937 rng(opt.seed);
+  std::uniform_int_distribution<int> pick(0, n - 1);
+
+  std::vector<int> best;
+  double bestScore = std::numeric_limits<double>::infinity();
+  int iterations = 0, needed = opt.maxIterations;
+  const double t2 = opt.thresholdPx * opt.thresholdPx;
+  for (; iterations < needed && iterations < opt.maxIterations; ++iterations) {
+    int idx[4];
+    for (int k = 0; k < 4; ++k) {
+      bool fresh;
+      do {
+        idx[k] = pick(rng);
+        fresh = true;
+        for (int j = 0; j < k; ++j)
+          fresh = fresh && idx[j] != idx[k];
+      } while (!fresh);
+    }
+    if (sampleDegenerate(pb, idx) || sampleDegenerate(pa, idx))
+      continue;
+    const Eigen::Matrix3d G = fitDLT(pb, pa, {idx[0], idx[1], idx[2], idx[3]});
+    if (G.isZero())
+      continue;
+    const Eigen::VectorXd e = transferErrors(G, pb, pa);
+    std::vector<int> in;
+    double score = 0.0; // MSAC: truncated quadratic cost
+    for (int i = 0; i < n; ++i) {
+      const double e2 = e(i) * e(i);
+      if (e2 <= t2) {
+        in.push_back(i);
+        score += e2;
+      } else {
+        score += t2;
+      }
+    }
+    if (score < bestScore) {
+      bestScore = score;
+      best = std::move(in);
+      const double w = static_cast<double>(best.size()) / n;
+      const double pOk = std::pow(w, 4);
+      if (pOk >= 1.0 - 1e-12)
+        needed = iterations + 1;
+      else if (pOk > 0.0)
+        needed = static_cast<int>(std::ceil(std::log(1.0 - opt.confidence) / std::log(1.0 - pOk)));
+    }
+  }
+  if (static_cast<int>(best.size()) < std::max(4, opt.minInliers)) {
+    std::ostringstream os;
+    os << "homography: no consensus, only " << best.size() << " of " << n << " correspondences agree within "
+       << opt.thresholdPx << " px";
+    throw InvalidInput(os.str());
+  }
+  // Refit on the consensus until the inlier set no longer changes.
+  Eigen::Matrix3d G = fitDLT(pb, pa, best);
+  std::vector<int> in = best;
+  for (int round = 0; round < 10 && !G.isZero(); ++round) {
+    const Eigen::VectorXd e = transferErrors(G, pb, pa);
+    std::vector<int> next;
+    for (int i = 0; i < n; ++i)
+      if (e(i) <= opt.thresholdPx)
+        next.push_back(i);
+    if (next == in)
+      break;
+    if (static_cast<int>(next.size()) < 4)
+      break;
+    in = std::move(next);
+    G = fitDLT(pb, pa, in);
+  }
+  if (G.isZero() || static_cast<int>(in.size()) < std::max(4, opt.minInliers)) {
+    std::ostringstream os;
+    os << "homography: no consensus after refinement (" << in.size() << " of " << n << " inliers)";
+    throw InvalidInput(os.str());
+  }
+  // Post-check: the reported inliers are exactly those within the threshold of the returned model.
+  const Eigen::VectorXd e = transferErrors(G, pb, pa);
+  HomographyFit fit;
+  fit.aGb = G;
+  fit.inliers.assign(n, false);
+  double sum2 = 0.0;
+  for (int i = 0; i < n; ++i) {
+    if (e(i) <= opt.thresholdPx) {
+      fit.inliers[i] = true;
+      ++fit.numInliers;
+      sum2 += e(i) * e(i);
+      fit.maxErrorPx = std::max(fit.maxErrorPx, e(i));
+    }
+  }
+  if (fit.numInliers < std::max(4, opt.minInliers)) {
+    std::ostringstream os;
+    os << "homography: no consensus, only " << fit.numInliers << " of " << n
+       << " correspondences within the threshold of the refined model";
+    throw InvalidInput(os.str());
+  }
+  fit.rmsErrorPx = std::sqrt(sum2 / fit.numInliers);
+  fit.iterations = iterations;
+  return fit;
+}
+
+} // namespace vmserv

@@ -1,0 +1,429 @@
+"""``vmserv demo``: the whole pipeline on the default scene, with the pybullet arm.
+
+1. The default scene's image base is acquired and its memory built, once: both are cached under
+   ``$VMSERV_CACHE`` (default ``~/.cache/vmserv``) in a folder keyed by a hash of the scene (its
+   file and photographs), the acquisition settings and the vmserv version.
+2. The initial image is rendered at the scene's ``demo.start`` pose and the desired one at
+   ``demo.goal``; they share no point (checked through the memory).
+3. The image path is planned through the memory (``vmserv.memory.planning.plan_path``).
+4. The controller (``vmserv.control.controller.make_controller``) drives the arm
+   (``vmserv.robots.arm``): the eye-in-hand image is rendered by the scene renderer from the
+   arm's camera pose at each step.
+5. Written to the output folder: ``demo.mp4`` (or ``demo.gif``), the figures
+   (``fig5_reprojection.png``, ``fig6_principal_point.png``, ``camera_path_3d.png``,
+   ``trajectory_2d.png``), ``summary.json``, the run's log (``run/``) and the path
+   (``image_path.npz``).
+
+The ground-truth poses (the base's ``poses.json``, the arm's camera pose) serve the figures and
+the summary's errors only; the controller never sees them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["DemoRecorder", "cache_root", "prepare_memory", "register", "run_demo"]
+
+#: Render a video frame every this many control steps.
+FRAME_EVERY = 3
+#: Frames per second of the video: with a frame every 3 steps of 0.04 s, it plays 3x faster
+#: than the run.
+VIDEO_FPS = 25.0
+#: Size of each half of the video frame.
+HALF_SIZE = (320, 240)
+#: Dark border around the eye-in-hand image (fraction a side) where the reprojected points of
+#: the next images show before they enter the field of view.
+EYE_MARGIN = 0.2
+#: Also save the frame of every this many steps as a PNG (frame_NNNN.png).
+KEEP_FRAME_EVERY = 150
+DT = 0.04
+MAX_STEPS = 4000
+
+
+def cache_root() -> Path:
+    """``$VMSERV_CACHE`` or ``~/.cache/vmserv``."""
+    env = os.environ.get("VMSERV_CACHE")
+    return Path(env) if env else Path.home() / ".cache" / "vmserv"
+
+
+def _scene_key(scene: Any, settings: Any) -> str:
+    import vmserv
+
+    h = hashlib.sha256()
+    if scene.path is not None:
+        h.update(Path(scene.path).read_bytes())
+    for t in scene.textures:
+        h.update(Path(t.image_path).read_bytes())
+        h.update(np.ascontiguousarray(t.corners).tobytes())
+    h.update(json.dumps(settings.to_dict(), sort_keys=True).encode())
+    h.update(str(vmserv.__version__).encode())
+    return h.hexdigest()[:16]
+
+
+def prepare_memory(
+    scene: Any, *, cache_dir: Path | None = None, fresh: bool = False, progress: bool = True
+) -> tuple[Path, Path, bool]:
+    """The cached base and memory of ``scene``: (base folder, memory folder, reused?).
+
+    A folder is reused only when its ``complete`` marker exists (an interrupted build is
+    redone); ``fresh`` rebuilds it.
+    """
+    from vmserv.memory.visual_memory import build_memory
+    from vmserv.sim.acquisition import AcquisitionSettings, acquire
+
+    settings = AcquisitionSettings.from_dict(scene.acquisition)
+    root = (cache_dir or cache_root()) / f"demo-{_scene_key(scene, settings)}"
+    base, mem, done = root / "base", root / "memory", root / "complete"
+    if fresh and root.exists():
+        shutil.rmtree(root)
+    if done.is_file():
+        return base, mem, True
+    if root.exists():
+        shutil.rmtree(root)
+    root.mkdir(parents=True)
+    _say(f"acquiring the image base of the scene into {base}", progress)
+    acquire(scene, base, settings, overwrite=True, progress=progress)
+    _say(f"building the visual memory into {mem}", progress)
+    build_memory(base, mem, progress=progress)
+    done.write_text(json.dumps({"settings": settings.to_dict()}) + "\n")
+    return base, mem, False
+
+
+def _say(msg: str, enabled: bool = True) -> None:
+    if enabled:
+        print(f"[demo] {msg}", file=sys.stderr, flush=True)
+
+
+def _attracted_from(result: dict) -> int:
+    a = result.get("attracted")
+    if a is None:
+        return int(result.get("i_star", 0))
+    if isinstance(a, (list, tuple, np.ndarray)):
+        return int(min(a)) if len(a) else int(result.get("i_star", 0))
+    return int(a)
+
+
+def _attracted_text(result: dict) -> str:
+    a = result.get("attracted")
+    if isinstance(a, (list, tuple, np.ndarray)):
+        a = list(a)
+        return f"{a[0]}-{a[-1]}" if len(a) > 2 else ",".join(map(str, a))
+    return str(a)
+
+
+class DemoRecorder:
+    """The ``on_step`` callback of the run: records tG_0 every step and writes video frames.
+
+    Parameters
+    ----------
+    controller : the bound controller
+    robot : the arm (``render_external``) or any robot (then the left half shows a blank)
+    writer : :class:`vmserv.experiments.video.FrameWriter`, or None for no video
+    frame_every : write a frame every this many steps (and at the last step)
+    """
+
+    def __init__(
+        self, controller: Any, robot: Any, writer: Any = None, frame_every: int = FRAME_EVERY
+    ) -> None:
+        self.controller = controller
+        self.robot = robot
+        self.writer = writer
+        self.frame_every = max(1, int(frame_every))
+        self.homographies: list[np.ndarray | None] = []
+        self.robot_statuses: dict[str, int] = {}
+        self.last_frame: np.ndarray | None = None
+        self.frame_at: dict[int, np.ndarray] = {}
+        self.frames_drawn: list[int] = []
+        self.keep_frames: set[int] = set()
+        self.render_ms = 0.0
+        #: keywords of ``render_external`` (eye, target, fov_deg)
+        self.external_view: dict[str, Any] = {}
+
+    def eye_in_hand(self, k: int, result: dict, image: np.ndarray) -> np.ndarray:
+        from vmserv.experiments.video import draw_eye_in_hand
+
+        ctl = self.controller
+        _, tracked, _ = ctl.tracked_points()
+        u0, v0, u1, v1 = ctl.free_area
+        first = _attracted_from(result)
+        rep = []
+        for i in range(max(first, 0), ctl.num_images):
+            p = np.asarray(ctl.reprojected(i), dtype=float).reshape(-1, 2)
+            out = (p[:, 0] < u0) | (p[:, 0] > u1) | (p[:, 1] < v0) | (p[:, 1] > v1)
+            rep.append(p[out])
+        rep_pts = np.vstack(rep) if rep else np.zeros((0, 2))
+        text = [
+            f"step {k}  {result['status']}  attracted {_attracted_text(result)}",
+            f"tracked {result['num_tracked']}  i* {result.get('i_star')}  "
+            f"V {result.get('potential', float('nan')):.3g}",
+        ]
+        return draw_eye_in_hand(
+            image,
+            tracked=tracked,
+            reprojected=rep_pts,
+            free_area=(u0, v0, u1, v1),
+            text=text,
+            size=HALF_SIZE,
+            margin=EYE_MARGIN,
+        )
+
+    def frame(self, k: int, result: dict, image: np.ndarray) -> np.ndarray:
+        from vmserv.experiments.video import side_by_side
+
+        t0 = time.perf_counter()
+        right = self.eye_in_hand(k, result, image)
+        if hasattr(self.robot, "render_external"):
+            left = self.robot.render_external(*HALF_SIZE, trajectory=True, **self.external_view)
+        else:
+            left = np.full((HALF_SIZE[1], HALF_SIZE[0], 3), 60, np.uint8)
+        self.render_ms += 1e3 * (time.perf_counter() - t0)
+        return side_by_side(left, right)
+
+    def __call__(self, k: int, result: dict, wMc: np.ndarray, image: np.ndarray) -> None:
+        G = self.controller.current_homography(0)
+        self.homographies.append(None if G is None else np.array(G, dtype=float))
+        last = getattr(self.robot, "last_step", None)
+        st = getattr(last, "status", None)
+        if st is not None:
+            name = getattr(st, "value", str(st))
+            self.robot_statuses[name] = self.robot_statuses.get(name, 0) + 1
+        terminal = result["status"] in ("CONVERGED", "STALLED")
+        if self.writer is None and k not in self.keep_frames and not terminal:
+            return
+        if k % self.frame_every == 0 or terminal or k in self.keep_frames:
+            f = self.frame(k, result, image)
+            self.frames_drawn.append(k)
+            self.last_frame = f
+            if k in self.keep_frames:
+                self.frame_at[k] = f
+            if self.writer is not None:
+                self.writer.append(f)
+
+
+def _external_view(scene: Any) -> dict[str, Any]:
+    """Viewpoint of the external view: in front of the scene, high enough to see the arm."""
+    xmin, ymin, xmax, ymax = scene.bounds()
+    bx, by = (xmin + xmax) / 2, (ymin + ymax) / 2
+    return {"eye": [bx + 0.3, by - 2.6, 2.4], "target": [bx, by + 0.2, 0.6], "fov_deg": 58.0}
+
+
+def _external_view_setup(arm: Any, scene: Any) -> None:
+    for t in scene.textures:
+        arm.add_textured_quad(t.image_path, t.corners)
+
+
+def run_demo(
+    out_dir: str | Path,
+    robot: str = "arm",
+    fresh: bool = False,
+    progress: bool = True,
+    *,
+    scene: str = "default",
+    video: bool = True,
+    max_steps: int = MAX_STEPS,
+    cache_dir: str | Path | None = None,
+) -> dict:
+    """Run the demonstration; returns the summary (also written to ``out_dir/summary.json``).
+
+    Parameters
+    ----------
+    out_dir : folder of the outputs (created)
+    robot : ``"arm"`` (the pybullet arm) or ``"camera"`` (the free-flying camera)
+    fresh : rebuild the cached image base and memory
+    progress : progress bars and messages on stderr
+    scene : the scene ("default" or a scene file with a ``demo`` block)
+    video : write the video
+    max_steps : bound on the control steps
+    cache_dir : where the base and memory are cached (default :func:`cache_root`)
+
+    The summary's ``status`` is the run's final status (``CONVERGED`` on success).
+    """
+    from vmserv.control.controller import make_controller
+    from vmserv.control.servo import run_servo
+    from vmserv.experiments import figures
+    from vmserv.experiments.video import FrameWriter
+    from vmserv.geometry.poses import pose_distance
+    from vmserv.memory.planning import plan_path
+    from vmserv.memory.visual_memory import VisualMemory
+    from vmserv.robots.base import make_robot
+    from vmserv.sim.acquisition import load_poses
+    from vmserv.sim.scene import Scene
+
+    t_start = time.perf_counter()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    sc = Scene.load(scene)
+    if "start" not in sc.demo or "goal" not in sc.demo:
+        raise ValueError(f"scene {scene!r} has no demo start and goal poses")
+    start, goal = sc.demo["start"], sc.demo["goal"]
+
+    t0 = time.perf_counter()
+    base, mem_dir, reused = prepare_memory(
+        sc, cache_dir=Path(cache_dir) if cache_dir else None, fresh=fresh, progress=progress
+    )
+    t_memory = time.perf_counter() - t0
+    _say(f"{'reused' if reused else 'built'} the memory {mem_dir} ({t_memory:.1f} s)", progress)
+
+    initial, desired = sc.render(start), sc.render(goal)
+    t0 = time.perf_counter()
+    with VisualMemory.open(mem_dir) as memory:
+        path = plan_path(memory, initial, desired)
+    t_plan = time.perf_counter() - t0
+    shared = np.intersect1d(path.point_ids[0], path.point_ids[-1])
+    if len(shared):
+        raise ValueError(
+            f"the initial and desired images share {len(shared)} points: the demo wants a start "
+            "and a goal far apart"
+        )
+    matches = [len(path.matching_set(i)) for i in range(path.num_images - 1)]
+    _say(
+        f"planned a path of {path.num_images} images ({t_plan:.1f} s): "
+        f"{' -> '.join(path.names)}; matches {matches}",
+        progress,
+    )
+    path.save(out / "image_path.npz")
+
+    ctl = make_controller(path)
+    if robot == "arm":
+        xmin, ymin, xmax, ymax = sc.bounds()
+        rob = make_robot("arm", start, base_xy=((xmin + xmax) / 2, (ymin + ymax) / 2))
+        try:
+            _external_view_setup(rob, sc)
+        except Exception:
+            rob.close()
+            raise
+    elif robot == "camera":
+        rob = make_robot("camera", start)
+    else:
+        raise ValueError(f"--robot: expected 'arm' or 'camera', got {robot!r}")
+
+    writer = FrameWriter(out / "demo.mp4", fps=VIDEO_FPS) if video else None
+    recorder = DemoRecorder(ctl, rob, writer)
+    recorder.keep_frames = set(range(0, max_steps, KEEP_FRAME_EVERY))
+    if robot == "arm":
+        recorder.external_view = _external_view(sc)
+    render_times: list[float] = []
+
+    def render(wMc: np.ndarray) -> np.ndarray:
+        t = time.perf_counter()
+        image = sc.render(wMc)
+        render_times.append(time.perf_counter() - t)
+        return image
+
+    try:
+        run = run_servo(
+            ctl,
+            rob,
+            render,
+            dt=DT,
+            max_steps=max_steps,
+            goal=goal,
+            on_step=recorder,
+            progress=progress,
+        )
+        final_wMc = rob.pose()
+    finally:
+        video_path = writer.close() if writer is not None else None
+        if hasattr(rob, "close"):
+            rob.close()
+    run.save(out / "run")
+
+    import cv2
+
+    if recorder.last_frame is not None:
+        cv2.imwrite(str(out / "frame_last.png"), recorder.last_frame[..., ::-1])
+    for k, f in sorted(recorder.frame_at.items()):
+        cv2.imwrite(str(out / f"frame_{k:04d}.png"), f[..., ::-1])
+    np.save(out / "run" / "homographies_0.npy", _stack(recorder.homographies))
+
+    # Ground truth of the path images, for the figures only.
+    gt = load_poses(base / "poses.json")
+    view_poses = [start] + [gt[n] for n in path.names[1:-1] if n in gt] + [goal]
+    poses = np.array(run.poses)
+    figures.plot_reprojection_on_first_image(path, out / "fig5_reprojection.png")
+    figures.plot_principal_point_trajectory(
+        path, recorder.homographies, out / "fig6_principal_point.png"
+    )
+    figures.plot_camera_path_3d(
+        poses, out / "camera_path_3d.png", sc, view_poses=view_poses, goal=goal
+    )
+    figures.plot_trajectories_2d(
+        {f"{robot} (proposed)": poses},
+        out / "trajectory_2d.png",
+        scene=sc,
+        views=view_poses,
+        title="camera trajectory over the scene (path images: ground truth)",
+    )
+
+    summary = run.summary()
+    t_err, r_err = pose_distance(final_wMc, goal)
+    summary.update(
+        final_translation_error_m=t_err,
+        final_rotation_error_deg=r_err,
+        robot=robot,
+        robot_statuses=recorder.robot_statuses,
+        path_images=list(path.names),
+        path_matches=matches,
+        memory_reused=reused,
+        memory_time_s=t_memory,
+        planning_time_s=t_plan,
+        video=str(video_path.name) if video_path else None,
+        video_frames=writer.frames_written if writer is not None else 0,
+        eye_in_hand_render_ms_median=1e3 * float(np.median(render_times)) if render_times else 0,
+        video_frame_ms_mean=recorder.render_ms / max(len(recorder.frames_drawn), 1),
+        total_wall_time_s=time.perf_counter() - t_start,
+    )
+    with open(out / "summary.json", "w") as f:
+        json.dump(summary, f, indent=2)
+    return summary
+
+
+def _stack(Gs: list) -> np.ndarray:
+    return np.array([np.full((3, 3), np.nan) if G is None else G for G in Gs])
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    summary = run_demo(
+        args.out,
+        robot=args.robot,
+        fresh=args.rebuild,
+        progress=not args.quiet,
+        video=not args.no_video,
+    )
+    print(json.dumps(summary, indent=2))
+    ok = summary["status"] == "CONVERGED"
+    if not ok:
+        print(f"vmserv demo: the run ended with status {summary['status']}", file=sys.stderr)
+    return 0 if ok else 1
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``vmserv demo``."""
+    p = subparsers.add_parser(
+        "demo",
+        help="the whole pipeline on the default scene, on the pybullet arm, with a video",
+        description="Acquire the default scene's image base and build its memory (cached), "
+        "plan an image path between two views that share no point, run the controller on the "
+        "arm, and write a video, the figures and summary.json to --out. Exit 0 when the run "
+        "converges, 1 otherwise.",
+    )
+    p.add_argument("--out", default="out/demo", help="output folder (default: out/demo)")
+    p.add_argument(
+        "--robot", choices=["arm", "camera"], default="arm", help="robot carrying the camera"
+    )
+    p.add_argument(
+        "--rebuild", action="store_true", help="rebuild the cached image base and memory"
+    )
+    p.add_argument("--no-video", action="store_true", help="skip the video")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_demo)

@@ -1,0 +1,257 @@
+"""Robust pairwise matching and the base graph (Section II.A).
+
+Two images are matched in two stages: descriptor matching (mutual nearest neighbours that also
+pass Lowe's ratio test), then a seeded RANSAC homography (the scene is planar) through the bound
+``vmserv.estimate_homography``, so that only geometrically consistent matches remain.
+
+The graph has a node per image and an edge where at least ``min_matches`` points match,
+weighted by 1 / #matches. The paper's threshold is 4, the algebraic minimum of a homography;
+but any 4 correspondences, right or wrong, fit a homography exactly, so 4 verified matches prove
+nothing. The default asks for 12 (see docs/memory.md); ``min_matches=4`` gives the paper's rule.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import zlib
+from dataclasses import dataclass
+
+import cv2
+import networkx as nx
+import numpy as np
+
+from vmserv._core import estimate_homography, homography_dlt
+from vmserv.memory.features import Features
+
+
+@dataclass(frozen=True)
+class MatchSettings:
+    """How two images are matched.
+
+    Attributes
+    ----------
+    ratio : float
+        Lowe's ratio: nearest over second-nearest descriptor distance must be below it.
+    mutual : bool
+        Keep only mutual nearest neighbours.
+    threshold_px : float
+        RANSAC inlier threshold on the transfer error, pixels.
+    max_iterations : int
+        RANSAC iterations cap.
+    min_matches : int
+        Verified matches for an edge of the graph (and for a query to be joined to it).
+    seed : int
+        Base seed; each pair's RANSAC seed is derived from it and the two image names, so that a
+        pair's result does not depend on the order or the set of the other images.
+    """
+
+    ratio: float = 0.8
+    mutual: bool = True
+    threshold_px: float = 2.5
+    max_iterations: int = 2000
+    min_matches: int = 12
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.min_matches < 4:
+            raise ValueError("match settings: min_matches must be at least 4")
+        if not 0.0 < self.ratio <= 1.0:
+            raise ValueError("match settings: ratio must lie in (0, 1]")
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> MatchSettings:
+        return cls(**d)
+
+
+@dataclass
+class PairMatch:
+    """The verified matches of two images a and b.
+
+    Attributes
+    ----------
+    pairs : ndarray
+        (m, 2) int64 point indices (index in a, index in b) of the verified matches.
+    G : ndarray or None
+        (3, 3) pixel homography aGb with p_a ~ aGb p_b, or None when no model was found.
+    num_putative : int
+        Descriptor matches before the geometric verification.
+    rms_error_px : float
+        RMS transfer error of the verified matches, pixels (nan when none).
+    """
+
+    pairs: np.ndarray
+    G: np.ndarray | None
+    num_putative: int
+    rms_error_px: float = float("nan")
+
+    @property
+    def num_matches(self) -> int:
+        return len(self.pairs)
+
+    def is_edge(self, min_matches: int) -> bool:
+        return self.G is not None and self.num_matches >= min_matches
+
+
+def pair_seed(name_a: str, name_b: str, seed: int = 0) -> int:
+    """A RANSAC seed that depends only on the two names (order-free) and a base seed."""
+    key = "\0".join(sorted((name_a, name_b)))
+    return (zlib.crc32(key.encode()) ^ (seed * 2654435761)) & 0xFFFFFFFF
+
+
+def match_descriptors(
+    desc_a: np.ndarray, desc_b: np.ndarray, ratio: float = 0.8, mutual: bool = True
+) -> np.ndarray:
+    """Putative matches by descriptor distance (Euclidean).
+
+    Parameters
+    ----------
+    desc_a, desc_b : ndarray
+        (n_a, d) and (n_b, d) float32 descriptors.
+    ratio : float
+        Lowe's ratio test threshold (1 disables it).
+    mutual : bool
+        Keep only pairs that are each other's nearest neighbour.
+
+    Returns
+    -------
+    ndarray
+        (m, 2) int64 index pairs (i in a, j in b), sorted by i.
+    """
+    if len(desc_a) < 2 or len(desc_b) < 2:
+        return np.zeros((0, 2), np.int64)
+    da = np.ascontiguousarray(desc_a, np.float32)
+    db = np.ascontiguousarray(desc_b, np.float32)
+    bf = cv2.BFMatcher(cv2.NORM_L2)
+    knn = bf.knnMatch(da, db, k=2)
+    ab = np.array([[m[0].trainIdx, m[0].distance, m[1].distance] for m in knn])
+    keep = ab[:, 1] < ratio * ab[:, 2]
+    i = np.nonzero(keep)[0]
+    j = ab[keep, 0].astype(np.int64)
+    if mutual and len(i):
+        back = bf.match(db, da)
+        ba = np.empty(len(db), np.int64)
+        for m in back:
+            ba[m.queryIdx] = m.trainIdx
+        ok = ba[j] == i
+        i, j = i[ok], j[ok]
+    return np.column_stack([i, j]).astype(np.int64)
+
+
+def verify_matches(
+    points_a: np.ndarray,
+    points_b: np.ndarray,
+    pairs: np.ndarray,
+    settings: MatchSettings,
+    seed: int = 0,
+) -> PairMatch:
+    """Keep the putative matches consistent with one homography p_a ~ aGb p_b.
+
+    Parameters
+    ----------
+    points_a, points_b : ndarray
+        (n_a, 2) and (n_b, 2) pixel coordinates (u, v) of the two images' points.
+    pairs : ndarray
+        (m, 2) putative index pairs (i in a, j in b).
+    settings : MatchSettings
+    seed : int
+        RANSAC seed.
+
+    Returns
+    -------
+    PairMatch
+        With G refined by least squares on the inliers; empty when RANSAC finds fewer than
+        ``settings.min_matches`` inliers.
+    """
+    pairs = np.asarray(pairs, np.int64).reshape(-1, 2)
+    n = len(pairs)
+    empty = PairMatch(np.zeros((0, 2), np.int64), None, n)
+    if n < max(4, settings.min_matches):
+        return empty
+    pa = points_a[pairs[:, 0]]
+    pb = points_b[pairs[:, 1]]
+    try:
+        fit = estimate_homography(
+            pb,
+            pa,
+            threshold_px=settings.threshold_px,
+            max_iterations=settings.max_iterations,
+            min_inliers=settings.min_matches,
+            seed=seed,
+        )
+    except ValueError:  # no consensus, or a degenerate sample set
+        return empty
+    inl = np.asarray(fit.inliers, bool)
+    G = np.asarray(fit.G, np.float64)
+    try:  # least squares through all inliers, kept only if it does not lose inliers
+        G_ls = np.asarray(homography_dlt(pb[inl], pa[inl]), np.float64)
+        err_ls = _transfer_error(G_ls, pb, pa)
+        if np.count_nonzero(err_ls <= settings.threshold_px) >= inl.sum():
+            G = G_ls
+    except ValueError:
+        pass
+    err = _transfer_error(G, pb, pa)
+    inl = err <= settings.threshold_px
+    if inl.sum() < settings.min_matches or not _is_sane(G):
+        return empty
+    G = G / np.linalg.norm(G)
+    return PairMatch(pairs[inl], G, n, float(np.sqrt(np.mean(err[inl] ** 2))))
+
+
+def _transfer_error(G: np.ndarray, pb: np.ndarray, pa: np.ndarray) -> np.ndarray:
+    q = np.column_stack([pb, np.ones(len(pb))]) @ G.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        proj = q[:, :2] / q[:, 2:3]
+    e = np.linalg.norm(proj - pa, axis=1)
+    return np.where(np.isfinite(e), e, np.inf)
+
+
+def _is_sane(G: np.ndarray) -> bool:
+    """Reject non-finite or near-singular homographies."""
+    if not np.all(np.isfinite(G)):
+        return False
+    s = np.linalg.svd(G / np.linalg.norm(G), compute_uv=False)
+    return bool(s[2] > 1e-8 * s[0])
+
+
+def match_features(
+    a: Features, b: Features, settings: MatchSettings | None = None, seed: int = 0
+) -> PairMatch:
+    """Descriptor matching then geometric verification of two images' features (a to b)."""
+    s = settings or MatchSettings()
+    putative = match_descriptors(a.descriptors, b.descriptors, s.ratio, s.mutual)
+    return verify_matches(a.points, b.points, putative, s, seed)
+
+
+def homography_overlap(G: np.ndarray, width: int, height: int, step: int = 16) -> float:
+    """Fraction of image a seen by image b, by the homography p_a ~ aGb p_b.
+
+    A grid of pixels of a (every ``step`` pixels) is mapped to b by aGb^-1; the fraction that
+    falls inside b's width x height frame (in front) is returned.
+    """
+    u, v = np.meshgrid(np.arange(step / 2, width, step), np.arange(step / 2, height, step))
+    pa = np.stack([u.ravel(), v.ravel(), np.ones(u.size)])
+    pb = np.linalg.solve(G, pa)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ub, vb = pb[0] / pb[2], pb[1] / pb[2]
+    inside = (ub >= 0) & (ub < width) & (vb >= 0) & (vb < height)
+    return float(np.mean(inside))
+
+
+def build_graph(names: list[str], edges: dict[tuple[str, str], int]) -> nx.Graph:
+    """The base graph: a node per image, an edge per verified pair, weight 1 / #matches.
+
+    Parameters
+    ----------
+    names : list of str
+        Image names (nodes).
+    edges : dict
+        ``{(name_a, name_b): num_matches}`` of the pairs that are edges.
+    """
+    g = nx.Graph()
+    g.add_nodes_from(names)
+    for (a, b), m in edges.items():
+        g.add_edge(a, b, weight=1.0 / m, matches=int(m))
+    return g

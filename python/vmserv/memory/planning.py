@@ -1,0 +1,298 @@
+"""The image path (Section II.C): from an initial and a desired image to an ``ImagePath``.
+
+Both query images are located in the memory (k-NN voting, then robust matching with the best
+candidates) and joined to the base graph as new nodes; Dijkstra's algorithm (networkx) finds the
+lightest route (weights 1 / #matches). psi_0 is the initial image itself, psi_N the desired
+image itself, the images between come from the base.
+
+On the route, the matches of each consecutive pair are verified again and its homography
+re-estimated (seeded RANSAC, then least squares over the inliers); the point identities are
+chained by a union-find over these matches, so that a 3D point seen in several consecutive path
+images has one id. Every interest point of a path image is kept; a point matched with neither
+neighbour has an id of its own.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import cv2
+import networkx as nx
+import numpy as np
+
+from vmserv.memory.features import Features, as_grey
+from vmserv.memory.image_path import ImagePath
+from vmserv.memory.matching import PairMatch, match_features, pair_seed, verify_matches
+from vmserv.memory.visual_memory import NotLocatedError, VisualMemory
+
+
+class NoPathError(ValueError):
+    """The initial and desired images lie in parts of the graph that no edge joins."""
+
+
+class _UnionFind:
+    def __init__(self) -> None:
+        self.parent: dict = {}
+
+    def find(self, x):
+        self.parent.setdefault(x, x)
+        root = x
+        while self.parent[root] != root:
+            root = self.parent[root]
+        while self.parent[x] != root:
+            self.parent[x], x = root, self.parent[x]
+        return root
+
+    def union(self, a, b) -> None:
+        ra, rb = self.find(a), self.find(b)
+        if ra != rb:
+            self.parent[max(ra, rb)] = min(ra, rb)
+
+
+def chain_point_ids(num_points: list[int], matches: list[np.ndarray]) -> list[np.ndarray]:
+    """Global point ids chained along a path by union-find over consecutive matches.
+
+    Parameters
+    ----------
+    num_points : list of int
+        n_i, the number of points of each of the N + 1 images.
+    matches : list of ndarray
+        N arrays (m_i, 2) of point indices (in image i, in image i + 1).
+
+    Returns
+    -------
+    list of ndarray
+        Per image, (n_i,) int64 ids, numbered 0, 1, ... in order of first appearance along the
+        path. Matched points share an id; ids are unique within an image.
+    """
+    uf = _UnionFind()
+    for i, m in enumerate(matches):
+        for a, b in np.asarray(m, np.int64).reshape(-1, 2):
+            uf.union((i, int(a)), (i + 1, int(b)))
+    next_id = 0
+    root_id: dict = {}
+    out = []
+    for i, n in enumerate(num_points):
+        ids = np.empty(n, np.int64)
+        for j in range(n):
+            r = uf.find((i, j))
+            if r not in root_id:
+                root_id[r] = next_id
+                next_id += 1
+            ids[j] = root_id[r]
+        if len(np.unique(ids)) != n:  # two points of one image merged: split them apart
+            seen: set[int] = set()
+            for j in range(n):
+                if int(ids[j]) in seen:
+                    ids[j] = next_id
+                    next_id += 1
+                seen.add(int(ids[j]))
+        out.append(ids)
+    return out
+
+
+def _flip(pm: PairMatch) -> PairMatch:
+    G = None if pm.G is None else np.linalg.inv(pm.G)
+    if G is not None:
+        G = G / np.linalg.norm(G)
+    return PairMatch(pm.pairs[:, ::-1].copy(), G, pm.num_putative, pm.rms_error_px)
+
+
+def plan_path(
+    memory: VisualMemory,
+    initial_image: np.ndarray,
+    desired_image: np.ndarray,
+    *,
+    initial_name: str = "initial",
+    desired_name: str = "desired",
+    k: int = 5,
+    candidates: int = 16,
+    include_images: bool = True,
+) -> ImagePath:
+    """Plan the image path from an initial to a desired image through the memory.
+
+    Parameters
+    ----------
+    memory : VisualMemory
+        An open memory.
+    initial_image, desired_image : ndarray
+        (H, W) uint8 grey images (BGR is converted), taken by the memory's camera.
+    initial_name, desired_name : str
+        Names of the two query images in the path (must differ from the base names).
+    k, candidates : int
+        k-NN votes a descriptor, and top-voted base images verified for each query.
+    include_images : bool
+        Put the grey images in ``ImagePath.images``.
+
+    Returns
+    -------
+    ImagePath
+        names [initial, base..., desired]; points in pixels (u, v); chained ids; collineations
+        iG_{i+1} (p_i ~ iG_{i+1} p_{i+1}); the memory's camera; ``meta`` with the route's
+        matches and votes.
+
+    Raises
+    ------
+    NotLocatedError
+        A query image matches no base image.
+    NoPathError
+        No route joins the two (the message names both images).
+    """
+    if initial_name == desired_name:
+        raise ValueError("plan: the initial and desired names must differ")
+    for n in (initial_name, desired_name):
+        if n in memory.names:
+            raise ValueError(f"plan: query name {n!r} is also a base image name")
+    ms = memory.match_settings
+    grey = {initial_name: as_grey(initial_image), desired_name: as_grey(desired_image)}
+    feats: dict[str, Features] = {n: memory.query_features(img) for n, img in grey.items()}
+    graph = memory.graph.copy()
+    links: dict[tuple[str, str], PairMatch] = {}  # oriented (query, base)
+    locations = {}
+    for role, n in (("initial", initial_name), ("desired", desired_name)):
+        loc = memory.locate(feats[n], k=k, candidates=candidates, seed_name=n)
+        locations[n] = loc
+        if not loc.located:
+            top = ", ".join(f"{v.name} ({v.votes} votes)" for v in loc.ranked[:3]) or "none"
+            raise NotLocatedError(
+                f"plan: the {role} image {n!r} is not located in the memory: none of its "
+                f"{candidates} most voted base images ({top}) matches it robustly"
+            )
+        graph.add_node(n)
+        for base, pm in loc.verified.items():
+            graph.add_edge(n, base, weight=1.0 / pm.num_matches, matches=pm.num_matches)
+            links[(n, base)] = pm
+    direct = match_features(
+        feats[initial_name], feats[desired_name], ms, seed=pair_seed(initial_name, desired_name)
+    )
+    if direct.is_edge(ms.min_matches):
+        graph.add_edge(
+            initial_name, desired_name, weight=1.0 / direct.num_matches, matches=direct.num_matches
+        )
+        links[(initial_name, desired_name)] = direct
+    try:
+        route = nx.dijkstra_path(graph, initial_name, desired_name, weight="weight")
+    except nx.NetworkXNoPath:
+        raise NoPathError(
+            f"plan: no image path between the initial image {initial_name!r} and the desired "
+            f"image {desired_name!r}: they are joined to parts of the memory's graph that no "
+            "chain of matched images connects"
+        ) from None
+
+    def features_of(n: str) -> Features:
+        return feats[n] if n in feats else memory.features(n)
+
+    def stored(a: str, b: str) -> PairMatch:
+        if (a, b) in links:
+            return links[(a, b)]
+        if (b, a) in links:
+            return _flip(links[(b, a)])
+        pm = memory.pair(a, b)
+        if pm is None:  # cannot happen for a graph edge
+            raise RuntimeError(f"plan: edge {a} - {b} has no stored matches")
+        return pm
+
+    points = [features_of(n).points for n in route]
+    matches, collineations, per_pair = [], [], []
+    for i in range(len(route) - 1):
+        a, b = route[i], route[i + 1]
+        pm = stored(a, b)
+        re = verify_matches(points[i], points[i + 1], pm.pairs, ms, seed=pair_seed(a, b, 1))
+        if re.G is None:  # the re-estimate failed: keep the stored verified model
+            re = pm
+        matches.append(re.pairs)
+        collineations.append(re.G / re.G[2, 2] if abs(re.G[2, 2]) > 1e-12 else re.G)
+        per_pair.append(
+            {"from": a, "to": b, "matches": re.num_matches, "rms_error_px": re.rms_error_px}
+        )
+    ids = chain_point_ids([len(p) for p in points], matches)
+    images = []
+    if include_images:
+        images = [grey[n] if n in grey else memory.image(n) for n in route]
+    meta = {
+        "memory": str(memory.folder),
+        "route_weight": float(nx.path_weight(graph, route, weight="weight")),
+        "pairs": per_pair,
+        "votes": {
+            n: [[v.name, v.votes] for v in locations[n].ranked[:candidates]] for n in locations
+        },
+        "links": {n: sorted(locations[n].verified) for n in locations},
+    }
+    return ImagePath(
+        names=list(route),
+        points=points,
+        point_ids=ids,
+        collineations=collineations,
+        camera=dict(memory.camera),
+        images=images,
+        meta=meta,
+    )
+
+
+def summary(path: ImagePath) -> str:
+    """A readable summary: images, points, |M_i| per consecutive pair."""
+    lines = [f"image path: {path.num_images} images, {path.num_images - 1} steps"]
+    for i, n in enumerate(path.names):
+        role = "initial" if i == 0 else "desired" if i == path.num_images - 1 else "base"
+        lines.append(f"  psi_{i}: {n} ({role}), {len(path.points[i])} points")
+        if i < path.num_images - 1:
+            rms = path.meta.get("pairs", [{}] * path.num_images)[i].get("rms_error_px")
+            rms_s = f", rms {rms:.2f} px" if isinstance(rms, float) and np.isfinite(rms) else ""
+            lines.append(f"      |M_{i}| = {len(path.matching_set(i))}{rms_s}")
+    return "\n".join(lines)
+
+
+def _read(path: str) -> np.ndarray:
+    img = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
+    if img is None:
+        raise FileNotFoundError(f"cannot read image {path}")
+    return img
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    with VisualMemory.open(args.memory) as mem:
+        names = []
+        for role, given, file in (
+            ("initial", args.initial_name, args.initial),
+            ("desired", args.desired_name, args.desired),
+        ):
+            n = given or Path(file).name
+            if not given and (n in mem.names or n in names):
+                n = f"{role}:{n}"
+            names.append(n)
+        path = plan_path(
+            mem,
+            _read(args.initial),
+            _read(args.desired),
+            initial_name=names[0],
+            desired_name=names[1],
+            k=args.k,
+            candidates=args.candidates,
+        )
+    out = path.save(args.out)
+    print(summary(path))
+    print(f"wrote {out}")
+    return 0
+
+
+def register(subparsers) -> None:
+    """Add ``vmserv plan``."""
+    p = subparsers.add_parser(
+        "plan",
+        help="plan the image path from an initial to a desired image",
+        description="Locate both images in the memory, join them to its graph, run Dijkstra, "
+        "and write the ImagePath (.npz) the controller reads.",
+    )
+    p.add_argument("memory", help="memory folder")
+    p.add_argument("--initial", required=True, help="initial image file")
+    p.add_argument("--desired", required=True, help="desired image file")
+    p.add_argument("--out", required=True, help="ImagePath file to write (.npz)")
+    p.add_argument("--initial-name", help="name of the initial image in the path (default: file)")
+    p.add_argument("--desired-name", help="name of the desired image in the path (default: file)")
+    p.add_argument("--k", type=int, default=5, help="neighbours a descriptor votes for")
+    p.add_argument("--candidates", type=int, default=16, help="top images verified robustly")
+    p.set_defaults(func=_cmd_plan)
+
+
+__all__ = ["NoPathError", "NotLocatedError", "chain_point_ids", "plan_path", "summary"]

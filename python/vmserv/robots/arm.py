@@ -1,0 +1,655 @@
+"""The pybullet arm: a KUKA LBR iiwa hung from an XY gantry, carrying the eye-in-hand camera.
+
+The robot (``data/robots/gantry_iiwa.urdf``) is two prismatic gantry joints (x, y) carrying an
+upside-down iiwa (7 revolute joints): 9 joints for a 6-DOF camera task. The gantry gives the
+reach a scene of a few metres needs (the default rails cover about 3.0 m x 2.4 m of camera
+positions around ``base_xy``); the arm gives the orientation and the fine motion.
+
+Motion is kinematic and deterministic: a camera twist becomes joint velocities through the
+flange Jacobian and the hand-eye twist transform (``v_e = eVc v_c``, weighted damped least
+squares, a null-space pull toward a rest posture), the joints are integrated with
+``resetJointState`` in sub-steps of at most ``max_substep`` seconds, and each sub-step tracks the
+exact exponential-map target ``wMc0 @ expmap(s * v * t)`` in closed loop. Limits (position with a
+margin, velocity) are enforced here (pybullet does not), by scaling the whole joint velocity
+vector (direction kept). Near a singularity the motion slows down, and halts before one, as
+MoveIt Servo does. See docs/robot.md.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pybullet as pb
+import pybullet_data
+
+from vmserv.geometry._se3 import (
+    inverse,
+    quaternion_from_rotation,
+    rotation_from_quaternion,
+    se3_exp,
+    se3_log,
+    vector_from_pose,
+    velocity_twist_matrix,
+)
+from vmserv.geometry.poses import pose_distance
+from vmserv.robots.base import RobotStatus, check_pose, check_twist
+
+__all__ = ["ArmStepReport", "PybulletArm", "URDF_PATH"]
+
+URDF_PATH = Path(__file__).resolve().parents[1] / "data" / "robots" / "gantry_iiwa.urdf"
+_EE_LINK = "lbr_iiwa_link_7"
+_CAMERA_LINK = "camera_optical"
+# Rest posture of the iiwa's joints (rad): elbow bent, flange pointing straight down, the camera
+# 0.8 m above the plane when the gantry carriage is at 1.95 m.
+_ARM_REST = np.array([0.0, 0.716, 0.0, 1.432, 0.0, 0.716, 0.0])
+# Null-space posture gains per arm joint (1/s): joints 1 and 7 turn the camera about the
+# vertical and are left almost free; the others are pulled back to the rest posture.
+_ARM_POSTURE_GAIN = np.array([0.1, 1.0, 1.0, 1.0, 1.0, 1.0, 0.1])
+
+
+@dataclass(frozen=True)
+class ArmStepReport:
+    """Figures of the last :meth:`PybulletArm.apply_twist` call.
+
+    Attributes
+    ----------
+    status : RobotStatus
+    scale : float
+        Fraction of the commanded motion performed, in [0, 1] (1: as commanded).
+    sigma_min : float
+        Smallest singular value of the flange Jacobian (6, n) at the start of the step.
+    limiting_joint : str or None
+        The joint whose position or velocity limit set ``scale`` (JOINT_LIMIT only).
+    substeps : int
+        Number of integration sub-steps.
+    """
+
+    status: RobotStatus
+    scale: float
+    sigma_min: float
+    limiting_joint: str | None
+    substeps: int
+
+
+class PybulletArm:
+    """The gantry iiwa in a pybullet DIRECT-mode simulation (see the module docstring).
+
+    Parameters
+    ----------
+    base_xy : (2,) float
+        World position (m) of the gantry's zero: the rails' middle.
+    rail_x, rail_y : (lower, upper) or None
+        Travel of the gantry joints (m, relative to ``base_xy``); default: the URDF's
+        [-1.5, 1.5] and [-1.2, 1.2].
+    joint_margin : float
+        Distance (rad, or m for the rails) kept from every position limit.
+    max_substep : float
+        Longest integration sub-step (s).
+    sigma_slowdown, sigma_halt : float
+        Smallest singular value of the flange Jacobian below which the motion slows down
+        (linearly) and halts, when it approaches the singularity.
+    nullspace_gain : float
+        Gain (1/s) of the null-space pull of the arm joints toward the rest posture.
+    """
+
+    def __init__(
+        self,
+        *,
+        base_xy: tuple[float, float] = (0.0, 0.0),
+        rail_x: tuple[float, float] | None = None,
+        rail_y: tuple[float, float] | None = None,
+        joint_margin: float = 0.05,
+        max_substep: float = 0.01,
+        sigma_slowdown: float = 0.12,
+        sigma_halt: float = 0.04,
+        nullspace_gain: float = 1.0,
+    ) -> None:
+        if not 0.0 < sigma_halt < sigma_slowdown:
+            raise ValueError(
+                f"need 0 < sigma_halt < sigma_slowdown, got {sigma_halt}, {sigma_slowdown}"
+            )
+        if max_substep <= 0.0:
+            raise ValueError(f"max_substep must be positive, got {max_substep}")
+        self._margin = float(joint_margin)
+        self._max_substep = float(max_substep)
+        self._sigma_slow = float(sigma_slowdown)
+        self._sigma_halt = float(sigma_halt)
+        self._null_gain = float(nullspace_gain)
+        self._base_xy = np.array(base_xy, dtype=float)
+
+        self._workdir = Path(tempfile.mkdtemp(prefix="vmserv-arm-"))
+        self._cid = pb.connect(pb.DIRECT)
+        self._closed = False
+        try:
+            self._load(rail_x, rail_y)
+        except Exception:
+            self.close()
+            raise
+        self._quads: list[int] = []
+        self._decor: list[int] = []
+        self._trail: list[np.ndarray] = []
+        self._last = ArmStepReport(RobotStatus.OK, 1.0, self._sigma_min(self._q), None, 0)
+
+    # ------------------------------------------------------------------ set-up
+    def _load(self, rail_x, rail_y) -> None:
+        urdf = self._workdir / URDF_PATH.name
+        shutil.copyfile(URDF_PATH, urdf)
+        meshes = Path(pybullet_data.getDataPath()) / "kuka_iiwa"
+        try:
+            os.symlink(meshes, self._workdir / "kuka_iiwa", target_is_directory=True)
+        except OSError:  # no symbolic links here: copy the meshes
+            shutil.copytree(meshes / "meshes", self._workdir / "kuka_iiwa" / "meshes")
+        self._body = pb.loadURDF(
+            str(urdf),
+            basePosition=[self._base_xy[0], self._base_xy[1], 0.0],
+            useFixedBase=True,
+            physicsClientId=self._cid,
+        )
+        joints, names, lower, upper, vmax, prismatic = [], [], [], [], [], []
+        links: dict[str, int] = {}
+        for j in range(pb.getNumJoints(self._body, physicsClientId=self._cid)):
+            info = pb.getJointInfo(self._body, j, physicsClientId=self._cid)
+            links[info[12].decode()] = j
+            if info[2] in (pb.JOINT_REVOLUTE, pb.JOINT_PRISMATIC):
+                joints.append(j)
+                names.append(info[1].decode())
+                lower.append(info[8])
+                upper.append(info[9])
+                vmax.append(info[11])
+                prismatic.append(info[2] == pb.JOINT_PRISMATIC)
+        self._joints = joints
+        self.joint_names: list[str] = names
+        self._lower = np.array(lower)
+        self._upper = np.array(upper)
+        self._vmax = np.array(vmax)
+        self._prismatic = np.array(prismatic)
+        for name, rail in (("gantry_x", rail_x), ("gantry_y", rail_y)):
+            if rail is not None:
+                i = names.index(name)
+                if not rail[0] < rail[1]:
+                    raise ValueError(f"{name} travel must be (lower, upper), got {rail}")
+                self._lower[i], self._upper[i] = float(rail[0]), float(rail[1])
+        self._ee = links[_EE_LINK]
+        self._cam = links[_CAMERA_LINK]
+        n = len(joints)
+        self._n = n
+        self._rest = np.zeros(n)
+        self._rest[-7:] = _ARM_REST
+        self._posture_gain = np.zeros(n)
+        self._posture_gain[-7:] = _ARM_POSTURE_GAIN
+        # Gantry joints are cheaper in the weighted least squares: they carry the translation.
+        self._base_weight = np.where(self._prismatic, 2.0, 1.0)
+        # Soft zone where a joint's weight fades toward its limit.
+        self._soft = np.where(self._prismatic, 0.15, 0.35)
+        self._bound_lo = self._lower + self._margin
+        self._bound_hi = self._upper - self._margin
+        self._q = np.clip(self._rest.copy(), self._bound_lo, self._bound_hi)
+        self._set_q(self._q)
+        w_m_e, w_m_c = self._link_pose(self._ee), self._link_pose(self._cam)
+        self._e_m_c = inverse(w_m_e) @ w_m_c
+        self._e_v_c = velocity_twist_matrix(self._e_m_c)
+
+    def close(self) -> None:
+        """Disconnect from pybullet and delete the temporary files (idempotent)."""
+        if getattr(self, "_closed", True):
+            return
+        self._closed = True
+        try:
+            pb.disconnect(physicsClientId=self._cid)
+        except pb.error:
+            pass
+        shutil.rmtree(self._workdir, ignore_errors=True)
+
+    def __enter__(self) -> PybulletArm:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:  # pragma: no cover - depends on the garbage collector
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    # ------------------------------------------------------------------ state
+    @property
+    def eMc(self) -> np.ndarray:
+        """Hand-eye transform (4, 4): the camera frame in the flange (link 7) frame."""
+        return self._e_m_c.copy()
+
+    @property
+    def joint_positions(self) -> np.ndarray:
+        """Joint positions (n,) (m for the gantry, rad for the arm), in ``joint_names`` order."""
+        return self._q.copy()
+
+    @property
+    def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower (n,), upper (n,)) position limits; the arm keeps ``joint_margin`` from them."""
+        return self._lower.copy(), self._upper.copy()
+
+    @property
+    def velocity_limits(self) -> np.ndarray:
+        """Joint velocity limits (n,) (m/s, rad/s)."""
+        return self._vmax.copy()
+
+    @property
+    def joint_margin(self) -> float:
+        return self._margin
+
+    @property
+    def last_step(self) -> ArmStepReport:
+        """Figures of the last :meth:`apply_twist`."""
+        return self._last
+
+    @property
+    def trajectory(self) -> np.ndarray:
+        """Camera positions (k, 3) in the world frame since the last :meth:`reset`."""
+        return np.array(self._trail).reshape(-1, 3)
+
+    def pose(self) -> np.ndarray:
+        """``wMc`` (4, 4): the camera's pose in the world frame."""
+        return self._link_pose(self._cam)
+
+    camera_pose = pose
+
+    def flange_pose(self) -> np.ndarray:
+        """``wMe`` (4, 4): the flange (link 7) pose in the world frame."""
+        return self._link_pose(self._ee)
+
+    def set_joint_positions(self, q: np.ndarray) -> None:
+        """Put the joints at ``q`` (n,) (clipped into the limits minus the margin)."""
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self._n,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"q must be finite with shape ({self._n},), got {q.shape}")
+        self._q = np.clip(q, self._bound_lo, self._bound_hi)
+        self._set_q(self._q)
+        self._trail = [self.pose()[:3, 3]]
+
+    def _set_q(self, q: np.ndarray) -> None:
+        for j, qj in zip(self._joints, q):
+            pb.resetJointState(self._body, j, float(qj), physicsClientId=self._cid)
+
+    def _link_pose(self, link: int) -> np.ndarray:
+        s = pb.getLinkState(
+            self._body, link, computeForwardKinematics=True, physicsClientId=self._cid
+        )
+        m = np.eye(4)
+        m[:3, :3] = rotation_from_quaternion(s[5])
+        m[:3, 3] = s[4]
+        return m
+
+    # ------------------------------------------------------------------ Jacobians
+    def _world_jacobian(self, link: int, q: np.ndarray) -> np.ndarray:
+        """(6, n) [linear; angular] Jacobian of ``link``'s origin, world frame, at ``q``."""
+        zeros = [0.0] * self._n
+        lin, ang = pb.calculateJacobian(
+            self._body, link, [0.0, 0.0, 0.0], list(map(float, q)), zeros, zeros,
+            physicsClientId=self._cid,
+        )  # fmt: skip
+        return np.vstack([np.asarray(lin), np.asarray(ang)])
+
+    def flange_jacobian(self) -> np.ndarray:
+        """``eJe`` (6, n): flange twist (flange frame) per joint velocity, at the current joints."""
+        e_r_w = self._link_pose(self._ee)[:3, :3].T
+        jw = self._world_jacobian(self._ee, self._q)
+        return np.vstack([e_r_w @ jw[:3], e_r_w @ jw[3:]])
+
+    def camera_jacobian(self) -> np.ndarray:
+        """``cJc`` (6, n) = cVe eJe: camera twist (camera frame) per joint velocity."""
+        return velocity_twist_matrix(inverse(self._e_m_c)) @ self.flange_jacobian()
+
+    def _sigma_min(self, q: np.ndarray) -> float:
+        # Singular values are unchanged by the rotation world -> flange frame.
+        return float(np.linalg.svd(self._world_jacobian(self._ee, q), compute_uv=False)[-1])
+
+    def _approaching_singularity(self, v_e: np.ndarray, sigma: float) -> bool:
+        """Whether the flange twist ``v_e`` (6,) (flange frame) moves toward the singularity.
+
+        As MoveIt Servo: the task direction of the smallest singular value (u, world frame)
+        is signed by a small joint step along its joint direction (does sigma grow or shrink?),
+        and the motion approaches the singularity when its twist has a component toward it.
+        """
+        jw = self._world_jacobian(self._ee, self._q)
+        u_svd, _, vt = np.linalg.svd(jw, full_matrices=False)
+        u, dq = u_svd[:, -1], vt[-1]  # jw @ dq = sigma * u
+        plus, minus = self._sigma_min(self._q + 0.01 * dq), self._sigma_min(self._q - 0.01 * dq)
+        toward = u if plus < minus else -u
+        w_r_e = self._link_pose(self._ee)[:3, :3]
+        v_w = np.concatenate([w_r_e @ v_e[:3], w_r_e @ v_e[3:]])
+        return float(toward @ v_w) > 0.0
+
+    # ------------------------------------------------------------------ twist -> joints
+    def _joint_velocity(
+        self, e_j_e: np.ndarray, v_e: np.ndarray, sigma: float, posture: bool = True
+    ) -> np.ndarray:
+        """Weighted damped least squares plus the null-space posture term: qdot (n,)."""
+        eps = self._sigma_slow
+        lam2 = 0.0 if sigma >= eps else (0.05**2) * (1.0 - (sigma / eps) ** 2)
+        w = self._base_weight.copy()
+        qdot = np.zeros(self._n)
+        for _ in range(2):  # second pass: fade the joints heading into their soft zone
+            jw = e_j_e * w
+            jwj = jw @ e_j_e.T
+            qdot_task = jw.T @ np.linalg.solve(jwj + (lam2 + 1e-12) * np.eye(6), v_e)
+            z = self._limit_repulsion()
+            if posture:
+                z = z + self._posture_gain * self._null_gain * (self._rest - self._q)
+            # Undamped projector: the posture term must not leak into the task near singularities.
+            proj = np.eye(self._n) - jw.T @ np.linalg.solve(jwj + 1e-12 * np.eye(6), e_j_e)
+            qdot = qdot_task + proj @ z
+            fade = self._fade(qdot)
+            if np.all(fade >= 1.0):
+                break
+            w = self._base_weight * fade
+        return qdot
+
+    def _fade(self, qdot: np.ndarray) -> np.ndarray:
+        """Per joint weight factor in (0, 1]: small in the soft zone when heading to the limit."""
+        d = np.where(qdot > 0.0, self._bound_hi - self._q, self._q - self._bound_lo)
+        return np.clip(d / self._soft, 1e-3, 1.0)
+
+    def _limit_repulsion(self) -> np.ndarray:
+        """Null-space velocity (n,) pushing the joints out of their soft zones."""
+        up = np.clip(self._soft - (self._bound_hi - self._q), 0.0, None)
+        down = np.clip(self._soft - (self._q - self._bound_lo), 0.0, None)
+        return 2.0 * (down - up)
+
+    def _limit_scale(self, qdot: np.ndarray, dt: float) -> tuple[float, int | None]:
+        """Largest s in [0, 1] keeping q + s qdot dt inside the bounds and |s qdot| <= vmax."""
+        s, who = 1.0, None
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sv = np.where(np.abs(qdot) > 0, self._vmax / np.abs(qdot), np.inf)
+            room = np.where(qdot > 0, self._bound_hi - self._q, self._q - self._bound_lo)
+            sp = np.where(np.abs(qdot) > 0, np.maximum(room, 0.0) / (np.abs(qdot) * dt), np.inf)
+        for arr in (sv, sp):
+            i = int(np.argmin(arr))
+            if arr[i] < s:
+                s, who = float(arr[i]), i
+        return max(s, 0.0), who
+
+    def apply_twist(self, twist: np.ndarray, dt: float) -> RobotStatus:
+        """Move the camera by ``twist`` (6,) (camera frame, m/s, rad/s) for ``dt`` seconds.
+
+        Returns the step's :class:`RobotStatus`; :attr:`last_step` has the figures. The camera
+        ends at ``wMc @ expmap(s * twist * dt)`` with ``s`` = ``last_step.scale`` (1 when OK).
+        """
+        v_c, dt = check_twist(twist, dt)
+        w_m_c0 = self.pose()
+        e_j_e = self.flange_jacobian()
+        sigma = self._sigma_min(self._q)
+        qdot0 = self._joint_velocity(e_j_e, self._e_v_c @ v_c, sigma)
+
+        status, scale, who = RobotStatus.OK, 1.0, None
+        # Singularity: slow down (linearly in sigma) and halt, only when approaching it.
+        if sigma < self._sigma_slow and np.any(v_c):
+            if self._approaching_singularity(self._e_v_c @ v_c, sigma):
+                if sigma <= self._sigma_halt:
+                    self._last = ArmStepReport(RobotStatus.SINGULARITY_HALT, 0.0, sigma, None, 0)
+                    self._trail.append(w_m_c0[:3, 3])
+                    return RobotStatus.SINGULARITY_HALT
+                # From 1 at sigma_slowdown to 0.1 at sigma_halt, so that the halt is reached.
+                frac = (sigma - self._sigma_halt) / (self._sigma_slow - self._sigma_halt)
+                scale = 0.1 + 0.9 * frac
+                status = RobotStatus.SINGULARITY_SLOWDOWN
+        s_lim, who_i = self._limit_scale(qdot0 * scale, dt)
+        if s_lim < 1.0 - 1e-9:
+            scale *= 0.97 * s_lim  # a little headroom: the sub-steps' joint velocities vary
+            status, who = RobotStatus.JOINT_LIMIT, self.joint_names[who_i]
+
+        n_sub = max(1, math.ceil(dt / self._max_substep - 1e-9))
+        h = dt / n_sub
+        v_scaled = v_c * scale
+        clipped = False
+        for k in range(1, n_sub + 1):
+            target = w_m_c0 @ se3_exp(v_scaled * (k * h))
+            xi = se3_log(inverse(self.pose()) @ target) / h  # camera twist to reach the target
+            if k > 1:
+                e_j_e = self.flange_jacobian()
+                sigma_k = self._sigma_min(self._q)
+            else:
+                sigma_k = sigma
+            qdot = self._joint_velocity(e_j_e, self._e_v_c @ xi, sigma_k)
+            s_k, who_k = self._limit_scale(qdot, h)
+            if s_k < 1.0 - 1e-9:
+                qdot = qdot * s_k
+                clipped = True
+                who = who or self.joint_names[who_k]
+            self._q = np.clip(self._q + qdot * h, self._bound_lo, self._bound_hi)
+            self._set_q(self._q)
+        if clipped and status is RobotStatus.OK:
+            status = RobotStatus.JOINT_LIMIT
+        self._trail.append(self.pose()[:3, 3])
+        self._last = ArmStepReport(status, float(scale), sigma, who, n_sub)
+        return status
+
+    # ------------------------------------------------------------------ start pose
+    def reset(self, wMc: np.ndarray) -> None:
+        """Put the camera at ``wMc`` (4, 4) by inverse kinematics.
+
+        pybullet's ``calculateInverseKinematics`` (limits, ranges, rest posture) gives a first
+        guess, refined by damped Gauss-Newton on the exponential-map error and verified by
+        forward kinematics: the camera must be within 0.5 mm and 0.05 degree of ``wMc``, with
+        every joint inside its limits minus the margin. Otherwise ``ValueError`` (the pose and
+        the residual named).
+        """
+        target = check_pose(wMc)
+        best: tuple[float, float, np.ndarray] | None = None
+        for seed in self._ik_seeds(target):
+            q = self._refine(target, seed)
+            err_t, err_r = pose_distance(self.pose(), target)
+            if best is None or err_t + err_r * 0.01 < best[0] + best[1] * 0.01:
+                best = (err_t, err_r, q)
+            if err_t < 0.5e-3 and err_r < 0.05:
+                break
+        assert best is not None
+        err_t, err_r, q = best
+        self._q = q
+        self._set_q(q)
+        if not (err_t < 0.5e-3 and err_r < 0.05):
+            vec = np.array2string(vector_from_pose(target), precision=4, separator=", ")
+            raise ValueError(
+                f"start pose out of the arm's reach: wMc = {vec} (tx ty tz tux tuy tuz); "
+                f"inverse kinematics residual {err_t * 1e3:.1f} mm, {err_r:.2f} deg"
+            )
+        self._trail = [self.pose()[:3, 3]]
+        self._last = ArmStepReport(RobotStatus.OK, 1.0, self._sigma_min(self._q), None, 0)
+
+    def _ik_seeds(self, target: np.ndarray):
+        """Joint seeds (n,): the rest posture under the target, then pybullet's IK from it."""
+        # Seed 1: rest posture, joint 7 turned to the target's yaw, gantry under the target.
+        q = self._rest.copy()
+        self._set_q(q)
+        w_m_c = self.pose()
+        yaw = _yaw_about_z(inverse(w_m_c) @ target)
+        q[-1] = np.clip(q[-1] + yaw, self._bound_lo[-1], self._bound_hi[-1])
+        self._set_q(q)
+        shift = target[:2, 3] - self.pose()[:2, 3]
+        q[:2] = np.clip(q[:2] + shift, self._bound_lo[:2], self._bound_hi[:2])
+        q = np.clip(q, self._bound_lo, self._bound_hi)
+        yield q.copy()
+        # Seed 2: pybullet's null-space IK from seed 1 (it starts from the current joints).
+        self._set_q(q)
+        ranges = self._bound_hi - self._bound_lo
+        sol = pb.calculateInverseKinematics(
+            self._body,
+            self._cam,
+            target[:3, 3].tolist(),
+            quaternion_from_rotation(target[:3, :3]).tolist(),
+            lowerLimits=self._bound_lo.tolist(),
+            upperLimits=self._bound_hi.tolist(),
+            jointRanges=ranges.tolist(),
+            restPoses=q.tolist(),
+            maxNumIterations=200,
+            residualThreshold=1e-6,
+            physicsClientId=self._cid,
+        )
+        yield np.clip(np.array(sol[: self._n]), self._bound_lo, self._bound_hi)
+
+    def _refine(self, target: np.ndarray, q: np.ndarray, iters: int = 100) -> np.ndarray:
+        """Damped Gauss-Newton from ``q`` toward the camera pose ``target``; returns the joints."""
+        self._q = q.copy()
+        self._set_q(self._q)
+        for _ in range(iters):
+            err = se3_log(inverse(self.pose()) @ target)  # camera-frame twist for unit time
+            if np.linalg.norm(err[:3]) < 1e-7 and np.linalg.norm(err[3:]) < 1e-7:
+                break
+            e_j_e = self.flange_jacobian()
+            sigma = self._sigma_min(self._q)
+            far = np.linalg.norm(err[:3]) > 0.01 or np.linalg.norm(err[3:]) > 0.02
+            step = self._joint_velocity(e_j_e, self._e_v_c @ err, sigma, posture=far)
+            big = np.max(np.abs(step) / np.where(self._prismatic, 0.3, 0.3))
+            if big > 1.0:
+                step /= big
+            self._q = np.clip(self._q + step, self._bound_lo, self._bound_hi)
+            self._set_q(self._q)
+        return self._q.copy()
+
+    # ------------------------------------------------------------------ external view
+    def add_textured_quad(
+        self, image_file: str | os.PathLike[str], corners: np.ndarray, *, z_offset: float = 1e-3
+    ) -> int:
+        """Show an image on a quad of the scene, for :meth:`render_external`; returns its body id.
+
+        Parameters
+        ----------
+        image_file : path
+            The photograph (any format OpenCV reads).
+        corners : (4, 3) or (4, 2) float
+            World positions (m) of the image's top-left, top-right, bottom-right and bottom-left
+            corners (pixel rows go from the top edge to the bottom edge). (4, 2): on z = 0.
+            A photograph lying face up, seen from above, then reads as in its file.
+        z_offset : float
+            Lift (m) above the given corners so that the quad is drawn over the ground.
+        """
+        import cv2
+
+        c = np.asarray(corners, dtype=float)
+        if c.shape == (4, 2):
+            c = np.hstack([c, np.zeros((4, 1))])
+        if c.shape != (4, 3) or not np.all(np.isfinite(c)):
+            raise ValueError(f"corners must be finite with shape (4, 3) or (4, 2), got {c.shape}")
+        img = cv2.imread(os.fspath(image_file), cv2.IMREAD_COLOR)
+        if img is None:
+            raise FileNotFoundError(f"cannot read image {os.fspath(image_file)!r}")
+        scale = 1024.0 / max(img.shape[:2])
+        if scale < 1.0:
+            img = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+        k = len(self._quads)
+        tex = self._workdir / f"photo_{k}.png"
+        cv2.imwrite(str(tex), img)
+        c = c + np.array([0.0, 0.0, z_offset])
+        # Texture v runs up the image (v = 1 on the first pixel row).
+        uv = [(0.0, 1.0), (1.0, 1.0), (1.0, 0.0), (0.0, 0.0)]
+        normal = np.cross(c[1] - c[0], c[3] - c[0])  # points down for a face-up photo
+        tris = [(0, 3, 2), (0, 2, 1)] if normal[2] <= 0.0 else [(0, 1, 2), (0, 2, 3)]
+        obj = self._workdir / f"photo_{k}.obj"
+        mtl = self._workdir / f"photo_{k}.mtl"
+        mtl.write_text(f"newmtl photo_{k}\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nd 1\nillum 1\n"
+                       f"map_Kd {tex.name}\n")  # fmt: skip
+        lines = [f"mtllib {mtl.name}", f"o photo_{k}"]
+        lines += [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in c]
+        lines += [f"vt {u:.1f} {v:.1f}" for u, v in uv]
+        lines += ["vn 0 0 1", f"usemtl photo_{k}"]
+        lines += ["f " + " ".join(f"{i + 1}/{i + 1}/1" for i in t) for t in tris]
+        obj.write_text("\n".join(lines) + "\n")
+        vis = pb.createVisualShape(pb.GEOM_MESH, fileName=str(obj), physicsClientId=self._cid)
+        body = pb.createMultiBody(baseMass=0.0, baseVisualShapeIndex=vis, physicsClientId=self._cid)
+        tex_id = pb.loadTexture(str(tex), physicsClientId=self._cid)
+        pb.changeVisualShape(body, -1, textureUniqueId=tex_id, physicsClientId=self._cid)
+        self._quads.append(body)
+        return body
+
+    def _add_decor(self) -> None:
+        """Ground plane, rails and posts of the gantry, sized to the current travel."""
+        if self._decor:
+            return
+        bx, by = self._base_xy
+        ix, iy = self.joint_names.index("gantry_x"), self.joint_names.index("gantry_y")
+        x0, x1 = bx + self._lower[ix] - 0.3, bx + self._upper[ix] + 0.3
+        # The bridge (URDF visual) spans +-1.45 m; longer y travel gets rails further out.
+        y_rail = max(1.45, self._upper[iy] + 0.25, -self._lower[iy] + 0.25)
+        ground_half = [max(abs(x0 - bx), abs(x1 - bx)) + 0.4, y_rail + 0.5, 0.001]
+
+        def box(half, pos, rgba):
+            vis = pb.createVisualShape(
+                pb.GEOM_BOX, halfExtents=half, rgbaColor=rgba, physicsClientId=self._cid
+            )
+            return pb.createMultiBody(
+                baseMass=0.0, baseVisualShapeIndex=vis, basePosition=pos, physicsClientId=self._cid
+            )
+
+        self._decor.append(box(ground_half, [bx, by, -0.002], [0.42, 0.44, 0.47, 1]))
+        grey = [0.5, 0.52, 0.56, 1]
+        for sy in (-1.0, 1.0):
+            y = by + sy * y_rail
+            self._decor.append(box([(x1 - x0) / 2, 0.04, 0.04], [(x0 + x1) / 2, y, 2.21], grey))
+            for x in (x0, x1):
+                self._decor.append(box([0.04, 0.04, 1.125], [x, y, 1.125], grey))
+
+    def view_matrices(
+        self, width: int, height: int, eye=None, target=None, fov_deg: float = 55.0
+    ) -> tuple[list[float], list[float]]:
+        """pybullet (view, projection) matrices (column-major 16-lists) of the external view."""
+        bx, by = self._base_xy
+        eye = [bx + 1.0, by - 3.6, 3.0] if eye is None else list(eye)
+        target = [bx, by + 0.1, 0.6] if target is None else list(target)
+        view = pb.computeViewMatrix(eye, target, [0, 0, 1], physicsClientId=self._cid)
+        proj = pb.computeProjectionMatrixFOV(
+            fov_deg, width / height, 0.1, 30.0, physicsClientId=self._cid
+        )
+        return view, proj
+
+    def project_external(self, points: np.ndarray, width: int, height: int, **view) -> np.ndarray:
+        """Pixel positions (k, 2) (u right, v down) of world points (k, 3) in the external view."""
+        v, p = self.view_matrices(width, height, **view)
+        m = np.asarray(p).reshape(4, 4).T @ np.asarray(v).reshape(4, 4).T
+        pts = np.asarray(points, dtype=float).reshape(-1, 3)
+        clip = m @ np.hstack([pts, np.ones((len(pts), 1))]).T
+        ndc = clip[:3] / clip[3]
+        return np.stack([(ndc[0] + 1.0) * 0.5 * width, (1.0 - ndc[1]) * 0.5 * height], axis=1)
+
+    def render_external(
+        self, width: int = 320, height: int = 240, *, trajectory: bool = True, **view: Any
+    ) -> np.ndarray:
+        """External view (height, width, 3) uint8 RGB of the arm over the textured plane.
+
+        Rendered with pybullet's TinyRenderer (software; works in DIRECT mode) from a fixed
+        viewpoint (``eye``, ``target``, ``fov_deg`` keywords override it). With ``trajectory``,
+        the camera's path since :meth:`reset` is drawn on the image.
+        """
+        self._add_decor()
+        vm, pm = self.view_matrices(width, height, **view)
+        _, _, rgba, _, _ = pb.getCameraImage(
+            width,
+            height,
+            viewMatrix=vm,
+            projectionMatrix=pm,
+            renderer=pb.ER_TINY_RENDERER,
+            lightDirection=[0.4, -0.6, 1.0],
+            shadow=0,
+            physicsClientId=self._cid,
+        )
+        rgb = np.ascontiguousarray(
+            np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[..., :3]
+        )
+        if trajectory and len(self._trail) > 1:
+            import cv2
+
+            uv = self.project_external(self.trajectory, width, height, **view)
+            pts = np.round(uv * 4).astype(np.int32).reshape(-1, 1, 2)
+            thick = max(1, width // 320)
+            cv2.polylines(rgb, [pts], False, (255, 40, 40), thick, cv2.LINE_AA, shift=2)
+        return rgb
+
+
+def _yaw_about_z(m: np.ndarray) -> float:
+    """Rotation angle (rad) of the pose ``m`` about its own z axis (from its x axis)."""
+    return float(math.atan2(m[1, 0], m[0, 0]))

@@ -1,0 +1,182 @@
+"""Robots the servo loop drives: the interface, the step statuses and a factory.
+
+A robot carries a camera. The servo loop reads the camera pose ``wMc`` (4, 4), renders or
+acquires the image from it, and commands a camera twist ``[vx vy vz wx wy wz]`` (camera frame,
+m/s and rad/s) for ``dt`` seconds. A robot that follows the twist exactly moves its camera from
+``wMc`` to ``wMc @ expmap(twist * dt)`` (ViSP's ``vpExponentialMap::direct``); a robot that
+cannot (a joint limit, a singularity) moves less, along the same direction, and says so in the
+returned :class:`RobotStatus`.
+
+Implementations: :class:`vmserv.robots.arm.PybulletArm` (a KUKA iiwa on an XY gantry, simulated in
+pybullet), and the free-flying camera over ``vmserv.SimulatedCamera``. Use :func:`make_robot`.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Callable
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from vmserv.geometry._se3 import velocity_twist_matrix
+
+__all__ = [
+    "FreeFlyingCamera",
+    "Robot",
+    "RobotStatus",
+    "check_twist",
+    "make_robot",
+    "register_robot_kind",
+    "robot_kinds",
+    "velocity_twist_matrix",
+]
+
+
+class RobotStatus(enum.StrEnum):
+    """What a robot did with the last commanded twist (one status a step, as MoveIt Servo).
+
+    ``OK``: the twist was followed exactly. ``JOINT_LIMIT``: the joint velocity vector was scaled
+    down (its direction kept) so that every joint stays inside its position limits minus a margin
+    and within its velocity limit. ``SINGULARITY_SLOWDOWN``: the motion was slowed because it
+    approaches a singular configuration. ``SINGULARITY_HALT``: the motion would enter a singular
+    configuration; the robot did not move. Invalid input (wrong shape, non-finite values, dt <= 0)
+    raises ``ValueError`` instead of returning a status.
+    """
+
+    OK = "OK"
+    JOINT_LIMIT = "JOINT_LIMIT"
+    SINGULARITY_SLOWDOWN = "SINGULARITY_SLOWDOWN"
+    SINGULARITY_HALT = "SINGULARITY_HALT"
+
+    @property
+    def moved_as_commanded(self) -> bool:
+        return self is RobotStatus.OK
+
+
+@runtime_checkable
+class Robot(Protocol):
+    """The interface the servo loop drives.
+
+    Methods
+    -------
+    pose() -> (4, 4) float64
+        ``wMc``: the camera's pose in the world frame (a copy).
+    apply_twist(twist, dt) -> RobotStatus
+        Move the camera by ``twist`` (6,) (camera frame, m/s and rad/s) for ``dt`` seconds.
+    reset(wMc) -> None
+        Put the camera at the pose ``wMc`` (4, 4); ``ValueError`` if the robot cannot reach it.
+    """
+
+    def pose(self) -> np.ndarray: ...
+
+    def apply_twist(self, twist: np.ndarray, dt: float) -> RobotStatus: ...
+
+    def reset(self, wMc: np.ndarray) -> None: ...
+
+
+def check_twist(twist: Any, dt: Any) -> tuple[np.ndarray, float]:
+    """Validated twist (6,) float64 and time step; ``ValueError`` naming the bad argument."""
+    arr = np.asarray(twist, dtype=float)
+    if arr.shape != (6,):
+        raise ValueError(f"twist must have shape (6,) [vx vy vz wx wy wz], got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"twist must be finite, got {arr.tolist()}")
+    try:
+        step = float(dt)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"dt must be a positive number of seconds, got {dt!r}") from exc
+    if not np.isfinite(step) or step <= 0.0:
+        raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+    return arr.copy(), step
+
+
+def check_pose(wMc: Any, name: str = "wMc") -> np.ndarray:
+    """Validated copy of a rigid transformation (4, 4); ``ValueError`` naming ``name``."""
+    m = np.asarray(wMc, dtype=float)
+    if m.shape != (4, 4):
+        raise ValueError(f"{name} must be a (4, 4) pose, got shape {m.shape}")
+    if not np.all(np.isfinite(m)):
+        raise ValueError(f"{name} must be finite")
+    r = m[:3, :3]
+    if (
+        np.abs(r.T @ r - np.eye(3)).max() > 1e-6
+        or np.linalg.det(r) < 0
+        or np.abs(m[3] - [0, 0, 0, 1]).max() > 1e-12
+    ):
+        raise ValueError(f"{name} must be a rigid transformation (rotation + translation)")
+    return m.copy()
+
+
+RobotFactory = Callable[..., Robot]
+_FACTORIES: dict[str, RobotFactory] = {}
+
+
+def register_robot_kind(kind: str, factory: RobotFactory) -> None:
+    """Make ``make_robot(kind, start_wMc, **options)`` call ``factory(start_wMc, **options)``."""
+    _FACTORIES[kind] = factory
+
+
+def robot_kinds() -> list[str]:
+    """The kinds :func:`make_robot` knows, sorted."""
+    return sorted(_FACTORIES)
+
+
+def make_robot(kind: str, start_wMc: np.ndarray, **options: Any) -> Robot:
+    """A robot of the given kind with its camera at ``start_wMc`` (4, 4).
+
+    ``kind="arm"``: :class:`vmserv.robots.arm.PybulletArm` (``options`` are its keyword arguments);
+    ``kind="camera"``: :class:`FreeFlyingCamera`.
+    ``ValueError`` for an unknown kind or an unreachable start pose.
+    """
+    if kind not in _FACTORIES:
+        raise ValueError(f"unknown robot kind {kind!r}; known kinds: {', '.join(robot_kinds())}")
+    return _FACTORIES[kind](check_pose(start_wMc, "start_wMc"), **options)
+
+
+class FreeFlyingCamera:
+    """The free-flying camera: ViSP's simulated camera (``vmserv.SimulatedCamera``), which follows
+    every twist exactly (``wMc @ expmap(twist * dt)``)."""
+
+    def __init__(self, start_wMc: np.ndarray) -> None:
+        from vmserv import _core
+
+        self._cam = _core.SimulatedCamera(check_pose(start_wMc, "start_wMc"))
+
+    def pose(self) -> np.ndarray:
+        return np.array(self._cam.pose)
+
+    def apply_twist(self, twist: np.ndarray, dt: float) -> RobotStatus:
+        v, step = check_twist(twist, dt)
+        self._cam.apply_twist(v, step)
+        return RobotStatus.OK
+
+    def reset(self, wMc: np.ndarray) -> None:
+        self._cam.set_pose(check_pose(wMc))
+
+    def close(self) -> None:
+        """Nothing to release (for symmetry with the arm)."""
+
+
+def _make_arm(start_wMc: np.ndarray, **options: Any) -> Robot:
+    from vmserv.robots.arm import PybulletArm  # pybullet is loaded only when an arm is asked for
+
+    arm = PybulletArm(**options)
+    try:
+        arm.reset(start_wMc)
+    except Exception:
+        arm.close()
+        raise
+    return arm
+
+
+register_robot_kind("arm", _make_arm)
+register_robot_kind("camera", lambda start_wMc: FreeFlyingCamera(start_wMc))
+
+
+def __getattr__(name: str) -> Any:
+    if name == "PybulletArm":
+        from vmserv.robots.arm import PybulletArm
+
+        return PybulletArm
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,293 @@
+"""Image-base acquisition: views of a planar scene on a lawn-mower grid of camera poses.
+
+The base is written to a folder::
+
+    DIR/images/0000.png ...   grey views, numbered in acquisition order
+    DIR/camera.json           {"px", "py", "u0", "v0", "width", "height"}: what the memory reads
+    DIR/poses.json            {"0000.png": [tx, ty, tz, tux, tuy, tuz], ...}: ground-truth wMc,
+                              for evaluation only (the method never reads it)
+    DIR/acquisition.json      the settings, the scene, and each view's grid cell and coverage
+
+Poses are drawn on a grid over the textures' bounds, row by row from low y to high y, in a
+serpentine order (left to right, then right to left), so that consecutive views along a row
+overlap. Each pose is jittered in position, height, yaw and tilt by a seeded generator; poses
+whose view sees less than ``min_coverage`` of texture are skipped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vmserv import _core
+from vmserv.geometry.poses import look_down_pose, pose_from_vector, vector_from_pose
+
+__all__ = [
+    "AcquisitionResult",
+    "AcquisitionSettings",
+    "PlannedView",
+    "acquire",
+    "camera_to_dict",
+    "load_camera",
+    "load_poses",
+    "plan_views",
+]
+
+
+@dataclass(frozen=True)
+class AcquisitionSettings:
+    """How the image base is taken (lengths in metres, angles in degrees).
+
+    Attributes
+    ----------
+    height : camera height above the plane.
+    spacing : distance between neighbouring grid poses, along x and along y.
+    margin : the grid covers the textures' bounds grown by this on every side.
+    position_jitter : uniform noise on x and y, in [-position_jitter, position_jitter].
+    height_jitter : uniform noise on the height.
+    yaw_deg : yaw of every view about world +z (0: image rows along world x).
+    yaw_jitter_deg : uniform noise on the yaw.
+    tilt_jitter_deg : uniform noise on the tilt about the camera's x and y axes.
+    min_coverage : views seeing less than this fraction of texture are skipped.
+    seed : seed of the jitter; the same scene, settings and seed give the same base.
+    """
+
+    height: float = 0.8
+    spacing: float = 0.2
+    margin: float = 0.0
+    position_jitter: float = 0.02
+    height_jitter: float = 0.03
+    yaw_deg: float = 0.0
+    yaw_jitter_deg: float = 10.0
+    tilt_jitter_deg: float = 5.0
+    min_coverage: float = 0.15
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if f.name == "seed":
+                if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                    raise ValueError(f"acquisition.seed: expected an integer >= 0, got {v!r}")
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"acquisition.{f.name}: expected a finite number, got {v!r}")
+        if self.height <= 0:
+            raise ValueError(f"acquisition.height: expected > 0 m, got {self.height}")
+        if self.spacing <= 0:
+            raise ValueError(f"acquisition.spacing: expected > 0 m, got {self.spacing}")
+        for name in ("position_jitter", "height_jitter", "yaw_jitter_deg", "tilt_jitter_deg"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"acquisition.{name}: expected >= 0, got {getattr(self, name)}")
+        if self.height_jitter >= self.height:
+            raise ValueError("acquisition.height_jitter: must be smaller than the height")
+        if not 0.0 <= self.min_coverage <= 1.0:
+            raise ValueError(
+                f"acquisition.min_coverage: expected a fraction in [0, 1], got {self.min_coverage}"
+            )
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> AcquisitionSettings:
+        """Settings from a mapping (a scene file's ``acquisition`` block); unknown keys fail."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - names)
+        if unknown:
+            raise ValueError(
+                f"acquisition: unknown field(s) {', '.join(map(repr, unknown))}; "
+                f"allowed: {', '.join(sorted(names))}"
+            )
+        return cls(**dict(values))
+
+    def replace(self, **changes: Any) -> AcquisitionSettings:
+        """A copy with some settings changed."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class PlannedView:
+    """One pose of the grid: its cell (row from low y, column from low x), wMc (4, 4), the
+    fraction of its view on texture, and whether it is kept."""
+
+    row: int
+    col: int
+    wMc: np.ndarray
+    coverage: float
+    kept: bool
+
+
+@dataclass
+class AcquisitionResult:
+    """What :func:`acquire` wrote: image names in order, their ground-truth poses (4, 4)."""
+
+    out_dir: Path
+    images: list[str]
+    poses: dict[str, np.ndarray]
+    views: list[PlannedView]
+    skipped: int
+
+
+def _grid_axis(lo: float, hi: float, spacing: float) -> np.ndarray:
+    """Evenly spaced centres covering [lo, hi], at most ``spacing`` apart, centred on the range."""
+    n = max(1, int(math.floor((hi - lo) / spacing + 1e-9)) + 1)
+    return (lo + hi) / 2.0 + (np.arange(n) - (n - 1) / 2.0) * spacing
+
+
+def plan_views(scene: Any, settings: AcquisitionSettings | None = None) -> list[PlannedView]:
+    """Every grid pose in acquisition (serpentine) order, kept or not.
+
+    The jitter of each cell is drawn in row-major cell order from one generator seeded with
+    ``settings.seed``, so a pose does not depend on which other poses are skipped.
+    """
+    s = settings or AcquisitionSettings()
+    xmin, ymin, xmax, ymax = scene.bounds()
+    xs = _grid_axis(xmin - s.margin, xmax + s.margin, s.spacing)
+    ys = _grid_axis(ymin - s.margin, ymax + s.margin, s.spacing)
+    rng = np.random.default_rng(s.seed)
+    noise = rng.uniform(-1.0, 1.0, size=(len(ys), len(xs), 6))
+    views = []
+    for r, y in enumerate(ys):
+        cols = range(len(xs)) if r % 2 == 0 else range(len(xs) - 1, -1, -1)
+        for c in cols:
+            n = noise[r, c]
+            wMc = look_down_pose(
+                float(xs[c] + s.position_jitter * n[0]),
+                float(y + s.position_jitter * n[1]),
+                s.height + s.height_jitter * n[2],
+                yaw=math.radians(s.yaw_deg + s.yaw_jitter_deg * n[3]),
+                tilt=(
+                    math.radians(s.tilt_jitter_deg * n[4]),
+                    math.radians(s.tilt_jitter_deg * n[5]),
+                ),
+            )
+            cov = scene.coverage(wMc)
+            views.append(PlannedView(r, c, wMc, cov, cov >= s.min_coverage))
+    return views
+
+
+def camera_to_dict(camera: _core.CameraIntrinsics) -> dict[str, float | int]:
+    """The camera.json mapping of intrinsics."""
+    return {
+        "px": camera.px,
+        "py": camera.py,
+        "u0": camera.u0,
+        "v0": camera.v0,
+        "width": camera.width,
+        "height": camera.height,
+    }
+
+
+def load_camera(path: str | Path) -> _core.CameraIntrinsics:
+    """Read a camera.json file (or the camera.json in a base directory)."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "camera.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"camera file not found: {path}")
+    d = json.loads(path.read_text(encoding="utf-8"))
+    missing = [k for k in ("px", "py", "u0", "v0", "width", "height") if k not in d]
+    if missing:
+        raise ValueError(f"{path}: missing field(s) {', '.join(missing)}")
+    return _core.CameraIntrinsics(
+        float(d["px"]),
+        float(d["py"]),
+        float(d["u0"]),
+        float(d["v0"]),
+        int(d["width"]),
+        int(d["height"]),
+    )
+
+
+def load_poses(path: str | Path) -> dict[str, np.ndarray]:
+    """Read a poses.json file (or the one in a base directory): image name -> wMc (4, 4)."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "poses.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"poses file not found: {path}")
+    d = json.loads(path.read_text(encoding="utf-8"))
+    return {name: pose_from_vector(v) for name, v in d.items()}
+
+
+def acquire(
+    scene: Any,
+    out_dir: str | Path,
+    settings: AcquisitionSettings | None = None,
+    overwrite: bool = False,
+    progress: bool = True,
+) -> AcquisitionResult:
+    """Render the image base of ``scene`` into ``out_dir`` (see the module description).
+
+    Parameters
+    ----------
+    scene : vmserv.sim.scene.Scene
+    out_dir : directory to write; created if needed.
+    settings : defaults to the scene's ``acquisition`` block, else AcquisitionSettings().
+    overwrite : replace the PNG files of an existing base in ``out_dir/images``.
+    progress : show a progress bar (tqdm) while rendering.
+
+    Raises
+    ------
+    ValueError
+        When ``out_dir/images`` already holds PNG files and ``overwrite`` is false, or when no
+        pose sees enough texture.
+    """
+    import cv2
+    from tqdm import tqdm
+
+    s = settings or AcquisitionSettings.from_dict(getattr(scene, "acquisition", {}) or {})
+    out = Path(out_dir)
+    img_dir = out / "images"
+    old = sorted(img_dir.glob("*.png")) if img_dir.is_dir() else []
+    if old and not overwrite:
+        raise ValueError(
+            f"{img_dir} already holds {len(old)} images; use --force (overwrite=True) "
+            "to replace them"
+        )
+    views = plan_views(scene, s)
+    kept = [v for v in views if v.kept]
+    if not kept:
+        raise ValueError(
+            f"no pose sees at least {s.min_coverage:.0%} of texture: check the "
+            "scene's bounds, the height and min_coverage"
+        )
+    img_dir.mkdir(parents=True, exist_ok=True)
+    for f in old:
+        f.unlink()
+
+    names: list[str] = []
+    poses: dict[str, np.ndarray] = {}
+    records = []
+    for i, v in enumerate(tqdm(kept, desc="acquire", unit="view", disable=not progress)):
+        name = f"{i:04d}.png"
+        image = scene.render(v.wMc)
+        if not cv2.imwrite(str(img_dir / name), image):
+            raise ValueError(f"cannot write {img_dir / name}")
+        names.append(name)
+        poses[name] = v.wMc
+        records.append(
+            {"image": name, "row": v.row, "col": v.col, "coverage": round(v.coverage, 4)}
+        )
+
+    (out / "camera.json").write_text(json.dumps(camera_to_dict(scene.camera), indent=2) + "\n")
+    (out / "poses.json").write_text(
+        json.dumps({n: [float(x) for x in vector_from_pose(M)] for n, M in poses.items()}, indent=1)
+        + "\n"
+    )
+    meta = {
+        "scene": str(scene.path) if getattr(scene, "path", None) else None,
+        "settings": s.to_dict(),
+        "skipped": len(views) - len(kept),
+        "views": records,
+    }
+    (out / "acquisition.json").write_text(json.dumps(meta, indent=1) + "\n")
+    return AcquisitionResult(out, names, poses, views, len(views) - len(kept))
