@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vmserv.geometry._se3 import pose_from_vector
+from vmserv.geometry.poses import pose_from_vector
 from vmserv.robots.arm import PybulletArm
 
 

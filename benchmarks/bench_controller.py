@@ -15,7 +15,7 @@ import numpy as np
 import vmserv
 from vmserv.control.controller import make_controller
 from vmserv.geometry.poses import look_down_pose
-from vmserv.robots.base import FreeFlyingCamera
+from vmserv.robots.free_camera import FreeFlyingCamera
 from vmserv.sim.scene import Scene
 from vmserv.testing import ground_truth_path
 

@@ -21,10 +21,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "python"))
 import planar_views as pv  # noqa: E402
 
+from vmserv.memory.build import build_memory  # noqa: E402
 from vmserv.memory.features import FeatureSettings  # noqa: E402
 from vmserv.memory.matching import match_features  # noqa: E402
 from vmserv.memory.retrieval import RetrievalIndex  # noqa: E402
-from vmserv.memory.visual_memory import VisualMemory, build_memory  # noqa: E402
+from vmserv.memory.visual_memory import VisualMemory  # noqa: E402
 
 
 def folder_size(p: Path) -> int:

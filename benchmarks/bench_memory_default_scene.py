@@ -22,9 +22,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "python"))
 import planar_views as pv  # noqa: E402
 
+from vmserv.geometry.poses import look_down_pose, pose_from_vector  # noqa: E402
+from vmserv.memory.build import build_memory  # noqa: E402
 from vmserv.memory.planning import plan_path, summary  # noqa: E402
-from vmserv.memory.visual_memory import VisualMemory, build_memory  # noqa: E402
-from vmserv.sim.scene import Scene, look_down_pose, pose_from_vector  # noqa: E402
+from vmserv.memory.visual_memory import VisualMemory  # noqa: E402
+from vmserv.sim.scene import Scene  # noqa: E402
 
 
 def main() -> None:

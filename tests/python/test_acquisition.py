@@ -9,7 +9,8 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from vmserv.sim.acquisition import AcquisitionSettings, acquire, load_camera, load_poses, plan_views
+from vmserv.geometry.camera import Camera
+from vmserv.sim.acquisition import AcquisitionSettings, acquire, load_poses, plan_views
 from vmserv.sim.scene import Scene
 
 
@@ -56,7 +57,7 @@ def test_base_files_and_formats(base, scene):
     assert names == base.images and names[0] == "0000.png" and len(names) >= 40
     cam = json.loads((out / "camera.json").read_text())
     assert cam == {"px": 600.0, "py": 600.0, "u0": 320.0, "v0": 240.0, "width": 640, "height": 480}
-    assert load_camera(out).K.tolist() == scene.camera.K.tolist()
+    assert Camera.load(out).to_intrinsics().K.tolist() == scene.camera.K.tolist()
     poses = load_poses(out)
     assert sorted(poses) == names
     for n in names[:5]:

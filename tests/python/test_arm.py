@@ -9,15 +9,15 @@ from vmserv.geometry.poses import pose_distance
 
 pytest.importorskip("pybullet")
 
-from vmserv.geometry._se3 import (  # noqa: E402
-    inverse,
+from vmserv.geometry.poses import (  # noqa: E402
+    invert_pose,
     pose_from_vector,
     se3_exp,
     se3_log,
     velocity_twist_matrix,
 )
+from vmserv.robots import Robot, RobotStatus, make_robot  # noqa: E402
 from vmserv.robots.arm import PybulletArm  # noqa: E402
-from vmserv.robots.base import Robot, RobotStatus, make_robot  # noqa: E402
 
 # Camera 0.8 m above the plane looking straight down (theta-u [pi, 0, 0]).
 START = pose_from_vector([0.3, 0.2, 0.8, np.pi, 0.0, 0.0])
@@ -81,9 +81,9 @@ def test_velocity_twist_matrix_is_the_adjoint():
     xi_b = rng.normal(size=6) * 0.3
     a_v_b = velocity_twist_matrix(a_m_b)
     # A motion exp(xi_b) of frame b, seen in frame a: aMb exp(xi_b) bMa = exp(aVb xi_b).
-    lhs = a_m_b @ se3_exp(xi_b) @ inverse(a_m_b)
+    lhs = a_m_b @ se3_exp(xi_b) @ invert_pose(a_m_b)
     assert np.allclose(lhs, se3_exp(a_v_b @ xi_b), atol=1e-12)
-    assert np.allclose(a_v_b @ velocity_twist_matrix(inverse(a_m_b)), np.eye(6), atol=1e-12)
+    assert np.allclose(a_v_b @ velocity_twist_matrix(invert_pose(a_m_b)), np.eye(6), atol=1e-12)
 
 
 def test_camera_jacobian_matches_finite_differences_and_camera_link(at_start):
@@ -98,10 +98,10 @@ def test_camera_jacobian_matches_finite_differences_and_camera_link(at_start):
         q = q0.copy()
         q[j] += h
         arm.set_joint_positions(q)
-        plus = se3_log(inverse(w_m_c0) @ arm.pose())
+        plus = se3_log(invert_pose(w_m_c0) @ arm.pose())
         q[j] -= 2 * h
         arm.set_joint_positions(q)
-        minus = se3_log(inverse(w_m_c0) @ arm.pose())
+        minus = se3_log(invert_pose(w_m_c0) @ arm.pose())
         fd[:, j] = (plus - minus) / (2 * h)
     arm.set_joint_positions(q0)
     assert np.allclose(c_j_c, fd, atol=5e-4)

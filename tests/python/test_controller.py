@@ -9,7 +9,7 @@ import pytest
 import vmserv
 from vmserv.control.controller import controller_params, make_controller
 from vmserv.control.servo import run_servo
-from vmserv.robots.base import FreeFlyingCamera as FreeCamera
+from vmserv.robots.free_camera import FreeFlyingCamera as FreeCamera
 
 # Routes (x, y) of the path views, metres, camera 0.8 m above the plane; first = start, last = goal.
 U_ROUTE = (

@@ -18,9 +18,10 @@ from planar_views import (
 )
 
 from vmserv import cli
+from vmserv.memory.build import build_memory
 from vmserv.memory.image_path import ImagePath
 from vmserv.memory.planning import NoPathError, chain_point_ids, plan_path
-from vmserv.memory.visual_memory import NotLocatedError, VisualMemory, build_memory
+from vmserv.memory.visual_memory import NotLocatedError, VisualMemory
 
 N_M = 10
 HOLE = (-0.5, 0.5, -0.4)  # the U's empty area: x0 < x < x1 and y > y0
@@ -106,6 +107,34 @@ def test_chain_point_ids_union_find():
     assert ids[0].tolist() == [0, 1, 2]
     assert ids[1].tolist() == [2, 0]
     assert ids[2][2] == 0 and len(set(ids[2].tolist()) & {0, 1, 2}) == 1
+
+
+def test_chain_point_ids_are_the_connected_components_of_the_matches():
+    # Independent truth: scipy's connected components of the graph of (image, point) nodes
+    # joined by the matches; ids numbered in order of first appearance along the path.
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        sizes = rng.integers(5, 40, size=rng.integers(2, 7)).tolist()
+        offsets = np.cumsum([0] + sizes)
+        matches, rows, cols = [], [], []
+        for i in range(len(sizes) - 1):
+            m = int(rng.integers(0, min(sizes[i], sizes[i + 1]) + 1))
+            pairs = np.column_stack(  # one-to-one matches, as a verified pair gives
+                [rng.permutation(sizes[i])[:m], rng.permutation(sizes[i + 1])[:m]]
+            )
+            matches.append(pairs)
+            rows += (offsets[i] + pairs[:, 0]).tolist()
+            cols += (offsets[i + 1] + pairs[:, 1]).tolist()
+        n = int(offsets[-1])
+        graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+        _, label = connected_components(graph, directed=False)
+        first: dict[int, int] = {}
+        expected = [first.setdefault(int(c), len(first)) for c in label]
+        got = np.concatenate(chain_point_ids(sizes, matches))
+        assert got.tolist() == expected
 
 
 def test_plan_cli_writes_the_image_path(u_memory, tmp_path, capsys):

@@ -13,9 +13,10 @@ import pytest
 from memory_fixtures import FAST, assert_same_memory, copy_dataset, small_dataset, snapshot
 
 from vmserv import cli
+from vmserv.memory.build import build_memory
 from vmserv.memory.matching import match_features
 from vmserv.memory.store import SCHEMA_VERSION, MemoryStore, StoreVersionError
-from vmserv.memory.visual_memory import VisualMemory, build_memory
+from vmserv.memory.visual_memory import VisualMemory
 
 
 @pytest.fixture(scope="module")
@@ -107,7 +108,7 @@ def test_resume_after_a_killed_process(clean, dataset, tmp_path):
         sys.path.insert(0, {str(Path(__file__).parent)!r})
         from memory_fixtures import FAST
         from vmserv.memory.matching import match_features
-        from vmserv.memory.visual_memory import build_memory
+        from vmserv.memory.build import build_memory
         n = [0]
         def match(*a, **k):
             n[0] += 1

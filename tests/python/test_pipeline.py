@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from vmserv.cli import main
+from vmserv.memory.build import build_memory
 from vmserv.memory.planning import plan_path
-from vmserv.memory.visual_memory import VisualMemory, build_memory
+from vmserv.memory.visual_memory import VisualMemory
 from vmserv.sim.acquisition import AcquisitionSettings, acquire
 
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import vmserv
-from vmserv.geometry.poses import look_down_pose, parse_pose
+from vmserv.geometry.poses import look_down_pose, parse_pose, se3_exp
 from vmserv.sim.scene import Scene, Texture, default_scene_path
 
 CAM = vmserv.CameraIntrinsics(600.0, 600.0, 320.0, 240.0, 640, 480)
@@ -183,21 +183,6 @@ def test_render_output_and_argument_checks():
 # ------------------------------------------------------------------------- simulated camera
 
 
-def se3_exp(twist, dt):
-    """exp of the twist [v, w] applied for dt, written out (Rodrigues and the SE(3) V matrix)."""
-    v, w = np.asarray(twist[:3]) * dt, np.asarray(twist[3:]) * dt
-    th = np.linalg.norm(w)
-    K = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
-    if th < 1e-9:
-        R, V = np.eye(3) + K, np.eye(3) + K / 2
-    else:
-        R = np.eye(3) + math.sin(th) / th * K + (1 - math.cos(th)) / th**2 * K @ K
-        V = np.eye(3) + (1 - math.cos(th)) / th**2 * K + (th - math.sin(th)) / th**3 * K @ K
-    M = np.eye(4)
-    M[:3, :3], M[:3, 3] = R, V @ v
-    return M
-
-
 def test_twist_moves_the_camera_as_the_exponential_map():
     rng = np.random.default_rng(5)
     for _ in range(30):
@@ -209,7 +194,7 @@ def test_twist_moves_the_camera_as_the_exponential_map():
             twist = np.concatenate([rng.uniform(-1.5, 1.5, 3), rng.uniform(-2.5, 2.5, 3)])
             dt = rng.uniform(0.01, 0.3)
             cam.apply_twist(twist, dt)
-            expected = expected @ se3_exp(twist, dt)
+            expected = expected @ se3_exp(np.asarray(twist) * dt)
         np.testing.assert_allclose(cam.pose, expected, atol=1e-10)
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 from vmserv import _core
+from vmserv.geometry.camera import Camera
 from vmserv.memory.image_path import ImagePath
 
 MODES = {"default": _core.ControlMode.DEFAULT, "paper": _core.ControlMode.PAPER}
@@ -50,26 +51,6 @@ def controller_params(
     return params
 
 
-def camera_from_dict(camera: dict) -> _core.CameraIntrinsics:
-    """``{"px", "py", "u0", "v0", "width", "height"}`` -> CameraIntrinsics."""
-    try:
-        return _core.CameraIntrinsics(
-            float(camera["px"]),
-            float(camera["py"]),
-            float(camera["u0"]),
-            float(camera["v0"]),
-            int(camera["width"]),
-            int(camera["height"]),
-        )
-    except KeyError as exc:
-        raise ValueError(f"camera intrinsics: missing field {exc}") from exc
-
-
-def camera_to_dict(camera: _core.CameraIntrinsics) -> dict:
-    """CameraIntrinsics -> ``{"px", "py", "u0", "v0", "width", "height"}``."""
-    return {k: getattr(camera, k) for k in ("px", "py", "u0", "v0", "width", "height")}
-
-
 def make_controller(
     path: ImagePath, mode: str = "default", method: str = "proposed", **overrides: Any
 ) -> _core.Controller:
@@ -79,7 +60,7 @@ def make_controller(
         path.points,
         path.point_ids,
         path.collineations,
-        camera_from_dict(path.camera),
+        Camera.from_dict(path.camera).to_intrinsics(),
         params,
         path.images or None,
     )

@@ -8,6 +8,7 @@ simulator, never from the controller.
 from __future__ import annotations
 
 import json
+import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -16,18 +17,16 @@ from typing import Any
 
 import numpy as np
 
-from vmserv.geometry.poses import pose_distance
-from vmserv.robots.base import Robot
+from vmserv.geometry.poses import pose_distance, rotation_angle
+from vmserv.progress import Progress
+from vmserv.robots.robot import Robot
+
+_log = logging.getLogger(__name__)
 
 #: statuses after which the loop stops
 TERMINAL = {"CONVERGED", "STALLED"}
 #: statuses in which the controller holds the camera still, waiting to recover
 HOLDING = {"FEATURES_LOST", "COLLINEATION_FAILED", "NON_POSITIVE_DEPTH", "NUMERICAL_FAILURE"}
-
-
-def rotation_angle(R: np.ndarray) -> float:
-    """Angle (rad) of a rotation matrix."""
-    return float(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
 
 
 @dataclass
@@ -110,11 +109,7 @@ def run_servo(
     run = ServoRun(status="RUNNING", goal=goal)
     holding = 0
     t0 = time.perf_counter()
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=max_steps, desc="servo", unit="step", leave=False)
+    bar = Progress(max_steps, "servo", "steps", enabled=progress, logger=_log)
     try:
         for k in range(max_steps):
             wMc = robot.pose()
@@ -130,9 +125,8 @@ def run_servo(
             if on_step is not None:
                 on_step(k, res, wMc, image)
             status = res["status"]
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix_str(f"{status} a={res['attracted']} tracked={res['num_tracked']}")
+            bar.update(1)
+            bar.set_postfix_str(f"{status} a={res['attracted']} tracked={res['num_tracked']}")
             if status in TERMINAL:
                 run.status = status
                 break
@@ -144,93 +138,6 @@ def run_servo(
         else:
             run.status = "MAX_STEPS"
     finally:
-        if bar is not None:
-            bar.close()
+        bar.close()
     run.wall_time_s = time.perf_counter() - t0
     return run
-
-
-def _cmd_servo(args) -> int:
-    from vmserv.control.controller import make_controller
-    from vmserv.geometry.poses import parse_pose
-    from vmserv.memory.planning import plan_path, summary
-    from vmserv.memory.visual_memory import VisualMemory
-    from vmserv.robots.base import make_robot
-    from vmserv.sim.scene import Scene, load_grey_image
-
-    scene = Scene.load(args.scene)
-    start = parse_pose(args.start, "--start")
-    goal = parse_pose(args.goal, "--goal") if args.goal else None
-    if goal is None and args.desired_image is None:
-        raise ValueError("servo: give --goal POSE or --desired-image FILE")
-    initial = scene.render(start)
-    desired = (
-        load_grey_image(Path(args.desired_image), "--desired-image")
-        if args.desired_image
-        else scene.render(goal)
-    )
-    with VisualMemory.open(args.memory) as mem:
-        path = plan_path(mem, initial, desired)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    path.save(out / "image_path.npz")
-    if not args.json:
-        print(summary(path))
-    ctl = make_controller(path, mode=args.mode, method=args.method, seed=args.seed)
-    robot_opts = {}
-    if args.robot == "arm":
-        x0, y0, x1, y1 = scene.bounds()
-        robot_opts["base_xy"] = ((x0 + x1) / 2, (y0 + y1) / 2)
-    robot = make_robot(args.robot, start, **robot_opts)
-    try:
-        run = run_servo(
-            ctl, robot, scene.render, dt=args.dt, max_steps=args.max_steps, goal=goal,
-            progress=not args.json,
-        )  # fmt: skip
-    finally:
-        close = getattr(robot, "close", None)
-        if close is not None:
-            close()
-    run.save(out)
-    s = run.summary()
-    s.update({"method": args.method, "mode": args.mode, "robot": args.robot})
-    s["path_images"] = path.names
-    with open(out / "summary.json", "w") as f:
-        json.dump(s, f, indent=2)
-    if args.json:
-        print(json.dumps(s))
-    else:
-        for key, value in s.items():
-            print(f"{key}: {value}")
-    return 0 if s["status"] == "CONVERGED" else 1
-
-
-def register(subparsers) -> None:
-    """Add ``vmserv servo``."""
-    p = subparsers.add_parser(
-        "servo",
-        help="plan an image path in a memory and servo a simulated camera or arm along it",
-        description=(
-            "Render the initial image at --start, the desired one at --goal (or read "
-            "--desired-image), plan the image path in the memory, and run the controller in the "
-            "loop with the simulated robot. Writes RUN_DIR/{image_path.npz, log.json, poses.npy, "
-            "summary.json}. Errors against the goal come from the simulator (ground truth). "
-            "Exit status 0 when CONVERGED, 1 otherwise."
-        ),
-    )
-    p.add_argument("scene", help="scene YAML file, or 'default'")
-    p.add_argument("--memory", required=True, help="memory folder (vmserv memory build)")
-    p.add_argument("--start", required=True, help='start pose wMc "tx ty tz tux tuy tuz"')
-    p.add_argument("--goal", help='goal pose wMc "tx ty tz tux tuy tuz"')
-    p.add_argument("--desired-image", help="desired image file instead of rendering at --goal")
-    p.add_argument("--out", required=True, help="run folder to write")
-    p.add_argument(
-        "--method", default="proposed", choices=["proposed", "interpolation", "switching"]
-    )
-    p.add_argument("--mode", default="default", choices=["default", "paper"])
-    p.add_argument("--robot", default="camera", choices=["camera", "arm"])
-    p.add_argument("--dt", type=float, default=0.04, help="control period (s)")
-    p.add_argument("--max-steps", type=int, default=4000)
-    p.add_argument("--seed", type=int, default=1, help="seed of the random estimators")
-    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-    p.set_defaults(func=_cmd_servo)

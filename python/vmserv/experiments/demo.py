@@ -20,19 +20,20 @@ the summary's errors only; the controller never sees them.
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
+import logging
 import os
 import shutil
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["DemoRecorder", "cache_root", "prepare_memory", "register", "run_demo"]
+__all__ = ["DemoRecorder", "cache_root", "prepare_memory", "run_demo"]
+
+_log = logging.getLogger(__name__)
 
 #: Render a video frame every this many control steps.
 FRAME_EVERY = 3
@@ -78,7 +79,7 @@ def prepare_memory(
     A folder is reused only when its ``complete`` marker exists (an interrupted build is
     redone); ``fresh`` rebuilds it.
     """
-    from vmserv.memory.visual_memory import build_memory
+    from vmserv.memory.build import build_memory
     from vmserv.sim.acquisition import AcquisitionSettings, acquire
 
     settings = AcquisitionSettings.from_dict(scene.acquisition)
@@ -101,7 +102,7 @@ def prepare_memory(
 
 def _say(msg: str, enabled: bool = True) -> None:
     if enabled:
-        print(f"[demo] {msg}", file=sys.stderr, flush=True)
+        _log.info("[demo] %s", msg)
 
 
 def _attracted_from(result: dict) -> int:
@@ -255,7 +256,7 @@ def run_demo(
     from vmserv.geometry.poses import pose_distance
     from vmserv.memory.planning import plan_path
     from vmserv.memory.visual_memory import VisualMemory
-    from vmserv.robots.base import make_robot
+    from vmserv.robots.registry import make_robot
     from vmserv.sim.acquisition import load_poses
     from vmserv.sim.scene import Scene
 
@@ -390,40 +391,3 @@ def run_demo(
 
 def _stack(Gs: list) -> np.ndarray:
     return np.array([np.full((3, 3), np.nan) if G is None else G for G in Gs])
-
-
-def _cmd_demo(args: argparse.Namespace) -> int:
-    summary = run_demo(
-        args.out,
-        robot=args.robot,
-        fresh=args.rebuild,
-        progress=not args.quiet,
-        video=not args.no_video,
-    )
-    print(json.dumps(summary, indent=2))
-    ok = summary["status"] == "CONVERGED"
-    if not ok:
-        print(f"vmserv demo: the run ended with status {summary['status']}", file=sys.stderr)
-    return 0 if ok else 1
-
-
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``vmserv demo``."""
-    p = subparsers.add_parser(
-        "demo",
-        help="the whole pipeline on the default scene, on the pybullet arm, with a video",
-        description="Acquire the default scene's image base and build its memory (cached), "
-        "plan an image path between two views that share no point, run the controller on the "
-        "arm, and write a video, the figures and summary.json to --out. Exit 0 when the run "
-        "converges, 1 otherwise.",
-    )
-    p.add_argument("--out", default="out/demo", help="output folder (default: out/demo)")
-    p.add_argument(
-        "--robot", choices=["arm", "camera"], default="arm", help="robot carrying the camera"
-    )
-    p.add_argument(
-        "--rebuild", action="store_true", help="rebuild the cached image base and memory"
-    )
-    p.add_argument("--no-video", action="store_true", help="skip the video")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
-    p.set_defaults(func=_cmd_demo)

@@ -13,8 +13,8 @@ ratios and whether each target of the paper's claims is met) and Figures 5-8 as 
 
 from __future__ import annotations
 
-import argparse
 import json
+import logging
 import math
 import multiprocessing
 import os
@@ -41,6 +41,8 @@ __all__ = [
     "straight_route_min_coverage",
     "write_results_markdown",
 ]
+
+_log = logging.getLogger(__name__)
 
 #: the seeds of the random scenes of ``vmserv reproduce``
 DEFAULT_SEEDS: tuple[int, ...] = (1, 2, 3, 4, 5)
@@ -340,8 +342,9 @@ def _prepare_scene(job: _SceneJob) -> dict:
     """Acquire the base, build the memory (kept and resumed between runs), plan the path."""
     import yaml
 
+    from vmserv.memory.build import build_memory
     from vmserv.memory.planning import plan_path
-    from vmserv.memory.visual_memory import VisualMemory, build_memory
+    from vmserv.memory.visual_memory import VisualMemory
     from vmserv.sim.acquisition import acquire
     from vmserv.sim.scene import Scene
 
@@ -388,7 +391,7 @@ class _RunJob:
 def _run_one(job: _RunJob) -> dict:
     from vmserv.control.controller import make_controller
     from vmserv.control.servo import run_servo
-    from vmserv.robots.base import FreeFlyingCamera
+    from vmserv.robots.free_camera import FreeFlyingCamera
     from vmserv.sim.scene import Scene
 
     scene = Scene.from_dict(job.spec, base_dir=job.base_dir)
@@ -447,7 +450,7 @@ def run_experiments(
         ``out_dir/scenes`` and reused by the next call.
     seeds : seeds of the random scenes (:func:`random_scene`).
     methods : subset of :data:`METHODS`.
-    progress : tqdm bars over the scenes and the runs.
+    progress : progress of the scenes and the runs (vmserv.progress).
     processes : worker processes (default: min(2, CPU count)).
     max_steps : cap on the steps of each run.
     figures : write Figures 5-8.
@@ -458,9 +461,8 @@ def run_experiments(
         ``{"scenes": [...], "runs": [...], "targets": {...}, "settings": {...}}`` as saved in
         ``results.json``.
     """
-    from tqdm import tqdm
-
     from vmserv.control.controller import METHODS as KNOWN
+    from vmserv.progress import Progress, track
 
     for m in methods:
         if m not in KNOWN:
@@ -473,12 +475,13 @@ def run_experiments(
     ctx = multiprocessing.get_context("spawn")
     with ctx.Pool(workers, initializer=_worker_init) as pool:
         scenes = list(
-            tqdm(
+            track(
                 pool.imap(_prepare_scene, jobs),
                 total=len(jobs),
                 desc="scenes (base, memory, path)",
-                unit="scene",
-                disable=not progress,
+                unit="scenes",
+                enabled=progress,
+                logger=_log,
             )
         )
         run_jobs = []
@@ -494,7 +497,7 @@ def run_experiments(
                         )
                     )
         runs = []
-        bar = tqdm(total=len(run_jobs), desc="servo runs", unit="run", disable=not progress)
+        bar = Progress(len(run_jobs), "servo runs", "runs", enabled=progress, logger=_log)
         for rec in pool.imap_unordered(_run_one, run_jobs):
             runs.append(rec)
             bar.set_postfix_str(f"{rec['scene']} {rec['method']} {rec['status']}")
@@ -1048,52 +1051,3 @@ def rewrite_outputs(out_dir: str | Path, figures: bool = True) -> dict:
     f.write_text(json.dumps(results, indent=1) + "\n", encoding="utf-8")
     write_results_markdown(results, out / "results.md")
     return results
-
-
-def _cmd_reproduce(args: argparse.Namespace) -> int:
-    if args.rewrite:
-        res = rewrite_outputs(args.out)
-        print(write_results_markdown(res))
-        return 0
-    seeds = tuple(args.seeds)
-    methods = tuple(args.methods)
-    max_steps = args.max_steps
-    if args.quick:
-        seeds = seeds[:1]
-        max_steps = min(max_steps, 1500)
-    res = run_experiments(
-        args.out, seeds=seeds, methods=methods, progress=True, processes=args.processes,
-        max_steps=max_steps,
-    )  # fmt: skip
-    print(write_results_markdown(res))
-    print(f"wrote {Path(args.out) / 'results.md'} ({res['settings']['wall_time_s']:.0f} s)")
-    return 0
-
-
-def register(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser(
-        "reproduce",
-        help="run the experiments of Section IV (all methods, plain and rotated b, f)",
-        description=(
-            "Run every method on the default scene and seeded random scenes, plain and with the "
-            "path's images b and f rotated by 180 degrees; write results.json, results.md and "
-            "Figures 5-8."
-        ),
-    )
-    p.add_argument("--out", default="out/reproduce", help="output folder (default out/reproduce)")
-    p.add_argument("--seeds", type=int, nargs="*", default=list(DEFAULT_SEEDS),
-                   help="seeds of the random scenes (default 1 2 3 4 5)")  # fmt: skip
-    p.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS))
-    p.add_argument(
-        "--quick",
-        action="store_true",
-        help="the default scene and the first seed only, <= 1500 steps a run",
-    )
-    p.add_argument(
-        "--rewrite",
-        action="store_true",
-        help="only rewrite results.md and the figures from OUT/results.json (no run)",
-    )
-    p.add_argument("--processes", type=int, default=None, help="worker processes (default 2)")
-    p.add_argument("--max-steps", type=int, default=MAX_STEPS, help="cap on the steps of a run")
-    p.set_defaults(func=_cmd_reproduce)

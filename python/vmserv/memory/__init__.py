@@ -1,0 +1,60 @@
+"""The visual memory (Section II): from a folder of images to an image path.
+
+Above ``geometry`` and ``sim`` (it reads the image folders the acquisition writes, never the
+scene), below ``control`` (whose controller reads the :class:`ImagePath` made here). Data flows
+one way through its modules:
+
+- :mod:`~vmserv.memory.features`: Harris points and their descriptors; the registry of
+  descriptor kinds (:func:`register_descriptor`).
+- :mod:`~vmserv.memory.matching`: robust pairwise matching (a homography) and the graph.
+- :mod:`~vmserv.memory.retrieval`: the k-NN voting index.
+- :mod:`~vmserv.memory.store`: the memory folder (SQLite and grey image copies).
+- :mod:`~vmserv.memory.build`: :func:`build_memory`, the resumable offline construction.
+- :mod:`~vmserv.memory.visual_memory`: :class:`VisualMemory` opened for reading and
+  :meth:`VisualMemory.locate`.
+- :mod:`~vmserv.memory.planning`: :func:`plan_path`, Dijkstra in the graph and the chained ids.
+- :mod:`~vmserv.memory.image_path`: :class:`ImagePath`, what the controller follows.
+- :mod:`~vmserv.memory.graph_drawing`: :func:`draw_graph`, the picture of the graph.
+"""
+
+from __future__ import annotations
+
+from vmserv.memory.build import BuildReport, build_memory
+from vmserv.memory.features import (
+    Features,
+    FeatureSettings,
+    descriptor_kinds,
+    extract_features,
+    register_descriptor,
+)
+from vmserv.memory.graph_drawing import draw_graph
+from vmserv.memory.image_path import ImagePath
+from vmserv.memory.matching import MatchSettings, PairMatch, match_features
+from vmserv.memory.planning import NoPathError, chain_point_ids, plan_path, summary
+from vmserv.memory.retrieval import RetrievalIndex
+from vmserv.memory.store import MemoryStore
+from vmserv.memory.visual_memory import Location, NotLocatedError, VisualMemory
+
+__all__ = [
+    "BuildReport",
+    "FeatureSettings",
+    "Features",
+    "ImagePath",
+    "Location",
+    "MatchSettings",
+    "MemoryStore",
+    "NoPathError",
+    "NotLocatedError",
+    "PairMatch",
+    "RetrievalIndex",
+    "VisualMemory",
+    "build_memory",
+    "chain_point_ids",
+    "descriptor_kinds",
+    "draw_graph",
+    "extract_features",
+    "match_features",
+    "plan_path",
+    "register_descriptor",
+    "summary",
+]

@@ -10,18 +10,40 @@ Each point gets a descriptor, one of:
 - ``"sift"``: OpenCV's SIFT descriptor computed at the Harris points, with a dominant gradient
   orientation estimated here, so that it is rotation invariant too.
 
-``docs/memory.md`` gives the measured comparison; SIFT is the default.
+``docs/memory.md`` gives the measured comparison; SIFT is the default. The descriptor kinds are
+a registry (:func:`register_descriptor`, :func:`descriptor_kinds`): a new kind plugs in there and
+becomes a choice of ``vmserv memory build --descriptor``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
-DESCRIPTORS = ("sift", "invariants")
+#: ``describer(grey (H, W) uint8, points (n, 2) pixels (u, v), settings) -> (n, d) float32``
+Describer = Callable[[np.ndarray, np.ndarray, "FeatureSettings"], np.ndarray]
+_DESCRIBERS: dict[str, Describer] = {}
+
+
+def register_descriptor(kind: str, describer: Describer) -> None:
+    """Make ``FeatureSettings(descriptor=kind)`` describe points with ``describer``.
+
+    Registering a kind again replaces it; the kinds keep their first registration order.
+    """
+    if not isinstance(kind, str) or not kind or kind.strip() != kind:
+        raise ValueError(f"descriptor kind: expected a non-empty name without spaces, got {kind!r}")
+    if not callable(describer):
+        raise ValueError(f"descriptor kind {kind!r}: the describer must be callable")
+    _DESCRIBERS[kind] = describer
+
+
+def descriptor_kinds() -> list[str]:
+    """The registered descriptor kinds, in registration order (the default first)."""
+    return list(_DESCRIBERS)
 
 
 @dataclass(frozen=True)
@@ -62,9 +84,9 @@ class FeatureSettings:
     invariant_scales: tuple[float, ...] = (1.5, 2.25, 3.4, 5.1, 7.6)
 
     def __post_init__(self) -> None:
-        if self.descriptor not in DESCRIPTORS:
+        if self.descriptor not in _DESCRIBERS:
             raise ValueError(
-                f"feature settings: descriptor must be one of {DESCRIPTORS}, "
+                f"feature settings: descriptor must be one of {tuple(descriptor_kinds())}, "
                 f"got {self.descriptor!r}"
             )
         if self.max_points < 1:
@@ -415,9 +437,7 @@ def sift_descriptors(image: np.ndarray, points: np.ndarray, size_px: float = 12.
 
 def describe(image: np.ndarray, points: np.ndarray, settings: FeatureSettings) -> np.ndarray:
     """Descriptors of ``settings.descriptor`` at (n, 2) pixel points (u, v): (n, d) float32."""
-    if settings.descriptor == "sift":
-        return sift_descriptors(image, points, settings.sift_size_px)
-    return schmid_mohr_descriptors(image, points, settings.invariant_scales)
+    return _DESCRIBERS[settings.descriptor](image, points, settings)
 
 
 def extract_features(image: np.ndarray, settings: FeatureSettings | None = None) -> Features:
@@ -438,3 +458,9 @@ def extract_features(image: np.ndarray, settings: FeatureSettings | None = None)
     grey = as_grey(image)
     pts = detect_harris(grey, s)
     return Features(points=pts, descriptors=describe(grey, pts, s))
+
+
+register_descriptor("sift", lambda img, pts, s: sift_descriptors(img, pts, s.sift_size_px))
+register_descriptor(
+    "invariants", lambda img, pts, s: schmid_mohr_descriptors(img, pts, s.invariant_scales)
+)

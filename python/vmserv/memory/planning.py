@@ -7,19 +7,16 @@ image itself, the images between come from the base.
 
 On the route, the matches of each consecutive pair are verified again and its homography
 re-estimated (seeded RANSAC, then least squares over the inliers); the point identities are
-chained by a union-find over these matches, so that a 3D point seen in several consecutive path
-images has one id. Every interest point of a path image is kept; a point matched with neither
-neighbour has an id of its own.
+chained by a union-find (networkx's) over these matches, so that a 3D point seen in several
+consecutive path images has one id. Every interest point of a path image is kept; a point
+matched with neither neighbour has an id of its own.
 """
 
 from __future__ import annotations
 
-import argparse
-from pathlib import Path
-
-import cv2
 import networkx as nx
 import numpy as np
+from networkx.utils import UnionFind
 
 from vmserv.memory.features import Features, as_grey
 from vmserv.memory.image_path import ImagePath
@@ -29,25 +26,6 @@ from vmserv.memory.visual_memory import NotLocatedError, VisualMemory
 
 class NoPathError(ValueError):
     """The initial and desired images lie in parts of the graph that no edge joins."""
-
-
-class _UnionFind:
-    def __init__(self) -> None:
-        self.parent: dict = {}
-
-    def find(self, x):
-        self.parent.setdefault(x, x)
-        root = x
-        while self.parent[root] != root:
-            root = self.parent[root]
-        while self.parent[x] != root:
-            self.parent[x], x = root, self.parent[x]
-        return root
-
-    def union(self, a, b) -> None:
-        ra, rb = self.find(a), self.find(b)
-        if ra != rb:
-            self.parent[max(ra, rb)] = min(ra, rb)
 
 
 def chain_point_ids(num_points: list[int], matches: list[np.ndarray]) -> list[np.ndarray]:
@@ -66,7 +44,7 @@ def chain_point_ids(num_points: list[int], matches: list[np.ndarray]) -> list[np
         Per image, (n_i,) int64 ids, numbered 0, 1, ... in order of first appearance along the
         path. Matched points share an id; ids are unique within an image.
     """
-    uf = _UnionFind()
+    uf = UnionFind()
     for i, m in enumerate(matches):
         for a, b in np.asarray(m, np.int64).reshape(-1, 2):
             uf.union((i, int(a)), (i + 1, int(b)))
@@ -76,7 +54,7 @@ def chain_point_ids(num_points: list[int], matches: list[np.ndarray]) -> list[np
     for i, n in enumerate(num_points):
         ids = np.empty(n, np.int64)
         for j in range(n):
-            r = uf.find((i, j))
+            r = uf[(i, j)]
             if r not in root_id:
                 root_id[r] = next_id
                 next_id += 1
@@ -241,58 +219,6 @@ def summary(path: ImagePath) -> str:
             rms_s = f", rms {rms:.2f} px" if isinstance(rms, float) and np.isfinite(rms) else ""
             lines.append(f"      |M_{i}| = {len(path.matching_set(i))}{rms_s}")
     return "\n".join(lines)
-
-
-def _read(path: str) -> np.ndarray:
-    img = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
-    if img is None:
-        raise FileNotFoundError(f"cannot read image {path}")
-    return img
-
-
-def _cmd_plan(args: argparse.Namespace) -> int:
-    with VisualMemory.open(args.memory) as mem:
-        names = []
-        for role, given, file in (
-            ("initial", args.initial_name, args.initial),
-            ("desired", args.desired_name, args.desired),
-        ):
-            n = given or Path(file).name
-            if not given and (n in mem.names or n in names):
-                n = f"{role}:{n}"
-            names.append(n)
-        path = plan_path(
-            mem,
-            _read(args.initial),
-            _read(args.desired),
-            initial_name=names[0],
-            desired_name=names[1],
-            k=args.k,
-            candidates=args.candidates,
-        )
-    out = path.save(args.out)
-    print(summary(path))
-    print(f"wrote {out}")
-    return 0
-
-
-def register(subparsers) -> None:
-    """Add ``vmserv plan``."""
-    p = subparsers.add_parser(
-        "plan",
-        help="plan the image path from an initial to a desired image",
-        description="Locate both images in the memory, join them to its graph, run Dijkstra, "
-        "and write the ImagePath (.npz) the controller reads.",
-    )
-    p.add_argument("memory", help="memory folder")
-    p.add_argument("--initial", required=True, help="initial image file")
-    p.add_argument("--desired", required=True, help="desired image file")
-    p.add_argument("--out", required=True, help="ImagePath file to write (.npz)")
-    p.add_argument("--initial-name", help="name of the initial image in the path (default: file)")
-    p.add_argument("--desired-name", help="name of the desired image in the path (default: file)")
-    p.add_argument("--k", type=int, default=5, help="neighbours a descriptor votes for")
-    p.add_argument("--candidates", type=int, default=16, help="top images verified robustly")
-    p.set_defaults(func=_cmd_plan)
 
 
 __all__ = ["NoPathError", "NotLocatedError", "chain_point_ids", "plan_path", "summary"]

@@ -322,3 +322,8 @@ class MemoryStore:
 
     def failures(self) -> list[tuple[str, str]]:
         return list(self.conn.execute("SELECT source_path, reason FROM failures ORDER BY 1"))
+
+
+def copy_path(image_dir: Path, name: str) -> Path:
+    """Where the memory keeps its grey PNG copy of the base image ``name``."""
+    return image_dir / (name if name.lower().endswith(".png") else name + ".png")

@@ -29,8 +29,9 @@ import numpy as np
 import pybullet as pb
 import pybullet_data
 
-from vmserv.geometry._se3 import (
-    inverse,
+from vmserv.geometry.poses import (
+    invert_pose,
+    pose_distance,
     quaternion_from_rotation,
     rotation_from_quaternion,
     se3_exp,
@@ -38,8 +39,7 @@ from vmserv.geometry._se3 import (
     vector_from_pose,
     velocity_twist_matrix,
 )
-from vmserv.geometry.poses import pose_distance
-from vmserv.robots.base import RobotStatus, check_pose, check_twist
+from vmserv.robots.robot import RobotStatus, check_pose, check_twist
 
 __all__ = ["ArmStepReport", "PybulletArm", "URDF_PATH"]
 
@@ -193,7 +193,7 @@ class PybulletArm:
         self._q = np.clip(self._rest.copy(), self._bound_lo, self._bound_hi)
         self._set_q(self._q)
         w_m_e, w_m_c = self._link_pose(self._ee), self._link_pose(self._cam)
-        self._e_m_c = inverse(w_m_e) @ w_m_c
+        self._e_m_c = invert_pose(w_m_e) @ w_m_c
         self._e_v_c = velocity_twist_matrix(self._e_m_c)
 
     def close(self) -> None:
@@ -304,7 +304,7 @@ class PybulletArm:
 
     def camera_jacobian(self) -> np.ndarray:
         """``cJc`` (6, n) = cVe eJe: camera twist (camera frame) per joint velocity."""
-        return velocity_twist_matrix(inverse(self._e_m_c)) @ self.flange_jacobian()
+        return velocity_twist_matrix(invert_pose(self._e_m_c)) @ self.flange_jacobian()
 
     def _sigma_min(self, q: np.ndarray) -> float:
         # Singular values are unchanged by the rotation world -> flange frame.
@@ -410,7 +410,7 @@ class PybulletArm:
         clipped = False
         for k in range(1, n_sub + 1):
             target = w_m_c0 @ se3_exp(v_scaled * (k * h))
-            xi = se3_log(inverse(self.pose()) @ target) / h  # camera twist to reach the target
+            xi = se3_log(invert_pose(self.pose()) @ target) / h  # camera twist to reach the target
             if k > 1:
                 e_j_e = self.flange_jacobian()
                 sigma_k = self._sigma_min(self._q)
@@ -468,7 +468,7 @@ class PybulletArm:
         q = self._rest.copy()
         self._set_q(q)
         w_m_c = self.pose()
-        yaw = _yaw_about_z(inverse(w_m_c) @ target)
+        yaw = _yaw_about_z(invert_pose(w_m_c) @ target)
         q[-1] = np.clip(q[-1] + yaw, self._bound_lo[-1], self._bound_hi[-1])
         self._set_q(q)
         shift = target[:2, 3] - self.pose()[:2, 3]
@@ -498,14 +498,14 @@ class PybulletArm:
         self._q = q.copy()
         self._set_q(self._q)
         for _ in range(iters):
-            err = se3_log(inverse(self.pose()) @ target)  # camera-frame twist for unit time
+            err = se3_log(invert_pose(self.pose()) @ target)  # camera-frame twist for unit time
             if np.linalg.norm(err[:3]) < 1e-7 and np.linalg.norm(err[3:]) < 1e-7:
                 break
             e_j_e = self.flange_jacobian()
             sigma = self._sigma_min(self._q)
             far = np.linalg.norm(err[:3]) > 0.01 or np.linalg.norm(err[3:]) > 0.02
             step = self._joint_velocity(e_j_e, self._e_v_c @ err, sigma, posture=far)
-            big = np.max(np.abs(step) / np.where(self._prismatic, 0.3, 0.3))
+            big = np.max(np.abs(step)) / 0.3  # at most 0.3 (m or rad) a Gauss-Newton step
             if big > 1.0:
                 step /= big
             self._q = np.clip(self._q + step, self._bound_lo, self._bound_hi)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import logging
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -26,16 +27,17 @@ from typing import Any
 
 import numpy as np
 
-from vmserv import _core
+from vmserv.geometry.camera import Camera
 from vmserv.geometry.poses import look_down_pose, pose_from_vector, vector_from_pose
+from vmserv.progress import track
+
+_log = logging.getLogger(__name__)
 
 __all__ = [
     "AcquisitionResult",
     "AcquisitionSettings",
     "PlannedView",
     "acquire",
-    "camera_to_dict",
-    "load_camera",
     "load_poses",
     "plan_views",
 ]
@@ -174,39 +176,6 @@ def plan_views(scene: Any, settings: AcquisitionSettings | None = None) -> list[
     return views
 
 
-def camera_to_dict(camera: _core.CameraIntrinsics) -> dict[str, float | int]:
-    """The camera.json mapping of intrinsics."""
-    return {
-        "px": camera.px,
-        "py": camera.py,
-        "u0": camera.u0,
-        "v0": camera.v0,
-        "width": camera.width,
-        "height": camera.height,
-    }
-
-
-def load_camera(path: str | Path) -> _core.CameraIntrinsics:
-    """Read a camera.json file (or the camera.json in a base directory)."""
-    path = Path(path)
-    if path.is_dir():
-        path = path / "camera.json"
-    if not path.is_file():
-        raise FileNotFoundError(f"camera file not found: {path}")
-    d = json.loads(path.read_text(encoding="utf-8"))
-    missing = [k for k in ("px", "py", "u0", "v0", "width", "height") if k not in d]
-    if missing:
-        raise ValueError(f"{path}: missing field(s) {', '.join(missing)}")
-    return _core.CameraIntrinsics(
-        float(d["px"]),
-        float(d["py"]),
-        float(d["u0"]),
-        float(d["v0"]),
-        int(d["width"]),
-        int(d["height"]),
-    )
-
-
 def load_poses(path: str | Path) -> dict[str, np.ndarray]:
     """Read a poses.json file (or the one in a base directory): image name -> wMc (4, 4)."""
     path = Path(path)
@@ -233,7 +202,7 @@ def acquire(
     out_dir : directory to write; created if needed.
     settings : defaults to the scene's ``acquisition`` block, else AcquisitionSettings().
     overwrite : replace the PNG files of an existing base in ``out_dir/images``.
-    progress : show a progress bar (tqdm) while rendering.
+    progress : report the progress while rendering (see vmserv.progress).
 
     Raises
     ------
@@ -242,7 +211,6 @@ def acquire(
         pose sees enough texture.
     """
     import cv2
-    from tqdm import tqdm
 
     s = settings or AcquisitionSettings.from_dict(getattr(scene, "acquisition", {}) or {})
     out = Path(out_dir)
@@ -267,7 +235,7 @@ def acquire(
     names: list[str] = []
     poses: dict[str, np.ndarray] = {}
     records = []
-    for i, v in enumerate(tqdm(kept, desc="acquire", unit="view", disable=not progress)):
+    for i, v in enumerate(track(kept, desc="acquire", unit="views", enabled=progress, logger=_log)):
         name = f"{i:04d}.png"
         image = scene.render(v.wMc)
         if not cv2.imwrite(str(img_dir / name), image):
@@ -278,7 +246,7 @@ def acquire(
             {"image": name, "row": v.row, "col": v.col, "coverage": round(v.coverage, 4)}
         )
 
-    (out / "camera.json").write_text(json.dumps(camera_to_dict(scene.camera), indent=2) + "\n")
+    Camera.from_intrinsics(scene.camera).save(out / "camera.json")
     (out / "poses.json").write_text(
         json.dumps({n: [float(x) for x in vector_from_pose(M)] for n, M in poses.items()}, indent=1)
         + "\n"

@@ -21,37 +21,35 @@ looks along its +z axis. See docs/scene.md.
 
 from __future__ import annotations
 
-import argparse
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
+from pydantic import BeforeValidator, Field
 
 from vmserv import _core
-from vmserv.geometry.poses import format_pose, look_down_pose, parse_pose, pose_from_vector
+from vmserv.geometry.camera import Camera
+from vmserv.geometry.poses import look_down_pose, pose_from_vector
+from vmserv.schema import FiniteFloat, GreyLevel, Model, PositiveFloat, float_list, validate
 
 __all__ = [
     "DEFAULT_SCENE",
+    "DEMO_POSES",
     "Scene",
     "Texture",
     "default_scene_path",
     "load_grey_image",
-    "register",
     "resolve_scene_path",
 ]
 
 #: The scene shipped with the package (``vmserv scene ... default``).
 DEFAULT_SCENE = "default"
 
-_TOP_KEYS = {"camera", "textures", "background", "acquisition", "demo", "description"}
-_REQUIRED_TOP = ("camera", "textures")
-_CAMERA_KEYS = ("width", "height", "px", "py", "u0", "v0")
-_TEXTURE_KEYS = {"image", "center", "width", "yaw_deg"}
-_TEXTURE_REQUIRED = ("image", "center", "width")
-_DEMO_KEYS = ("start", "goal")
+#: The names of the demonstration's poses in a scene file's ``demo`` block.
+DEMO_POSES = ("start", "goal")
 
 
 def default_scene_path() -> Path:
@@ -86,54 +84,58 @@ def load_grey_image(path: Path, what: str = "image") -> np.ndarray:
     return np.ascontiguousarray(image)
 
 
-# --------------------------------------------------------------------------- validation helpers
+# --------------------------------------------------------------------------- the file's schema
 
 
-def _check_keys(block: Mapping[str, Any], where: str, allowed: set[str], required: tuple) -> None:
-    unknown = sorted(set(block) - allowed)
-    if unknown:
-        raise ValueError(
-            f"{where}: unknown field(s) {', '.join(map(repr, unknown))}; "
-            f"allowed: {', '.join(sorted(allowed))}"
-        )
-    for key in required:
-        if key not in block:
-            raise ValueError(f"{where}: missing required field '{key}'")
+def _image_path(value: Any) -> str:
+    if not isinstance(value, str) or not value:
+        raise ValueError(f"expected a file path, got {value!r}")
+    return value
 
 
-def _number(value: Any, where: str, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{where}: expected a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{where}: expected a finite number, got {value!r}")
-    if positive and v <= 0.0:
-        raise ValueError(f"{where}: expected a positive number, got {value!r}")
-    return v
+def _non_empty_list(value: Any) -> Any:
+    if not isinstance(value, list) or not value:
+        raise ValueError("expected a non-empty list of textures")
+    return value
 
 
-def _numbers(value: Any, n: int, where: str) -> list[float]:
-    if not isinstance(value, (list, tuple)) or len(value) != n:
-        raise ValueError(f"{where}: expected a list of {n} numbers, got {value!r}")
-    return [_number(v, f"{where}[{i}]") for i, v in enumerate(value)]
+def _settings_mapping(value: Any) -> Any:
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise ValueError("expected a mapping of settings")
+    return dict(value)
 
 
-def _camera_from(block: Any, where: str = "camera") -> _core.CameraIntrinsics:
-    if not isinstance(block, Mapping):
-        raise ValueError(f"{where}: expected a mapping with {', '.join(_CAMERA_KEYS)}")
-    _check_keys(block, where, set(_CAMERA_KEYS), _CAMERA_KEYS)
-    for key in ("width", "height"):
-        v = block[key]
-        if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
-            raise ValueError(f"{where}.{key}: expected a positive integer (pixels), got {v!r}")
-    return _core.CameraIntrinsics(
-        px=_number(block["px"], f"{where}.px", positive=True),
-        py=_number(block["py"], f"{where}.py", positive=True),
-        u0=_number(block["u0"], f"{where}.u0"),
-        v0=_number(block["v0"], f"{where}.v0"),
-        width=int(block["width"]),
-        height=int(block["height"]),
-    )
+def _optional_block(value: Any) -> Any:
+    if value is None or (isinstance(value, Mapping) and not value):
+        return None
+    if not isinstance(value, Mapping):
+        raise ValueError("expected a mapping with 'start' and 'goal'")
+    return value
+
+
+class _TextureSpec(Model):
+    image: Annotated[str, BeforeValidator(_image_path)]
+    center: float_list(2)
+    width: PositiveFloat
+    yaw_deg: FiniteFloat = 0.0
+
+
+class _DemoSpec(Model):
+    start: float_list(6)
+    goal: float_list(6)
+
+
+class _SceneSpec(Model):
+    """A scene file: pydantic checks the fields, :func:`vmserv.schema.validate` words the error."""
+
+    camera: Camera
+    textures: Annotated[list[_TextureSpec], BeforeValidator(_non_empty_list)]
+    background: GreyLevel = 128
+    acquisition: Annotated[dict[str, Any], BeforeValidator(_settings_mapping)] = {}
+    demo: Annotated[_DemoSpec | None, BeforeValidator(_optional_block)] = None
+    description: Annotated[str, Field(strict=True)] = ""
 
 
 # --------------------------------------------------------------------------- the scene
@@ -261,69 +263,37 @@ class Scene:
         """Build a scene from the parsed YAML mapping; image paths are relative to ``base_dir``."""
         if not isinstance(spec, Mapping):
             raise ValueError("expected a mapping with 'camera' and 'textures' at the top level")
-        _check_keys(spec, "scene", _TOP_KEYS, _REQUIRED_TOP)
-        camera = _camera_from(spec["camera"])
-        background = spec.get("background", 128)
-        if (
-            isinstance(background, bool)
-            or not isinstance(background, int)
-            or not (0 <= background <= 255)
-        ):
-            raise ValueError(
-                f"background: expected an integer grey level in [0, 255], got {background!r}"
-            )
-        entries = spec["textures"]
-        if not isinstance(entries, list) or not entries:
-            raise ValueError("textures: expected a non-empty list of textures")
+        v = validate(_SceneSpec, spec, "scene", prefixed=False)
         base_dir = Path(base_dir)
-        textures = [cls._texture_from(e, i, base_dir) for i, e in enumerate(entries)]
-        acquisition = spec.get("acquisition") or {}
-        if not isinstance(acquisition, Mapping):
-            raise ValueError("acquisition: expected a mapping of settings")
-        if acquisition:
+        textures = [cls._texture_from(e, i, base_dir) for i, e in enumerate(v.textures)]
+        if v.acquisition:
             from vmserv.sim.acquisition import AcquisitionSettings
 
-            AcquisitionSettings.from_dict(acquisition)  # validates the field names and values
-        demo_block = spec.get("demo") or {}
-        if not isinstance(demo_block, Mapping):
-            raise ValueError("demo: expected a mapping with 'start' and 'goal'")
-        _check_keys(demo_block, "demo", set(_DEMO_KEYS), _DEMO_KEYS if demo_block else ())
-        demo = {
-            k: pose_from_vector(_numbers(demo_block[k], 6, f"demo.{k}"))
-            for k in _DEMO_KEYS
-            if k in demo_block
-        }
-        description = spec.get("description", "")
-        if not isinstance(description, str):
-            raise ValueError(f"description: expected a string, got {description!r}")
-        return cls(camera, textures, background, dict(acquisition), demo, path, description)
+            AcquisitionSettings.from_dict(v.acquisition)  # validates the field names and values
+        demo = {}
+        if v.demo is not None:
+            demo = {k: pose_from_vector(getattr(v.demo, k)) for k in DEMO_POSES}
+        camera = v.camera.to_intrinsics()
+        return cls(camera, textures, v.background, dict(v.acquisition), demo, path, v.description)
 
     @staticmethod
-    def _texture_from(entry: Any, index: int, base_dir: Path) -> Texture:
+    def _texture_from(entry: _TextureSpec, index: int, base_dir: Path) -> Texture:
         where = f"textures[{index}]"
-        if not isinstance(entry, Mapping):
-            raise ValueError(f"{where}: expected a mapping with image, center, width")
-        _check_keys(entry, where, _TEXTURE_KEYS, _TEXTURE_REQUIRED)
-        if not isinstance(entry["image"], str) or not entry["image"]:
-            raise ValueError(f"{where}.image: expected a file path, got {entry['image']!r}")
-        image_path = (base_dir / entry["image"]).resolve()
-        center = _numbers(entry["center"], 2, f"{where}.center")
-        width = _number(entry["width"], f"{where}.width", positive=True)
-        yaw_deg = _number(entry.get("yaw_deg", 0.0), f"{where}.yaw_deg")
+        image_path = (base_dir / entry.image).resolve()
         image = load_grey_image(image_path, f"{where}.image")
         if image.shape[0] < 2 or image.shape[1] < 2:
             raise ValueError(f"{where}.image: {image_path} is too small ({image.shape})")
-        height = width * image.shape[0] / image.shape[1]
-        corners = Texture.corners_of((center[0], center[1]), width, height, yaw_deg)
+        height = entry.width * image.shape[0] / image.shape[1]
+        center = (entry.center[0], entry.center[1])
         return Texture(
-            name=Path(entry["image"]).stem,
+            name=Path(entry.image).stem,
             image_path=image_path,
-            center=(center[0], center[1]),
-            width=width,
+            center=center,
+            width=entry.width,
             height=height,
-            yaw_deg=yaw_deg,
+            yaw_deg=entry.yaw_deg,
             image=image,
-            corners=corners,
+            corners=Texture.corners_of(center, entry.width, height, entry.yaw_deg),
         )
 
     # ----------------------------------------------------------------- geometry and rendering
@@ -441,119 +411,3 @@ class Scene:
         bounds = tuple(round(b, 3) for b in self.bounds())
         where = str(self.path) if self.path else None
         return f"Scene({len(self.textures)} textures, bounds={bounds}, path={where!r})"
-
-
-# --------------------------------------------------------------------------- command line
-
-
-def _cmd_render(args: argparse.Namespace) -> int:
-    import cv2
-
-    scene = Scene.load(args.scene)
-    if args.pose is not None and args.demo is not None:
-        raise ValueError("give either --pose or --demo, not both")
-    if args.demo is not None:
-        if args.demo not in scene.demo:
-            raise ValueError(f"the scene has no demo.{args.demo} pose")
-        wMc = scene.demo[args.demo]
-    elif args.pose is not None:
-        wMc = parse_pose(args.pose, "--pose")
-    else:
-        raise ValueError(
-            'give the camera pose with --pose "tx ty tz tux tuy tuz" or --demo start|goal'
-        )
-    image = scene.render(wMc)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(out), image):
-        raise ValueError(f"--out: cannot write {out}")
-    print(
-        f"wrote {out} ({image.shape[1]}x{image.shape[0]}, pose {format_pose(wMc, 4)}, "
-        f"{100 * scene.coverage(wMc):.0f}% textured)"
-    )
-    return 0
-
-
-def _cmd_top(args: argparse.Namespace) -> int:
-    import cv2
-
-    scene = Scene.load(args.scene)
-    image = scene.top_view(metres_per_pixel=args.mm_per_pixel / 1000.0, margin=args.margin)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(out), image):
-        raise ValueError(f"--out: cannot write {out}")
-    print(f"wrote {out} ({image.shape[1]}x{image.shape[0]}, {args.mm_per_pixel} mm per pixel)")
-    return 0
-
-
-def _cmd_acquire(args: argparse.Namespace) -> int:
-    from vmserv.sim.acquisition import AcquisitionSettings, acquire
-
-    scene = Scene.load(args.scene)
-    settings = AcquisitionSettings.from_dict(scene.acquisition)
-    overrides = {
-        k: getattr(args, k) for k in ("seed", "spacing", "height") if getattr(args, k) is not None
-    }
-    settings = settings.replace(**overrides)
-    result = acquire(scene, args.out, settings, overwrite=args.force, progress=not args.quiet)
-    print(
-        f"wrote {len(result.images)} images to {Path(args.out) / 'images'} "
-        f"(skipped {result.skipped} poses seeing under {100 * settings.min_coverage:.0f}% texture)"
-    )
-    return 0
-
-
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``vmserv scene {render,top,acquire}``."""
-    scene_help = "scene file (YAML), or 'default' for the scene shipped with vmserv"
-    p = subparsers.add_parser(
-        "scene",
-        help="the planar scene simulator: render views, acquire an image base",
-        description="The planar scene simulator: photographs on the plane z = 0 seen by a "
-        "simulated camera. Poses are wMc 6-vectors 'tx ty tz tux tuy tuz' (metres, theta-u "
-        "radians); a camera at height h looking straight down is 'x y h 3.14159265 0 0'.",
-    )
-    sub = p.add_subparsers(dest="scene_command", metavar="SUBCOMMAND")
-    p.set_defaults(func=lambda a: (p.print_help(), 0)[1])
-
-    r = sub.add_parser(
-        "render",
-        help="render the view from one camera pose to a PNG",
-        description="Render the grey view of SCENE from a camera pose wMc.",
-    )
-    r.add_argument("scene", metavar="SCENE", help=scene_help)
-    r.add_argument("--pose", help='camera pose wMc "tx ty tz tux tuy tuz" (metres, radians)')
-    r.add_argument(
-        "--demo", choices=list(_DEMO_KEYS), help="use the scene's demo start or goal pose"
-    )
-    r.add_argument("--out", required=True, help="output image file (.png)")
-    r.set_defaults(func=_cmd_render)
-
-    t = sub.add_parser(
-        "top",
-        help="render an orthographic top view of the whole scene",
-        description="Render SCENE seen from straight above, without perspective.",
-    )
-    t.add_argument("scene", metavar="SCENE", help=scene_help)
-    t.add_argument("--out", required=True, help="output image file (.png)")
-    t.add_argument("--mm-per-pixel", type=float, default=4.0, help="resolution (default 4 mm)")
-    t.add_argument("--margin", type=float, default=0.1, help="border around the textures (m)")
-    t.set_defaults(func=_cmd_top)
-
-    a = sub.add_parser(
-        "acquire",
-        help="acquire an image base: rendered views over the textured regions",
-        description="Render an image base of SCENE to DIR: images/NNNN.png, camera.json "
-        "(intrinsics), poses.json (ground-truth wMc, for evaluation only) and acquisition.json "
-        "(the settings and the grid cell of each view). Settings come from the scene's "
-        "'acquisition' block; the options below override them.",
-    )
-    a.add_argument("scene", metavar="SCENE", help=scene_help)
-    a.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    a.add_argument("--seed", type=int, help="seed of the pose jitter")
-    a.add_argument("--spacing", type=float, help="distance between neighbouring views (m)")
-    a.add_argument("--height", type=float, help="camera height above the plane (m)")
-    a.add_argument("--force", action="store_true", help="replace an existing base in DIR")
-    a.add_argument("--quiet", action="store_true", help="no progress bar")
-    a.set_defaults(func=_cmd_acquire)

@@ -1,4 +1,4 @@
-"""Robots the servo loop drives: the interface, the step statuses and a factory.
+"""The robot interface the servo loop drives: the protocol, the step statuses, input checks.
 
 A robot carries a camera. The servo loop reads the camera pose ``wMc`` (4, 4), renders or
 acquires the image from it, and commands a camera twist ``[vx vy vz wx wy wz]`` (camera frame,
@@ -8,29 +8,18 @@ cannot (a joint limit, a singularity) moves less, along the same direction, and 
 returned :class:`RobotStatus`.
 
 Implementations: :class:`vmserv.robots.arm.PybulletArm` (a KUKA iiwa on an XY gantry, simulated in
-pybullet), and the free-flying camera over ``vmserv.SimulatedCamera``. Use :func:`make_robot`.
+pybullet) and :class:`vmserv.robots.free_camera.FreeFlyingCamera`; build one by kind with
+:func:`vmserv.robots.registry.make_robot`.
 """
 
 from __future__ import annotations
 
 import enum
-from collections.abc import Callable
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from vmserv.geometry._se3 import velocity_twist_matrix
-
-__all__ = [
-    "FreeFlyingCamera",
-    "Robot",
-    "RobotStatus",
-    "check_twist",
-    "make_robot",
-    "register_robot_kind",
-    "robot_kinds",
-    "velocity_twist_matrix",
-]
+__all__ = ["Robot", "RobotStatus", "check_pose", "check_twist"]
 
 
 class RobotStatus(enum.StrEnum):
@@ -106,77 +95,3 @@ def check_pose(wMc: Any, name: str = "wMc") -> np.ndarray:
     ):
         raise ValueError(f"{name} must be a rigid transformation (rotation + translation)")
     return m.copy()
-
-
-RobotFactory = Callable[..., Robot]
-_FACTORIES: dict[str, RobotFactory] = {}
-
-
-def register_robot_kind(kind: str, factory: RobotFactory) -> None:
-    """Make ``make_robot(kind, start_wMc, **options)`` call ``factory(start_wMc, **options)``."""
-    _FACTORIES[kind] = factory
-
-
-def robot_kinds() -> list[str]:
-    """The kinds :func:`make_robot` knows, sorted."""
-    return sorted(_FACTORIES)
-
-
-def make_robot(kind: str, start_wMc: np.ndarray, **options: Any) -> Robot:
-    """A robot of the given kind with its camera at ``start_wMc`` (4, 4).
-
-    ``kind="arm"``: :class:`vmserv.robots.arm.PybulletArm` (``options`` are its keyword arguments);
-    ``kind="camera"``: :class:`FreeFlyingCamera`.
-    ``ValueError`` for an unknown kind or an unreachable start pose.
-    """
-    if kind not in _FACTORIES:
-        raise ValueError(f"unknown robot kind {kind!r}; known kinds: {', '.join(robot_kinds())}")
-    return _FACTORIES[kind](check_pose(start_wMc, "start_wMc"), **options)
-
-
-class FreeFlyingCamera:
-    """The free-flying camera: ViSP's simulated camera (``vmserv.SimulatedCamera``), which follows
-    every twist exactly (``wMc @ expmap(twist * dt)``)."""
-
-    def __init__(self, start_wMc: np.ndarray) -> None:
-        from vmserv import _core
-
-        self._cam = _core.SimulatedCamera(check_pose(start_wMc, "start_wMc"))
-
-    def pose(self) -> np.ndarray:
-        return np.array(self._cam.pose)
-
-    def apply_twist(self, twist: np.ndarray, dt: float) -> RobotStatus:
-        v, step = check_twist(twist, dt)
-        self._cam.apply_twist(v, step)
-        return RobotStatus.OK
-
-    def reset(self, wMc: np.ndarray) -> None:
-        self._cam.set_pose(check_pose(wMc))
-
-    def close(self) -> None:
-        """Nothing to release (for symmetry with the arm)."""
-
-
-def _make_arm(start_wMc: np.ndarray, **options: Any) -> Robot:
-    from vmserv.robots.arm import PybulletArm  # pybullet is loaded only when an arm is asked for
-
-    arm = PybulletArm(**options)
-    try:
-        arm.reset(start_wMc)
-    except Exception:
-        arm.close()
-        raise
-    return arm
-
-
-register_robot_kind("arm", _make_arm)
-register_robot_kind("camera", lambda start_wMc: FreeFlyingCamera(start_wMc))
-
-
-def __getattr__(name: str) -> Any:
-    if name == "PybulletArm":
-        from vmserv.robots.arm import PybulletArm
-
-        return PybulletArm
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

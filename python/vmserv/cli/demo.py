@@ -1,0 +1,51 @@
+"""``vmserv demo``: the whole pipeline on the default scene, with the pybullet arm."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+
+from vmserv.experiments.demo import run_demo
+from vmserv.robots.registry import robot_kinds
+
+__all__ = ["register"]
+
+_log = logging.getLogger(__name__)
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    summary = run_demo(
+        args.out,
+        robot=args.robot,
+        fresh=args.rebuild,
+        progress=not args.quiet,
+        video=not args.no_video,
+    )
+    print(json.dumps(summary, indent=2))
+    ok = summary["status"] == "CONVERGED"
+    if not ok:
+        _log.warning("vmserv demo: the run ended with status %s", summary["status"])
+    return 0 if ok else 1
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``vmserv demo``."""
+    p = subparsers.add_parser(
+        "demo",
+        help="the whole pipeline on the default scene, on the pybullet arm, with a video",
+        description="Acquire the default scene's image base and build its memory (cached), "
+        "plan an image path between two views that share no point, run the controller on the "
+        "arm, and write a video, the figures and summary.json to --out. Exit 0 when the run "
+        "converges, 1 otherwise.",
+    )
+    p.add_argument("--out", default="out/demo", help="output folder (default: out/demo)")
+    p.add_argument(
+        "--robot", choices=robot_kinds(), default="arm", help="robot carrying the camera"
+    )
+    p.add_argument(
+        "--rebuild", action="store_true", help="rebuild the cached image base and memory"
+    )
+    p.add_argument("--no-video", action="store_true", help="skip the video")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_demo)

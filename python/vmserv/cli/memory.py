@@ -1,0 +1,151 @@
+"""``vmserv memory {build,locate,show}``: build, query and draw a visual memory."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import cv2
+
+from vmserv.memory.build import AUTO_SHORTLIST_ABOVE, build_memory
+from vmserv.memory.features import FeatureSettings, descriptor_kinds
+from vmserv.memory.graph_drawing import draw_graph
+from vmserv.memory.image_path import ImagePath
+from vmserv.memory.matching import MatchSettings
+from vmserv.memory.visual_memory import VisualMemory
+
+__all__ = ["register"]
+
+_DESCRIPTION = (
+    "The visual memory: offline construction of the base graph, and locating a query in it."
+)
+
+
+def _cmd_build(args: argparse.Namespace) -> int:
+    fs = FeatureSettings(descriptor=args.descriptor, max_points=args.max_points)
+    ms = MatchSettings(min_matches=args.min_matches)
+    rep = build_memory(
+        args.dir,
+        args.out,
+        feature_settings=fs,
+        match_settings=ms,
+        pairs=args.pairs,
+        shortlist_k=args.shortlist_k,
+        progress=not args.quiet,
+    )
+    print(
+        f"memory {args.out}: {rep.num_images} images ({rep.new_images} new, "
+        f"{rep.skipped_images} already done, {len(rep.failures)} unreadable), "
+        f"{rep.candidate_pairs} pairs ({rep.new_pairs} matched now), {rep.num_edges} edges"
+    )
+    for path, reason in rep.failures:
+        print(f"  skipped {path}: {reason}")
+    return 0
+
+
+def _cmd_locate(args: argparse.Namespace) -> int:
+    img = cv2.imread(args.image, cv2.IMREAD_GRAYSCALE)
+    if img is None:
+        raise ValueError(f"cannot read image {args.image}")
+    with VisualMemory.open(args.memory) as mem:
+        loc = mem.locate(img, k=args.k, candidates=args.candidates)
+    result = {
+        "image": args.image,
+        "status": loc.status,
+        "ranked": [{"name": v.name, "votes": v.votes} for v in loc.ranked[: args.top]],
+        "best": loc.best() if loc.located else None,
+        "verified": [
+            {"name": n, "matches": loc.verified[n].num_matches, "overlap": loc.overlap[n]}
+            for n in loc.ranked_by_overlap()
+        ],
+    }
+    if args.json:
+        print(json.dumps(result, indent=1))
+    else:
+        print(f"{args.image}: {loc.status}" + (f", best {loc.best()}" if loc.located else ""))
+        for v in loc.ranked[: args.top]:
+            m = loc.verified.get(v.name)
+            print(f"  {v.name}  {v.votes} votes" + (f", {m.num_matches} matches" if m else ""))
+    return 0 if loc.located else 1
+
+
+def _cmd_show(args: argparse.Namespace) -> int:
+    path_names = None
+    if args.path:
+        path_names = ImagePath.load(args.path).names
+    with VisualMemory.open(args.memory) as mem:
+        poses = None
+        src_poses = None
+        if args.poses:
+            src_poses = Path(args.poses)
+        else:
+            info = mem.store.image_info(mem.names[0]) if mem.names else None
+            if info:
+                src = Path(info["source_path"]).parent
+                for cand in (src / "poses.json", src.parent / "poses.json"):
+                    if cand.exists():
+                        src_poses = cand
+                        break
+        if src_poses is not None and src_poses.exists():
+            poses = json.loads(src_poses.read_text())
+        out = draw_graph(mem, args.out, path_names, poses)
+    print(f"wrote {out}")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``vmserv memory build|locate|show``."""
+    p = subparsers.add_parser(
+        "memory", help="build, query and draw a visual memory", description=_DESCRIPTION
+    )
+    sub = p.add_subparsers(dest="memory_command", metavar="SUBCOMMAND", required=True)
+
+    b = sub.add_parser(
+        "build",
+        help="build (or resume) a memory from a folder of images",
+        description="Build a memory from DIR: DIR/images/*.png (or DIR/*.png etc.) and "
+        "DIR/camera.json ({px, py, u0, v0, width, height}). Re-running resumes.",
+    )
+    b.add_argument("dir", help="image folder (as `vmserv scene acquire` writes it)")
+    b.add_argument("--out", required=True, help="memory folder to write")
+    b.add_argument("--descriptor", choices=descriptor_kinds(), default=FeatureSettings.descriptor)
+    b.add_argument("--max-points", type=int, default=FeatureSettings.max_points)
+    b.add_argument(
+        "--min-matches",
+        type=int,
+        default=MatchSettings.min_matches,
+        help="verified matches for an edge (default %(default)s; the paper: 4)",
+    )
+    b.add_argument(
+        "--pairs",
+        choices=("auto", "all", "shortlist"),
+        default="auto",
+        help=f"pairs to match (auto: all up to {AUTO_SHORTLIST_ABOVE} images, else shortlist)",
+    )
+    b.add_argument("--shortlist-k", type=int, default=10, help="candidates an image (shortlist)")
+    b.add_argument("--quiet", action="store_true", help="no progress bars")
+    b.set_defaults(func=_cmd_build)
+
+    loc = sub.add_parser(
+        "locate",
+        help="rank the base images a query image sees (k-NN voting + robust check)",
+        description="Exit status 0 when located, 1 when not located.",
+    )
+    loc.add_argument("memory", help="memory folder")
+    loc.add_argument("image", help="query image file")
+    loc.add_argument("--json", action="store_true", help="print JSON")
+    loc.add_argument("--k", type=int, default=5, help="neighbours a descriptor votes for")
+    loc.add_argument("--candidates", type=int, default=16, help="top images verified robustly")
+    loc.add_argument("--top", type=int, default=10, help="ranked images printed")
+    loc.set_defaults(func=_cmd_locate)
+
+    s = sub.add_parser("show", help="draw the graph (and an image path) to a picture")
+    s.add_argument("memory", help="memory folder")
+    s.add_argument("--out", required=True, help="picture file (.png, .svg, .pdf)")
+    s.add_argument("--path", help="an ImagePath .npz to highlight")
+    s.add_argument(
+        "--poses",
+        help="poses.json for node placement (drawing only; default: beside the source images)",
+    )
+    s.set_defaults(func=_cmd_show)

@@ -1,0 +1,124 @@
+"""``vmserv scene {render,top,acquire}``: the planar scene simulator on the command line."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from vmserv.geometry.poses import format_pose, parse_pose
+from vmserv.sim.scene import DEMO_POSES, Scene
+
+__all__ = ["register"]
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    import cv2
+
+    scene = Scene.load(args.scene)
+    if args.pose is not None and args.demo is not None:
+        raise ValueError("give either --pose or --demo, not both")
+    if args.demo is not None:
+        if args.demo not in scene.demo:
+            raise ValueError(f"the scene has no demo.{args.demo} pose")
+        wMc = scene.demo[args.demo]
+    elif args.pose is not None:
+        wMc = parse_pose(args.pose, "--pose")
+    else:
+        raise ValueError(
+            'give the camera pose with --pose "tx ty tz tux tuy tuz" or --demo start|goal'
+        )
+    image = scene.render(wMc)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(out), image):
+        raise ValueError(f"--out: cannot write {out}")
+    print(
+        f"wrote {out} ({image.shape[1]}x{image.shape[0]}, pose {format_pose(wMc, 4)}, "
+        f"{100 * scene.coverage(wMc):.0f}% textured)"
+    )
+    return 0
+
+
+def _cmd_top(args: argparse.Namespace) -> int:
+    import cv2
+
+    scene = Scene.load(args.scene)
+    image = scene.top_view(metres_per_pixel=args.mm_per_pixel / 1000.0, margin=args.margin)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(out), image):
+        raise ValueError(f"--out: cannot write {out}")
+    print(f"wrote {out} ({image.shape[1]}x{image.shape[0]}, {args.mm_per_pixel} mm per pixel)")
+    return 0
+
+
+def _cmd_acquire(args: argparse.Namespace) -> int:
+    from vmserv.sim.acquisition import AcquisitionSettings, acquire
+
+    scene = Scene.load(args.scene)
+    settings = AcquisitionSettings.from_dict(scene.acquisition)
+    overrides = {
+        k: getattr(args, k) for k in ("seed", "spacing", "height") if getattr(args, k) is not None
+    }
+    settings = settings.replace(**overrides)
+    result = acquire(scene, args.out, settings, overwrite=args.force, progress=not args.quiet)
+    print(
+        f"wrote {len(result.images)} images to {Path(args.out) / 'images'} "
+        f"(skipped {result.skipped} poses seeing under {100 * settings.min_coverage:.0f}% texture)"
+    )
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``vmserv scene {render,top,acquire}``."""
+    scene_help = "scene file (YAML), or 'default' for the scene shipped with vmserv"
+    p = subparsers.add_parser(
+        "scene",
+        help="the planar scene simulator: render views, acquire an image base",
+        description="The planar scene simulator: photographs on the plane z = 0 seen by a "
+        "simulated camera. Poses are wMc 6-vectors 'tx ty tz tux tuy tuz' (metres, theta-u "
+        "radians); a camera at height h looking straight down is 'x y h 3.14159265 0 0'.",
+    )
+    sub = p.add_subparsers(dest="scene_command", metavar="SUBCOMMAND")
+    p.set_defaults(func=lambda a: (p.print_help(), 0)[1])
+
+    r = sub.add_parser(
+        "render",
+        help="render the view from one camera pose to a PNG",
+        description="Render the grey view of SCENE from a camera pose wMc.",
+    )
+    r.add_argument("scene", metavar="SCENE", help=scene_help)
+    r.add_argument("--pose", help='camera pose wMc "tx ty tz tux tuy tuz" (metres, radians)')
+    r.add_argument(
+        "--demo", choices=list(DEMO_POSES), help="use the scene's demo start or goal pose"
+    )
+    r.add_argument("--out", required=True, help="output image file (.png)")
+    r.set_defaults(func=_cmd_render)
+
+    t = sub.add_parser(
+        "top",
+        help="render an orthographic top view of the whole scene",
+        description="Render SCENE seen from straight above, without perspective.",
+    )
+    t.add_argument("scene", metavar="SCENE", help=scene_help)
+    t.add_argument("--out", required=True, help="output image file (.png)")
+    t.add_argument("--mm-per-pixel", type=float, default=4.0, help="resolution (default 4 mm)")
+    t.add_argument("--margin", type=float, default=0.1, help="border around the textures (m)")
+    t.set_defaults(func=_cmd_top)
+
+    a = sub.add_parser(
+        "acquire",
+        help="acquire an image base: rendered views over the textured regions",
+        description="Render an image base of SCENE to DIR: images/NNNN.png, camera.json "
+        "(intrinsics), poses.json (ground-truth wMc, for evaluation only) and acquisition.json "
+        "(the settings and the grid cell of each view). Settings come from the scene's "
+        "'acquisition' block; the options below override them.",
+    )
+    a.add_argument("scene", metavar="SCENE", help=scene_help)
+    a.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    a.add_argument("--seed", type=int, help="seed of the pose jitter")
+    a.add_argument("--spacing", type=float, help="distance between neighbouring views (m)")
+    a.add_argument("--height", type=float, help="camera height above the plane (m)")
+    a.add_argument("--force", action="store_true", help="replace an existing base in DIR")
+    a.add_argument("--quiet", action="store_true", help="no progress bar")
+    a.set_defaults(func=_cmd_acquire)

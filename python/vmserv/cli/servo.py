@@ -1,0 +1,94 @@
+"""``vmserv servo``: plan an image path and servo a simulated robot along it."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from vmserv.control.controller import METHODS, MODES, make_controller
+from vmserv.control.servo import run_servo
+from vmserv.geometry.poses import parse_pose
+from vmserv.memory.planning import plan_path, summary
+from vmserv.memory.visual_memory import VisualMemory
+from vmserv.robots.registry import make_robot, robot_kind_help, robot_kinds
+from vmserv.sim.scene import Scene, load_grey_image
+
+__all__ = ["register"]
+
+
+def _cmd_servo(args: argparse.Namespace) -> int:
+    scene = Scene.load(args.scene)
+    start = parse_pose(args.start, "--start")
+    goal = parse_pose(args.goal, "--goal") if args.goal else None
+    if goal is None and args.desired_image is None:
+        raise ValueError("servo: give --goal POSE or --desired-image FILE")
+    initial = scene.render(start)
+    desired = (
+        load_grey_image(Path(args.desired_image), "--desired-image")
+        if args.desired_image
+        else scene.render(goal)
+    )
+    with VisualMemory.open(args.memory) as mem:
+        path = plan_path(mem, initial, desired)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path.save(out / "image_path.npz")
+    if not args.json:
+        print(summary(path))
+    ctl = make_controller(path, mode=args.mode, method=args.method, seed=args.seed)
+    robot_opts = {}
+    if args.robot == "arm":
+        x0, y0, x1, y1 = scene.bounds()
+        robot_opts["base_xy"] = ((x0 + x1) / 2, (y0 + y1) / 2)
+    robot = make_robot(args.robot, start, **robot_opts)
+    try:
+        run = run_servo(
+            ctl, robot, scene.render, dt=args.dt, max_steps=args.max_steps, goal=goal,
+            progress=not args.json,
+        )  # fmt: skip
+    finally:
+        close = getattr(robot, "close", None)
+        if close is not None:
+            close()
+    run.save(out)
+    s = run.summary()
+    s.update({"method": args.method, "mode": args.mode, "robot": args.robot})
+    s["path_images"] = path.names
+    with open(out / "summary.json", "w") as f:
+        json.dump(s, f, indent=2)
+    if args.json:
+        print(json.dumps(s))
+    else:
+        for key, value in s.items():
+            print(f"{key}: {value}")
+    return 0 if s["status"] == "CONVERGED" else 1
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``vmserv servo``."""
+    p = subparsers.add_parser(
+        "servo",
+        help="plan an image path in a memory and servo a simulated camera or arm along it",
+        description=(
+            "Render the initial image at --start, the desired one at --goal (or read "
+            "--desired-image), plan the image path in the memory, and run the controller in the "
+            "loop with the simulated robot. Writes RUN_DIR/{image_path.npz, log.json, poses.npy, "
+            "summary.json}. Errors against the goal come from the simulator (ground truth). "
+            "Exit status 0 when CONVERGED, 1 otherwise."
+        ),
+    )
+    p.add_argument("scene", help="scene YAML file, or 'default'")
+    p.add_argument("--memory", required=True, help="memory folder (vmserv memory build)")
+    p.add_argument("--start", required=True, help='start pose wMc "tx ty tz tux tuy tuz"')
+    p.add_argument("--goal", help='goal pose wMc "tx ty tz tux tuy tuz"')
+    p.add_argument("--desired-image", help="desired image file instead of rendering at --goal")
+    p.add_argument("--out", required=True, help="run folder to write")
+    p.add_argument("--method", default="proposed", choices=list(METHODS))
+    p.add_argument("--mode", default="default", choices=list(MODES))
+    p.add_argument("--robot", default="camera", choices=robot_kinds(), help=robot_kind_help())
+    p.add_argument("--dt", type=float, default=0.04, help="control period (s)")
+    p.add_argument("--max-steps", type=int, default=4000)
+    p.add_argument("--seed", type=int, default=1, help="seed of the random estimators")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.set_defaults(func=_cmd_servo)

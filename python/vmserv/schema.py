@@ -1,0 +1,175 @@
+"""Validated records (pydantic models) whose errors name the field and what was wrong.
+
+pydantic checks the types, the ranges, the missing and the unknown fields of a mapping read from
+a YAML or JSON file; :func:`validate` turns its report into one ``ValueError`` in the project's
+words, naming the field by its path (``textures[0].center``) and the value given::
+
+    camera.width: expected a positive integer (pixels), got 0
+    textures[0]: unknown field(s) 'yaw'; allowed: center, image, width, yaw_deg
+    demo: missing required field 'goal'
+
+The field types below carry their own messages (the checks are written here, pydantic applies
+them). This module is at the base of the package, beside ``_core``: it imports no other area.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from typing import Annotated, Any, TypeVar
+
+from pydantic import BaseModel, BeforeValidator, ConfigDict, ValidationError
+
+__all__ = [
+    "FiniteFloat",
+    "GreyLevel",
+    "Model",
+    "PositiveFloat",
+    "PositiveInt",
+    "float_list",
+    "validate",
+]
+
+
+class Model(BaseModel):
+    """A record with no unknown fields, immutable once validated."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+def _number(value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"expected a number, got {value!r}")
+    if not math.isfinite(float(value)):
+        raise ValueError(f"expected a finite number, got {value!r}")
+    return float(value)
+
+
+def _positive(value: Any) -> float:
+    v = _number(value)
+    if v <= 0.0:
+        raise ValueError(f"expected a positive number, got {value!r}")
+    return v
+
+
+def _positive_int(value: Any) -> int:
+    integral = isinstance(value, int) or (isinstance(value, float) and value.is_integer())
+    if isinstance(value, bool) or not integral or value <= 0:
+        raise ValueError(f"expected a positive integer (pixels), got {value!r}")
+    return int(value)
+
+
+def _grey_level(value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 255:
+        raise ValueError(f"expected an integer grey level in [0, 255], got {value!r}")
+    return value
+
+
+def float_list(n: int) -> Any:
+    """The type of a list of ``n`` finite numbers (read as a tuple of floats)."""
+
+    def check(value: Any) -> tuple[float, ...]:
+        if not isinstance(value, (list, tuple)) or len(value) != n:
+            raise ValueError(f"expected a list of {n} numbers, got {value!r}")
+        out = []
+        for i, v in enumerate(value):
+            try:
+                out.append(_number(v))
+            except ValueError as exc:
+                raise ValueError(f"[{i}]: {exc}") from None
+        return tuple(out)
+
+    return Annotated[tuple[float, ...], BeforeValidator(check)]
+
+
+FiniteFloat = Annotated[float, BeforeValidator(_number)]
+PositiveFloat = Annotated[float, BeforeValidator(_positive)]
+PositiveInt = Annotated[int, BeforeValidator(_positive_int)]
+GreyLevel = Annotated[int, BeforeValidator(_grey_level)]
+
+M = TypeVar("M", bound=BaseModel)
+
+
+def _where(prefix: str, loc: tuple) -> str:
+    out = prefix
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out = f"{out}.{part}" if out else str(part)
+    return out
+
+
+def _message(model: type[BaseModel], errors: list[dict], prefix: str, root: str) -> str:
+    """The first error in the order a reader fixes them: unknown fields, missing ones, values."""
+    extra = [e for e in errors if e["type"] == "extra_forbidden"]
+    if extra:
+        parent = extra[0]["loc"][:-1]
+        names = [e["loc"][-1] for e in extra if e["loc"][:-1] == parent]
+        allowed = _fields_at(model, parent)
+        return (
+            f"{_where(prefix, parent) or root}: unknown field(s) "
+            f"{', '.join(map(repr, names))}; allowed: {', '.join(sorted(allowed))}"
+        )
+    for e in errors:
+        loc = e["loc"]
+        if e["type"] == "missing":
+            return f"{_where(prefix, loc[:-1]) or root}: missing required field '{loc[-1]}'"
+    e = errors[0]
+    where = _where(prefix, e["loc"]) or root
+    if e["type"] == "value_error":
+        text = str(e["ctx"]["error"])
+        return f"{where}{text}" if text.startswith("[") else f"{where}: {text}"
+    if e["type"] in ("model_type", "dict_type", "model_attributes_type"):
+        return f"{where}: expected a mapping, got {e['input']!r}"
+    return f"{where}: {e['msg'].lower()}, got {e['input']!r}"
+
+
+def _fields_at(model: type[BaseModel], loc: tuple) -> list[str]:
+    """Field names of the model found at ``loc`` (list indices skipped)."""
+    current: Any = model
+    for part in loc:
+        if isinstance(part, int):
+            continue
+        info = current.model_fields[part]
+        current = _model_in(info.annotation)
+    return list(current.model_fields)
+
+
+def _model_in(annotation: Any) -> Any:
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for arg in getattr(annotation, "__args__", ()):
+        found = _model_in(arg)
+        if found is not None:
+            return found
+    return None
+
+
+def validate(
+    model: type[M],
+    data: Any,
+    where: str,
+    *,
+    prefixed: bool = True,
+    mapping_hint: str | Callable[[], str] = "",
+) -> M:
+    """``model`` validated from ``data``; ``ValueError`` naming the field (prefixed ``where``).
+
+    Parameters
+    ----------
+    model : a :class:`pydantic.BaseModel` subclass
+    data : the mapping read from a file
+    where : the name of the record in messages (``"camera"``, ``"scene"``)
+    prefixed : name a field ``where.field`` (true) or ``field`` alone, ``where`` naming only the
+        record itself (false: for a file whose top-level fields are names of their own)
+    mapping_hint : what the message says is expected when ``data`` is not a mapping
+    """
+    if not isinstance(data, Mapping):
+        hint = mapping_hint() if callable(mapping_hint) else mapping_hint
+        raise ValueError(f"{where}: expected a mapping{' ' + hint if hint else ''}")
+    try:
+        return model.model_validate(dict(data))
+    except ValidationError as exc:
+        errors = exc.errors(include_url=False)
+        raise ValueError(_message(model, errors, where if prefixed else "", where)) from None
