@@ -1,0 +1,158 @@
+"""The pybullet arm seen from outside: photographs on the ground, decor, an external camera.
+
+:class:`ArmExternalView` is a part of :class:`vmserv.robots.arm.PybulletArm` (its base class):
+the textured quads of the scene's photographs, the ground and the gantry's frame, and the
+external view (TinyRenderer) of the video's left half. It uses the arm's pybullet client
+(``_cid``), work folder (``_workdir``), bodies (``_quads``, ``_decor``), gantry centre
+(``_base_xy``), joint names and limits (``joint_names``, ``_lower``, ``_upper``).
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+import pybullet as pb
+
+__all__ = ["ArmExternalView"]
+
+
+class ArmExternalView:
+    """The external view of a :class:`~vmserv.robots.arm.PybulletArm` (a base class of it)."""
+
+    def add_textured_quad(
+        self, image_file: str | os.PathLike[str], corners: np.ndarray, *, z_offset: float = 1e-3
+    ) -> int:
+        """Show an image on a quad of the scene, for :meth:`render_external`; returns its body id.
+
+        Parameters
+        ----------
+        image_file : path
+            The photograph (any format OpenCV reads).
+        corners : (4, 3) or (4, 2) float
+            World positions (m) of the image's top-left, top-right, bottom-right and bottom-left
+            corners (pixel rows go from the top edge to the bottom edge). (4, 2): on z = 0.
+            A photograph lying face up, seen from above, then reads as in its file.
+        z_offset : float
+            Lift (m) above the given corners so that the quad is drawn over the ground.
+        """
+        import cv2
+
+        c = np.asarray(corners, dtype=float)
+        if c.shape == (4, 2):
+            c = np.hstack([c, np.zeros((4, 1))])
+        if c.shape != (4, 3) or not np.all(np.isfinite(c)):
+            raise ValueError(f"corners must be finite with shape (4, 3) or (4, 2), got {c.shape}")
+        img = cv2.imread(os.fspath(image_file), cv2.IMREAD_COLOR)
+        if img is None:
+            raise FileNotFoundError(f"cannot read image {os.fspath(image_file)!r}")
+        scale = 1024.0 / max(img.shape[:2])
+        if scale < 1.0:
+            img = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+        k = len(self._quads)
+        tex = self._workdir / f"photo_{k}.png"
+        cv2.imwrite(str(tex), img)
+        c = c + np.array([0.0, 0.0, z_offset])
+        # Texture v runs up the image (v = 1 on the first pixel row).
+        uv = [(0.0, 1.0), (1.0, 1.0), (1.0, 0.0), (0.0, 0.0)]
+        normal = np.cross(c[1] - c[0], c[3] - c[0])  # points down for a face-up photo
+        tris = [(0, 3, 2), (0, 2, 1)] if normal[2] <= 0.0 else [(0, 1, 2), (0, 2, 3)]
+        obj = self._workdir / f"photo_{k}.obj"
+        mtl = self._workdir / f"photo_{k}.mtl"
+        mtl.write_text(f"newmtl photo_{k}\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nd 1\nillum 1\n"
+                       f"map_Kd {tex.name}\n")  # fmt: skip
+        lines = [f"mtllib {mtl.name}", f"o photo_{k}"]
+        lines += [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in c]
+        lines += [f"vt {u:.1f} {v:.1f}" for u, v in uv]
+        lines += ["vn 0 0 1", f"usemtl photo_{k}"]
+        lines += ["f " + " ".join(f"{i + 1}/{i + 1}/1" for i in t) for t in tris]
+        obj.write_text("\n".join(lines) + "\n")
+        vis = pb.createVisualShape(pb.GEOM_MESH, fileName=str(obj), physicsClientId=self._cid)
+        body = pb.createMultiBody(baseMass=0.0, baseVisualShapeIndex=vis, physicsClientId=self._cid)
+        tex_id = pb.loadTexture(str(tex), physicsClientId=self._cid)
+        pb.changeVisualShape(body, -1, textureUniqueId=tex_id, physicsClientId=self._cid)
+        self._quads.append(body)
+        return body
+
+    def _add_decor(self) -> None:
+        """Ground plane, rails and posts of the gantry, sized to the current travel."""
+        if self._decor:
+            return
+        bx, by = self._base_xy
+        ix, iy = self.joint_names.index("gantry_x"), self.joint_names.index("gantry_y")
+        x0, x1 = bx + self._lower[ix] - 0.3, bx + self._upper[ix] + 0.3
+        # The bridge (URDF visual) spans +-1.45 m; longer y travel gets rails further out.
+        y_rail = max(1.45, self._upper[iy] + 0.25, -self._lower[iy] + 0.25)
+        ground_half = [max(abs(x0 - bx), abs(x1 - bx)) + 0.4, y_rail + 0.5, 0.001]
+
+        def box(half, pos, rgba):
+            vis = pb.createVisualShape(
+                pb.GEOM_BOX, halfExtents=half, rgbaColor=rgba, physicsClientId=self._cid
+            )
+            return pb.createMultiBody(
+                baseMass=0.0, baseVisualShapeIndex=vis, basePosition=pos, physicsClientId=self._cid
+            )
+
+        self._decor.append(box(ground_half, [bx, by, -0.002], [0.42, 0.44, 0.47, 1]))
+        grey = [0.5, 0.52, 0.56, 1]
+        for sy in (-1.0, 1.0):
+            y = by + sy * y_rail
+            self._decor.append(box([(x1 - x0) / 2, 0.04, 0.04], [(x0 + x1) / 2, y, 2.21], grey))
+            for x in (x0, x1):
+                self._decor.append(box([0.04, 0.04, 1.125], [x, y, 1.125], grey))
+
+    def view_matrices(
+        self, width: int, height: int, eye=None, target=None, fov_deg: float = 55.0
+    ) -> tuple[list[float], list[float]]:
+        """pybullet (view, projection) matrices (column-major 16-lists) of the external view."""
+        bx, by = self._base_xy
+        eye = [bx + 1.0, by - 3.6, 3.0] if eye is None else list(eye)
+        target = [bx, by + 0.1, 0.6] if target is None else list(target)
+        view = pb.computeViewMatrix(eye, target, [0, 0, 1], physicsClientId=self._cid)
+        proj = pb.computeProjectionMatrixFOV(
+            fov_deg, width / height, 0.1, 30.0, physicsClientId=self._cid
+        )
+        return view, proj
+
+    def project_external(self, points: np.ndarray, width: int, height: int, **view) -> np.ndarray:
+        """Pixel positions (k, 2) (u right, v down) of world points (k, 3) in the external view."""
+        v, p = self.view_matrices(width, height, **view)
+        m = np.asarray(p).reshape(4, 4).T @ np.asarray(v).reshape(4, 4).T
+        pts = np.asarray(points, dtype=float).reshape(-1, 3)
+        clip = m @ np.hstack([pts, np.ones((len(pts), 1))]).T
+        ndc = clip[:3] / clip[3]
+        return np.stack([(ndc[0] + 1.0) * 0.5 * width, (1.0 - ndc[1]) * 0.5 * height], axis=1)
+
+    def render_external(
+        self, width: int = 320, height: int = 240, *, trajectory: bool = True, **view: Any
+    ) -> np.ndarray:
+        """External view (height, width, 3) uint8 RGB of the arm over the textured plane.
+
+        Rendered with pybullet's TinyRenderer (software; works in DIRECT mode) from a fixed
+        viewpoint (``eye``, ``target``, ``fov_deg`` keywords override it). With ``trajectory``,
+        the camera's path since :meth:`reset` is drawn on the image.
+        """
+        self._add_decor()
+        vm, pm = self.view_matrices(width, height, **view)
+        _, _, rgba, _, _ = pb.getCameraImage(
+            width,
+            height,
+            viewMatrix=vm,
+            projectionMatrix=pm,
+            renderer=pb.ER_TINY_RENDERER,
+            lightDirection=[0.4, -0.6, 1.0],
+            shadow=0,
+            physicsClientId=self._cid,
+        )
+        rgb = np.ascontiguousarray(
+            np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[..., :3]
+        )
+        if trajectory and len(self._trail) > 1:
+            import cv2
+
+            uv = self.project_external(self.trajectory, width, height, **view)
+            pts = np.round(uv * 4).astype(np.int32).reshape(-1, 1, 2)
+            thick = max(1, width // 320)
+            cv2.polylines(rgb, [pts], False, (255, 40, 40), thick, cv2.LINE_AA, shift=2)
+        return rgb
