@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from vmserv import _core
+from vmserv.geometry.camera import as_camera
 from vmserv.memory.image_path import ImagePath
 
 
@@ -69,8 +70,7 @@ def ground_truth_path(
     seed: int = 0,
 ) -> ImagePath:
     """An image path through ``poses`` (wMc), ids from ground truth, homographies estimated."""
-    if not isinstance(camera, dict):
-        camera = {k: getattr(camera, k) for k in ("px", "py", "u0", "v0", "width", "height")}
+    camera = as_camera(camera).to_dict()
     K = np.array([[camera["px"], 0, camera["u0"]], [0, camera["py"], camera["v0"]], [0, 0, 1.0]])
     images = [render(P) for P in poses]
     world: list[np.ndarray] = []  # world xy of each id
