@@ -11,34 +11,11 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 
-import cv2
 import numpy as np
 
 from vmserv import _core
+from vmserv.memory.features import FeatureSettings, detect_harris
 from vmserv.memory.image_path import ImagePath
-
-
-def harris_points(image: np.ndarray, max_points: int = 400, min_distance: int = 8) -> np.ndarray:
-    """(N, 2) float64 pixel positions of Harris corners of a grey image."""
-    pts = cv2.goodFeaturesToTrack(
-        image,
-        maxCorners=max_points,
-        qualityLevel=0.01,
-        minDistance=min_distance,
-        blockSize=5,
-        useHarrisDetector=True,
-        k=0.04,
-    )
-    if pts is None:
-        return np.zeros((0, 2))
-    pts = cv2.cornerSubPix(
-        image,
-        pts.astype(np.float32),
-        (5, 5),
-        (-1, -1),
-        (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01),
-    )
-    return pts.reshape(-1, 2).astype(np.float64)
 
 
 def lift_to_plane(pixels: np.ndarray, wMc: np.ndarray, K: np.ndarray) -> np.ndarray:
@@ -72,11 +49,15 @@ def ground_truth_path(
     if not isinstance(camera, dict):
         camera = {k: getattr(camera, k) for k in ("px", "py", "u0", "v0", "width", "height")}
     K = np.array([[camera["px"], 0, camera["u0"]], [0, camera["py"], camera["v0"]], [0, 0, 1.0]])
+    # Harris corners over the whole image (no border), as dense as the tests want them.
+    harris = FeatureSettings(
+        max_points=max_points, min_distance_px=8.0, quality=0.01, block_size=5, border_px=0
+    )
     images = [render(P) for P in poses]
     world: list[np.ndarray] = []  # world xy of each id
     points, ids = [], []
     for img, P in zip(images, poses):
-        px = harris_points(img, max_points)
+        px = detect_harris(img, harris)
         xy = lift_to_plane(px, P, K)
         these = []
         W = np.array(world) if world else np.zeros((0, 2))

@@ -1,5 +1,5 @@
-"""The demo's pieces, fast: figures of a small synthetic path, the video writer, the overlay, the
-command line. The full demo (memory build, arm run) is not run here."""
+"""The demo's pieces, fast: the video writer, the overlay, the recorder, the command line (its
+figures: ``test_figures.py``). The full demo (memory build, arm run) is not run here."""
 
 from __future__ import annotations
 
@@ -7,82 +7,11 @@ import numpy as np
 import pytest
 
 from vmserv.cli import build_parser
-from vmserv.experiments import figures
 from vmserv.experiments.video import GREEN, RED, YELLOW, FrameWriter, draw_eye_in_hand, side_by_side
-from vmserv.memory.image_path import ImagePath
-
-CAMERA = {"px": 600.0, "py": 600.0, "u0": 320.0, "v0": 240.0, "width": 640, "height": 480}
 
 
 def translation(du: float, dv: float) -> np.ndarray:
     return np.array([[1.0, 0.0, du], [0.0, 1.0, dv], [0.0, 0.0, 1.0]])
-
-
-def synthetic_path(n: int = 4, shift: float = 200.0) -> ImagePath:
-    """n images, each seeing the scene shifted by ``shift`` pixels along u from the previous
-    one: p_i = p_{i+1} + (shift, 0), so iG_{i+1} is a translation."""
-    rng = np.random.default_rng(0)
-    points, ids = [], []
-    world = rng.uniform([0, 0], [640 + shift * (n - 1), 480], size=(400, 2))  # image-0 frame
-    for k in range(n):
-        p = world - [shift * k, 0.0]
-        inside = (p[:, 0] >= 0) & (p[:, 0] < 640)
-        points.append(p[inside])
-        ids.append(np.flatnonzero(inside))
-    Gs = [translation(shift, 0.0) for _ in range(n - 1)]
-    return ImagePath([f"im{k}" for k in range(n)], points, ids, Gs, dict(CAMERA))
-
-
-def png_size(path) -> tuple[int, int]:
-    import imageio.v2 as iio
-
-    im = iio.imread(path)
-    return im.shape[1], im.shape[0]
-
-
-def test_composed_collineations_chain_the_path():
-    path = synthetic_path(4, 200.0)
-    Gs = figures.composed_collineations(path)
-    assert len(Gs) == 4
-    np.testing.assert_allclose(Gs[0], np.eye(3))
-    np.testing.assert_allclose(Gs[3], translation(600.0, 0.0))
-    # Every point of image 3 lands where image 0 would see it.
-    p3 = figures.transfer(Gs[3], path.points[3])
-    np.testing.assert_allclose(p3, path.points[3] + [600.0, 0.0])
-
-
-def test_principal_point_trajectory_inverts_the_current_homography():
-    # The camera moved by +50 px along u with respect to image 0: p_t = p_0 - (50, 0).
-    Gs = [translation(-50.0 * k, 0.0) for k in range(3)] + [None, np.full((3, 3), np.nan)]
-    traj = figures.principal_point_trajectory(Gs, (320.0, 240.0))
-    np.testing.assert_allclose(traj[:3], [[320, 240], [370, 240], [420, 240]])
-    assert np.isnan(traj[3:]).all()
-
-
-def test_figures_are_small_pngs_of_the_asked_size(tmp_path, monkeypatch):
-    from vmserv.sim.scene import Scene
-
-    path = synthetic_path()
-    scene = Scene.load("default")
-    poses = np.array([np.eye(4) for _ in range(30)])
-    poses[:, 2, 3] = 0.8
-    poses[:, 0, 3] = np.linspace(0.2, 1.8, 30)
-    poses[:, 1, 3] = 0.3
-    poses[:, :3, :3] = np.diag([1.0, -1.0, -1.0])  # looking down
-    views = poses[::10]
-    Gs = [translation(-20.0 * k, 0.0) for k in range(30)]
-    outs = [
-        figures.plot_reprojection_on_first_image(path, tmp_path / "a" / "fig5.png"),
-        figures.plot_principal_point_trajectory(path, Gs, tmp_path / "fig6.png"),
-        figures.plot_trajectories_2d(
-            {"run": poses, "other": poses[:, :3, 3] + 0.05}, tmp_path / "t2d.png", scene, views
-        ),
-        figures.plot_camera_path_3d(poses, tmp_path / "p3d.png", scene, views, goal=poses[-1]),
-    ]
-    for out in outs:
-        assert out.is_file()
-        assert 5_000 < out.stat().st_size < 200_000
-        assert png_size(out) == (640, 420) or png_size(out) == (640, 480)
 
 
 @pytest.mark.parametrize("gif", [False, True])

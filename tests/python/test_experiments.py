@@ -7,17 +7,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vmserv.experiments.reproduce import (
-    evaluate_targets,
-    pixel_rotation,
+import vmserv
+from vmserv.experiments.random_scenes import (
     random_scene,
     random_scene_spec,
-    rotate_path_image,
-    rotated_indices,
     shared_textures,
     straight_route_min_coverage,
+)
+from vmserv.experiments.results import evaluate_targets, write_results_markdown
+from vmserv.experiments.rotated_views import (
+    pixel_rotation,
+    rotate_path_image,
+    rotated_indices,
     with_rotated_views,
-    write_results_markdown,
 )
 
 ROUTE = ((0.3, 0.3), (0.7, 0.28), (1.1, 0.3), (1.5, 0.27), (1.85, 0.3))
@@ -25,19 +27,12 @@ HALF_TURN = np.diag([-1.0, -1.0, 1.0, 1.0])
 
 
 def to_first(path, j, pts):
-    H = np.eye(3)
-    for G in path.collineations[:j]:
-        H = H @ G
-    q = np.column_stack([pts, np.ones(len(pts))]) @ H.T
-    return q[:, :2] / q[:, 2:3]
+    return vmserv.transfer_points(vmserv.compose_chain(path.collineations[:j]), pts)
 
 
 def to_last(path, j, pts):
-    H = np.eye(3)
-    for G in path.collineations[j:]:
-        H = np.linalg.inv(G) @ H
-    q = np.column_stack([pts, np.ones(len(pts))]) @ H.T
-    return q[:, :2] / q[:, 2:3]
+    inverses = [np.linalg.inv(G) for G in path.collineations[j:]]
+    return vmserv.transfer_points(vmserv.compose_chain(inverses[::-1]), pts)
 
 
 def test_pixel_rotation_is_a_half_turn_about_the_principal_point():
@@ -54,8 +49,7 @@ def test_rotate_path_image_is_exact(scene, gt_path_cache, i):
     R = pixel_rotation(path.camera)
     # the turned image's points and ids
     assert np.array_equal(rot.point_ids[i], path.point_ids[i])
-    q = np.column_stack([path.points[i], np.ones(len(path.points[i]))]) @ R.T
-    assert np.allclose(rot.points[i], q[:, :2])
+    assert np.allclose(rot.points[i], vmserv.transfer_points(R, path.points[i]))
     # every other image is untouched, and transfers through the path are unchanged
     for j in range(path.num_images):
         if j != i:
@@ -65,7 +59,7 @@ def test_rotate_path_image_is_exact(scene, gt_path_cache, i):
             before = transfer(path, j, path.points[j])
             after = transfer(rot, j, rot.points[j])
             if transfer is to_first and i == 0 or transfer is to_last and i == path.num_images - 1:
-                before = (np.column_stack([before, np.ones(len(before))]) @ R.T)[:, :2]
+                before = vmserv.transfer_points(R, before)
             assert np.allclose(before, after, atol=1e-6), (i, j, transfer.__name__)
     # pixels: exact map about the principal point
     img, out = path.images[i], rot.images[i]

@@ -104,23 +104,6 @@ def _say(msg: str, enabled: bool = True) -> None:
         print(f"[demo] {msg}", file=sys.stderr, flush=True)
 
 
-def _attracted_from(result: dict) -> int:
-    a = result.get("attracted")
-    if a is None:
-        return int(result.get("i_star", 0))
-    if isinstance(a, (list, tuple, np.ndarray)):
-        return int(min(a)) if len(a) else int(result.get("i_star", 0))
-    return int(a)
-
-
-def _attracted_text(result: dict) -> str:
-    a = result.get("attracted")
-    if isinstance(a, (list, tuple, np.ndarray)):
-        a = list(a)
-        return f"{a[0]}-{a[-1]}" if len(a) > 2 else ",".join(map(str, a))
-    return str(a)
-
-
 class DemoRecorder:
     """The ``on_step`` callback of the run: records tG_0 every step and writes video frames.
 
@@ -155,15 +138,14 @@ class DemoRecorder:
         ctl = self.controller
         _, tracked, _ = ctl.tracked_points()
         u0, v0, u1, v1 = ctl.free_area
-        first = _attracted_from(result)
         rep = []
-        for i in range(max(first, 0), ctl.num_images):
+        for i in range(max(int(result["attracted"]), 0), ctl.num_images):
             p = np.asarray(ctl.reprojected(i), dtype=float).reshape(-1, 2)
             out = (p[:, 0] < u0) | (p[:, 0] > u1) | (p[:, 1] < v0) | (p[:, 1] > v1)
             rep.append(p[out])
         rep_pts = np.vstack(rep) if rep else np.zeros((0, 2))
         text = [
-            f"step {k}  {result['status']}  attracted {_attracted_text(result)}",
+            f"step {k}  {result['status']}  attracted {result['attracted']}",
             f"tracked {result['num_tracked']}  i* {result.get('i_star')}  "
             f"V {result.get('potential', float('nan')):.3g}",
         ]

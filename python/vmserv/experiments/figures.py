@@ -1,10 +1,12 @@
-"""Figures of a run, after Section IV of the paper (matplotlib, Agg backend, small PNGs).
+"""The paper's figures and the trajectory plots of a run (matplotlib, Agg backend, small PNGs),
+for ``vmserv demo`` and ``vmserv reproduce`` alike.
 
 - :func:`plot_reprojection_on_first_image`: every point and image border of the image path
   transferred onto the first image plane (the paper's Fig. 5).
 - :func:`plot_principal_point_trajectory`: the current image's principal point on the first
   image plane along a run, from the controller's own homographies (Fig. 6).
-- :func:`plot_trajectories_2d`: camera XY trajectories of runs over the scene (Figs. 7 and 8).
+- :func:`plot_trajectories_2d`: camera XY trajectories of runs over the scene's top view
+  (Figs. 7 and 8).
 - :func:`plot_camera_path_3d`: the camera's 3D path over the scene with the path images' poses.
 
 Homographies are pixel collineations in the path's convention: ``collineations[i]`` = iG_{i+1}
@@ -21,14 +23,16 @@ from typing import Any
 
 import numpy as np
 
+from vmserv import _core
+
 __all__ = [
     "composed_collineations",
     "principal_point_trajectory",
+    "reprojection_on_first_image",
     "plot_camera_path_3d",
     "plot_principal_point_trajectory",
     "plot_reprojection_on_first_image",
     "plot_trajectories_2d",
-    "transfer",
 ]
 
 
@@ -50,25 +54,26 @@ def _save(fig: Any, out_png: str | Path, dpi: int) -> Path:
     return out
 
 
-def transfer(G: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """Pixels (N, 2) mapped by the homography G (3, 3): p' ~ G p. Points sent to infinity
-    come out as NaN."""
+def _transfer(G: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Pixels (N, 2) mapped by the homography G (3, 3), p' ~ G p, by
+    :func:`vmserv.transfer_points`; the points G sends to infinity (which that function refuses)
+    come out as NaN, so that a figure can leave them out."""
     uv = np.asarray(uv, dtype=float).reshape(-1, 2)
-    h = np.hstack([uv, np.ones((len(uv), 1))]) @ np.asarray(G, dtype=float).T
-    with np.errstate(divide="ignore", invalid="ignore"):
-        out = h[:, :2] / h[:, 2:3]
-    out[~np.isfinite(out).all(axis=1) | (np.abs(h[:, 2]) < 1e-12)] = np.nan
+    H = _core.normalize_collineation(G)  # the scale at which transfer_points tests w
+    w = uv @ H[2, :2] + H[2, 2]
+    out = np.full(uv.shape, np.nan)
+    finite = np.abs(w) > 1e-12
+    if finite.any():
+        out[finite] = _core.transfer_points(H, uv[finite])
     return out
 
 
 def composed_collineations(path: Any) -> list[np.ndarray]:
-    """[0G_0 = I, 0G_1, ..., 0G_N] (3, 3) each, normalised so that G[2, 2] = 1 where possible."""
+    """[0G_0 = I, 0G_1, ..., 0G_N] (3, 3) each, from the path's iG_{i+1} by
+    :func:`vmserv.compose_chain` (each normalised: middle singular value 1, det > 0)."""
     out = [np.eye(3)]
     for G in path.collineations:
-        M = out[-1] @ np.asarray(G, dtype=float)
-        if abs(M[2, 2]) > 1e-12:
-            M = M / M[2, 2]
-        out.append(M)
+        out.append(np.asarray(_core.compose_chain([out[-1], G])))
     return out
 
 
@@ -87,6 +92,17 @@ def _colours(n: int) -> np.ndarray:
     return np.array([cmap(k / max(n - 1, 1)) if n > 10 else cmap(k % 10) for k in range(n)])
 
 
+def reprojection_on_first_image(path: Any) -> list[tuple[np.ndarray, np.ndarray]]:
+    """What Fig. 5 draws: for every image k of ``path``, (its points (n_k, 2), its border's four
+    corners (4, 2)) transferred onto image 0 by 0G_k, in pixels of image 0; NaN where 0G_k sends
+    a point to infinity. The border's corners are (0, 0), (w, 0), (w, h), (0, h)."""
+    w, h = _image_size(path)
+    return [
+        (_transfer(G, pts), _transfer(G, _frame(w, h)))
+        for G, pts in zip(composed_collineations(path), path.points)
+    ]
+
+
 def plot_reprojection_on_first_image(
     path: Any, out_png: str | Path, *, dpi: int = 100, title: str | None = None
 ) -> Path:
@@ -99,16 +115,13 @@ def plot_reprojection_on_first_image(
     """
     plt = _pyplot()
     w, h = _image_size(path)
-    Gs = composed_collineations(path)
     n = path.num_images
     colours = _colours(n)
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     everything = [_frame(w, h)]
-    for k in range(n):
-        pts = transfer(Gs[k], path.points[k])
+    for k, (pts, border) in enumerate(reprojection_on_first_image(path)):
         ok = np.isfinite(pts).all(axis=1)
         ax.scatter(pts[ok, 0], pts[ok, 1], s=1.5, color=colours[k], linewidths=0, alpha=0.7)
-        border = transfer(Gs[k], _frame(w, h))
         if np.isfinite(border).all():
             closed = np.vstack([border, border[:1]])
             ax.plot(closed[:, 0], closed[:, 1], color=colours[k], lw=0.8)
@@ -130,7 +143,7 @@ def plot_reprojection_on_first_image(
         fig.colorbar(sm, ax=ax, label="path image", fraction=0.04)
     else:
         for k in range(n):
-            ax.plot([], [], color=colours[k], label=f"image {k}")
+            ax.plot([], [], color=colours[k], label=f"image {_view_label(k)}")
     ax.legend(loc="best", fontsize=6, markerscale=3)
     ax.set_title(title or f"{n} path images reprojected on the first image (0G_k)", fontsize=9)
     fig.tight_layout()
@@ -151,9 +164,11 @@ def principal_point_trajectory(
         if G is None:
             continue
         G = np.asarray(G, dtype=float)
-        if G.shape != (3, 3) or not np.isfinite(G).all() or abs(np.linalg.det(G)) < 1e-15:
+        if G.shape != (3, 3):
+            raise ValueError(f"homographies[{k}]: expected shape (3, 3), got {G.shape}")
+        if not np.isfinite(G).all() or abs(np.linalg.det(G)) < 1e-15:
             continue
-        out[k] = transfer(np.linalg.inv(G), pp)[0]
+        out[k] = _transfer(np.linalg.inv(G), pp)[0]
     return out
 
 
@@ -179,7 +194,7 @@ def plot_principal_point_trajectory(
     ----------
     path : ImagePath
         The run's image path; its images' principal points (0G_k applied to (u0, v0)) are drawn
-        as numbered crosses, with the first image's frame.
+        as crosses labelled a, b, c, ..., with the first image's frame.
     run_or_homographies
         The controller's tG_0 (3, 3) recorded at every step (a sequence, an (N, 3, 3) array, or
         an object with a ``homographies`` attribute); None entries are skipped. No ground truth
@@ -190,7 +205,7 @@ def plot_principal_point_trajectory(
     pp = (float(path.camera["u0"]), float(path.camera["v0"]))
     traj = principal_point_trajectory(_homographies_of(run_or_homographies), pp)
     Gs = composed_collineations(path)
-    nodes = np.vstack([transfer(G, np.array([pp]))[0] for G in Gs])
+    nodes = np.vstack([_transfer(G, np.array([pp]))[0] for G in Gs])
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     f = np.vstack([_frame(w, h), _frame(w, h)[:1]])
     ax.plot(f[:, 0], f[:, 1], color="black", lw=1.5, label="first image")
@@ -203,7 +218,9 @@ def plot_principal_point_trajectory(
     ax.plot(nodes[:, 0], nodes[:, 1], "x", color="tab:red", ms=6, mew=1.5, label="path images")
     for k, (u, v) in enumerate(nodes):
         if np.isfinite([u, v]).all():
-            ax.annotate(str(k), (u, v), textcoords="offset points", xytext=(3, 3), fontsize=6)
+            ax.annotate(
+                _view_label(k), (u, v), textcoords="offset points", xytext=(3, 3), fontsize=7
+            )
     allp = np.vstack([_frame(w, h), nodes[np.isfinite(nodes).all(axis=1)], traj[ok]])
     lo, hi = allp.min(axis=0), allp.max(axis=0)
     pad = 0.05 * (hi - lo) + 1.0
@@ -225,11 +242,9 @@ def _positions(traj: Any) -> np.ndarray:
     return a.reshape(-1, a.shape[-1])[:, :3] if a.shape[-1] >= 3 else a.reshape(-1, 2)
 
 
-def _draw_textures_2d(ax: Any, scene: Any) -> None:
-    for t in scene.textures:
-        c = np.asarray(t.corners)[:, :2]
-        ax.fill(c[:, 0], c[:, 1], facecolor="0.88", edgecolor="0.45", lw=0.8, zorder=0)
-        ax.text(*c.mean(axis=0), t.name, ha="center", va="center", fontsize=5, color="0.4")
+def _view_label(k: int) -> str:
+    """The paper's names of the path images: a, b, c, ... (numbers past z)."""
+    return chr(ord("a") + k) if k < 26 else str(k)
 
 
 def _view_positions(views: Any) -> np.ndarray:
@@ -240,6 +255,22 @@ def _view_positions(views: Any) -> np.ndarray:
     return _positions(np.asarray(views, dtype=float))
 
 
+#: margin of the scene's top view around its textures, and of the plot around the top view [m]
+_TOP_VIEW_MARGIN = 0.15
+_PLOT_MARGIN = 0.3
+
+
+def _draw_top_view(ax: Any, scene: Any) -> tuple[float, float, float, float]:
+    """The scene's top view (grey, z = 0 seen from above) under the plot; returns the plot's
+    (xmin, ymin, xmax, ymax) in metres."""
+    m = _TOP_VIEW_MARGIN
+    img = scene.top_view(metres_per_pixel=0.006, margin=m)
+    xmin, ymin, xmax, ymax = scene.bounds()
+    ax.imshow(img, cmap="gray", extent=(xmin - m, xmax + m, ymin - m, ymax + m), alpha=0.55)
+    p = _PLOT_MARGIN
+    return xmin - p, ymin - p, xmax + p, ymax + p
+
+
 def plot_trajectories_2d(
     trajs: Mapping[str, Any],
     out_png: str | Path,
@@ -247,35 +278,52 @@ def plot_trajectories_2d(
     views: Any = None,
     title: str = "camera trajectories (top view)",
     *,
+    styles: Mapping[str, Mapping[str, Any]] | None = None,
     dpi: int = 100,
 ) -> Path:
     """Figs. 7 and 8: camera XY trajectories of several runs over the scene, seen from above.
 
     Parameters
     ----------
-    trajs : mapping name -> (N, 3) camera positions (world, m) or (N, 4, 4) poses wMc
-    scene : optional vmserv.sim.scene.Scene; its textures' outlines are drawn
+    trajs : mapping name -> (N, 3) camera positions (world, m) or (N, 4, 4) poses wMc; each is
+        drawn from a dot (start) to a star (end)
+    scene : optional vmserv.sim.scene.Scene; its top view is drawn under the trajectories and the
+        plot is bounded to it (30 cm around its textures): a trajectory that leaves the plot says
+        so in its label
     views : optional ground-truth poses of the path images (a mapping name -> (4, 4), an
-        (M, 4, 4) array or (M, 3) positions): drawn as numbered dots. Evaluation only.
+        (M, 4, 4) array or (M, 3) positions): drawn as dots a, b, c, ... joined in path order.
+        Evaluation only.
+    styles : optional mapping name -> matplotlib line keywords (colour, ls, lw) of a trajectory
     """
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.8))
-    if scene is not None:
-        _draw_textures_2d(ax, scene)
+    box = _draw_top_view(ax, scene) if scene is not None else None
     vp = _view_positions(views)
     if len(vp):
-        ax.plot(vp[:, 0], vp[:, 1], "o", color="tab:orange", ms=4, label="path images", zorder=3)
+        ax.plot(vp[:, 0], vp[:, 1], ":", color="0.3", lw=1)
+        ax.scatter(vp[:, 0], vp[:, 1], s=22, color="k", zorder=3, label="path images")
         for k, (x, y) in enumerate(vp[:, :2]):
-            ax.annotate(str(k), (x, y), textcoords="offset points", xytext=(3, 3), fontsize=6)
+            ax.annotate(_view_label(k), (x, y), textcoords="offset points", xytext=(4, 4),
+                        fontsize=8)  # fmt: skip
     for name, traj in trajs.items():
         p = _positions(traj)
-        (line,) = ax.plot(p[:, 0], p[:, 1], lw=1.4, label=name, zorder=4)
-        ax.plot(p[0, 0], p[0, 1], "o", color=line.get_color(), ms=5, zorder=5)
-        ax.plot(p[-1, 0], p[-1, 1], "*", color=line.get_color(), ms=9, zorder=5)
+        if not len(p):
+            continue
+        label = name
+        if box is not None:
+            outside = (p[:, 0] < box[0]) | (p[:, 1] < box[1]) | (p[:, 0] > box[2])
+            if np.any(outside | (p[:, 1] > box[3])):
+                label += " (leaves the figure)"
+        style = {"lw": 1.6, **(styles or {}).get(name, {})}
+        (line,) = ax.plot(p[:, 0], p[:, 1], label=label, zorder=4, **style)
+        ax.plot(p[0, 0], p[0, 1], "o", color=line.get_color(), ms=4, zorder=5)
+        ax.plot(p[-1, 0], p[-1, 1], "*", color=line.get_color(), ms=8, zorder=5)
+    if box is not None:
+        ax.set_xlim(box[0], box[2])
+        ax.set_ylim(box[1], box[3])
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=7)
     ax.set_title(title, fontsize=9)
     fig.tight_layout()

@@ -20,7 +20,7 @@ import cv2
 import networkx as nx
 import numpy as np
 
-from vmserv._core import estimate_homography, homography_dlt
+from vmserv._core import estimate_homography, homography_dlt, transfer_errors
 from vmserv.memory.features import Features
 
 
@@ -187,25 +187,17 @@ def verify_matches(
     G = np.asarray(fit.G, np.float64)
     try:  # least squares through all inliers, kept only if it does not lose inliers
         G_ls = np.asarray(homography_dlt(pb[inl], pa[inl]), np.float64)
-        err_ls = _transfer_error(G_ls, pb, pa)
+        err_ls = transfer_errors(G_ls, pb, pa)
         if np.count_nonzero(err_ls <= settings.threshold_px) >= inl.sum():
             G = G_ls
     except ValueError:
         pass
-    err = _transfer_error(G, pb, pa)
+    err = transfer_errors(G, pb, pa)
     inl = err <= settings.threshold_px
     if inl.sum() < settings.min_matches or not _is_sane(G):
         return empty
     G = G / np.linalg.norm(G)
     return PairMatch(pairs[inl], G, n, float(np.sqrt(np.mean(err[inl] ** 2))))
-
-
-def _transfer_error(G: np.ndarray, pb: np.ndarray, pa: np.ndarray) -> np.ndarray:
-    q = np.column_stack([pb, np.ones(len(pb))]) @ G.T
-    with np.errstate(divide="ignore", invalid="ignore"):
-        proj = q[:, :2] / q[:, 2:3]
-    e = np.linalg.norm(proj - pa, axis=1)
-    return np.where(np.isfinite(e), e, np.inf)
 
 
 def _is_sane(G: np.ndarray) -> bool:
