@@ -1,6 +1,7 @@
 #include "vmserv/control/interaction.hpp"
 
 #include <cmath>
+#include <limits>
 #include <sstream>
 
 namespace vmserv {
@@ -26,6 +27,18 @@ Eigen::MatrixXd interactionMatrix(const Points2 &metric, const Eigen::VectorXd &
     L.row(2 * j + 1) << 0.0, -iz, y * iz, 1.0 + y * y, -x * y, -x;
   }
   return L;
+}
+
+Eigen::MatrixXd pseudoInverse(const Eigen::MatrixXd &A, double &cond) {
+  Eigen::JacobiSVD<Eigen::MatrixXd> svd(A, Eigen::ComputeThinU | Eigen::ComputeThinV);
+  const Eigen::VectorXd s = svd.singularValues();
+  cond =
+      (s.size() && s(s.size() - 1) > 0.0) ? s(0) / s(s.size() - 1) : std::numeric_limits<double>::infinity();
+  const double tol = 1e-9 * (s.size() ? s(0) : 0.0);
+  Eigen::VectorXd inv(s.size());
+  for (Eigen::Index i = 0; i < s.size(); ++i)
+    inv(i) = s(i) > tol ? 1.0 / s(i) : 0.0;
+  return svd.matrixV() * inv.asDiagonal() * svd.matrixU().transpose();
 }
 
 } // namespace vmserv

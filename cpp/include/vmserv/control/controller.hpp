@@ -20,7 +20,8 @@ namespace vmserv {
 /** \brief Which law: the paper's as written, or the default with the additions that make it converge. */
 enum class ControlMode {
   Paper,  ///< attracts M_{i*}, full 6-DOF pseudo-inverse, no stall breaker
-  Default ///< attracts M_{i*+1}; potential drives (vx, vy, wz); (vz, wx, wy) hold the plane view
+  Default ///< attracts M_{i*+1}; the potential drives (vx, vy) (and wz with potentialYaw, else wz = 0
+          ///< until the final stage); (vz, wx, wy) hold the plane view
 };
 
 /** \brief The control method: the proposed law, or one of the comparison methods of Section IV,
@@ -159,8 +160,6 @@ public:
   const VisibilityPotential &freeArea() const { return m_potential; }
 
 private:
-  StepResult baselineStep(StepResult res);
-
   struct Impl;
   ImagePathData m_path;
   ControllerParams m_params;

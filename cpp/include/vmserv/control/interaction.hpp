@@ -14,4 +14,8 @@ namespace vmserv {
  *  on non-positive rho or d. */
 Eigen::MatrixXd interactionMatrix(const Points2 &metric, const Eigen::VectorXd &rho, double d);
 
+/** \brief The SVD pseudo-inverse of the law's matrix \p A (singular values below 1e-9 of the largest
+ *  are dropped); \p cond receives its condition number (infinite if singular). */
+Eigen::MatrixXd pseudoInverse(const Eigen::MatrixXd &A, double &cond);
+
 } // namespace vmserv

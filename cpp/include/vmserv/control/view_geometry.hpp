@@ -1,0 +1,62 @@
+#pragma once
+/** \file view_geometry.hpp
+ *  \brief The geometry between the current frame and the images of the path, as the stages and
+ *  the laws use it: where a path image's points lie now, which tracks disagree, the depth ratios
+ *  of points and the partial pose X = [t/d, theta u] to an image. The planar implementation
+ *  (current collineations tG_i) is HomographyViewGeometry; a non-planar one plugs in beside it.
+ */
+#include "vmserv/control/track_set.hpp"
+#include "vmserv/types.hpp"
+
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace vmserv {
+
+/** \brief The current camera against path image i, as the laws need it. */
+struct ViewToImage {
+  Vector6 partialPose = Vector6::Zero(); ///< X = [t/d, theta u] of the current frame to image i
+  Eigen::Vector3d planeNormal = Eigen::Vector3d(0.0, 0.0, 1.0); ///< n_t: the plane's unit normal in
+                                                                ///< the current frame
+  double distanceRatio = 1.0; ///< d_t / d_i: the current camera's distance to the plane over image i's
+};
+
+/** \brief What an update of the geometry found. */
+struct GeometryUpdate {
+  int numDirect = 0;         ///< path images estimated from their own tracked points (0: failure)
+  std::vector<char> outlier; ///< one flag a track: it disagrees with the estimated geometry
+};
+
+/** \brief The interface of the view geometry: one estimate a frame, then queries. */
+class ViewGeometry {
+public:
+  virtual ~ViewGeometry() = default;
+
+  /** \brief Forgets everything (the next frame starts a new motion). */
+  virtual void reset() = 0;
+  /** \brief The current frame is the initial image psi_0: the geometry is the path's own. */
+  virtual void initializeAtStart() = 0;
+  /** \brief Estimates the geometry of the path images from the tracks of the current frame. */
+  virtual GeometryUpdate update(const TrackSet &tracks) = 0;
+
+  /** \brief Whether the geometry of image \p i to the current frame is known. */
+  virtual bool known(int i) const = 0;
+  /** \brief Whether it was estimated from image \p i's own points (else composed along the path). */
+  virtual bool isDirect(int i) const = 0;
+  /** \brief Where point \p row of path image \p i lies in the current frame [px]; false when it is
+   *  not predictable (unknown geometry, or the point maps behind the camera). */
+  virtual bool predict(int i, int row, Eigen::Vector2d &pixel) const = 0;
+  /** \brief A homography mapping the pixels of path image \p i near its point \p row into the
+   *  current frame, for guided matching of that point; empty when unknown. */
+  virtual std::optional<Eigen::Matrix3d> localWarp(int i, int row) const = 0;
+  /** \brief The view to image \p i; computed once a frame (later calls return the same). Empty,
+   *  with the reason in \p why, when it cannot be determined. */
+  virtual std::optional<ViewToImage> viewTo(int i, std::string &why) = 0;
+  /** \brief Depth ratios rho_j = Z_j / d_i of the points \p ids at current-frame metric positions
+   *  \p metric (N x 2), for the view to image \p i (viewTo(i) must have succeeded this frame).
+   *  Throws InvalidInput when a depth is not positive. */
+  virtual Eigen::VectorXd depthRatios(int i, const std::vector<long> &ids, const Points2 &metric) = 0;
+};
+
+} // namespace vmserv

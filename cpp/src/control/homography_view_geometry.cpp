@@ -1,0 +1,248 @@
+#include "vmserv/control/homography_view_geometry.hpp"
+
+#include "vmserv/geometry/homography.hpp"
+
+#include <algorithm>
+
+namespace vmserv {
+
+namespace {
+
+constexpr double kSmallTranslation = 0.05; // |t/d| under which the normal found earlier is kept
+
+// p ~ G (u, v, 1); false when the point maps to or behind infinity (a normalized, det > 0
+// homography keeps w > 0 in front of the camera).
+bool transfer(const Eigen::Matrix3d &G, double u, double v, Eigen::Vector2d &out) {
+  const Eigen::Vector3d q = G * Eigen::Vector3d(u, v, 1.0);
+  if (!(q.z() > 1e-12))
+    return false;
+  out = Eigen::Vector2d(q.x() / q.z(), q.y() / q.z());
+  return true;
+}
+
+// RANSAC options of one estimate.
+RansacOptions ransacOptions(const HomographyGeometryParams &p, std::uint32_t seed, int minInliers) {
+  RansacOptions ro;
+  ro.thresholdPx = p.ransacThresholdPx;
+  ro.seed = seed;
+  ro.minInliers = minInliers;
+  ro.maxIterations = 500;
+  return ro;
+}
+
+} // namespace
+
+HomographyViewGeometry::HomographyViewGeometry(const ImagePathData &path,
+                                               const HomographyGeometryParams &params)
+    : m_path(path)
+    , m_params(params) {
+  reset();
+}
+
+void HomographyViewGeometry::reset() {
+  const int n = m_path.numImages();
+  m_tG.assign(n, std::nullopt);
+  m_direct.assign(n, 0);
+  m_motion.assign(n, std::nullopt);
+  m_viewed.assign(n, 0);
+}
+
+const Eigen::Matrix3d &HomographyViewGeometry::between(int i, int k) {
+  const long long key = static_cast<long long>(i) * m_path.numImages() + k;
+  auto it = m_between.find(key);
+  if (it == m_between.end())
+    it = m_between.emplace(key, m_path.between(i, k)).first;
+  return it->second;
+}
+
+void HomographyViewGeometry::initializeAtStart() {
+  for (int i = 0; i < m_path.numImages(); ++i) {
+    m_tG[i] = between(0, i);
+    m_direct[i] = (i == 0);
+  }
+  std::fill(m_viewed.begin(), m_viewed.end(), 0);
+}
+
+GeometryUpdate HomographyViewGeometry::update(const TrackSet &tracks) {
+  const int N = m_path.last();
+  const std::size_t numTracks = tracks.size();
+  GeometryUpdate out;
+  out.outlier.assign(numTracks, 0);
+  std::fill(m_viewed.begin(), m_viewed.end(), 0);
+  std::vector<std::optional<Eigen::Matrix3d>> tG(N + 1);
+  std::vector<char> direct(N + 1, 0);
+  // direct where card(V_i) >= N_h
+  for (int i = 0; i <= N; ++i) {
+    std::vector<int> rows, members;
+    for (std::size_t k = 0; k < numTracks; ++k) {
+      const int r = m_path.rowOf(i, tracks.ids[k]);
+      if (r >= 0) {
+        rows.push_back(r);
+        members.push_back(static_cast<int>(k));
+      }
+    }
+    if (static_cast<int>(rows.size()) < m_params.nH)
+      continue;
+    Points2 pb(rows.size(), 2), pa(rows.size(), 2);
+    for (std::size_t k = 0; k < rows.size(); ++k) {
+      pb.row(k) = m_path.image(i).pixels.row(rows[k]);
+      pa(k, 0) = tracks.points[members[k]].x;
+      pa(k, 1) = tracks.points[members[k]].y;
+    }
+    try {
+      const HomographyFit fit = estimateHomography(
+          pb, pa,
+          ransacOptions(m_params, m_params.seed + 7919u * static_cast<std::uint32_t>(i), m_params.nH));
+      tG[i] = normalizeCollineation(fit.aGb);
+      direct[i] = 1;
+      ++out.numDirect;
+      for (std::size_t k = 0; k < rows.size(); ++k)
+        if (!fit.inliers[k])
+          out.outlier[members[k]] = 1;
+    } catch (const InvalidInput &) {
+      // degenerate or no consensus for this image: it will be composed
+    }
+  }
+  if (out.numDirect == 0)
+    out.numDirect = fallback(tracks, tG, direct, out.outlier);
+  if (out.numDirect == 0)
+    return out; // the previous collineations are kept
+  // composed collineations (eq. 4): from the nearest direct one, preferring l < i
+  for (int i = 0; i <= N; ++i) {
+    if (direct[i])
+      continue;
+    int best = -1;
+    for (int d = 1; d <= N && best < 0; ++d) {
+      if (i - d >= 0 && direct[i - d])
+        best = i - d;
+      else if (i + d <= N && direct[i + d])
+        best = i + d;
+    }
+    tG[i] = normalizeCollineation(*tG[best] * between(best, i));
+  }
+  m_tG = std::move(tG);
+  m_direct = std::move(direct);
+  return out;
+}
+
+// No image has N_h of its own points tracked: estimate tG_b for the image b with the most, from
+// every track, each transferred into psi_b from the image it came from (eq. 4 applied to the
+// measurements rather than to the collineations).
+int HomographyViewGeometry::fallback(const TrackSet &tracks, std::vector<std::optional<Eigen::Matrix3d>> &tG,
+                                     std::vector<char> &direct, std::vector<char> &outlier) {
+  const int N = m_path.last();
+  int b = 0, most = -1;
+  for (int i = 0; i <= N; ++i) {
+    int c = 0;
+    for (long id : tracks.ids)
+      c += m_path.rowOf(i, id) >= 0 ? 1 : 0;
+    if (c > most) {
+      most = c;
+      b = i;
+    }
+  }
+  std::vector<int> members;
+  std::vector<Eigen::Vector2d> refs;
+  for (std::size_t k = 0; k < tracks.size(); ++k) {
+    const long id = tracks.ids[k];
+    int src = m_path.rowOf(b, id) >= 0 ? b : -1;
+    if (src < 0 && m_path.rowOf(tracks.sources[k], id) >= 0)
+      src = tracks.sources[k];
+    if (src < 0)
+      continue;
+    const int row = m_path.rowOf(src, id);
+    const Points2 &px = m_path.image(src).pixels;
+    Eigen::Vector2d q(px(row, 0), px(row, 1));
+    if (src != b && !transfer(between(b, src), px(row, 0), px(row, 1), q))
+      continue;
+    members.push_back(static_cast<int>(k));
+    refs.push_back(q);
+  }
+  if (static_cast<int>(members.size()) < m_params.minTracked)
+    return 0;
+  Points2 pb(members.size(), 2), pa(members.size(), 2);
+  for (std::size_t k = 0; k < members.size(); ++k) {
+    pb.row(k) = refs[k].transpose();
+    pa(k, 0) = tracks.points[members[k]].x;
+    pa(k, 1) = tracks.points[members[k]].y;
+  }
+  try {
+    const HomographyFit fit =
+        estimateHomography(pb, pa, ransacOptions(m_params, m_params.seed + 104729u, m_params.minTracked));
+    tG[b] = normalizeCollineation(fit.aGb);
+    direct[b] = 1;
+    for (std::size_t k = 0; k < members.size(); ++k)
+      if (!fit.inliers[k])
+        outlier[members[k]] = 1;
+    return 1;
+  } catch (const InvalidInput &) {
+    return 0;
+  }
+}
+
+bool HomographyViewGeometry::predict(int i, int row, Eigen::Vector2d &pixel) const {
+  const std::optional<Eigen::Matrix3d> &G = m_tG.at(i);
+  if (!G)
+    return false;
+  const Points2 &px = m_path.image(i).pixels;
+  return transfer(*G, px(row, 0), px(row, 1), pixel);
+}
+
+std::optional<PlanarMotion> HomographyViewGeometry::decompose(int i, std::string &why) {
+  const CameraIntrinsics &cam = m_path.camera();
+  const Eigen::Matrix3d H = normalizeCollineation(cam.Kinv() * (*m_tG[i]) * cam.K());
+  std::optional<PlanarMotion> &last = m_motion[i];
+  DecompositionPrior prior;
+  if (last)
+    prior.previous = last;
+  else
+    prior.normal = Eigen::Vector3d(0.0, 0.0, 1.0);
+  try {
+    PlanarMotion m;
+    try {
+      m = decomposeCollineation(H, prior);
+    } catch (const InvalidInput &) {
+      // near the view (H close to a rotation) no general solution may pass the visibility test;
+      // the normal found earlier still determines the motion
+      if (!last)
+        throw;
+      m = decomposeWithNormal(H, last->n);
+    }
+    // Near the view (|t/d| small) the normal of the general decomposition is undetermined; the
+    // plane's normal in frame i is a constant of the scene, so the one found earlier is kept.
+    if (m.tOverD.norm() < kSmallTranslation)
+      m = decomposeWithNormal(H, last ? last->n : Eigen::Vector3d(0.0, 0.0, 1.0));
+    last = m;
+  } catch (const InvalidInput &e) {
+    why = e.what();
+    return std::nullopt;
+  }
+  return last;
+}
+
+std::optional<ViewToImage> HomographyViewGeometry::viewTo(int i, std::string &why) {
+  if (!m_tG.at(i)) {
+    why = "no collineation to image " + std::to_string(i);
+    return std::nullopt;
+  }
+  if (!m_viewed[i]) {
+    if (!decompose(i, why))
+      return std::nullopt;
+    m_viewed[i] = 1;
+  }
+  const PlanarMotion &m = *m_motion[i];
+  ViewToImage v;
+  v.partialPose = partialPose(m);
+  v.planeNormal = m.R * m.n;
+  v.distanceRatio = 1.0 + v.planeNormal.dot(m.tOverD);
+  return v;
+}
+
+Eigen::VectorXd HomographyViewGeometry::depthRatios(int i, const std::vector<long> & /*ids*/,
+                                                    const Points2 &metric) {
+  if (!m_viewed.at(i) || !m_motion[i])
+    throw InvalidInput("depth ratios: the view to image " + std::to_string(i) + " is not known this frame");
+  return vmserv::depthRatios(*m_motion[i], metric);
+}
+
+} // namespace vmserv

@@ -1,0 +1,30 @@
+#include "vmserv/control/step_outcome.hpp"
+
+#include <sstream>
+
+namespace vmserv {
+
+StepResult stopStep(StepResult res, ControllerStatus status, const std::string &why, int numTracked) {
+  res.status = status;
+  res.message = why;
+  res.twist.setZero();
+  res.numTracked = numTracked;
+  return res;
+}
+
+StepResult finishStep(StepResult res, ControllerStatus status, const ControllerParams &params, bool stalled,
+                      int numTracked) {
+  res.saturation = saturateTwist(res.twist, params.maxLinearSpeed, params.maxAngularSpeed);
+  if (res.saturation == 0.0)
+    return stopStep(res, ControllerStatus::NumericalFailure, "the law gave a non-finite twist: stopped",
+                    numTracked);
+  if (stalled) {
+    std::ostringstream os;
+    os << "no progress for " << params.stallSteps << " steps: stopped";
+    return stopStep(res, ControllerStatus::Stalled, os.str(), numTracked);
+  }
+  res.status = status;
+  return res;
+}
+
+} // namespace vmserv

@@ -1,0 +1,50 @@
+#include "vmserv/control/switching_law.hpp"
+
+#include "vmserv/control/step_outcome.hpp"
+
+#include <algorithm>
+#include <sstream>
+
+namespace vmserv {
+
+SwitchingLaw::SwitchingLaw(const ImagePathData &path, const ControllerParams &params)
+    : m_servo(path.camera(), params.finalGain, params.planeDistance, params.dt) {}
+
+StepResult SwitchingLaw::step(LawContext &ctx, StepResult res) {
+  const ImagePathData &path = ctx.path;
+  const ControllerParams &p = ctx.params;
+  const int N = path.last();
+  // switch as soon as the next image can be servoed on: N_h of its points visible, or all of the
+  // matching set when that is smaller
+  while (m_target < N && ctx.visible.perImage[m_target + 1] >=
+                             std::min(p.nH, std::max(4, static_cast<int>(path.matchingSet(m_target).size()))))
+    ++m_target;
+  const int k = m_target;
+  res.attracted = k;
+  ctx.focus = {k, k - 1, k == N};
+  const ServoFeatures f = ImageBasedServo::features(k, path, ctx.visible);
+  const int n = static_cast<int>(f.ids.size());
+  res.numAttracted = static_cast<int>(path.image(k).ids.size());
+  res.numAttractedVisible = n;
+  if (n < 4) {
+    std::ostringstream os;
+    os << "only " << n << " points of target image " << k << " are visible: stopped";
+    return stopStep(res, ControllerStatus::FeaturesLost, os.str(), ctx.numTracked);
+  }
+  ViewToImage view;
+  if (!m_servo.compute(k, f, f.inTarget, f.inTarget, ctx, res, view))
+    return res;
+  ControllerStatus status = ControllerStatus::Running;
+  if (k == N) {
+    res.errorNorm = view.partialPose.norm();
+    if (ctx.finalServo.converges(view.partialPose))
+      return stopStep(res, ControllerStatus::Converged, "", ctx.numTracked);
+    status = ControllerStatus::FinalApproach;
+  } else if (m_hold.held(res.potential, p.intermediateTolerancePx)) {
+    ++m_target; // reached its target before enough of the next image came into view: move on
+  }
+  ctx.progress.record(4 * k + 1, res.potential, p.stallSteps);
+  return finishStep(res, status, p, ctx.progress.stalled, ctx.numTracked);
+}
+
+} // namespace vmserv

@@ -1,0 +1,112 @@
+#include "vmserv/control/visibility.hpp"
+
+#include "vmserv/control/guided_matching.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <unordered_set>
+
+namespace vmserv {
+
+int VisibleSet::count(const std::vector<long> &ids) const {
+  int c = 0;
+  for (long id : ids)
+    c += positionOf.count(id) ? 1 : 0;
+  return c;
+}
+
+Visibility::Visibility(const ImagePathData &path, const VisibilityPotential &freeArea,
+                       const VisibilityParams &params)
+    : m_path(path)
+    , m_free(freeArea)
+    , m_params(params) {}
+
+void Visibility::remeasure(int image, TrackSet &tracks, const ViewGeometry &geometry,
+                           const cv::Mat &frame) const {
+  const PathImage &im = m_path.image(image);
+  if (im.grey.empty() || m_params.refineRadius <= 0)
+    return;
+  for (std::size_t k = 0; k < tracks.size(); ++k) {
+    const int row = m_path.rowOf(image, tracks.ids[k]);
+    if (row < 0)
+      continue;
+    const std::optional<Eigen::Matrix3d> warp = geometry.localWarp(image, row);
+    if (!warp)
+      continue;
+    cv::Point2f q = tracks.points[k];
+    if (refineByGuidedMatching(im.grey, *warp, im.pixels.row(row).transpose(), q, frame, 3,
+                               m_params.refineMinScore))
+      tracks.points[k] = q;
+  }
+}
+
+int Visibility::removeLeaving(TrackSet &tracks, int behind) const {
+  const double keep = 0.5 * m_params.freeMarginPx;
+  int removed = tracks.removeIf([&](std::size_t k) {
+    const double u = tracks.points[k].x, v = tracks.points[k].y;
+    return u < m_free.uMin - keep || u > m_free.uMax + keep || v < m_free.vMin - keep ||
+           v > m_free.vMax + keep;
+  });
+  // The tracker's capacity: when it is nearly full, the tracks of points that no image from the
+  // current one on holds make room for the points ahead; such points are not added again.
+  if (static_cast<int>(tracks.size()) > (3 * m_params.maxTracked) / 4)
+    removed += tracks.removeIf([&](std::size_t k) { return m_path.lastImageOf(tracks.ids[k]) < behind; });
+  return removed;
+}
+
+void Visibility::addEntering(TrackSet &tracks, const ViewGeometry &geometry, const cv::Mat &frame, int focus,
+                             int behind, VisibilityChanges &changes) const {
+  const int N = m_path.last();
+  std::unordered_set<long> tracked(tracks.ids.begin(), tracks.ids.end());
+  std::vector<int> order(N + 1);
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
+    if ((a >= focus) != (b >= focus))
+      return a >= focus;
+    if (geometry.isDirect(a) != geometry.isDirect(b))
+      return geometry.isDirect(a);
+    return std::abs(a - focus) < std::abs(b - focus);
+  });
+  const bool refine = m_params.refineRadius > 0;
+  for (int i : order) {
+    if (!geometry.known(i))
+      continue;
+    const PathImage &im = m_path.image(i);
+    for (Eigen::Index r = 0; r < im.pixels.rows(); ++r) {
+      if (static_cast<int>(tracks.size()) >= m_params.maxTracked)
+        break;
+      const long id = im.ids[r];
+      if (tracked.count(id) || m_path.lastImageOf(id) < behind)
+        continue; // tracked already, or behind the camera along the path
+      Eigen::Vector2d p;
+      if (!geometry.predict(i, static_cast<int>(r), p) || !m_free.contains(p.x(), p.y()))
+        continue;
+      cv::Point2f q(static_cast<float>(p.x()), static_cast<float>(p.y()));
+      if (refine && !im.grey.empty()) {
+        const std::optional<Eigen::Matrix3d> warp = geometry.localWarp(i, static_cast<int>(r));
+        if (!warp || !refineByGuidedMatching(im.grey, *warp, im.pixels.row(r).transpose(), q, frame,
+                                             m_params.refineRadius, m_params.refineMinScore)) {
+          ++changes.rejected;
+          continue;
+        }
+      }
+      tracks.add(id, q, i);
+      tracked.insert(id);
+      ++changes.added;
+    }
+  }
+}
+
+void Visibility::measure(const TrackSet &tracks, VisibleSet &visible) const {
+  visible.positionOf.clear();
+  for (std::size_t k = 0; k < tracks.size(); ++k)
+    if (m_free.contains(tracks.points[k].x, tracks.points[k].y))
+      visible.positionOf.emplace(tracks.ids[k], tracks.points[k]);
+  const int N = m_path.last();
+  visible.perImage.assign(N + 1, 0);
+  for (int i = 0; i <= N; ++i)
+    visible.perImage[i] = visible.count(m_path.image(i).ids);
+}
+
+} // namespace vmserv
