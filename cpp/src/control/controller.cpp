@@ -208,7 +208,9 @@ struct Controller::Impl {
     }
     if (focus.atDesired && geometry.known(path.last()))
       visibility.remeasure(path.last(), current, geometry, frame);
-    const GeometryUpdate g = geometry.update(current);
+    // The images that matter near i*: from the one after the last needed (behind) up to the one
+    // the law works toward (focus); the others are composed from them.
+    const GeometryUpdate g = geometry.update(current, std::min(focus.focus, focus.behind + 1), focus.focus);
     res.numDirect = g.numDirect;
     if (g.numDirect == 0) {
       res = stopStep(res, ControllerStatus::CollineationFailed,

@@ -63,46 +63,62 @@ void HomographyViewGeometry::initializeAtStart() {
   std::fill(m_viewed.begin(), m_viewed.end(), 0);
 }
 
-GeometryUpdate HomographyViewGeometry::update(const TrackSet &tracks) {
+bool HomographyViewGeometry::estimateDirect(int i, const TrackSet &tracks, Eigen::Matrix3d &G,
+                                            std::vector<char> &outlier) {
+  m_rows.clear();
+  m_members.clear();
+  for (std::size_t k = 0; k < tracks.size(); ++k) {
+    const int r = m_path.rowOf(i, tracks.ids[k]);
+    if (r >= 0) {
+      m_rows.push_back(r);
+      m_members.push_back(static_cast<int>(k));
+    }
+  }
+  if (static_cast<int>(m_rows.size()) < m_params.nH)
+    return false;
+  const Eigen::Index n = static_cast<Eigen::Index>(m_rows.size());
+  Points2 pb(n, 2), pa(n, 2);
+  for (Eigen::Index k = 0; k < n; ++k) {
+    pb.row(k) = m_path.image(i).pixels.row(m_rows[k]);
+    pa(k, 0) = tracks.points[m_members[k]].x;
+    pa(k, 1) = tracks.points[m_members[k]].y;
+  }
+  try {
+    const HomographyFit fit = estimateHomography(
+        pb, pa, ransacOptions(m_params, m_params.seed + 7919u * static_cast<std::uint32_t>(i), m_params.nH));
+    G = normalizeCollineation(fit.aGb);
+    for (Eigen::Index k = 0; k < n; ++k)
+      if (!fit.inliers[k])
+        outlier[m_members[k]] = 1;
+    return true;
+  } catch (const InvalidInput &) {
+    return false; // degenerate or no consensus for this image: it will be composed
+  }
+}
+
+GeometryUpdate HomographyViewGeometry::update(const TrackSet &tracks, int first, int last) {
   const int N = m_path.last();
-  const std::size_t numTracks = tracks.size();
+  first = std::clamp(first, 0, N);
+  last = std::clamp(last, first, N);
   GeometryUpdate out;
-  out.outlier.assign(numTracks, 0);
+  out.outlier.assign(tracks.size(), 0);
   std::fill(m_viewed.begin(), m_viewed.end(), 0);
   std::vector<std::optional<Eigen::Matrix3d>> tG(N + 1);
   std::vector<char> direct(N + 1, 0);
-  // direct where card(V_i) >= N_h
-  for (int i = 0; i <= N; ++i) {
-    std::vector<int> rows, members;
-    for (std::size_t k = 0; k < numTracks; ++k) {
-      const int r = m_path.rowOf(i, tracks.ids[k]);
-      if (r >= 0) {
-        rows.push_back(r);
-        members.push_back(static_cast<int>(k));
-      }
-    }
-    if (static_cast<int>(rows.size()) < m_params.nH)
-      continue;
-    Points2 pb(rows.size(), 2), pa(rows.size(), 2);
-    for (std::size_t k = 0; k < rows.size(); ++k) {
-      pb.row(k) = m_path.image(i).pixels.row(rows[k]);
-      pa(k, 0) = tracks.points[members[k]].x;
-      pa(k, 1) = tracks.points[members[k]].y;
-    }
-    try {
-      const HomographyFit fit = estimateHomography(
-          pb, pa,
-          ransacOptions(m_params, m_params.seed + 7919u * static_cast<std::uint32_t>(i), m_params.nH));
-      tG[i] = normalizeCollineation(fit.aGb);
+  // direct where card(V_i) >= N_h: the images that matter first, the others only if none of them can be
+  auto estimate = [&](int from, int to) {
+    for (int i = from; i <= to; ++i) {
+      Eigen::Matrix3d G;
+      if (direct[i] || !estimateDirect(i, tracks, G, out.outlier))
+        continue;
+      tG[i] = G;
       direct[i] = 1;
       ++out.numDirect;
-      for (std::size_t k = 0; k < rows.size(); ++k)
-        if (!fit.inliers[k])
-          out.outlier[members[k]] = 1;
-    } catch (const InvalidInput &) {
-      // degenerate or no consensus for this image: it will be composed
     }
-  }
+  };
+  estimate(first, last);
+  if (out.numDirect == 0)
+    estimate(0, N);
   if (out.numDirect == 0)
     out.numDirect = fallback(tracks, tG, direct, out.outlier);
   if (out.numDirect == 0)

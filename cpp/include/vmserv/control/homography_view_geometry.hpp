@@ -31,7 +31,7 @@ public:
 
   void reset() override;
   void initializeAtStart() override;
-  GeometryUpdate update(const TrackSet &tracks) override;
+  GeometryUpdate update(const TrackSet &tracks, int first, int last) override;
   bool known(int i) const override { return m_tG.at(i).has_value(); }
   bool isDirect(int i) const override { return m_direct.at(i); }
   bool predict(int i, int row, Eigen::Vector2d &pixel) const override;
@@ -48,6 +48,8 @@ private:
   /** The decomposition of tG_i with continuity: the previous solution for image i, else the
    *  fronto-parallel normal. */
   std::optional<PlanarMotion> decompose(int i, std::string &why);
+  /** The direct estimate of tG_i from image i's tracked points (at least N_h); flags the outliers. */
+  bool estimateDirect(int i, const TrackSet &tracks, Eigen::Matrix3d &G, std::vector<char> &outlier);
   /** The direct estimate for the image with the most tracks, from every track transferred into it. */
   int fallback(const TrackSet &tracks, std::vector<std::optional<Eigen::Matrix3d>> &tG,
                std::vector<char> &direct, std::vector<char> &outlier);
@@ -60,6 +62,7 @@ private:
   std::vector<char> m_direct;
   std::vector<std::optional<PlanarMotion>> m_motion;        // last decomposition of each image
   std::vector<char> m_viewed;                               // decomposed this frame
+  std::vector<int> m_rows, m_members;                       // work space of the direct estimates
   std::unordered_map<long long, Eigen::Matrix3d> m_between; // cache of iG_k, key i * (N + 1) + k
 };
 

@@ -37,8 +37,10 @@ public:
   virtual void reset() = 0;
   /** \brief The current frame is the initial image psi_0: the geometry is the path's own. */
   virtual void initializeAtStart() = 0;
-  /** \brief Estimates the geometry of the path images from the tracks of the current frame. */
-  virtual GeometryUpdate update(const TrackSet &tracks) = 0;
+  /** \brief Estimates the geometry of the path images from the tracks of the current frame. The
+   *  images \p first ... \p last are the ones the law works on: the others may be derived from
+   *  them rather than estimated. */
+  virtual GeometryUpdate update(const TrackSet &tracks, int first, int last) = 0;
 
   /** \brief Whether the geometry of image \p i to the current frame is known. */
   virtual bool known(int i) const = 0;
