@@ -5,6 +5,7 @@
 #include "vmserv/control/controller.hpp"
 #include "vmserv/control/interaction.hpp"
 #include "vmserv/control/potential.hpp"
+#include "vmserv/control/visibility_potential_law.hpp"
 #include "vmserv/geometry/collineation.hpp"
 
 #include <gtest/gtest.h>
@@ -77,8 +78,9 @@ TEST(Interaction, MatchesVispPointInteractionAtTrueDepth) {
 }
 
 TEST(ControlLaw, PointJustOutsideTheRightBorderIsPulledIn) {
-  // Points of a plane 0.8 m below a camera looking down, just outside the right border: the law
-  // -eps L+ grad V, applied for one step with the exponential map, moves them left and lowers V.
+  // Points of a plane 0.8 m below a camera looking down, just outside the right border: the real
+  // law (VisibilityPotentialLaw), applied for one step with the exponential map, moves them left
+  // and lowers V, in the paper's mode and in the default one.
   const CameraIntrinsics cam;
   const VisibilityPotential V = VisibilityPotential::freeArea(cam.width, cam.height, 20.0);
   const vpHomogeneousMatrix wMc = test::downPose(0.0, 0.0, 0.8);
@@ -90,36 +92,30 @@ TEST(ControlLaw, PointJustOutsideTheRightBorderIsPulledIn) {
   const Points2 p0 = test::project(cam, wMc, world);
   for (int i = 0; i < 6; ++i)
     ASSERT_GT(p0(i, 0), V.uMax);
-  Points2 grad;
-  const double V0 = V.evaluate(p0, &grad);
   const Points2 m0 = cam.toMetric(p0);
   const Eigen::VectorXd Z = test::depths(wMc, world);
   const Eigen::MatrixXd L = interactionMatrix(m0, Z / 0.8, 0.8);
-  Eigen::VectorXd gm(2 * p0.rows());
-  for (Eigen::Index j = 0; j < p0.rows(); ++j) {
-    gm(2 * j) = cam.px * grad(j, 0);
-    gm(2 * j + 1) = cam.py * grad(j, 1);
-  }
-  for (bool subset : {false, true}) {
-    Vector6 T = Vector6::Zero();
-    if (!subset) {
-      T = -1e-5 * L.completeOrthogonalDecomposition().pseudoInverse() * gm;
-    } else {
-      Eigen::MatrixXd Ls(L.rows(), 3);
-      Ls << L.col(0), L.col(1), L.col(5);
-      const Eigen::Vector3d t3 = -1e-5 * Ls.completeOrthogonalDecomposition().pseudoInverse() * gm;
-      T << t3(0), t3(1), 0, 0, 0, t3(2);
-    }
+  ViewToImage view; // the camera faces the plane at the reference altitude: nothing to hold
+  for (ControlMode mode : {ControlMode::Paper, ControlMode::Default}) {
+    PotentialLawParams lp;
+    lp.mode = mode;
+    lp.eps = 1e-5;
+    const VisibilityPotentialLaw law(V, cam, lp);
+    Eigen::VectorXd grad;
+    const double V0 = law.potential(p0, grad);
+    double cond = 0.0;
+    Vector6 T = law.twist(L, grad, view, cond);
     saturateTwist(T, 0.1, 0.4);
     vpColVector v(6);
     for (int i = 0; i < 6; ++i)
       v[i] = T(i);
     const vpHomogeneousMatrix wMc1 = wMc * vpExponentialMap::direct(v, 0.04);
     const Points2 p1 = test::project(cam, wMc1, world);
+    const char *name = mode == ControlMode::Paper ? "paper" : "default";
     for (int i = 0; i < 6; ++i)
-      EXPECT_LT(p1(i, 0), p0(i, 0)) << (subset ? "subset" : "6-DOF") << " point " << i;
-    EXPECT_LT(V.evaluate(p1), V0);
-    EXPECT_GT(T(0), 0.0); // the camera moves toward +x (the points' side)
+      EXPECT_LT(p1(i, 0), p0(i, 0)) << name << " point " << i;
+    EXPECT_LT(V.evaluate(p1), V0) << name;
+    EXPECT_GT(T(0), 0.0) << name; // the camera moves toward +x (the points' side)
   }
 }
 

@@ -1,0 +1,122 @@
+// The homography view geometry against the true collineations, poses and depths of a synthetic
+// planar scene: direct, composed and fallback estimates, outlier flags, predictions, the partial
+// pose and the depth ratios.
+#include "synthetic_path.hpp"
+
+#include "vmserv/control/homography_view_geometry.hpp"
+
+#include <gtest/gtest.h>
+
+using namespace vmserv;
+
+namespace {
+
+test::SyntheticPath makePath() {
+  return test::SyntheticPath(test::PlanarScene::random(3000, 1.5, 11), test::routeAlongX(5, 0.25));
+}
+
+} // namespace
+
+TEST(HomographyViewGeometry, DirectAndComposedCollineationsMatchTheTrueOnes) {
+  const test::SyntheticPath sp = makePath();
+  const vpHomogeneousMatrix now = test::downPose(0.3, 0.02, 0.82, 0.05, 0.02, -0.01);
+  HomographyViewGeometry geometry(sp.path, {});
+  // tracks of images 1 and 2 only: those are estimated directly, the others composed
+  TrackSet tracks = sp.tracksAt(now, 1);
+  const TrackSet more = sp.tracksAt(now, 2);
+  for (std::size_t k = 0; k < more.size(); ++k)
+    if (sp.path.rowOf(1, more.ids[k]) < 0)
+      tracks.add(more.ids[k], more.points[k], 2);
+  const GeometryUpdate g = geometry.update(tracks, 0, sp.path.last());
+  EXPECT_GE(g.numDirect, 2);
+  ASSERT_TRUE(geometry.isDirect(1));
+  ASSERT_TRUE(geometry.isDirect(2));
+  for (int i = 0; i < sp.path.numImages(); ++i) {
+    ASSERT_TRUE(geometry.known(i));
+    const Eigen::Matrix3d truth = test::trueCollineation(sp.scene.cam, now, sp.poses[i]);
+    EXPECT_LT(test::transferGap(*geometry.collineation(i), truth), 1e-3) << "image " << i;
+  }
+  EXPECT_EQ(std::count(g.outlier.begin(), g.outlier.end(), 1), 0);
+  // the prediction of a path point is where the true camera sees it
+  const Points2 truePix = test::project(sp.scene.cam, now, sp.scene.points);
+  for (int row = 0; row < 20; ++row) {
+    Eigen::Vector2d p;
+    ASSERT_TRUE(geometry.predict(4, row, p));
+    EXPECT_NEAR((p - truePix.row(sp.path.image(4).ids[row]).transpose()).norm(), 0.0, 1e-3);
+  }
+}
+
+TEST(HomographyViewGeometry, OnlyTheImagesAskedForAreEstimatedWhenTheyCanBe) {
+  const test::SyntheticPath sp = makePath();
+  const vpHomogeneousMatrix now = test::downPose(0.37, 0.0, 0.8);
+  HomographyViewGeometry geometry(sp.path, {});
+  const TrackSet tracks = sp.tracksAt(now, 1);
+  const GeometryUpdate g = geometry.update(tracks, 2, 2); // image 2 shares many of image 1's points
+  EXPECT_EQ(g.numDirect, 1);
+  EXPECT_TRUE(geometry.isDirect(2));
+  EXPECT_FALSE(geometry.isDirect(1));
+  EXPECT_LT(
+      test::transferGap(*geometry.collineation(1), test::trueCollineation(sp.scene.cam, now, sp.poses[1])),
+      1e-3);
+}
+
+TEST(HomographyViewGeometry, FallbackWhenNoImageHasNhPoints) {
+  const test::SyntheticPath sp = makePath();
+  const vpHomogeneousMatrix now = test::downPose(0.5, -0.03, 0.78, -0.1);
+  HomographyGeometryParams p;
+  p.nH = 100000; // no image can be estimated on its own points
+  HomographyViewGeometry geometry(sp.path, p);
+  TrackSet tracks = sp.tracksAt(now, 1);
+  const TrackSet ahead = sp.tracksAt(now, 3);
+  for (std::size_t k = 0; k < ahead.size(); ++k)
+    if (sp.path.rowOf(1, ahead.ids[k]) < 0)
+      tracks.add(ahead.ids[k], ahead.points[k], 3);
+  const GeometryUpdate g = geometry.update(tracks, 0, sp.path.last());
+  ASSERT_EQ(g.numDirect, 1);
+  for (int i = 0; i < sp.path.numImages(); ++i)
+    EXPECT_LT(
+        test::transferGap(*geometry.collineation(i), test::trueCollineation(sp.scene.cam, now, sp.poses[i])),
+        1e-3)
+        << "image " << i;
+}
+
+TEST(HomographyViewGeometry, OutlierTracksAreFlaggedAndAFailureKeepsThePreviousEstimate) {
+  const test::SyntheticPath sp = makePath();
+  const vpHomogeneousMatrix now = test::downPose(0.25, 0.0, 0.8);
+  HomographyViewGeometry geometry(sp.path, {});
+  TrackSet tracks = sp.tracksAt(now, 1);
+  for (std::size_t k = 0; k < tracks.size(); k += 10)
+    tracks.points[k].x += 25.0f;
+  const GeometryUpdate g = geometry.update(tracks, 1, 1);
+  for (std::size_t k = 0; k < tracks.size(); ++k)
+    EXPECT_EQ(g.outlier[k] != 0, k % 10 == 0) << "track " << k;
+  const Eigen::Matrix3d before = *geometry.collineation(1);
+  TrackSet few;
+  for (int k = 0; k < 5; ++k)
+    few.add(tracks.ids[k], tracks.points[k], 1);
+  EXPECT_EQ(geometry.update(few, 0, sp.path.last()).numDirect, 0);
+  EXPECT_TRUE(geometry.collineation(1)->isApprox(before));
+}
+
+TEST(HomographyViewGeometry, PartialPoseAndDepthRatiosMatchThePoses) {
+  const test::SyntheticPath sp = makePath();
+  const vpHomogeneousMatrix now = test::downPose(0.55, 0.04, 0.86, 0.12, 0.03, -0.02);
+  HomographyViewGeometry geometry(sp.path, {});
+  geometry.update(sp.tracksAt(now, 2), 2, 2);
+  std::string why;
+  const std::optional<ViewToImage> view = geometry.viewTo(2, why);
+  ASSERT_TRUE(view) << why;
+  EXPECT_LT((view->partialPose - test::truePartialPose(now, sp.poses[2])).norm(), 1e-6);
+  Eigen::Vector3d nt, n2;
+  double dt, d2;
+  test::planeInCamera(now, nt, dt);
+  test::planeInCamera(sp.poses[2], n2, d2);
+  EXPECT_LT((view->planeNormal - nt).norm(), 1e-6);
+  EXPECT_NEAR(view->distanceRatio, dt / d2, 1e-6);
+  const Points2 metric = sp.scene.cam.toMetric(test::project(sp.scene.cam, now, sp.scene.points)).topRows(50);
+  const Eigen::VectorXd Z = test::depths(now, sp.scene.points).head(50);
+  const Eigen::VectorXd rho = geometry.depthRatios(2, {}, metric);
+  EXPECT_LT((rho - Z / d2).cwiseAbs().maxCoeff(), 1e-6);
+  // a view not asked for this frame has no depth ratios
+  EXPECT_THROW(geometry.depthRatios(3, {}, metric), InvalidInput);
+}
