@@ -1,13 +1,13 @@
+// The online controller: built from an image path, fed one grey frame a step.
 #include "bindings.hpp"
 #include "convert.hpp"
 #include "convert_image.hpp"
 
 #include "vmserv/control/controller.hpp"
-#include "vmserv/control/feature_tracker.hpp"
-#include "vmserv/control/interaction.hpp"
-#include "vmserv/control/potential.hpp"
 
 #include <pybind11/stl.h>
+
+#include <tuple>
 
 namespace vmserv::bind {
 
@@ -16,36 +16,35 @@ namespace {
 ImagePathData pathFrom(const py::sequence &points, const py::sequence &ids, const py::sequence &Gs,
                        const CameraIntrinsics &cam, const py::object &greys) {
   if (points.size() != ids.size())
-    throw InvalidInput("image path: points and point_ids differ in length");
-  std::vector<PathImage> images;
+    throw InvalidInput("image path: points and point_ids differ in length (" + std::to_string(points.size()) +
+                       " and " + std::to_string(ids.size()) + ")");
+  std::vector<PathImage> images(points.size());
   for (std::size_t i = 0; i < points.size(); ++i) {
-    PathImage im;
-    im.pixels = toPoints2(points[i], "image path: points[" + std::to_string(i) + "]");
-    py::array a = asNumericArray(ids[i], "image path: point_ids[" + std::to_string(i) + "]");
-    if (a.ndim() != 1)
-      throw InvalidInput("image path: point_ids[" + std::to_string(i) + "] must be one-dimensional");
-    auto d = py::array_t<long long, py::array::c_style | py::array::forcecast>::ensure(a);
-    for (py::ssize_t k = 0; k < d.shape(0); ++k)
-      im.ids.push_back(static_cast<long>(d.data()[k]));
-    images.push_back(std::move(im));
+    images[i].pixels = toPoints2(points[i], itemName("image path: points", i));
+    images[i].ids = toIds(ids[i], itemName("image path: point_ids", i));
   }
   if (!greys.is_none()) {
-    py::sequence gs = greys.cast<py::sequence>();
+    const auto gs = greys.cast<py::sequence>();
     if (gs.size() != 0 && gs.size() != images.size())
       throw InvalidInput("image path: images and points differ in length");
     for (std::size_t i = 0; i < gs.size(); ++i)
-      images[i].grey = toGreyMat(gs[i], "image path: images[" + std::to_string(i) + "]");
+      images[i].grey = toGreyMat(gs[i], itemName("image path: images", i));
   }
-  std::vector<Eigen::Matrix3d> G;
-  for (std::size_t i = 0; i < Gs.size(); ++i)
-    G.push_back(toFixed<3, 3>(Gs[i], "image path: collineations[" + std::to_string(i) + "]"));
-  return ImagePathData(std::move(images), std::move(G), cam);
+  return ImagePathData(std::move(images), toFixedList<3, 3>(Gs, "image path: collineations"), cam);
+}
+
+/** The checked index of a path image. */
+int pathImage(const Controller &c, int i) {
+  if (i < 0 || i >= c.path().numImages())
+    throw InvalidInput("i: path image index " + std::to_string(i) + " out of range [0, " +
+                       std::to_string(c.path().numImages()) + ")");
+  return i;
 }
 
 py::dict resultDict(const StepResult &r) {
   py::dict d;
   d["twist"] = r.twist;
-  d["status"] = statusName(r.status);
+  d["status"] = r.status;
   d["message"] = r.message;
   d["step"] = r.step;
   d["i_star"] = r.iStar;
@@ -68,68 +67,70 @@ py::dict resultDict(const StepResult &r) {
   return d;
 }
 
+constexpr const char *kStepDoc = R"doc(One control iteration on the current camera image.
+
+Parameters
+----------
+image : (H, W) uint8 array
+    The grey image, of the path camera's size. The first frame after construction or reset() is
+    the initial image psi_0.
+
+Returns
+-------
+dict
+    twist (6,) float64 [vx vy vz wx wy wz] in the camera frame (m/s, rad/s), finite and within
+    the speed limits; status (ControllerStatus); message (str, why the camera was stopped);
+    step; i_star (-1 before the first selection); attracted (index of the attracted set);
+    num_tracked, num_attracted, num_attracted_visible, num_added, num_removed, num_lost,
+    num_outliers, num_left, num_rejected, num_direct (counts); potential (V of the attracted set);
+    error_norm (||X|| in the final stage); condition_number (cond(L)); saturation (scale applied
+    to the twist, 1 when not saturated); visible_per_image (list of card(V_i)).
+
+Raises
+------
+ValueError
+    If image is not a two-dimensional uint8 array. A frame of the wrong size gives the status
+    INVALID_INPUT and a zero twist instead.)doc";
+
+constexpr const char *kInitDoc = R"doc(The controller for an image path.
+
+Parameters
+----------
+points : sequence of (N_i, 2) float arrays
+    Pixel points (u, v) of each path image, initial image first, desired image last.
+point_ids : sequence of (N_i,) int arrays
+    Global ids of those points (a point seen in two images has one id).
+collineations : sequence of (3, 3) float arrays
+    Pixel homographies between consecutive path images, iG_{i+1}.
+camera : CameraIntrinsics
+    The camera of the path images and of the frames.
+params : ControllerParams
+    Validated on construction.
+images : sequence of (H, W) uint8 arrays, optional
+    The path images, for the guided refinement of reprojected points.
+
+Raises
+------
+ValueError
+    Naming the bad argument: lengths that differ, bad shapes or dtypes, non-finite values, fewer
+    than 2 images, invalid parameters.)doc";
+
 } // namespace
 
 void bindController(py::module_ &m) {
-  py::enum_<Method>(m, "Method")
-      .value("PROPOSED", Method::Proposed)
-      .value("INTERPOLATION", Method::Interpolation)
-      .value("SWITCHING", Method::Switching);
-  py::enum_<ControlMode>(m, "ControlMode")
-      .value("PAPER", ControlMode::Paper)
-      .value("DEFAULT", ControlMode::Default);
-
-  py::class_<ControllerParams> p(m, "ControllerParams", "Parameters of the controller (see controller.hpp).");
-  p.def(py::init<>());
-#define VMSERV_FIELD(py_name, member) p.def_readwrite(py_name, &ControllerParams::member)
-  VMSERV_FIELD("method", method);
-  VMSERV_FIELD("mode", mode);
-  VMSERV_FIELD("dt", dt);
-  VMSERV_FIELD("tracking_noise_px", trackingNoisePx);
-  VMSERV_FIELD("intermediate_tolerance_px", intermediateTolerancePx);
-  VMSERV_FIELD("eps", eps);
-  VMSERV_FIELD("k", k);
-  VMSERV_FIELD("t", t);
-  VMSERV_FIELD("n_m", nM);
-  VMSERV_FIELD("n_h", nH);
-  VMSERV_FIELD("free_margin_px", freeMarginPx);
-  VMSERV_FIELD("plane_distance", planeDistance);
-  VMSERV_FIELD("max_linear_speed", maxLinearSpeed);
-  VMSERV_FIELD("max_angular_speed", maxAngularSpeed);
-  VMSERV_FIELD("hold_gain", holdGain);
-  VMSERV_FIELD("potential_yaw", potentialYaw);
-  VMSERV_FIELD("final_gain", finalGain);
-  VMSERV_FIELD("final_min_points", finalMinPoints);
-  VMSERV_FIELD("converged_translation", convergedTranslation);
-  VMSERV_FIELD("converged_rotation_deg", convergedRotationDeg);
-  VMSERV_FIELD("converged_steps", convergedSteps);
-  VMSERV_FIELD("convergence_filter", convergenceFilter);
-  VMSERV_FIELD("min_tracked", minTracked);
-  VMSERV_FIELD("stall_steps", stallSteps);
-  VMSERV_FIELD("break_steps", breakSteps);
-  VMSERV_FIELD("ransac_threshold_px", ransacThresholdPx);
-  VMSERV_FIELD("seed", seed);
-  VMSERV_FIELD("max_tracked", maxTracked);
-  VMSERV_FIELD("klt_window", kltWindow);
-  VMSERV_FIELD("klt_levels", kltLevels);
-  VMSERV_FIELD("klt_min_eig", kltMinEig);
-  VMSERV_FIELD("min_ncc", minNcc);
-  VMSERV_FIELD("refine_radius", refineRadius);
-  VMSERV_FIELD("refine_min_score", refineMinScore);
-#undef VMSERV_FIELD
-  p.def("validate", &ControllerParams::validate);
-
-  py::class_<Controller>(m, "Controller", "The online controller of Section III.B.")
+  py::class_<Controller>(m, "Controller",
+                         "The online controller of Section III.B: feed it every camera frame with step() and "
+                         "apply the returned twist.")
       .def(
           py::init([](const py::sequence &points, const py::sequence &ids, const py::sequence &Gs,
                       const CameraIntrinsics &cam, const ControllerParams &params, const py::object &images) {
             return std::make_unique<Controller>(pathFrom(points, ids, Gs, cam, images), params);
           }),
           py::arg("points"), py::arg("point_ids"), py::arg("collineations"), py::arg("camera"),
-          py::arg("params"), py::arg("images") = py::none())
+          py::arg("params"), py::arg("images") = py::none(), kInitDoc)
       .def(
           "step",
-          [](Controller &c, py::handle image) {
+          [](Controller &c, ArrayLike image) {
             const auto img = checkedGreyArray(image, "image");
             StepResult r;
             {
@@ -139,8 +140,8 @@ void bindController(py::module_ &m) {
             }
             return resultDict(r);
           },
-          py::arg("image"), "One control iteration on the current (H, W) uint8 grey image; returns a dict.")
-      .def("reset", &Controller::reset)
+          py::arg("image"), kStepDoc)
+      .def("reset", &Controller::reset, "Forget the motion: the next frame is the initial image again.")
       .def(
           "tracked_points",
           [](const Controller &c) {
@@ -154,97 +155,37 @@ void bindController(py::module_ &m) {
               p(i, 0) = t[i].u;
               p(i, 1) = t[i].v;
             }
-            return py::make_tuple(ids, fromPoints2(p), src);
+            return std::make_tuple(ids, fromPoints2(p), src);
           },
-          "(ids (N,), pixels (N, 2), source image (N,)) of the tracked points")
+          "The points tracked after the last step: (ids (N,) int64, pixels (N, 2) float64 (u, v), index "
+          "(N,) of the path image each came from).")
       .def(
-          "reprojected", [](const Controller &c, int i) { return fromPoints2(c.reprojected(i)); },
-          py::arg("i"), "every point of path image i in the current image (pixels), through tG_i")
-      .def("is_direct", &Controller::isDirect, py::arg("i"))
-      .def("current_homography", &Controller::currentHomography, py::arg("i"))
-      .def_property_readonly("num_images", [](const Controller &c) { return c.path().numImages(); })
-      .def_property_readonly("free_area", [](const Controller &c) {
-        const auto &f = c.freeArea();
-        return py::make_tuple(f.uMin, f.vMin, f.uMax, f.vMax);
-      });
-
-  py::class_<FeatureTracker>(m, "FeatureTracker", "KLT tracking (vpKltOpencv) with a photometric check.")
-      .def(py::init([](int window, int levels, double minEig, double minNcc) {
-             TrackerParams p;
-             p.window = window;
-             p.levels = levels;
-             p.minEig = minEig;
-             p.minNcc = minNcc;
-             return std::make_unique<FeatureTracker>(p);
-           }),
-           py::arg("window") = 15, py::arg("levels") = 3, py::arg("min_eig") = 1e-4, py::arg("min_ncc") = 0.7)
+          "reprojected",
+          [](const Controller &c, int i) { return fromPoints2(c.reprojected(pathImage(c, i))); },
+          py::arg("i"),
+          "Every point of path image i transferred into the current image through tG_i: (N, 2) pixels, "
+          "empty when tG_i is unknown. Raises ValueError for an index out of range.")
       .def(
-          "track",
-          [](FeatureTracker &t, py::handle ref, py::handle pts, py::handle cur) {
-            const cv::Mat a = toGreyMat(ref, "reference"), b = toGreyMat(cur, "current");
-            const Points2 p = toPoints2(pts, "points");
-            std::vector<cv::Point2f> in;
-            std::vector<long> ids;
-            for (Eigen::Index i = 0; i < p.rows(); ++i) {
-              in.emplace_back(static_cast<float>(p(i, 0)), static_cast<float>(p(i, 1)));
-              ids.push_back(static_cast<long>(i));
-            }
-            std::vector<long> outIds;
-            std::vector<cv::Point2f> out;
-            {
-              py::gil_scoped_release release;
-              t.track(a, in, ids, b, outIds, out);
-            }
-            Points2 q(out.size(), 2);
-            py::array_t<long long> rows(static_cast<py::ssize_t>(out.size()));
-            for (std::size_t i = 0; i < out.size(); ++i) {
-              q(i, 0) = out[i].x;
-              q(i, 1) = out[i].y;
-              rows.mutable_data()[i] = outIds[i];
-            }
-            return py::make_tuple(rows, fromPoints2(q));
+          "is_direct", [](const Controller &c, int i) { return c.isDirect(pathImage(c, i)); }, py::arg("i"),
+          "Whether tG_i was estimated directly (True) or composed (False) at the last step. Raises "
+          "ValueError for an index out of range.")
+      .def(
+          "current_homography",
+          [](const Controller &c, int i) { return c.currentHomography(pathImage(c, i)); }, py::arg("i"),
+          "tG_i of the last step, (3, 3) pixel homography from path image i to the current image, or None "
+          "if unknown. Raises ValueError for an index out of range.")
+      .def_property_readonly(
+          "num_images", [](const Controller &c) { return c.path().numImages(); },
+          "Number of path images, initial and desired included.")
+      .def_property_readonly(
+          "params", [](const Controller &c) { return c.params(); }, "A copy of the controller's parameters.")
+      .def_property_readonly(
+          "free_area",
+          [](const Controller &c) {
+            const auto &f = c.freeArea();
+            return std::make_tuple(f.uMin, f.vMin, f.uMax, f.vMax);
           },
-          py::arg("reference"), py::arg("points"), py::arg("current"),
-          "Track (N, 2) points of the reference image into the current one: (rows kept, positions)");
-
-  m.def(
-      "saturate_twist",
-      [](py::handle t, double vmax, double wmax) {
-        Vector6 v = toFixed<6, 1>(t, "twist");
-        const double s = saturateTwist(v, vmax, wmax);
-        return py::make_tuple(v, s);
-      },
-      py::arg("twist"), py::arg("max_linear"), py::arg("max_angular"));
-
-  py::class_<VisibilityPotential>(m, "VisibilityPotential", "The visibility potential of eq. (6), pixels.")
-      .def(py::init([](double uMin, double uMax, double vMin, double vMax, double k, double t) {
-             VisibilityPotential p;
-             p.uMin = uMin;
-             p.uMax = uMax;
-             p.vMin = vMin;
-             p.vMax = vMax;
-             p.k = k;
-             p.t = t;
-             return p;
-           }),
-           py::arg("u_min"), py::arg("u_max"), py::arg("v_min"), py::arg("v_max"), py::arg("k") = 1.0,
-           py::arg("t") = 0.5)
-      .def("g", &VisibilityPotential::g, py::arg("x"))
-      .def("dg", &VisibilityPotential::dg, py::arg("x"))
-      .def(
-          "evaluate",
-          [](const VisibilityPotential &p, py::handle pts) {
-            Points2 g;
-            const double v = p.evaluate(toPoints2(pts, "pixels"), &g);
-            return py::make_tuple(v, fromPoints2(g));
-          },
-          py::arg("pixels"), "(V, dV/d(u, v) (N, 2))");
-  m.def(
-      "interaction_matrix",
-      [](py::handle metric, const Eigen::VectorXd &rho, double d) {
-        return interactionMatrix(toPoints2(metric, "points"), rho, d);
-      },
-      py::arg("points"), py::arg("rho"), py::arg("d"), "2N x 6 interaction matrix [S/d, Q]");
+          "The free area C_free as (u_min, v_min, u_max, v_max), pixels.");
 }
 
 } // namespace vmserv::bind

@@ -9,10 +9,30 @@
 
 #include <sstream>
 #include <string>
+#include <vector>
 
 namespace vmserv::bind {
 
 namespace py = pybind11;
+
+namespace detail {
+inline bool anyObject(PyObject *) {
+  return true;
+}
+} // namespace detail
+
+/** Any Python object passed where an array is expected. It accepts everything, so that the
+ *  checks (and their errors, which name the argument) stay in the converters below; its only role
+ *  is the signature, where it reads numpy.typing.ArrayLike. */
+class ArrayLike : public py::object {
+public:
+  PYBIND11_OBJECT_DEFAULT(ArrayLike, py::object, detail::anyObject)
+};
+
+/** "name[i]", the name of the i-th item of a sequence argument. */
+inline std::string itemName(const std::string &name, std::size_t i) {
+  return name + "[" + std::to_string(i) + "]";
+}
 
 inline std::string shapeString(const py::array &a) {
   std::ostringstream os;
@@ -81,6 +101,37 @@ inline Eigen::Matrix<double, R, C> toFixed(const py::handle &obj, const std::str
   return out;
 }
 
+/** A one-dimensional array of N finite values. */
+inline Eigen::VectorXd toVector(const py::handle &obj, const std::string &name) {
+  py::array a = asNumericArray(obj, name);
+  if (a.ndim() != 1)
+    throw InvalidInput(name + ": expected shape (N,), got " + shapeString(a));
+  auto d = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(a);
+  Eigen::VectorXd out = Eigen::Map<const Eigen::VectorXd>(d.data(), d.shape(0));
+  requireFinite(out, name);
+  return out;
+}
+
+/** A sequence of fixed-size matrices (the collineations of a path, a chain), each named name[i]. */
+template <int R, int C>
+inline std::vector<Eigen::Matrix<double, R, C>> toFixedList(const py::sequence &seq,
+                                                            const std::string &name) {
+  std::vector<Eigen::Matrix<double, R, C>> out;
+  out.reserve(seq.size());
+  for (std::size_t i = 0; i < seq.size(); ++i)
+    out.push_back(toFixed<R, C>(seq[i], itemName(name, i)));
+  return out;
+}
+
+/** A one-dimensional array of integers (point ids). */
+inline std::vector<long> toIds(const py::handle &obj, const std::string &name) {
+  py::array a = asNumericArray(obj, name);
+  if (a.ndim() != 1)
+    throw InvalidInput(name + " must be one-dimensional, got shape " + shapeString(a));
+  auto d = py::array_t<long long, py::array::c_style | py::array::forcecast>::ensure(a);
+  return std::vector<long>(d.data(), d.data() + d.shape(0));
+}
+
 inline py::array_t<double> fromPoints2(const Points2 &p) {
   py::array_t<double> out({static_cast<py::ssize_t>(p.rows()), static_cast<py::ssize_t>(2)});
   auto w = out.mutable_unchecked<2>();
@@ -92,3 +143,9 @@ inline py::array_t<double> fromPoints2(const Points2 &p) {
 }
 
 } // namespace vmserv::bind
+
+namespace pybind11::detail {
+template <> struct handle_type_name<vmserv::bind::ArrayLike> {
+  static constexpr auto name = const_name("numpy.typing.ArrayLike");
+};
+} // namespace pybind11::detail

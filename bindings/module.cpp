@@ -21,5 +21,8 @@ PYBIND11_MODULE(_core, m) {
   vmserv::bind::bindTypes(m);
   vmserv::bind::bindGeometry(m);
   vmserv::bind::bindScene(m);
+  vmserv::bind::bindControllerParams(m);
+  vmserv::bind::bindFeatureTracker(m);
+  vmserv::bind::bindLaw(m);
   vmserv::bind::bindController(m);
 }

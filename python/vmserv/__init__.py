@@ -17,7 +17,10 @@ except ImportError as exc:  # pragma: no cover - exercised only on a broken inst
 
 from vmserv._core import (
     CameraIntrinsics,
+    ControllerStatus,
+    ControlMode,
     HomographyFit,
+    Method,
     PlanarMotion,
     SceneRenderer,
     SimulatedCamera,
@@ -40,7 +43,10 @@ __version__: str = _core.__version__
 
 __all__ = [
     "CameraIntrinsics",
+    "ControlMode",
+    "ControllerStatus",
     "HomographyFit",
+    "Method",
     "PlanarMotion",
     "SceneRenderer",
     "SimulatedCamera",

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import vmserv
+from vmserv import ControllerStatus
 from vmserv.control.controller import controller_params, make_controller
 from vmserv.control.servo import run_servo
 from vmserv.robots.base import FreeFlyingCamera as FreeCamera
@@ -40,7 +41,7 @@ def servo(path, views, scene, frame_filter=None, **params):
 
 def check_converged(run, n_m=6):
     s = run.summary()
-    assert s["status"] == "CONVERGED", s
+    assert s["status"] == ControllerStatus.CONVERGED.name, s
     assert s["final_translation_error_m"] < 0.005, s
     assert s["final_rotation_error_deg"] < 0.5, s
     twists = np.array([st["twist"] for st in run.steps])
@@ -79,7 +80,7 @@ def test_paper_mode_stalls_at_the_start(scene, gt_path_cache):
     path, views = gt_path_cache(U_ROUTE)
     run = servo(path, views, scene, mode="paper", stall_steps=60)
     s = run.summary()
-    assert s["status"] == "STALLED"
+    assert s["status"] == ControllerStatus.STALLED.name
     assert s["final_translation_error_m"] > 1.0
     assert np.array_equal(run.steps[-1]["twist"], np.zeros(6))
     assert "no progress" in run.steps[-1]["message"]
@@ -116,7 +117,9 @@ def test_blank_frames_stop_the_camera_then_it_recovers(scene, gt_path_cache):
 
     run = servo(path, views, scene, frame_filter=blank)
     held = run.steps[41:60]
-    assert all(st["status"] == "FEATURES_LOST" for st in held), [st["status"] for st in held]
+    assert all(st["status"] is ControllerStatus.FEATURES_LOST for st in held), [
+        st["status"] for st in held
+    ]
     assert all(np.array_equal(st["twist"], np.zeros(6)) for st in held)
     # the camera did not move while the frames were blank
     assert np.allclose(run.poses[41], run.poses[59])
@@ -148,7 +151,7 @@ def test_bad_frames_give_invalid_input_and_a_zero_twist(scene, gt_path_cache):
     path, views = gt_path_cache(BOTTOM_ROUTE)
     ctl = make_controller(path)
     r = ctl.step(np.zeros((240, 320), np.uint8))
-    assert r["status"] == "INVALID_INPUT"
+    assert r["status"] is ControllerStatus.INVALID_INPUT
     assert "differs from the camera's 640x480" in r["message"]
     assert np.array_equal(r["twist"], np.zeros(6))
     with pytest.raises(ValueError, match="image: expected dtype uint8"):
@@ -159,7 +162,7 @@ def test_bad_frames_give_invalid_input_and_a_zero_twist(scene, gt_path_cache):
     ):
         ctl.step(np.zeros((480, 640, 3), np.uint8))
     # it still works afterwards
-    assert ctl.step(scene.render(views[0]))["status"] == "RUNNING"
+    assert ctl.step(scene.render(views[0]))["status"] is ControllerStatus.RUNNING
 
 
 def test_bad_paths_and_parameters_are_refused(gt_path_cache):

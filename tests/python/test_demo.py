@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from vmserv import ControllerStatus
 from vmserv.cli import build_parser
 from vmserv.experiments import figures
 from vmserv.experiments.video import GREEN, RED, YELLOW, FrameWriter, draw_eye_in_hand, side_by_side
@@ -205,7 +206,7 @@ def test_recorder_writes_every_third_step_and_records_the_homographies(tmp_path)
     rec.keep_frames = {3}
     image = np.full((480, 640), 128, np.uint8)
     for k in range(8):
-        status = "CONVERGED" if k == 7 else "RUNNING"
+        status = ControllerStatus.CONVERGED if k == 7 else ControllerStatus.RUNNING
         res = {"status": status, "attracted": 1, "num_tracked": 2, "i_star": 1, "potential": 1.0}
         rec(k, res, np.eye(4), image)
     assert writer.close().suffix == ".mp4"

@@ -19,67 +19,6 @@
 
 namespace vmserv {
 
-const char *statusName(ControllerStatus s) {
-  switch (s) {
-  case ControllerStatus::Running:
-    return "RUNNING";
-  case ControllerStatus::FinalApproach:
-    return "FINAL_APPROACH";
-  case ControllerStatus::Converged:
-    return "CONVERGED";
-  case ControllerStatus::FeaturesLost:
-    return "FEATURES_LOST";
-  case ControllerStatus::CollineationFailed:
-    return "COLLINEATION_FAILED";
-  case ControllerStatus::NonPositiveDepth:
-    return "NON_POSITIVE_DEPTH";
-  case ControllerStatus::Stalled:
-    return "STALLED";
-  case ControllerStatus::NumericalFailure:
-    return "NUMERICAL_FAILURE";
-  case ControllerStatus::InvalidInput:
-    return "INVALID_INPUT";
-  }
-  return "UNKNOWN";
-}
-
-void ControllerParams::validate() const {
-  auto positive = [](double v, const char *name) {
-    if (!(v > 0.0) || !std::isfinite(v))
-      throw InvalidInput(std::string("controller parameter ") + name + " must be positive and finite");
-  };
-  positive(eps, "eps");
-  positive(k, "k");
-  if (!std::isfinite(t))
-    throw InvalidInput("controller parameter t must be finite");
-  positive(planeDistance, "plane_distance");
-  positive(maxLinearSpeed, "max_linear_speed");
-  positive(maxAngularSpeed, "max_angular_speed");
-  positive(holdGain, "hold_gain");
-  positive(finalGain, "final_gain");
-  positive(convergedTranslation, "converged_translation");
-  positive(convergedRotationDeg, "converged_rotation_deg");
-  positive(ransacThresholdPx, "ransac_threshold_px");
-  positive(dt, "dt");
-  positive(intermediateTolerancePx, "intermediate_tolerance_px");
-  if (!(trackingNoisePx >= 0.0) || !std::isfinite(trackingNoisePx))
-    throw InvalidInput("controller parameter tracking_noise_px must be >= 0");
-  if (refineRadius < 0 || !(refineMinScore > 0.0 && refineMinScore <= 1.0))
-    throw InvalidInput("controller parameters: refine_radius >= 0, refine_min_score in (0, 1]");
-  if (!(freeMarginPx >= 0.0) || !std::isfinite(freeMarginPx))
-    throw InvalidInput("controller parameter free_margin_px must be >= 0");
-  if (!(convergenceFilter > 0.0 && convergenceFilter <= 1.0))
-    throw InvalidInput("controller parameter convergence_filter must lie in (0, 1]");
-  if (nM < 1 || nH < 4 || finalMinPoints < 4 || minTracked < 4)
-    throw InvalidInput("controller parameters: n_m >= 1, n_h >= 4, final_min_points >= 4, min_tracked >= 4");
-  if (convergedSteps < 1 || stallSteps < 1 || breakSteps < 1 || maxTracked < minTracked)
-    throw InvalidInput("controller parameters: converged_steps, stall_steps, break_steps >= 1 and "
-                       "max_tracked >= min_tracked");
-  if (kltWindow < 3 || kltLevels < 0 || !(kltMinEig > 0.0) || !(minNcc > -1.0 && minNcc < 1.0))
-    throw InvalidInput("controller parameters: klt_window >= 3, klt_levels >= 0, klt_min_eig > 0, "
-                       "min_ncc in (-1, 1)");
-}
-
 double saturateTwist(Vector6 &twist, double maxLinear, double maxAngular) {
   if (!twist.allFinite()) {
     twist.setZero();

@@ -11,18 +11,28 @@ import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from enum import Enum
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from vmserv._core import ControllerStatus
 from vmserv.geometry.poses import pose_distance
 from vmserv.robots.base import Robot
 
 #: statuses after which the loop stops
-TERMINAL = {"CONVERGED", "STALLED"}
+TERMINAL = frozenset({ControllerStatus.CONVERGED, ControllerStatus.STALLED})
 #: statuses in which the controller holds the camera still, waiting to recover
-HOLDING = {"FEATURES_LOST", "COLLINEATION_FAILED", "NON_POSITIVE_DEPTH", "NUMERICAL_FAILURE"}
+HOLDING = frozenset(
+    {
+        ControllerStatus.FEATURES_LOST,
+        ControllerStatus.COLLINEATION_FAILED,
+        ControllerStatus.NON_POSITIVE_DEPTH,
+        ControllerStatus.NUMERICAL_FAILURE,
+        ControllerStatus.INVALID_INPUT,
+    }
+)
 
 
 def rotation_angle(R: np.ndarray) -> float:
@@ -32,7 +42,12 @@ def rotation_angle(R: np.ndarray) -> float:
 
 @dataclass
 class ServoRun:
-    """The outcome and log of a closed-loop run."""
+    """The outcome and log of a closed-loop run.
+
+    ``status`` is the name of the last controller status (``"CONVERGED"``, ``"STALLED"``, ...) or
+    ``"MAX_STEPS"``; ``steps`` holds the controller's results, whose ``"status"`` is a
+    :class:`~vmserv.ControllerStatus`.
+    """
 
     status: str
     steps: list[dict] = field(default_factory=list)
@@ -76,7 +91,16 @@ class ServoRun:
 
 
 def _jsonable(d: dict) -> dict:
-    return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in d.items()}
+    """A step's result as JSON values: arrays as lists, enumerations by name."""
+    return {k: _json_value(v) for k, v in d.items()}
+
+
+def _json_value(v: Any) -> Any:
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, Enum):
+        return v.name
+    return v
 
 
 def run_servo(
@@ -132,13 +156,15 @@ def run_servo(
             status = res["status"]
             if bar is not None:
                 bar.update(1)
-                bar.set_postfix_str(f"{status} a={res['attracted']} tracked={res['num_tracked']}")
+                bar.set_postfix_str(
+                    f"{status.name} a={res['attracted']} tracked={res['num_tracked']}"
+                )
             if status in TERMINAL:
-                run.status = status
+                run.status = status.name
                 break
-            holding = holding + 1 if status in HOLDING or status == "INVALID_INPUT" else 0
+            holding = holding + 1 if status in HOLDING else 0
             if holding > max_holding_steps:
-                run.status = status
+                run.status = status.name
                 break
             robot.apply_twist(twist, dt)
         else:

@@ -32,6 +32,8 @@ from typing import Any
 
 import numpy as np
 
+from vmserv.control.servo import TERMINAL
+
 __all__ = ["DemoRecorder", "cache_root", "prepare_memory", "register", "run_demo"]
 
 #: Render a video frame every this many control steps.
@@ -197,7 +199,7 @@ class DemoRecorder:
         if st is not None:
             name = getattr(st, "value", str(st))
             self.robot_statuses[name] = self.robot_statuses.get(name, 0) + 1
-        terminal = result["status"] in ("CONVERGED", "STALLED")
+        terminal = result["status"] in TERMINAL
         if self.writer is None and k not in self.keep_frames and not terminal:
             return
         if k % self.frame_every == 0 or terminal or k in self.keep_frames:

@@ -1,0 +1,78 @@
+// The pieces of the control law: the visibility potential, the interaction matrix, the twist bound.
+#include "bindings.hpp"
+#include "convert.hpp"
+
+#include "vmserv/control/controller.hpp"
+#include "vmserv/control/controller_params.hpp"
+#include "vmserv/control/interaction.hpp"
+#include "vmserv/control/potential.hpp"
+
+#include <cmath>
+#include <tuple>
+
+namespace vmserv::bind {
+
+void bindLaw(py::module_ &m) {
+  py::class_<VisibilityPotential>(m, "VisibilityPotential",
+                                  "The visibility potential of eq. (6) over the free area [u_min, u_max] x "
+                                  "[v_min, v_max] (pixels): g(x) = x (atan(k pi x) / pi + t).")
+      .def(py::init([](double uMin, double uMax, double vMin, double vMax, double k, double t) {
+             for (const auto &[v, name] :
+                  {std::pair{uMin, "u_min"}, {uMax, "u_max"}, {vMin, "v_min"}, {vMax, "v_max"}})
+               ParamRule::finite().require(v, name);
+             if (!(uMin < uMax) || !(vMin < vMax))
+               throw InvalidInput("free area: expected u_min < u_max and v_min < v_max");
+             ParamRule::positive().require(k, "k");
+             ParamRule::finite().require(t, "t");
+             VisibilityPotential p;
+             p.uMin = uMin;
+             p.uMax = uMax;
+             p.vMin = vMin;
+             p.vMax = vMax;
+             p.k = k;
+             p.t = t;
+             return p;
+           }),
+           py::arg("u_min"), py::arg("u_max"), py::arg("v_min"), py::arg("v_max"), py::arg("k") = 1.0,
+           py::arg("t") = 0.5,
+           "The potential of the free area (pixels, finite, u_min < u_max, v_min < v_max), sharpness k > 0 "
+           "[1/px], offset t. Raises ValueError naming a bad argument.")
+      .def("g", &VisibilityPotential::g, py::arg("x"), "g(x) = x (atan(k pi x) / pi + t), x in pixels.")
+      .def("dg", &VisibilityPotential::dg, py::arg("x"),
+           "dg/dx = atan(k pi x) / pi + t + k x / (1 + (k pi x)^2).")
+      .def(
+          "evaluate",
+          [](const VisibilityPotential &p, ArrayLike pts) {
+            Points2 g;
+            const double v = p.evaluate(toPoints2(pts, "pixels"), &g);
+            return std::make_tuple(v, fromPoints2(g));
+          },
+          py::arg("pixels"),
+          "(V, dV/d(u, v)): the potential summed over (N, 2) pixel points and its (N, 2) gradient.");
+
+  m.def(
+      "interaction_matrix",
+      [](ArrayLike metric, ArrayLike rho, double d) {
+        return interactionMatrix(toPoints2(metric, "points"), toVector(rho, "rho"), d);
+      },
+      py::arg("points"), py::arg("rho"), py::arg("d"),
+      "The (2N, 6) interaction matrix [S / d, Q] of N normalized metric points (x, y) (N, 2) with depth "
+      "ratios rho (N,) (Z_j = rho_j d) and plane distance d [m]: d(x, y)/dt = L T for a camera twist T. "
+      "Raises ValueError for bad shapes, non-positive rho or d.");
+
+  m.def(
+      "saturate_twist",
+      [](ArrayLike t, double vmax, double wmax) {
+        ParamRule::positive().require(vmax, "max_linear");
+        ParamRule::positive().require(wmax, "max_angular");
+        Vector6 v = toFixed<6, 1>(t, "twist");
+        const double s = saturateTwist(v, vmax, wmax);
+        return std::make_tuple(v, s);
+      },
+      py::arg("twist"), py::arg("max_linear"), py::arg("max_angular"),
+      "(twist scaled so that |v| <= max_linear [m/s] and |w| <= max_angular [rad/s], direction kept; "
+      "the scale used). twist is (6,) [vx vy vz wx wy wz], camera frame. Raises ValueError for a bad "
+      "shape, a non-finite twist or a non-positive bound.");
+}
+
+} // namespace vmserv::bind
