@@ -6,6 +6,7 @@
 #include "vmserv/control/controller.hpp"
 
 #include <pybind11/stl.h>
+#include <pybind11/typing.h>
 
 #include <tuple>
 
@@ -41,8 +42,8 @@ int pathImage(const Controller &c, int i) {
   return i;
 }
 
-py::dict resultDict(const StepResult &r) {
-  py::dict d;
+py::typing::Dict<py::str, py::object> resultDict(const StepResult &r) {
+  py::typing::Dict<py::str, py::object> d;
   d["twist"] = r.twist;
   d["status"] = r.status;
   d["message"] = r.message;

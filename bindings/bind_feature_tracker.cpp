@@ -15,11 +15,11 @@ void bindFeatureTracker(py::module_ &m) {
                              "KLT tracking (ViSP's vpKltOpencv) with a photometric check: a track whose "
                              "patch no longer matches its reference patch (zero-mean NCC) is dropped.")
       .def(py::init([](int window, int levels, double minEig, double minNcc) {
-             // The same rules as the controller's klt_window, klt_levels, klt_min_eig, min_ncc.
-             ParamRule::atLeast(3).require(window, "window");
-             ParamRule::atLeast(0).require(levels, "levels");
-             ParamRule::positive().require(minEig, "min_eig");
-             ParamRule::open(-1.0, 1.0).require(minNcc, "min_ncc");
+             // The rules of the controller's settings of its own tracker.
+             paramRule("klt_window").require(window, "window");
+             paramRule("klt_levels").require(levels, "levels");
+             paramRule("klt_min_eig").require(minEig, "min_eig");
+             paramRule("min_ncc").require(minNcc, "min_ncc");
              TrackerParams p;
              p.window = window;
              p.levels = levels;

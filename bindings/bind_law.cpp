@@ -22,8 +22,8 @@ void bindLaw(py::module_ &m) {
                ParamRule::finite().require(v, name);
              if (!(uMin < uMax) || !(vMin < vMax))
                throw InvalidInput("free area: expected u_min < u_max and v_min < v_max");
-             ParamRule::positive().require(k, "k");
-             ParamRule::finite().require(t, "t");
+             paramRule("k").require(k, "k");
+             paramRule("t").require(t, "t");
              VisibilityPotential p;
              p.uMin = uMin;
              p.uMax = uMax;
@@ -63,8 +63,8 @@ void bindLaw(py::module_ &m) {
   m.def(
       "saturate_twist",
       [](ArrayLike t, double vmax, double wmax) {
-        ParamRule::positive().require(vmax, "max_linear");
-        ParamRule::positive().require(wmax, "max_angular");
+        paramRule("max_linear_speed").require(vmax, "max_linear");
+        paramRule("max_angular_speed").require(wmax, "max_angular");
         Vector6 v = toFixed<6, 1>(t, "twist");
         const double s = saturateTwist(v, vmax, wmax);
         return std::make_tuple(v, s);

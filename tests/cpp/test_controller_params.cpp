@@ -8,6 +8,7 @@
 #include <cmath>
 #include <limits>
 #include <set>
+#include <stdexcept>
 #include <string>
 #include <type_traits>
 #include <vector>
@@ -200,4 +201,12 @@ TEST(ControllerStatus, NamesAreUpperSnakeCase) {
     EXPECT_EQ(statusName(s), name);
   EXPECT_EQ(EnumTraits<ControllerStatus>::count, static_cast<int>(expected.size()));
   EXPECT_STREQ(statusName(static_cast<ControllerStatus>(99)), "UNKNOWN");
+}
+
+TEST(ControllerParams, RulesAreFoundByPythonName) {
+  EXPECT_EQ(paramRule("klt_window").kind, ParamRule::Kind::AtLeast);
+  EXPECT_EQ(paramRule("klt_window").lo, 3.0);
+  EXPECT_EQ(paramRule("min_ncc").describe(), "lie in (-1, 1)");
+  EXPECT_THROW(paramRule("kltWindow"), std::out_of_range);
+  EXPECT_THROW(paramRule("gain"), std::out_of_range);
 }

@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 
+from vmserv import ControllerStatus
 from vmserv.cli import main
 from vmserv.memory.planning import plan_path
 from vmserv.memory.visual_memory import VisualMemory, build_memory
@@ -56,6 +57,9 @@ def test_servo_cli_converges_on_the_demo_pair(scene, memory_dir, capsys):
     for key in ("path_length_m", "total_rotation_deg", "iterations"):
         assert key in summary
     assert (out / "log.json").exists() and (out / "image_path.npz").exists()
+    log = json.loads((out / "log.json").read_text())  # statuses by name
+    assert log[-1]["status"] == "CONVERGED"
+    assert {s["status"] for s in log} <= {s.name for s in ControllerStatus}
 
 
 def test_servo_cli_refuses_a_bad_pose(memory_dir, capsys):

@@ -3,7 +3,9 @@
 #include "vmserv/types.hpp"
 
 #include <cmath>
+#include <optional>
 #include <sstream>
+#include <stdexcept>
 #include <type_traits>
 
 namespace vmserv {
@@ -84,6 +86,17 @@ template <class T> void check(const ParamInfo &info, const T &value) {
 }
 
 } // namespace
+
+ParamRule paramRule(const std::string &pyName) {
+  std::optional<ParamRule> rule;
+  forEachParam([&](const ParamInfo &info, auto) {
+    if (pyName == info.pyName)
+      rule = info.rule;
+  });
+  if (!rule)
+    throw std::out_of_range("no controller parameter is named '" + pyName + "'");
+  return *rule;
+}
 
 void ControllerParams::validate() const {
   forEachParam([this](const ParamInfo &info, auto member) { check(info, this->*member); });

@@ -227,4 +227,8 @@ template <class F> void forEachParam(F &&f) {
 #undef VMSERV_PARAM_VISIT_
 }
 
+/** \brief The declared rule of the parameter of Python name \p pyName (e.g. for a function that
+ *  takes the same setting on its own); throws std::out_of_range for an unknown name. */
+ParamRule paramRule(const std::string &pyName);
+
 } // namespace vmserv
