@@ -24,8 +24,8 @@ METHODS = {
 def controller_params(
     mode: str = "default", method: str = "proposed", **overrides: Any
 ) -> _core.ControllerParams:
-    """Controller parameters: the defaults of controller.hpp, ``mode``, ``method`` and any field
-    overridden.
+    """Controller parameters: the defaults of controller_params.hpp, ``mode``, ``method`` and any
+    field overridden.
 
     Raises
     ------
