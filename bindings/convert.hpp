@@ -45,12 +45,20 @@ inline std::string shapeString(const py::array &a) {
   return os.str();
 }
 
-inline py::array asNumericArray(const py::handle &obj, const std::string &name) {
+/** \p obj as a numpy array (converted if it was array-like); InvalidInput "name: expected
+ *  <expected>, got None" or "name: expected <expected>" otherwise. */
+inline py::array toArray(const py::handle &obj, const std::string &name, const std::string &expected) {
   if (obj.is_none())
-    throw InvalidInput(name + ": expected an array, got None");
+    throw InvalidInput(name + ": expected " + expected + ", got None");
   py::array a = py::array::ensure(obj);
   if (!a)
-    throw InvalidInput(name + ": expected an array-like of numbers");
+    throw InvalidInput(name + ": expected " + expected);
+  return a;
+}
+
+/** A real numeric array (float, int or unsigned). */
+inline py::array asNumericArray(const py::handle &obj, const std::string &name) {
+  py::array a = toArray(obj, name, "an array");
   const char kind = a.dtype().kind();
   if (kind != 'f' && kind != 'i' && kind != 'u')
     throw InvalidInput(name + ": expected a real numeric dtype (float or int), got dtype '" +

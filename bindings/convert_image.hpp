@@ -15,11 +15,7 @@ namespace vmserv::bind {
  *  \p name otherwise. */
 inline py::array_t<std::uint8_t, py::array::c_style> checkedGreyArray(const py::handle &obj,
                                                                       const std::string &name) {
-  if (obj.is_none())
-    throw InvalidInput(name + ": expected an (H, W) uint8 array, got None");
-  py::array a = py::array::ensure(obj);
-  if (!a)
-    throw InvalidInput(name + ": expected an (H, W) uint8 array");
+  py::array a = toArray(obj, name, "an (H, W) uint8 array");
   if (a.ndim() != 2)
     throw InvalidInput(name + ": expected a grey image of shape (H, W), got shape " + shapeString(a));
   if (!a.dtype().is(py::dtype::of<std::uint8_t>()))
