@@ -26,6 +26,8 @@ __all__ = [
     "Model",
     "PositiveFloat",
     "PositiveInt",
+    "check_int",
+    "check_number",
     "float_list",
     "validate",
 ]
@@ -80,6 +82,58 @@ def float_list(n: int) -> Any:
         return tuple(out)
 
     return Annotated[tuple[float, ...], BeforeValidator(check)]
+
+
+def _named(name: str, problem: str) -> str:
+    return f"{name}: {problem}" if name else problem
+
+
+def _bounds(minimum: float | None, maximum: float | None, above: bool) -> str:
+    low = "" if minimum is None else (f"> {minimum}" if above else f">= {minimum}")
+    high = "" if maximum is None else f"<= {maximum}"
+    return " and ".join(b for b in (low, high) if b)
+
+
+def check_int(
+    value: Any, name: str = "", minimum: int | None = None, maximum: int | None = None
+) -> int:
+    """``value`` as an int in ``[minimum, maximum]``; ``ValueError`` naming ``name`` otherwise.
+
+    The one range check of integer parameters: library functions call it with the parameter's
+    name, the command line (``vmserv.cli.arguments``) with the option's.
+    """
+    integral = isinstance(value, int) or (isinstance(value, float) and value.is_integer())
+    in_range = integral and not (
+        (minimum is not None and value < minimum) or (maximum is not None and value > maximum)
+    )
+    if isinstance(value, bool) or not in_range:
+        bounds = _bounds(minimum, maximum, above=False)
+        raise ValueError(_named(name, f"expected an integer{' ' + bounds if bounds else ''}, "
+                                      f"got {value!r}"))  # fmt: skip
+    return int(value)
+
+
+def check_number(
+    value: Any,
+    name: str = "",
+    minimum: float | None = None,
+    maximum: float | None = None,
+    *,
+    above: bool = False,
+) -> float:
+    """``value`` as a finite float in range (``> minimum`` when ``above``); ``ValueError``
+    naming ``name`` otherwise (the float counterpart of :func:`check_int`)."""
+    ok = not isinstance(value, bool) and isinstance(value, (int, float))
+    ok = ok and math.isfinite(float(value))
+    if ok and minimum is not None:
+        ok = value > minimum if above else value >= minimum
+    if ok and maximum is not None:
+        ok = value <= maximum
+    if not ok:
+        bounds = _bounds(minimum, maximum, above)
+        raise ValueError(_named(name, f"expected a finite number{' ' + bounds if bounds else ''}"
+                                      f", got {value!r}"))  # fmt: skip
+    return float(value)
 
 
 FiniteFloat = Annotated[float, BeforeValidator(_number)]

@@ -27,3 +27,23 @@ def gt_path_cache(scene):
         return cache[key]
 
     return get
+
+
+@pytest.fixture(scope="session")
+def small_base(tmp_path_factory):
+    """Eight views of the default scene as ``vmserv scene acquire`` writes them (shared)."""
+    from memory_fixtures import small_dataset
+
+    return small_dataset(tmp_path_factory.mktemp("small_base") / "scene")[0]
+
+
+@pytest.fixture(scope="session")
+def small_memory(small_base, tmp_path_factory):
+    """The memory of ``small_base`` (complete; tests copy it before damaging it)."""
+    from memory_fixtures import FAST
+
+    from vmserv.memory.build import build_memory
+
+    mem = tmp_path_factory.mktemp("small_memory") / "mem"
+    build_memory(small_base, mem, feature_settings=FAST)
+    return mem

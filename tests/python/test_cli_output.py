@@ -66,6 +66,8 @@ def test_on_a_terminal_progress_is_a_bar(monkeypatch):
         monkeypatch.setattr(sys, "stderr", stream)
         log = logging.getLogger("vmserv.test_progress")
         log.setLevel(logging.INFO)
+        # the records only, not the "vmserv" stderr handler an earlier command may have added
+        monkeypatch.setattr(log, "propagate", False)
         records: list[str] = []
         handler = _ListHandler(records)
         log.addHandler(handler)
@@ -98,12 +100,13 @@ def test_verbose_and_quiet_are_global_options(capsys):
     with pytest.raises(SystemExit):
         build_parser().parse_args(["--quiet", "--verbose", "demo"])
     assert main(["--verbose", "scene", "render", "default", "--pose", "1 2", "--out", "x"]) == 2
-    assert "vmserv scene: error: --pose: expected 6 numbers" in capsys.readouterr().err
+    assert "vmserv scene render: error: --pose: expected 6 numbers" in capsys.readouterr().err
 
 
 def test_robot_choices_come_from_the_registry(monkeypatch):
     monkeypatch.setitem(_KINDS, "floating", _KINDS["camera"])
-    for argv in (["servo", "default", "--memory", "m", "--start", "s", "--out", "o"], ["demo"]):
+    servo = ["servo", "default", "--memory", "m", "--start", "s", "--goal", "g", "--out", "o"]
+    for argv in (servo, ["demo"]):
         args = build_parser().parse_args([*argv, "--robot", "floating"])
         assert args.robot == "floating"
     assert "floating" in robot_kinds()

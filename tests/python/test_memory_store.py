@@ -35,9 +35,12 @@ def clean(dataset, tmp_path_factory) -> tuple[Path, dict]:
 
 def test_store_settings(clean):
     mem, _ = clean
-    with MemoryStore(mem) as s:
+    with MemoryStore(mem, create=True) as s:  # a writer: WAL, synchronous NORMAL
         assert s.conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
         assert s.conn.execute("PRAGMA synchronous").fetchone()[0] == 1  # NORMAL
+    assert not (mem / "memory.sqlite-wal").exists()  # at rest: one file
+    with MemoryStore(mem) as s:
+        assert s.conn.execute("PRAGMA journal_mode").fetchone()[0] == "delete"
         assert s.conn.execute("SELECT version FROM schema_version").fetchone()[0] == SCHEMA_VERSION
     with VisualMemory.open(mem) as m:
         assert m.camera["px"] == 600.0 and m.camera["width"] == 640

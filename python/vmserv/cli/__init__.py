@@ -9,17 +9,23 @@ from the registries of the areas below, never from lists written here.
 Output: results (tables, JSON, the files written) on stdout; messages through :mod:`logging` to
 stderr, at INFO by default, DEBUG with ``--verbose``, warnings only with ``--quiet``; progress
 bars only when stderr is a terminal (see :mod:`vmserv.progress`). Exit codes: 0 success, 1 a
-command's negative outcome (not located, not converged), 2 bad input (the message names it).
+command's negative outcome (not located, not converged), 2 bad input or a file that cannot be
+read or written (one line names it), 3 an unexpected error, 130 interrupted. Errors are one
+line on stderr; ``vmserv --debug COMMAND`` lets them through with their traceback.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import logging
+import sqlite3
 import sys
 
-__all__ = ["COMMAND_MODULES", "build_parser", "main"]
+from vmserv.cli.arguments import Parser
+
+__all__ = ["COMMAND_MODULES", "build_parser", "describe_error", "main"]
 
 _log = logging.getLogger("vmserv")
 
@@ -35,10 +41,11 @@ COMMAND_MODULES: list[str] = [
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="vmserv", description="Robot motion control from a visual memory."
-    )
+    parser = Parser(prog="vmserv", description="Robot motion control from a visual memory.")
     parser.add_argument("--version", action="store_true", help="print the version and exit")
+    parser.add_argument(
+        "--debug", action="store_true", help="let errors through with their traceback"
+    )
     noise = parser.add_mutually_exclusive_group()
     noise.add_argument(
         "-v", "--verbose", dest="log_verbose", action="store_true", help="debug messages too"
@@ -82,9 +89,34 @@ def configure_logging(verbose: bool = False, quiet: bool = False) -> None:
     _log.propagate = False
 
 
+def describe_error(exc: BaseException) -> tuple[str, int]:
+    """(one-line message, exit code) of an error that ends a command."""
+    if isinstance(exc, OSError) and exc.strerror:
+        reason = "no space left on device" if exc.errno == errno.ENOSPC else exc.strerror
+        return (f"{exc.filename}: {reason}" if exc.filename else reason), 2
+    if isinstance(exc, (ValueError, OSError)):
+        return str(exc), 2
+    if isinstance(exc, sqlite3.Error):
+        return f"SQLite error: {exc}", 2
+    if isinstance(exc, MemoryError):
+        return f"not enough memory ({exc or 'an allocation failed'})", 2
+    return f"unexpected {type(exc).__name__}: {exc} (vmserv --debug shows the traceback)", 3
+
+
+def _command_name(args: argparse.Namespace) -> str:
+    words = [args.command] + [
+        getattr(args, k) for k in ("memory_command", "scene_command") if getattr(args, k, None)
+    ]
+    return "vmserv " + " ".join(words)
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run ``vmserv ARGS``; return the exit status (see the module's description)."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version of a sub-parser, or a usage error
+        return 0 if exc.code is None else exc.code if isinstance(exc.code, int) else 2
     configure_logging(args.log_verbose, args.log_quiet)
     if args.version:
         import vmserv
@@ -96,9 +128,17 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError) as exc:
-        _log.error("vmserv %s: error: %s", args.command, exc)
-        return 2
+    except KeyboardInterrupt:
+        if args.debug:
+            raise
+        _log.error("%s: interrupted", _command_name(args))
+        return 130
+    except Exception as exc:
+        if args.debug:
+            raise
+        text, code = describe_error(exc)
+        _log.error("%s: error: %s", _command_name(args), " ".join(text.split()))
+        return code
 
 
 if __name__ == "__main__":

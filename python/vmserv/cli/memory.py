@@ -6,14 +6,14 @@ import argparse
 import json
 from pathlib import Path
 
-import cv2
-
+from vmserv.cli.arguments import integer
 from vmserv.memory.build import AUTO_SHORTLIST_ABOVE, build_memory
 from vmserv.memory.features import FeatureSettings, descriptor_kinds
 from vmserv.memory.graph_drawing import draw_graph
 from vmserv.memory.image_path import ImagePath
 from vmserv.memory.matching import MatchSettings
 from vmserv.memory.visual_memory import VisualMemory
+from vmserv.sim.scene import load_grey_image
 
 __all__ = ["register"]
 
@@ -45,9 +45,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
 
 
 def _cmd_locate(args: argparse.Namespace) -> int:
-    img = cv2.imread(args.image, cv2.IMREAD_GRAYSCALE)
-    if img is None:
-        raise ValueError(f"cannot read image {args.image}")
+    img = load_grey_image(Path(args.image), "image")
     with VisualMemory.open(args.memory) as mem:
         loc = mem.locate(img, k=args.k, candidates=args.candidates)
     result = {
@@ -110,10 +108,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("dir", help="image folder (as `vmserv scene acquire` writes it)")
     b.add_argument("--out", required=True, help="memory folder to write")
     b.add_argument("--descriptor", choices=descriptor_kinds(), default=FeatureSettings.descriptor)
-    b.add_argument("--max-points", type=int, default=FeatureSettings.max_points)
+    b.add_argument("--max-points", type=integer(1), default=FeatureSettings.max_points)
     b.add_argument(
         "--min-matches",
-        type=int,
+        type=integer(4),
         default=MatchSettings.min_matches,
         help="verified matches for an edge (default %(default)s; the paper: 4)",
     )
@@ -123,7 +121,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="auto",
         help=f"pairs to match (auto: all up to {AUTO_SHORTLIST_ABOVE} images, else shortlist)",
     )
-    b.add_argument("--shortlist-k", type=int, default=10, help="candidates an image (shortlist)")
+    b.add_argument("--shortlist-k", type=integer(1), default=10, help="candidates an image (shortlist)")
     b.add_argument("--quiet", action="store_true", help="no progress bars")
     b.set_defaults(func=_cmd_build)
 
@@ -135,9 +133,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     loc.add_argument("memory", help="memory folder")
     loc.add_argument("image", help="query image file")
     loc.add_argument("--json", action="store_true", help="print JSON")
-    loc.add_argument("--k", type=int, default=5, help="neighbours a descriptor votes for")
-    loc.add_argument("--candidates", type=int, default=16, help="top images verified robustly")
-    loc.add_argument("--top", type=int, default=10, help="ranked images printed")
+    loc.add_argument("--k", type=integer(1), default=5, help="neighbours a descriptor votes for")
+    loc.add_argument("--candidates", type=integer(1), default=16, help="top images verified robustly")
+    loc.add_argument("--top", type=integer(0), default=10, help="ranked images printed")
     loc.set_defaults(func=_cmd_locate)
 
     s = sub.add_parser("show", help="draw the graph (and an image path) to a picture")

@@ -5,20 +5,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import cv2
-import numpy as np
-
+from vmserv.cli.arguments import integer
 from vmserv.memory.planning import plan_path, summary
 from vmserv.memory.visual_memory import VisualMemory
+from vmserv.sim.scene import load_grey_image
 
 __all__ = ["register"]
-
-
-def _read(path: str) -> np.ndarray:
-    img = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
-    if img is None:
-        raise FileNotFoundError(f"cannot read image {path}")
-    return img
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
@@ -34,8 +26,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             names.append(n)
         path = plan_path(
             mem,
-            _read(args.initial),
-            _read(args.desired),
+            load_grey_image(Path(args.initial), "--initial"),
+            load_grey_image(Path(args.desired), "--desired"),
             initial_name=names[0],
             desired_name=names[1],
             k=args.k,
@@ -61,6 +53,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, help="ImagePath file to write (.npz)")
     p.add_argument("--initial-name", help="name of the initial image in the path (default: file)")
     p.add_argument("--desired-name", help="name of the desired image in the path (default: file)")
-    p.add_argument("--k", type=int, default=5, help="neighbours a descriptor votes for")
-    p.add_argument("--candidates", type=int, default=16, help="top images verified robustly")
+    p.add_argument("--k", type=integer(1), default=5, help="neighbours a descriptor votes for")
+    p.add_argument("--candidates", type=integer(1), default=16, help="top images verified robustly")
     p.set_defaults(func=_cmd_plan)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from vmserv.cli.arguments import integer
 from vmserv.experiments.reproduce import (
     DEFAULT_SEEDS,
     MAX_STEPS,
@@ -48,7 +49,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("--out", default="out/reproduce", help="output folder (default out/reproduce)")
-    p.add_argument("--seeds", type=int, nargs="*", default=list(DEFAULT_SEEDS),
+    p.add_argument("--seeds", type=integer(0), nargs="*", default=list(DEFAULT_SEEDS),
                    help="seeds of the random scenes (default 1 2 3 4 5)")  # fmt: skip
     p.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS))
     p.add_argument(
@@ -61,6 +62,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="only rewrite results.md and the figures from OUT/results.json (no run)",
     )
-    p.add_argument("--processes", type=int, default=None, help="worker processes (default 2)")
-    p.add_argument("--max-steps", type=int, default=MAX_STEPS, help="cap on the steps of a run")
+    p.add_argument("--processes", type=integer(1), default=None, help="worker processes (default 2)")
+    p.add_argument("--max-steps", type=integer(1), default=MAX_STEPS, help="cap on the steps of a run")
     p.set_defaults(func=_cmd_reproduce)

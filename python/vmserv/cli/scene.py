@@ -5,15 +5,23 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from vmserv.cli.arguments import integer, number
 from vmserv.geometry.poses import format_pose, parse_pose
+from vmserv.image_files import check_image_format, write_image
 from vmserv.sim.scene import DEMO_POSES, Scene
 
 __all__ = ["register"]
 
 
-def _cmd_render(args: argparse.Namespace) -> int:
-    import cv2
+def _output_file(text: str) -> Path:
+    """The picture file ``--out`` names, its folder created; the format checked first."""
+    out = Path(text)
+    check_image_format(out, "--out")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    return out
 
+
+def _cmd_render(args: argparse.Namespace) -> int:
     scene = Scene.load(args.scene)
     if args.pose is not None and args.demo is not None:
         raise ValueError("give either --pose or --demo, not both")
@@ -27,11 +35,9 @@ def _cmd_render(args: argparse.Namespace) -> int:
         raise ValueError(
             'give the camera pose with --pose "tx ty tz tux tuy tuz" or --demo start|goal'
         )
+    out = _output_file(args.out)
     image = scene.render(wMc)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(out), image):
-        raise ValueError(f"--out: cannot write {out}")
+    write_image(out, image, "--out")
     print(
         f"wrote {out} ({image.shape[1]}x{image.shape[0]}, pose {format_pose(wMc, 4)}, "
         f"{100 * scene.coverage(wMc):.0f}% textured)"
@@ -40,14 +46,10 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 
 def _cmd_top(args: argparse.Namespace) -> int:
-    import cv2
-
     scene = Scene.load(args.scene)
+    out = _output_file(args.out)
     image = scene.top_view(metres_per_pixel=args.mm_per_pixel / 1000.0, margin=args.margin)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(out), image):
-        raise ValueError(f"--out: cannot write {out}")
+    write_image(out, image, "--out")
     print(f"wrote {out} ({image.shape[1]}x{image.shape[0]}, {args.mm_per_pixel} mm per pixel)")
     return 0
 
@@ -102,8 +104,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     t.add_argument("scene", metavar="SCENE", help=scene_help)
     t.add_argument("--out", required=True, help="output image file (.png)")
-    t.add_argument("--mm-per-pixel", type=float, default=4.0, help="resolution (default 4 mm)")
-    t.add_argument("--margin", type=float, default=0.1, help="border around the textures (m)")
+    t.add_argument("--mm-per-pixel", type=number(0.0, above=True), default=4.0, help="resolution (default 4 mm)")
+    t.add_argument("--margin", type=number(0.0), default=0.1, help="border around the textures (m)")
     t.set_defaults(func=_cmd_top)
 
     a = sub.add_parser(
@@ -116,9 +118,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     a.add_argument("scene", metavar="SCENE", help=scene_help)
     a.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    a.add_argument("--seed", type=int, help="seed of the pose jitter")
-    a.add_argument("--spacing", type=float, help="distance between neighbouring views (m)")
-    a.add_argument("--height", type=float, help="camera height above the plane (m)")
+    a.add_argument("--seed", type=integer(0), help="seed of the pose jitter")
+    a.add_argument("--spacing", type=number(0.0, above=True), help="distance between neighbouring views (m)")
+    a.add_argument("--height", type=number(0.0, above=True), help="camera height above the plane (m)")
     a.add_argument("--force", action="store_true", help="replace an existing base in DIR")
     a.add_argument("--quiet", action="store_true", help="no progress bar")
     a.set_defaults(func=_cmd_acquire)

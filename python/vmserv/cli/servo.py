@@ -6,6 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
+from vmserv.cli.arguments import integer, number
 from vmserv.control.controller import METHODS, MODES, make_controller
 from vmserv.control.servo import run_servo
 from vmserv.geometry.poses import parse_pose
@@ -21,8 +22,6 @@ def _cmd_servo(args: argparse.Namespace) -> int:
     scene = Scene.load(args.scene)
     start = parse_pose(args.start, "--start")
     goal = parse_pose(args.goal, "--goal") if args.goal else None
-    if goal is None and args.desired_image is None:
-        raise ValueError("servo: give --goal POSE or --desired-image FILE")
     initial = scene.render(start)
     desired = (
         load_grey_image(Path(args.desired_image), "--desired-image")
@@ -81,14 +80,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("scene", help="scene YAML file, or 'default'")
     p.add_argument("--memory", required=True, help="memory folder (vmserv memory build)")
     p.add_argument("--start", required=True, help='start pose wMc "tx ty tz tux tuy tuz"')
-    p.add_argument("--goal", help='goal pose wMc "tx ty tz tux tuy tuz"')
-    p.add_argument("--desired-image", help="desired image file instead of rendering at --goal")
+    target = p.add_mutually_exclusive_group(required=True)
+    target.add_argument(
+        "--goal", help='goal pose wMc "tx ty tz tux tuy tuz" (the errors are measured to it)'
+    )
+    target.add_argument(
+        "--desired-image",
+        help="desired image file instead of rendering at --goal (no ground-truth error then)",
+    )
     p.add_argument("--out", required=True, help="run folder to write")
     p.add_argument("--method", default="proposed", choices=list(METHODS))
     p.add_argument("--mode", default="default", choices=list(MODES))
     p.add_argument("--robot", default="camera", choices=robot_kinds(), help=robot_kind_help())
-    p.add_argument("--dt", type=float, default=0.04, help="control period (s)")
-    p.add_argument("--max-steps", type=int, default=4000)
-    p.add_argument("--seed", type=int, default=1, help="seed of the random estimators")
+    p.add_argument("--dt", type=number(0.0, above=True), default=0.04, help="control period (s)")
+    p.add_argument("--max-steps", type=integer(1), default=4000)
+    p.add_argument("--seed", type=integer(0), default=1, help="seed of the random estimators")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=_cmd_servo)

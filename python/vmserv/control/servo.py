@@ -20,6 +20,7 @@ import numpy as np
 from vmserv.geometry.poses import pose_distance, rotation_angle
 from vmserv.progress import Progress
 from vmserv.robots.robot import Robot
+from vmserv.schema import check_int, check_number
 
 _log = logging.getLogger(__name__)
 
@@ -106,6 +107,8 @@ def run_servo(
     on_step
         Optional callback (step, result, wMc, image), e.g. to write video frames.
     """
+    check_int(max_steps, "max_steps", 1)
+    check_number(dt, "dt", 0.0, above=True)
     run = ServoRun(status="RUNNING", goal=goal)
     holding = 0
     t0 = time.perf_counter()

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from vmserv.memory.image_path import ImagePath
+from vmserv.schema import check_int
 
 __all__ = [
     "DEFAULT_SEEDS",
@@ -462,6 +463,8 @@ def run_experiments(
         ``results.json``.
     """
     from vmserv.control.controller import METHODS as KNOWN
+
+    check_int(max_steps, "max_steps", 1)
     from vmserv.progress import Progress, track
 
     for m in methods:
@@ -1037,6 +1040,10 @@ def write_figures(out: Path, results: dict) -> dict[str, str]:
 # --------------------------------------------------------------------------- CLI
 
 
+#: The lists every results.json holds.
+RESULT_LISTS = ("scenes", "runs")
+
+
 def rewrite_outputs(out_dir: str | Path, figures: bool = True) -> dict:
     """Recompute the targets and rewrite ``results.md`` (and the figures) from the
     ``results.json`` and trajectories of an earlier run in ``out_dir``; no run is repeated."""
@@ -1044,7 +1051,17 @@ def rewrite_outputs(out_dir: str | Path, figures: bool = True) -> dict:
     f = out / "results.json"
     if not f.exists():
         raise FileNotFoundError(f"no results.json in {out}: run vmserv reproduce first")
-    results = json.loads(f.read_text(encoding="utf-8"))
+    try:
+        results = json.loads(f.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{f}: not valid JSON ({exc})") from None
+    if not isinstance(results, dict) or not all(
+        isinstance(results.get(k), list) for k in RESULT_LISTS
+    ):
+        raise ValueError(
+            f"{f}: not the results of vmserv reproduce (expected an object with the lists "
+            f"{', '.join(RESULT_LISTS)})"
+        )
     results["targets"] = evaluate_targets(results)
     if figures and "default" in [s["scene"] for s in results["scenes"]]:
         results["figures"] = write_figures(out, results)

@@ -14,13 +14,28 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from pydantic import model_validator
+
 from vmserv import _core
 from vmserv.schema import FiniteFloat, Model, PositiveFloat, PositiveInt, validate
 
-__all__ = ["CAMERA_FIELDS", "Camera", "as_camera"]
+__all__ = ["CAMERA_FIELDS", "MAX_IMAGE_PIXELS", "Camera", "as_camera", "check_image_size"]
 
 #: The fields of a camera mapping, in the order of ``camera.json``.
 CAMERA_FIELDS = ("px", "py", "u0", "v0", "width", "height")
+
+#: The largest image (width x height) a camera or a rendering may have: 100 megapixels, 100 MB
+#: of grey levels. Larger sizes are refused before anything is allocated.
+MAX_IMAGE_PIXELS = 100_000_000
+
+
+def check_image_size(width: int, height: int, what: str) -> None:
+    """``ValueError`` naming ``what`` when a width x height image exceeds MAX_IMAGE_PIXELS."""
+    if width * height > MAX_IMAGE_PIXELS:
+        raise ValueError(
+            f"{what}: an image of {width}x{height} pixels ({width * height:.3g}) is larger "
+            f"than the {MAX_IMAGE_PIXELS:.0e} pixels vmserv allocates"
+        )
 
 
 class Camera(Model):
@@ -32,6 +47,11 @@ class Camera(Model):
     v0: FiniteFloat
     width: PositiveInt
     height: PositiveInt
+
+    @model_validator(mode="after")
+    def _not_too_large(self) -> Camera:
+        check_image_size(self.width, self.height, "width x height")
+        return self
 
     @classmethod
     def from_dict(cls, values: Any, where: str = "camera") -> Camera:

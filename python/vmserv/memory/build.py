@@ -19,11 +19,13 @@ import cv2
 import numpy as np
 
 from vmserv.geometry.camera import Camera, as_camera
+from vmserv.image_files import write_image
 from vmserv.memory.features import Features, FeatureSettings, extract_features
 from vmserv.memory.matching import MatchSettings, PairMatch, match_features, pair_seed
 from vmserv.memory.retrieval import RetrievalIndex
 from vmserv.memory.store import MemoryStore, copy_path
 from vmserv.progress import track
+from vmserv.schema import check_int
 
 __all__ = [
     "AUTO_SHORTLIST_ABOVE",
@@ -68,15 +70,36 @@ class BuildReport:
     num_edges: int = 0
 
 
-def list_images(source: str | Path) -> tuple[Path, list[Path]]:
-    """(image folder, sorted image files) of a source: ``DIR/images/`` if present, else DIR."""
+def list_images(source: str | Path) -> tuple[Path, list[Path], list[tuple[str, str]]]:
+    """The images of a source: ``DIR/images/`` if present, else DIR.
+
+    Returns
+    -------
+    folder : Path
+        The folder the images were listed from.
+    files : list of Path
+        The regular files (or links to them) with an image suffix, sorted.
+    rejected : list of (str, str)
+        (path, reason) of the entries with an image suffix that are not readable files: a
+        folder named ``x.png``, a broken symbolic link (they are skipped, not read).
+    """
     source = Path(source)
     if not source.is_dir():
         raise FileNotFoundError(f"image folder not found: {source}")
     folder = source / "images" if (source / "images").is_dir() else source
-    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-    return folder, files
-
+    files, rejected = [], []
+    for p in sorted(folder.iterdir()):
+        if p.suffix.lower() not in IMAGE_SUFFIXES:
+            continue
+        if p.is_file():
+            files.append(p)
+        elif p.is_symlink() and not p.exists():
+            rejected.append((str(p), "a broken symbolic link"))
+        elif p.is_dir():
+            rejected.append((str(p), "a folder, not an image file"))
+        else:
+            rejected.append((str(p), "not a regular file"))
+    return folder, files, rejected
 
 def read_grey(data: bytes, path: Path, camera: dict) -> np.ndarray:
     """Decode image bytes to (H, W) uint8 grey; ValueError with the reason on failure."""
@@ -141,8 +164,10 @@ def build_memory(
     ms = match_settings or MatchSettings()
     if pairs not in ("auto", "all", "shortlist"):
         raise ValueError(f"memory build: pairs must be auto, all or shortlist, got {pairs!r}")
+    check_int(shortlist_k, "shortlist_k", 1)
+    check_int(batch_size, "batch_size", 1)
     source = Path(source)
-    folder, files = list_images(source)
+    folder, files, rejected = list_images(source)
     if camera is None:
         cam_file = source / "camera.json"
         if not cam_file.exists():
@@ -150,8 +175,18 @@ def build_memory(
         camera = Camera.load(cam_file).to_dict()
     else:
         camera = as_camera(camera).to_dict()
+    if not files:
+        raise ValueError(
+            f"memory build: no image file in {folder} (looked for "
+            f"{', '.join(IMAGE_SUFFIXES)}" + (f"; {len(rejected)} entries not files" if rejected
+                                              else "") + ")"
+        )  # fmt: skip
     say = report or _log.warning
     rep = BuildReport()
+    for path, reason in rejected:
+        rep.failures.append((path, reason))
+        say(f"memory build: skipped {path}: {reason}")
+    state = {"complete": False, "source": str(source), "images_listed": len(files) + len(rejected)}
 
     store = MemoryStore(out, create=True)
     try:
@@ -169,6 +204,7 @@ def build_memory(
                         f"memory build: the store {out} was built with another {key} "
                         f"({old}); build into a new folder"
                     )
+            store.set_build_state(images_done=0, pairs_total=None, pairs_done=0, **state)
         # 1. Features, one transaction an image.
         stored = store.image_rows()
         present = {p.name for p in files}
@@ -177,13 +213,20 @@ def build_memory(
                 store.delete_image(name)
                 copy_path(store.image_dir, name).unlink(missing_ok=True)
         for path in track(files, desc="features", unit="images", enabled=progress, logger=_log):
-            data = path.read_bytes()
+            try:
+                data = path.read_bytes()
+            except OSError as exc:
+                data, unreadable = b"", f"cannot read the file ({exc.strerror or exc})"
+            else:
+                unreadable = None
             sha = hashlib.sha256(data).hexdigest()
             name = path.name
-            if name in stored and stored[name][1] == sha:
+            if unreadable is None and name in stored and stored[name][1] == sha:
                 rep.skipped_images += 1
                 continue
             try:
+                if unreadable is not None:
+                    raise ValueError(unreadable)
                 grey = read_grey(data, path, camera)
             except ValueError as exc:
                 rep.failures.append((str(path), str(exc)))
@@ -193,10 +236,7 @@ def build_memory(
                         store.delete_image(name)
                 continue
             feats = extract_features(grey, fs)
-            copy = copy_path(store.image_dir, name)
-            tmp = copy.with_name(copy.name + ".tmp.png")
-            cv2.imwrite(str(tmp), grey)
-            tmp.replace(copy)
+            write_image(copy_path(store.image_dir, name), grey, "memory image copy")
             with store.transaction():
                 if name in stored:
                     store.delete_image(name)
@@ -205,13 +245,21 @@ def build_memory(
                     feats.descriptors,
                 )  # fmt: skip
             rep.new_images += 1
-        with store.transaction():
-            store.set_failures(rep.failures)
-
-        # 2. Pairs, in small transactions.
         rows = store.image_rows()
         names = sorted(rows)
         rep.num_images = len(names)
+        state["images_done"] = len(names) + len(rep.failures)
+        with store.transaction():
+            store.set_failures(rep.failures)
+            store.set_build_state(pairs_total=None, pairs_done=0, **state)
+        if not names:
+            first = f" (first: {rep.failures[0][0]}: {rep.failures[0][1]})" if rep.failures else ""
+            raise ValueError(
+                f"memory build: none of the {state['images_listed']} image files in {folder} "
+                f"could be read{first}"
+            )
+
+        # 2. Pairs, in small transactions.
         use_shortlist = pairs == "shortlist" or (
             pairs == "auto" and len(names) > AUTO_SHORTLIST_ABOVE
         )
@@ -222,6 +270,8 @@ def build_memory(
         rep.candidate_pairs = len(candidates)
         done = store.done_pairs()
         todo = [p for p in candidates if p not in done]
+        state["pairs_total"] = len(candidates)
+        pairs_done = len(candidates) - len(todo)
         cache: dict[str, Features] = {}
 
         def feats_of(n: str) -> Features:
@@ -234,9 +284,12 @@ def build_memory(
         batch: list[tuple[tuple[int, int], PairMatch]] = []
 
         def flush() -> None:
+            nonlocal pairs_done
             with store.transaction():
                 for ids, pm in batch:
                     store.put_pair(ids, pm.num_putative, pm.pairs, pm.G, pm.rms_error_px)
+                store.set_build_state(pairs_done=pairs_done + len(batch), **state)
+            pairs_done += len(batch)
             batch.clear()
 
         for a, b in track(todo, desc="pairs", unit="pairs", enabled=progress, logger=_log):
@@ -247,6 +300,9 @@ def build_memory(
                 flush()
         if batch:
             flush()
+        with store.transaction():
+            state["complete"] = True
+            store.set_build_state(pairs_done=pairs_done, **state)
         rep.num_edges = len(store.edges(ms.min_matches))
     finally:
         store.close()

@@ -10,12 +10,17 @@ psi_i and psi_{i+1} is the set of ids the two images share. The N pixel homograp
 from __future__ import annotations
 
 import json
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 FORMAT_VERSION = 1
+
+
+class _VersionError(ValueError):
+    """An image path file of another format version."""
 
 
 @dataclass
@@ -123,21 +128,31 @@ class ImagePath:
         path = Path(path)
         if not path.exists():
             raise FileNotFoundError(f"image path file not found: {path}")
-        with np.load(path) as z:
-            header = json.loads(bytes(z["header"]).decode())
-            version = header.get("format_version")
-            if version != FORMAT_VERSION:
-                raise ValueError(
-                    f"image path {path}: format version {version} is not supported "
-                    f"(this vmserv reads version {FORMAT_VERSION})"
+        try:
+            with np.load(path) as z:
+                header = json.loads(bytes(z["header"]).decode())
+                version = header.get("format_version")
+                if version != FORMAT_VERSION:
+                    raise _VersionError(
+                        f"image path {path}: format version {version} is not supported "
+                        f"(this vmserv reads version {FORMAT_VERSION})"
+                    )
+                n = len(header["names"])
+                return cls(
+                    names=list(header["names"]),
+                    points=[z[f"points_{i}"] for i in range(n)],
+                    point_ids=[z[f"ids_{i}"] for i in range(n)],
+                    collineations=[z[f"G_{i}"] for i in range(n - 1)],
+                    camera=dict(header["camera"]),
+                    images=[z[f"image_{i}"] for i in range(n)] if header["has_images"] else [],
+                    meta=dict(header.get("meta", {})),
                 )
-            n = len(header["names"])
-            return cls(
-                names=list(header["names"]),
-                points=[z[f"points_{i}"] for i in range(n)],
-                point_ids=[z[f"ids_{i}"] for i in range(n)],
-                collineations=[z[f"G_{i}"] for i in range(n - 1)],
-                camera=dict(header["camera"]),
-                images=[z[f"image_{i}"] for i in range(n)] if header["has_images"] else [],
-                meta=dict(header.get("meta", {})),
-            )
+        except _VersionError:
+            raise
+        except (ValueError, KeyError, TypeError, AttributeError, EOFError, zipfile.BadZipFile,
+                UnicodeDecodeError) as exc:  # fmt: skip
+            reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+            raise ValueError(
+                f"image path {path}: not a readable image path file ({reason}); write it again "
+                "with vmserv plan"
+            ) from None

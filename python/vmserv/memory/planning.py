@@ -122,8 +122,12 @@ def plan_path(
     for n in (initial_name, desired_name):
         if n in memory.names:
             raise ValueError(f"plan: query name {n!r} is also a base image name")
+    memory.check_locate_options(k, candidates)
     ms = memory.match_settings
     grey = {initial_name: as_grey(initial_image), desired_name: as_grey(desired_image)}
+    memory.check_image_size(grey[initial_name], "plan: the initial image")
+    memory.check_image_size(grey[desired_name], "plan: the desired image")
+    unfinished = f"; {memory.incomplete}" if memory.incomplete else ""
     feats: dict[str, Features] = {n: memory.query_features(img) for n, img in grey.items()}
     graph = memory.graph.copy()
     links: dict[tuple[str, str], PairMatch] = {}  # oriented (query, base)
@@ -135,7 +139,7 @@ def plan_path(
             top = ", ".join(f"{v.name} ({v.votes} votes)" for v in loc.ranked[:3]) or "none"
             raise NotLocatedError(
                 f"plan: the {role} image {n!r} is not located in the memory: none of its "
-                f"{candidates} most voted base images ({top}) matches it robustly"
+                f"{candidates} most voted base images ({top}) matches it robustly{unfinished}"
             )
         graph.add_node(n)
         for base, pm in loc.verified.items():
@@ -152,6 +156,11 @@ def plan_path(
     try:
         route = nx.dijkstra_path(graph, initial_name, desired_name, weight="weight")
     except nx.NetworkXNoPath:
+        if memory.incomplete:
+            raise NoPathError(
+                f"plan: no image path between the initial image {initial_name!r} and the "
+                f"desired image {desired_name!r} yet: {memory.incomplete}"
+            ) from None
         raise NoPathError(
             f"plan: no image path between the initial image {initial_name!r} and the desired "
             f"image {desired_name!r}: they are joined to parts of the memory's graph that no "

@@ -3,7 +3,9 @@
 Tables (schema version 1, see docs/memory.md):
 
 - ``schema_version(version)``: one row; a store of a newer version is refused.
-- ``meta(key, value)``: JSON values: ``camera``, ``feature_settings``, ``match_settings``.
+- ``meta(key, value)``: JSON values: ``camera``, ``feature_settings``, ``match_settings``, and
+  ``build_state`` (``complete``, ``source``, images listed and done, pairs to match and done),
+  written in the same transactions as the rows it counts.
 - ``images(image_id, name, source_path, width, height, sha256, num_points, points, descriptors)``:
   points (n, 2) float64 pixels (u, v) and descriptors (n, d) float32 as little-endian blobs.
 - ``pairs(image_a, image_b, num_putative, num_matches, matches, G, rms_error_px)``: every pair
@@ -11,23 +13,29 @@ Tables (schema version 1, see docs/memory.md):
   matches (m, 2) int32 point indices (in a, in b), G (3, 3) float64 aGb (p_a ~ aGb p_b) or NULL.
 - ``failures(source_path, reason)``: images that could not be read, as last reported.
 
-The database runs in WAL mode with ``synchronous=NORMAL`` and foreign keys on. Writes happen in
-explicit transactions that roll back on any error, so a killed build leaves only whole images
-and whole batches of pairs.
+A build writes in WAL mode with ``synchronous=NORMAL`` and foreign keys on, holding the
+folder's lock file; its writes happen in explicit transactions that roll back on any error, so
+a killed build leaves only whole images and whole batches of pairs. At rest (a build closed)
+the store is the single file ``memory.sqlite``. Readers open it read-only and never write.
 """
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
+import functools
 import json
 import sqlite3
-from collections.abc import Iterator
+import urllib.parse
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import IO, Any, TypeVar
 
 import numpy as np
 
 SCHEMA_VERSION = 1
 DB_NAME = "memory.sqlite"
+F = TypeVar("F", bound=Callable[..., Any])
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS schema_version (version INTEGER NOT NULL);
@@ -64,7 +72,15 @@ class StoreVersionError(ValueError):
 
 
 class StoreError(ValueError):
-    """The folder is not a memory store, or the store is inconsistent."""
+    """The folder is not a memory store, the store is damaged, or it cannot be written."""
+
+
+class StoreBusyError(StoreError):
+    """Another build holds the store's write lock."""
+
+
+_TABLES = ("schema_version", "meta", "images", "pairs", "failures")
+LOCK_NAME = "build.lock"
 
 
 def _blob(a: np.ndarray, dtype: str) -> bytes:
@@ -76,72 +92,197 @@ def _array(b: bytes, dtype: str, cols: int) -> np.ndarray:
     return a.reshape(-1, cols) if cols else a
 
 
+def describe_sqlite_error(folder: Path, exc: sqlite3.Error) -> StoreError:
+    """The :class:`StoreError` that says what an SQLite error means for the store ``folder``."""
+    text = str(exc)
+    if "disk is full" in text or (isinstance(exc, sqlite3.OperationalError) and "full" in text):
+        return StoreError(
+            f"memory store {folder}: cannot write, the disk is full ({text}); the last "
+            "transaction was rolled back: free some space and run the build again to resume"
+        )
+    if isinstance(exc, sqlite3.DatabaseError) and not isinstance(exc, sqlite3.OperationalError):
+        return StoreError(
+            f"memory store {folder} is damaged ({text}): build the memory again into a new folder"
+        )
+    return StoreError(f"memory store {folder}: SQLite error: {text}")
+
+
+def _sqlite_errors(method: F) -> F:
+    """Decorator of the store's methods: an ``sqlite3.Error`` becomes a :class:`StoreError`."""
+
+    @functools.wraps(method)
+    def wrapper(self: MemoryStore, *args: Any, **kwargs: Any) -> Any:
+        try:
+            return method(self, *args, **kwargs)
+        except sqlite3.Error as exc:
+            raise describe_sqlite_error(self.folder, exc) from exc
+
+    return wrapper  # type: ignore[return-value]
+
+
 class MemoryStore:
     """An open memory store (a folder holding ``memory.sqlite`` and ``images/``).
+
+    A store opened for reading (the default) is opened read-only (SQLite ``mode=ro``): it is
+    checked (SQLite's ``quick_check``, the tables, the schema version) and never created,
+    migrated or written. A store opened for writing holds the folder's lock file
+    (``build.lock``, an advisory ``flock`` released when the process ends, even when killed),
+    is checked in full (``integrity_check``) and is created when missing; on close it is
+    checkpointed back into the single file ``memory.sqlite``.
 
     Parameters
     ----------
     folder : str or Path
         The memory folder.
     create : bool
-        Create the folder and an empty store when missing; otherwise a missing store raises
-        ``FileNotFoundError``.
+        Open for writing, creating the folder and an empty store when missing; otherwise the
+        store is opened read-only and a missing store raises ``FileNotFoundError``.
+
+    Raises
+    ------
+    FileNotFoundError
+        No store in the folder (reading).
+    StoreError
+        The store is damaged, empty, or cannot be created; ``StoreBusyError`` when another
+        build holds the lock.
+    StoreVersionError
+        The store's schema version is not the one this vmserv reads.
     """
 
     def __init__(self, folder: str | Path, create: bool = False) -> None:
         self.folder = Path(folder)
         self.db_path = self.folder / DB_NAME
-        if not self.db_path.exists():
-            if not create:
-                if self.folder.exists():
-                    raise FileNotFoundError(f"not a memory store (no {DB_NAME}): {self.folder}")
-                raise FileNotFoundError(f"memory store not found: {self.folder}")
-            self.folder.mkdir(parents=True, exist_ok=True)
-        if create:
-            self.image_dir.mkdir(exist_ok=True)
-        self.conn = sqlite3.connect(str(self.db_path), isolation_level=None)
+        self.writable = bool(create)
+        self._lock: IO[bytes] | None = None
+        self.conn: sqlite3.Connection | None = None
         try:
-            self._init()
-        except Exception:
-            self.conn.close()
+            if self.writable:
+                self._open_for_writing()
+            else:
+                self._open_read_only()
+        except sqlite3.Error as exc:
+            self.close()
+            raise describe_sqlite_error(self.folder, exc) from exc
+        except BaseException:
+            self.close()
             raise
+
+    def _open_read_only(self) -> None:
+        if not self.db_path.exists():
+            if self.folder.is_dir():
+                raise FileNotFoundError(f"not a memory store (no {DB_NAME}): {self.folder}")
+            raise FileNotFoundError(f"memory store not found: {self.folder}")
+        if not self.db_path.is_file():
+            raise StoreError(f"memory store {self.folder}: {DB_NAME} is not a file")
+        if self.db_path.stat().st_size == 0:
+            raise StoreError(
+                f"memory store {self.folder} is empty (a 0-byte {DB_NAME}): build it with "
+                "vmserv memory build"
+            )
+        uri = f"file:{urllib.parse.quote(str(self.db_path.resolve()))}?mode=ro"
+        self.conn = sqlite3.connect(uri, uri=True, isolation_level=None)
+        self._check(full=False)
+
+    def _open_for_writing(self) -> None:
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            self.image_dir.mkdir(exist_ok=True)
+            self._lock = open(self.folder / LOCK_NAME, "ab")  # noqa: SIM115 - held while open
+        except OSError as exc:
+            raise StoreError(
+                f"cannot create the memory store {self.folder}: "
+                f"{exc.strerror or exc} ({exc.filename or self.folder})"
+            ) from None
+        try:
+            fcntl.flock(self._lock.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise StoreBusyError(
+                f"another build is writing {self.folder}: wait for it to end (its lock is "
+                f"{self.folder / LOCK_NAME})"
+            ) from None
+        if self.db_path.exists() and not self.db_path.is_file():
+            raise StoreError(f"memory store {self.folder}: {DB_NAME} is not a file")
+        self.conn = sqlite3.connect(str(self.db_path), isolation_level=None)
+        tables = self._check(full=True)
+        c = self.conn
+        c.execute("PRAGMA foreign_keys = ON")
+        c.execute("PRAGMA journal_mode = WAL")
+        c.execute("PRAGMA synchronous = NORMAL")
+        if not tables:  # a new (or 0-byte) file: the schema
+            with self.transaction():
+                for stmt in _SCHEMA.strip().split(";"):
+                    if stmt.strip():
+                        c.execute(stmt)
+                c.execute("INSERT INTO schema_version(version) VALUES (?)", (SCHEMA_VERSION,))
+
+    def _check(self, full: bool) -> set[str]:
+        """Check the open database: SQLite's own check (quick or full), the tables, the schema
+        version; return the tables found (none for a new file)."""
+        c = self.conn
+        try:
+            rows = c.execute("PRAGMA integrity_check(3)" if full else "PRAGMA quick_check(3)")
+            problems = [r[0] for r in rows if r[0] != "ok"]
+        except sqlite3.DatabaseError as exc:
+            raise StoreError(
+                f"memory store {self.folder} is damaged: {DB_NAME} is not a readable SQLite "
+                f"database ({exc}): build the memory again into a new folder"
+            ) from None
+        if problems:
+            raise StoreError(
+                f"memory store {self.folder} is damaged (SQLite reports: {'; '.join(problems)})"
+                ": build the memory again into a new folder"
+            )
+        tables = {
+            r[0] for r in c.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
+        }
+        if not tables and self.writable:
+            return tables
+        missing = [t for t in _TABLES if t not in tables]
+        if missing:
+            what = "holds no memory" if not tables & set(_TABLES) else "is damaged"
+            raise StoreError(
+                f"memory store {self.folder} {what}: table(s) {', '.join(missing)} missing "
+                f"from {DB_NAME}; build the memory again into a new folder"
+            )
+        versions = [r[0] for r in c.execute("SELECT version FROM schema_version")]
+        if len(versions) != 1:
+            raise StoreError(
+                f"memory store {self.folder}: expected one schema version, found {len(versions)}"
+            )
+        version = versions[0]
+        if isinstance(version, bool) or not isinstance(version, int):
+            raise StoreVersionError(
+                f"memory store {self.folder}: the schema version {version!r} is not a number"
+            )
+        if version > SCHEMA_VERSION:
+            raise StoreVersionError(
+                f"memory store {self.folder} has schema version {version}, newer than the "
+                f"version {SCHEMA_VERSION} this vmserv reads: upgrade vmserv or rebuild the memory"
+            )
+        if version < SCHEMA_VERSION:  # no older versions exist yet
+            raise StoreVersionError(
+                f"memory store {self.folder} has unknown schema version {version}"
+            )
+        return tables
 
     @property
     def image_dir(self) -> Path:
         return self.folder / "images"
 
-    def _init(self) -> None:
-        c = self.conn
-        c.execute("PRAGMA foreign_keys = ON")
-        c.execute("PRAGMA journal_mode = WAL")
-        c.execute("PRAGMA synchronous = NORMAL")
-        has_version = c.execute(
-            "SELECT name FROM sqlite_master WHERE type='table' AND name='schema_version'"
-        ).fetchone()
-        if has_version:
-            row = c.execute("SELECT MAX(version) FROM schema_version").fetchone()
-            version = row[0] if row else None
-            if version is None:
-                raise StoreError(f"memory store {self.folder}: the schema version is missing")
-            if version > SCHEMA_VERSION:
-                raise StoreVersionError(
-                    f"memory store {self.folder} has schema version {version}, newer than the "
-                    f"version {SCHEMA_VERSION} this vmserv reads: upgrade vmserv or rebuild the "
-                    "memory"
-                )
-            if version < SCHEMA_VERSION:  # no older versions exist yet
-                raise StoreVersionError(
-                    f"memory store {self.folder} has unknown schema version {version}"
-                )
-        with self.transaction():
-            for stmt in _SCHEMA.strip().split(";"):
-                if stmt.strip():
-                    c.execute(stmt)
-            if not has_version:
-                c.execute("INSERT INTO schema_version(version) VALUES (?)", (SCHEMA_VERSION,))
-
     def close(self) -> None:
-        self.conn.close()
+        """Close the store; a writer folds its write-ahead log back into ``memory.sqlite`` and
+        releases the lock."""
+        if self.conn is not None:
+            try:
+                if self.writable:
+                    self.conn.execute("PRAGMA journal_mode = DELETE")
+            except sqlite3.Error:
+                pass  # the log stays beside the store; the next writer replays it
+            self.conn.close()
+            self.conn = None
+        if self._lock is not None:
+            self._lock.close()  # releases the flock
+            self._lock = None
 
     def __enter__(self) -> MemoryStore:
         return self
@@ -151,36 +292,91 @@ class MemoryStore:
 
     @contextlib.contextmanager
     def transaction(self) -> Iterator[sqlite3.Connection]:
-        """``with store.transaction():`` commits on success, rolls back on any exception."""
-        self.conn.execute("BEGIN IMMEDIATE")
+        """``with store.transaction():`` commits on success, rolls back on any exception (an
+        ``sqlite3.Error`` becomes a :class:`StoreError`)."""
+        if not self.writable:
+            raise StoreError(f"memory store {self.folder} is open read-only")
+        try:
+            self.conn.execute("BEGIN IMMEDIATE")
+        except sqlite3.Error as exc:
+            raise describe_sqlite_error(self.folder, exc) from exc
         try:
             yield self.conn
-        except BaseException:
-            self.conn.execute("ROLLBACK")
+        except BaseException as exc:
+            with contextlib.suppress(sqlite3.Error):
+                self.conn.execute("ROLLBACK")
+            if isinstance(exc, sqlite3.Error):
+                raise describe_sqlite_error(self.folder, exc) from exc
             raise
-        self.conn.execute("COMMIT")
+        try:
+            self.conn.execute("COMMIT")
+        except sqlite3.Error as exc:
+            with contextlib.suppress(sqlite3.Error):
+                self.conn.execute("ROLLBACK")
+            raise describe_sqlite_error(self.folder, exc) from exc
 
     # --- meta ------------------------------------------------------------------------------
 
+    @_sqlite_errors
     def get_meta(self, key: str) -> object | None:
         row = self.conn.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
-        return json.loads(row[0]) if row else None
+        if row is None:
+            return None
+        try:
+            return json.loads(row[0])
+        except (TypeError, json.JSONDecodeError):
+            raise StoreError(
+                f"memory store {self.folder} is damaged: its {key!r} entry is not JSON"
+            ) from None
 
+    @_sqlite_errors
     def set_meta(self, key: str, value: object) -> None:
         self.conn.execute(
             "INSERT OR REPLACE INTO meta(key, value) VALUES (?, ?)", (key, json.dumps(value))
         )
 
+    def set_build_state(self, **state: Any) -> None:
+        """Record how far the build went (inside a transaction): ``complete``, ``source``,
+        ``images_listed``, ``images_done``, ``pairs_total`` (None until known), ``pairs_done``."""
+        self.set_meta("build_state", state)
+
+    def build_state(self) -> dict | None:
+        """The recorded build state (None for a store written before it was recorded)."""
+        state = self.get_meta("build_state")
+        return state if isinstance(state, dict) else None
+
+    def incomplete_message(self) -> str | None:
+        """"this memory's build is incomplete (...): resume it with ..." or None when complete
+        (or when the store records no build state)."""
+        st = self.build_state()
+        if st is None or st.get("complete", True):
+            return None
+        pairs = st.get("pairs_total")
+        pairs_text = (
+            f"{st.get('pairs_done', 0)} of {pairs} pairs"
+            if pairs is not None
+            else "no pair matched yet"
+        )
+        return (
+            f"this memory's build is incomplete ({st.get('images_done', 0)} of "
+            f"{st.get('images_listed', '?')} images, {pairs_text}): resume it with "
+            f"vmserv memory build {st.get('source', 'SOURCE')} --out {self.folder} "
+            "(with the same settings)"
+        )
+
     # --- images ----------------------------------------------------------------------------
 
+    @_sqlite_errors
     def image_rows(self) -> dict[str, tuple[int, str]]:
         """``{name: (image_id, sha256)}`` of the stored images."""
         rows = self.conn.execute("SELECT name, image_id, sha256 FROM images")
         return {n: (i, h) for n, i, h in rows}
 
+    @_sqlite_errors
     def image_names(self) -> list[str]:
         return [r[0] for r in self.conn.execute("SELECT name FROM images ORDER BY name")]
 
+    @_sqlite_errors
     def image_info(self, name: str) -> dict:
         row = self.conn.execute(
             "SELECT image_id, source_path, width, height, sha256, num_points FROM images "
@@ -192,6 +388,7 @@ class MemoryStore:
         keys = ("image_id", "source_path", "width", "height", "sha256", "num_points")
         return dict(zip(keys, row))
 
+    @_sqlite_errors
     def put_image(
         self,
         name: str,
@@ -219,10 +416,12 @@ class MemoryStore:
         )
         return int(cur.lastrowid)
 
+    @_sqlite_errors
     def delete_image(self, name: str) -> None:
         """Remove an image and its pairs (call inside a transaction)."""
         self.conn.execute("DELETE FROM images WHERE name = ?", (name,))
 
+    @_sqlite_errors
     def features(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """(points (n, 2) float64 pixels (u, v), descriptors (n, d) float32) of an image."""
         row = self.conn.execute(
@@ -230,8 +429,15 @@ class MemoryStore:
         ).fetchone()
         if row is None:
             raise KeyError(f"memory: no image named {name!r}")
-        return _array(row[0], "float64", 2), _array(row[1], "float32", row[2])
+        try:
+            return _array(row[0], "float64", 2), _array(row[1], "float32", row[2])
+        except (TypeError, ValueError):
+            raise StoreError(
+                f"memory store {self.folder} is damaged: the features of {name!r} do not "
+                "have the stored size"
+            ) from None
 
+    @_sqlite_errors
     def all_descriptors(self) -> tuple[list[str], np.ndarray, np.ndarray]:
         """(names, descriptors (N, d) float32, owner (N,) int32 index into names)."""
         names, blocks, owners = [], [], []
@@ -239,7 +445,13 @@ class MemoryStore:
             "SELECT name, descriptors, descriptor_dim FROM images ORDER BY name"
         )
         for k, (name, blob, dim) in enumerate(rows):
-            d = _array(blob, "float32", dim)
+            try:
+                d = _array(blob, "float32", dim)
+            except (TypeError, ValueError):
+                raise StoreError(
+                    f"memory store {self.folder} is damaged: the descriptors of {name!r} do "
+                    "not have the stored size"
+                ) from None
             names.append(name)
             blocks.append(d)
             owners.append(np.full(len(d), k, np.int32))
@@ -249,6 +461,7 @@ class MemoryStore:
 
     # --- pairs -----------------------------------------------------------------------------
 
+    @_sqlite_errors
     def done_pairs(self) -> set[tuple[str, str]]:
         rows = self.conn.execute(
             "SELECT a.name, b.name FROM pairs p JOIN images a ON a.image_id = p.image_a "
@@ -256,6 +469,7 @@ class MemoryStore:
         )
         return {(a, b) for a, b in rows}
 
+    @_sqlite_errors
     def put_pair(
         self,
         ids: tuple[int, int],
@@ -279,6 +493,7 @@ class MemoryStore:
             ),
         )
 
+    @_sqlite_errors
     def pair(self, name_a: str, name_b: str) -> tuple[int, np.ndarray, np.ndarray | None] | None:
         """(num_putative, matches (m, 2) int64 (in a, in b), aGb or None), or None when the pair
         was not matched. Either order of the names is accepted; the result is oriented a to b."""
@@ -300,6 +515,7 @@ class MemoryStore:
             G = None if G is None else G / np.linalg.norm(G)
         return int(row[0]), matches, G
 
+    @_sqlite_errors
     def edges(self, min_matches: int) -> dict[tuple[str, str], int]:
         """``{(name_a, name_b): num_matches}`` of the pairs with a model and enough matches."""
         rows = self.conn.execute(
@@ -310,16 +526,19 @@ class MemoryStore:
         )
         return {(a, b): int(m) for a, b, m in rows}
 
+    @_sqlite_errors
     def num_pairs(self) -> int:
         return int(self.conn.execute("SELECT COUNT(*) FROM pairs").fetchone()[0])
 
     # --- failures --------------------------------------------------------------------------
 
+    @_sqlite_errors
     def set_failures(self, failures: list[tuple[str, str]]) -> None:
         """Replace the failure list (inside a transaction)."""
         self.conn.execute("DELETE FROM failures")
         self.conn.executemany("INSERT OR REPLACE INTO failures VALUES (?, ?)", failures)
 
+    @_sqlite_errors
     def failures(self) -> list[tuple[str, str]]:
         return list(self.conn.execute("SELECT source_path, reason FROM failures ORDER BY 1"))
 

@@ -8,6 +8,7 @@ A memory is a folder (see ``vmserv.memory.store``) written by ``vmserv.memory.bu
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -15,6 +16,7 @@ import cv2
 import networkx as nx
 import numpy as np
 
+from vmserv.geometry.camera import Camera
 from vmserv.memory.features import Features, FeatureSettings, as_grey, extract_features
 from vmserv.memory.matching import (
     MatchSettings,
@@ -25,9 +27,12 @@ from vmserv.memory.matching import (
     pair_seed,
 )
 from vmserv.memory.retrieval import RetrievalIndex, Vote
-from vmserv.memory.store import MemoryStore, copy_path
+from vmserv.memory.store import MemoryStore, StoreError, copy_path
+from vmserv.schema import check_int
 
 __all__ = ["Location", "NotLocatedError", "VisualMemory"]
+
+_log = logging.getLogger(__name__)
 
 
 class NotLocatedError(ValueError):
@@ -89,10 +94,17 @@ class VisualMemory:
         cam = store.get_meta("camera")
         if cam is None:
             raise ValueError(f"memory {self.folder}: no camera intrinsics (an empty store?)")
-        self.camera: dict = cam
+        try:
+            self.camera: dict = Camera.from_dict(cam).to_dict()
+        except ValueError as exc:
+            raise StoreError(f"memory store {self.folder} is damaged: {exc}") from None
         self.feature_settings = FeatureSettings.from_dict(store.get_meta("feature_settings"))
         self.match_settings = MatchSettings.from_dict(store.get_meta("match_settings"))
         self.names: list[str] = store.image_names()
+        #: "this memory's build is incomplete (...): resume it with ..." or None.
+        self.incomplete: str | None = store.incomplete_message()
+        if self.incomplete:
+            _log.warning("memory %s: %s", self.folder, self.incomplete)
         self._graph: nx.Graph | None = None
         self._index: RetrievalIndex | None = None
         self._features: dict[str, Features] = {}
@@ -146,6 +158,23 @@ class VisualMemory:
             return None
         return PairMatch(r[1], r[2], r[0])
 
+    def check_locate_options(self, k: int, candidates: int) -> None:
+        """``ValueError`` naming ``k`` or ``candidates`` when out of range. ``k`` is at most the
+        number of base images: beyond it a descriptor's neighbours spread over every image and
+        the votes no longer rank them (every image ties)."""
+        check_int(k, "k", 1, max(1, len(self.names)))
+        check_int(candidates, "candidates", 1)
+
+    def check_image_size(self, image: np.ndarray, what: str) -> None:
+        """``ValueError`` naming ``what`` when an image is not of the memory camera's size."""
+        shape = np.shape(image)
+        w, h = int(self.camera["width"]), int(self.camera["height"])
+        if len(shape) < 2 or shape[:2] != (h, w):
+            size = f"{shape[1]}x{shape[0]}" if len(shape) >= 2 else f"of shape {shape}"
+            raise ValueError(
+                f"{what}: the image is {size}, the memory's camera takes {w}x{h} images"
+            )
+
     def query_features(self, image: np.ndarray) -> Features:
         """Features of a query image, with the memory's settings."""
         return extract_features(as_grey(image), self.feature_settings)
@@ -176,6 +205,9 @@ class VisualMemory:
         Location
             ``status`` is ``"not_located"`` when no candidate is verified.
         """
+        self.check_locate_options(k, candidates)
+        if not isinstance(image, Features):
+            self.check_image_size(image, "query image")
         feats = image if isinstance(image, Features) else self.query_features(image)
         ranked = self.index.rank(feats.descriptors, k=k)
         verified: dict[str, PairMatch] = {}

@@ -138,9 +138,19 @@ class AcquisitionResult:
     skipped: int
 
 
+#: The most grid poses an acquisition plans (1681 views take about 26 s): a finer spacing is
+#: refused before anything is allocated.
+MAX_VIEWS = 100_000
+
+
+def _grid_count(lo: float, hi: float, spacing: float) -> float:
+    """Grid centres covering [lo, hi] at most ``spacing`` apart (a float: it may be huge)."""
+    return max(1.0, math.floor((hi - lo) / spacing + 1e-9) + 1.0)
+
+
 def _grid_axis(lo: float, hi: float, spacing: float) -> np.ndarray:
     """Evenly spaced centres covering [lo, hi], at most ``spacing`` apart, centred on the range."""
-    n = max(1, int(math.floor((hi - lo) / spacing + 1e-9)) + 1)
+    n = int(_grid_count(lo, hi, spacing))
     return (lo + hi) / 2.0 + (np.arange(n) - (n - 1) / 2.0) * spacing
 
 
@@ -152,6 +162,14 @@ def plan_views(scene: Any, settings: AcquisitionSettings | None = None) -> list[
     """
     s = settings or AcquisitionSettings()
     xmin, ymin, xmax, ymax = scene.bounds()
+    count = _grid_count(xmin - s.margin, xmax + s.margin, s.spacing) * _grid_count(
+        ymin - s.margin, ymax + s.margin, s.spacing
+    )
+    if count > MAX_VIEWS:
+        raise ValueError(
+            f"acquisition.spacing: {s.spacing} m asks for {count:.3g} grid poses over the "
+            f"scene (at most {MAX_VIEWS}): increase the spacing"
+        )
     xs = _grid_axis(xmin - s.margin, xmax + s.margin, s.spacing)
     ys = _grid_axis(ymin - s.margin, ymax + s.margin, s.spacing)
     rng = np.random.default_rng(s.seed)

@@ -31,9 +31,17 @@ import numpy as np
 from pydantic import BeforeValidator, Field
 
 from vmserv import _core
-from vmserv.geometry.camera import Camera
+from vmserv.geometry.camera import Camera, check_image_size
 from vmserv.geometry.poses import look_down_pose, pose_from_vector
-from vmserv.schema import FiniteFloat, GreyLevel, Model, PositiveFloat, float_list, validate
+from vmserv.schema import (
+    FiniteFloat,
+    GreyLevel,
+    Model,
+    PositiveFloat,
+    check_number,
+    float_list,
+    validate,
+)
 
 __all__ = [
     "DEFAULT_SCENE",
@@ -384,14 +392,13 @@ class Scene:
             Sized so that the textures' bounds plus ``margin`` (metres) fit, at
             ``metres_per_pixel`` on the plane.
         """
-        if not metres_per_pixel > 0:
-            raise ValueError(
-                f"metres_per_pixel: expected a positive number, got {metres_per_pixel}"
-            )
+        check_number(metres_per_pixel, "metres_per_pixel", 0.0, above=True)
+        check_number(margin, "margin", 0.0)
         xmin, ymin, xmax, ymax = self.bounds()
         xmin, ymin, xmax, ymax = xmin - margin, ymin - margin, xmax + margin, ymax + margin
-        w = int(math.ceil((xmax - xmin) / metres_per_pixel))
-        h = int(math.ceil((ymax - ymin) / metres_per_pixel))
+        w = max(1, int(math.ceil((xmax - xmin) / metres_per_pixel)))
+        h = max(1, int(math.ceil((ymax - ymin) / metres_per_pixel)))
+        check_image_size(w, h, "top view")
         height = 10.0
         f = height / metres_per_pixel
         cam = _core.CameraIntrinsics(f, f, (w - 1) / 2.0, (h - 1) / 2.0, w, h)
