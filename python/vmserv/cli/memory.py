@@ -12,6 +12,7 @@ from vmserv.memory.features import FeatureSettings, descriptor_kinds
 from vmserv.memory.graph_drawing import draw_graph
 from vmserv.memory.image_path import ImagePath
 from vmserv.memory.matching import MatchSettings
+from vmserv.memory.retrieval import MAX_VOTE_K
 from vmserv.memory.visual_memory import VisualMemory
 from vmserv.sim.scene import load_grey_image
 
@@ -133,7 +134,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     loc.add_argument("memory", help="memory folder")
     loc.add_argument("image", help="query image file")
     loc.add_argument("--json", action="store_true", help="print JSON")
-    loc.add_argument("--k", type=integer(1), default=5, help="neighbours a descriptor votes for")
+    loc.add_argument("--k", type=integer(1, MAX_VOTE_K), default=5, help="neighbours a descriptor votes for")
     loc.add_argument("--candidates", type=integer(1), default=16, help="top images verified robustly")
     loc.add_argument("--top", type=integer(0), default=10, help="ranked images printed")
     loc.set_defaults(func=_cmd_locate)

@@ -244,11 +244,13 @@ def build_memory(
                     name, str(path), (grey.shape[1], grey.shape[0]), sha, feats.points,
                     feats.descriptors,
                 )  # fmt: skip
+                state["images_done"] = rep.skipped_images + rep.new_images + 1 + len(rep.failures)
+                store.set_build_state(pairs_total=None, pairs_done=0, **state)
             rep.new_images += 1
         rows = store.image_rows()
         names = sorted(rows)
         rep.num_images = len(names)
-        state["images_done"] = len(names) + len(rep.failures)
+        state["images_done"] = state["images_listed"]
         with store.transaction():
             store.set_failures(rep.failures)
             store.set_build_state(pairs_total=None, pairs_done=0, **state)
@@ -272,6 +274,8 @@ def build_memory(
         todo = [p for p in candidates if p not in done]
         state["pairs_total"] = len(candidates)
         pairs_done = len(candidates) - len(todo)
+        with store.transaction():
+            store.set_build_state(pairs_done=pairs_done, **state)
         cache: dict[str, Features] = {}
 
         def feats_of(n: str) -> Features:

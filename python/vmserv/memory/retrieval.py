@@ -16,6 +16,11 @@ import numpy as np
 
 BACKENDS = ("flann", "exact")
 
+#: The most neighbours a query descriptor votes for. A point is seen by a few base images; with
+#: hundreds of neighbours a descriptor votes for nearly every image, the votes tie and the
+#: ranking (hence locating) silently fails, so larger values are refused.
+MAX_VOTE_K = 64
+
 
 @dataclass
 class Vote:

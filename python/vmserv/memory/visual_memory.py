@@ -26,7 +26,7 @@ from vmserv.memory.matching import (
     match_features,
     pair_seed,
 )
-from vmserv.memory.retrieval import RetrievalIndex, Vote
+from vmserv.memory.retrieval import MAX_VOTE_K, RetrievalIndex, Vote
 from vmserv.memory.store import MemoryStore, StoreError, copy_path
 from vmserv.schema import check_int
 
@@ -159,10 +159,9 @@ class VisualMemory:
         return PairMatch(r[1], r[2], r[0])
 
     def check_locate_options(self, k: int, candidates: int) -> None:
-        """``ValueError`` naming ``k`` or ``candidates`` when out of range. ``k`` is at most the
-        number of base images: beyond it a descriptor's neighbours spread over every image and
-        the votes no longer rank them (every image ties)."""
-        check_int(k, "k", 1, max(1, len(self.names)))
+        """``ValueError`` naming ``k`` or ``candidates`` when out of range (``k`` at most
+        ``MAX_VOTE_K``: beyond it the votes tie and no longer rank the base images)."""
+        check_int(k, "k", 1, MAX_VOTE_K)
         check_int(candidates, "candidates", 1)
 
     def check_image_size(self, image: np.ndarray, what: str) -> None:
