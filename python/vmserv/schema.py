@@ -108,8 +108,8 @@ def check_int(
     )
     if isinstance(value, bool) or not in_range:
         bounds = _bounds(minimum, maximum, above=False)
-        raise ValueError(_named(name, f"expected an integer{' ' + bounds if bounds else ''}, "
-                                      f"got {value!r}"))  # fmt: skip
+        problem = f"expected an integer{' ' + bounds if bounds else ''}, got {value!r}"
+        raise ValueError(_named(name, problem))
     return int(value)
 
 
@@ -131,8 +131,8 @@ def check_number(
         ok = value <= maximum
     if not ok:
         bounds = _bounds(minimum, maximum, above)
-        raise ValueError(_named(name, f"expected a finite number{' ' + bounds if bounds else ''}"
-                                      f", got {value!r}"))  # fmt: skip
+        problem = f"expected a finite number{' ' + bounds if bounds else ''}, got {value!r}"
+        raise ValueError(_named(name, problem))
     return float(value)
 
 

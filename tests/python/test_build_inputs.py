@@ -122,7 +122,7 @@ def test_a_corrupt_image_path_file_is_named(small_memory, tmp_path, capsys):
     assert "not a readable image path file (KeyError" in error_line(capsys)
 
 
-@pytest.mark.parametrize("content", ["{}", "[]", "{\"scenes\": []}", "not json"])
+@pytest.mark.parametrize("content", ["{}", "[]", '{"scenes": []}', "not json"])
 def test_reproduce_rewrite_refuses_what_is_not_its_results(tmp_path, capsys, content):
     (tmp_path / "results.json").write_text(content)
     assert cli.main(["reproduce", "--rewrite", "--out", str(tmp_path)]) == 2

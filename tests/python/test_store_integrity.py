@@ -80,7 +80,9 @@ def test_resuming_a_build_on_a_corrupted_store_is_refused(mem, small_base, capsy
         ("drop", "is damaged: table(s) pairs missing from memory.sqlite"),
     ],
 )
-def test_damaged_stores_give_one_line_and_stay_as_they_are(mem, small_base, capsys, damage, expected):
+def test_damaged_stores_give_one_line_and_stay_as_they_are(
+    mem, small_base, capsys, damage, expected
+):
     db = mem / "memory.sqlite"
     if damage == "truncated":
         os.truncate(db, db.stat().st_size // 3)

@@ -122,7 +122,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="auto",
         help=f"pairs to match (auto: all up to {AUTO_SHORTLIST_ABOVE} images, else shortlist)",
     )
-    b.add_argument("--shortlist-k", type=integer(1), default=10, help="candidates an image (shortlist)")
+    b.add_argument(
+        "--shortlist-k", type=integer(1), default=10, help="candidates an image (shortlist)"
+    )
     b.add_argument("--quiet", action="store_true", help="no progress bars")
     b.set_defaults(func=_cmd_build)
 
@@ -134,8 +136,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     loc.add_argument("memory", help="memory folder")
     loc.add_argument("image", help="query image file")
     loc.add_argument("--json", action="store_true", help="print JSON")
-    loc.add_argument("--k", type=integer(1, MAX_VOTE_K), default=5, help="neighbours a descriptor votes for")
-    loc.add_argument("--candidates", type=integer(1), default=16, help="top images verified robustly")
+    loc.add_argument(
+        "--k", type=integer(1, MAX_VOTE_K), default=5, help="neighbours a descriptor votes for"
+    )
+    loc.add_argument(
+        "--candidates", type=integer(1), default=16, help="top images verified robustly"
+    )
     loc.add_argument("--top", type=integer(0), default=10, help="ranked images printed")
     loc.set_defaults(func=_cmd_locate)
 

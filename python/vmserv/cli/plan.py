@@ -54,6 +54,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, help="ImagePath file to write (.npz)")
     p.add_argument("--initial-name", help="name of the initial image in the path (default: file)")
     p.add_argument("--desired-name", help="name of the desired image in the path (default: file)")
-    p.add_argument("--k", type=integer(1, MAX_VOTE_K), default=5, help="neighbours a descriptor votes for")
+    p.add_argument(
+        "--k", type=integer(1, MAX_VOTE_K), default=5, help="neighbours a descriptor votes for"
+    )
     p.add_argument("--candidates", type=integer(1), default=16, help="top images verified robustly")
     p.set_defaults(func=_cmd_plan)

@@ -62,6 +62,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="only rewrite results.md and the figures from OUT/results.json (no run)",
     )
-    p.add_argument("--processes", type=integer(1), default=None, help="worker processes (default 2)")
-    p.add_argument("--max-steps", type=integer(1), default=MAX_STEPS, help="cap on the steps of a run")
+    p.add_argument(
+        "--processes", type=integer(1), default=None, help="worker processes (default 2)"
+    )
+    p.add_argument(
+        "--max-steps", type=integer(1), default=MAX_STEPS, help="cap on the steps of a run"
+    )
     p.set_defaults(func=_cmd_reproduce)

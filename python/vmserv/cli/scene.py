@@ -104,7 +104,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     t.add_argument("scene", metavar="SCENE", help=scene_help)
     t.add_argument("--out", required=True, help="output image file (.png)")
-    t.add_argument("--mm-per-pixel", type=number(0.0, above=True), default=4.0, help="resolution (default 4 mm)")
+    t.add_argument(
+        "--mm-per-pixel",
+        type=number(0.0, above=True),
+        default=4.0,
+        help="resolution (default 4 mm)",
+    )
     t.add_argument("--margin", type=number(0.0), default=0.1, help="border around the textures (m)")
     t.set_defaults(func=_cmd_top)
 
@@ -119,8 +124,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     a.add_argument("scene", metavar="SCENE", help=scene_help)
     a.add_argument("--out", required=True, metavar="DIR", help="output directory")
     a.add_argument("--seed", type=integer(0), help="seed of the pose jitter")
-    a.add_argument("--spacing", type=number(0.0, above=True), help="distance between neighbouring views (m)")
-    a.add_argument("--height", type=number(0.0, above=True), help="camera height above the plane (m)")
+    a.add_argument(
+        "--spacing", type=number(0.0, above=True), help="distance between neighbouring views (m)"
+    )
+    a.add_argument(
+        "--height", type=number(0.0, above=True), help="camera height above the plane (m)"
+    )
     a.add_argument("--force", action="store_true", help="replace an existing base in DIR")
     a.add_argument("--quiet", action="store_true", help="no progress bar")
     a.set_defaults(func=_cmd_acquire)

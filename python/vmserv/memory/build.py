@@ -101,6 +101,7 @@ def list_images(source: str | Path) -> tuple[Path, list[Path], list[tuple[str, s
             rejected.append((str(p), "not a regular file"))
     return folder, files, rejected
 
+
 def read_grey(data: bytes, path: Path, camera: dict) -> np.ndarray:
     """Decode image bytes to (H, W) uint8 grey; ValueError with the reason on failure."""
     if len(data) == 0:
@@ -176,11 +177,11 @@ def build_memory(
     else:
         camera = as_camera(camera).to_dict()
     if not files:
+        others = f"; {len(rejected)} entries are not files" if rejected else ""
         raise ValueError(
-            f"memory build: no image file in {folder} (looked for "
-            f"{', '.join(IMAGE_SUFFIXES)}" + (f"; {len(rejected)} entries not files" if rejected
-                                              else "") + ")"
-        )  # fmt: skip
+            f"memory build: no image file in {folder} (looked for {', '.join(IMAGE_SUFFIXES)}"
+            f"{others})"
+        )
     say = report or _log.warning
     rep = BuildReport()
     for path, reason in rejected:

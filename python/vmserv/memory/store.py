@@ -232,9 +232,7 @@ class MemoryStore:
                 f"memory store {self.folder} is damaged (SQLite reports: {'; '.join(problems)})"
                 ": build the memory again into a new folder"
             )
-        tables = {
-            r[0] for r in c.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
-        }
+        tables = {r[0] for r in c.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
         if not tables and self.writable:
             return tables
         missing = [t for t in _TABLES if t not in tables]
@@ -346,7 +344,7 @@ class MemoryStore:
         return state if isinstance(state, dict) else None
 
     def incomplete_message(self) -> str | None:
-        """"this memory's build is incomplete (...): resume it with ..." or None when complete
+        """ "this memory's build is incomplete (...): resume it with ..." or None when complete
         (or when the store records no build state)."""
         st = self.build_state()
         if st is None or st.get("complete", True):

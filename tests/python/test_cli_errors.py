@@ -1,0 +1,228 @@
+"""The command line's error matrix: every command of ``vmserv --help`` with missing, malformed,
+out-of-range and contradictory arguments exits 2 with one line on stderr that names the
+argument (or the file it names), nothing on stdout, and no traceback (``--debug`` lets the
+error through)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from vmserv import cli
+
+#: (argv, a fragment the one error line must hold). Placeholders: {mem} a memory, {img} one of
+#: its images, {base} its image folder, {file} a plain file, {none} a path that does not exist,
+#: {tmp} a scratch folder.
+CASES: list[tuple[str, ...]] = [
+    # vmserv itself
+    ("frobnicate", "argument COMMAND: invalid choice: 'frobnicate'"),
+    ("--verbose --quiet scene", "argument -q/--quiet: not allowed with argument -v/--verbose"),
+    # scene render
+    ("scene render default", "the following arguments are required: --out"),
+    ("scene render default --out {tmp}/r.png", "give the camera pose with --pose"),
+    ("scene render default --pose '1 2 x' --out {tmp}/r.png", "--pose: "),
+    (
+        "scene render default --pose '0 0 1 3.14 0 0' --demo start --out {tmp}/r.png",
+        "give either --pose or --demo, not both",
+    ),
+    ("scene render default --demo middle --out {tmp}/r.png", "argument --demo: invalid choice"),
+    ("scene render default --demo start --out {tmp}/r.xyz", "--out: {tmp}/r.xyz: .xyz is not"),
+    ("scene render default --demo start --out {file}/r.png", "{file}"),
+    ("scene render {none}.yaml --demo start --out {tmp}/r.png", "{none}.yaml"),
+    # scene top
+    ("scene top default", "the following arguments are required: --out"),
+    ("scene top default --out {tmp}/t.xyz", "--out: {tmp}/t.xyz: .xyz is not an image format"),
+    (
+        "scene top default --out {tmp}/t.png --mm-per-pixel 0",
+        "argument --mm-per-pixel: expected a finite number > 0.0, got 0.0",
+    ),
+    ("scene top default --out {tmp}/t.png --mm-per-pixel nan", "argument --mm-per-pixel: "),
+    ("scene top default --out {tmp}/t.png --mm-per-pixel 1e-6", "top view: an image of "),
+    (
+        "scene top default --out {tmp}/t.png --margin -1",
+        "argument --margin: expected a finite number >= 0.0, got -1.0",
+    ),
+    # scene acquire
+    ("scene acquire default", "the following arguments are required: --out"),
+    (
+        "scene acquire default --out {tmp}/b --spacing 1e-6",
+        "acquisition.spacing: 1e-06 m asks for ",
+    ),
+    ("scene acquire default --out {tmp}/b --spacing -1", "argument --spacing: "),
+    ("scene acquire default --out {tmp}/b --height 0", "argument --height: "),
+    (
+        "scene acquire default --out {tmp}/b --seed abc",
+        "argument --seed: expected an integer, got 'abc'",
+    ),
+    # memory build
+    ("memory build {base}", "the following arguments are required: --out"),
+    ("memory build {none} --out {tmp}/m", "image folder not found: {none}"),
+    ("memory build {base} --out {tmp}/m --max-points 0", "argument --max-points: "),
+    (
+        "memory build {base} --out {tmp}/m --min-matches 3",
+        "argument --min-matches: expected an integer >= 4, got 3",
+    ),
+    (
+        "memory build {base} --out {tmp}/m --shortlist-k -1",
+        "argument --shortlist-k: expected an integer >= 1, got -1",
+    ),
+    ("memory build {base} --out {tmp}/m --shortlist-k 0", "argument --shortlist-k: "),
+    ("memory build {base} --out {tmp}/m --pairs some", "argument --pairs: invalid choice"),
+    ("memory build {base} --out {file}/m", "cannot create the memory store {file}/m"),
+    # memory locate
+    ("memory locate {mem}", "the following arguments are required: image"),
+    (
+        "memory locate {mem} {img} --candidates -2",
+        "argument --candidates: expected an integer >= 1, got -2",
+    ),
+    (
+        "memory locate {mem} {img} --k 100000",
+        "argument --k: expected an integer >= 1 and <= 64, got 100000",
+    ),
+    ("memory locate {mem} {img} --k two", "argument --k: expected an integer, got 'two'"),
+    ("memory locate {mem} {img} --top -1", "argument --top: "),
+    ("memory locate {mem} {none}.png", "image: file not found: {none}.png"),
+    ("memory locate {mem} {file}", "image: cannot read {file} as an image"),
+    ("memory locate {none} {img}", "memory store not found: {none}"),
+    ("memory locate {tmp} {img}", "not a memory store (no memory.sqlite): {tmp}"),
+    # memory show
+    ("memory show {mem}", "the following arguments are required: --out"),
+    ("memory show {mem} --out {tmp}/g.png --path {none}.npz", "{none}.npz"),
+    ("memory show {none} --out {tmp}/g.png", "memory store not found: {none}"),
+    # plan
+    ("plan {mem} --initial {img} --out {tmp}/p", "the following arguments are required: --desired"),
+    (
+        "plan {mem} --initial {img} --desired {img} --out {tmp}/p --k -3",
+        "argument --k: expected an integer >= 1 and <= 64, got -3",
+    ),
+    ("plan {mem} --initial {img} --desired {img} --out {tmp}/p --k 100000", "argument --k: "),
+    (
+        "plan {mem} --initial {img} --desired {img} --out {tmp}/p --candidates 0",
+        "argument --candidates: ",
+    ),
+    (
+        "plan {mem} --initial {none}.png --desired {img} --out {tmp}/p",
+        "--initial: file not found: {none}.png",
+    ),
+    ("plan {mem} --initial {img} --desired {file} --out {tmp}/p", "--desired: cannot read"),
+    # servo
+    (
+        "servo default --memory {mem} --goal '0 0 1 0 0 0' --out {tmp}/s",
+        "the following arguments are required: --start",
+    ),
+    (
+        "servo default --memory {mem} --start '0 0 1 3.14 0 0' --out {tmp}/s",
+        "one of the arguments --goal --desired-image is required",
+    ),
+    (
+        "servo default --memory {mem} --start '0 0 1 3.14 0 0' --goal '0 0 1 3.14 0 0' "
+        "--desired-image {img} --out {tmp}/s",
+        "argument --desired-image: not allowed with argument --goal",
+    ),
+    (
+        "servo default --memory {mem} --start '0 0 1 3.14 0 0' --goal '0 0 1 3.14 0 0' "
+        "--out {tmp}/s --max-steps -5",
+        "argument --max-steps: expected an integer >= 1, got -5",
+    ),
+    (
+        "servo default --memory {mem} --start '0 0 1 3.14 0 0' --goal '0 0 1 3.14 0 0' "
+        "--out {tmp}/s --dt 0",
+        "argument --dt: ",
+    ),
+    (
+        "servo default --memory {mem} --start '0 0 1' --goal '0 0 1 3.14 0 0' --out {tmp}/s",
+        "--start: expected 6 numbers",
+    ),
+    (
+        "servo default --memory {mem} --start '0 0 1 3.14 0 0' --goal '0 0 1 3.14 0 0' "
+        "--out {tmp}/s --robot tank",
+        "argument --robot: invalid choice: 'tank'",
+    ),
+    (
+        "servo default --memory {mem} --start '0 0 1 3.14 0 0' --goal '0 0 1 3.14 0 0' "
+        "--out {tmp}/s --method bogus",
+        "argument --method: invalid choice: 'bogus'",
+    ),
+    # demo
+    ("demo --robot tank", "argument --robot: invalid choice: 'tank'"),
+    ("demo --out {file}/demo", "{file}"),
+    # reproduce
+    (
+        "reproduce --max-steps -5 --out {tmp}/r",
+        "argument --max-steps: expected an integer >= 1, got -5",
+    ),
+    ("reproduce --processes 0 --out {tmp}/r", "argument --processes: "),
+    ("reproduce --methods bogus --out {tmp}/r", "argument --methods: invalid choice: 'bogus'"),
+    ("reproduce --seeds one --out {tmp}/r", "argument --seeds: expected an integer"),
+    ("reproduce --rewrite --out {tmp}", "no results.json in {tmp}"),
+]
+
+
+@pytest.fixture
+def places(small_memory, small_base, tmp_path) -> dict[str, str]:
+    (tmp_path / "plain.txt").write_text("a plain file")
+    return {
+        "mem": str(small_memory),
+        "img": str(small_base / "images" / "0002.png"),
+        "base": str(small_base),
+        "file": str(tmp_path / "plain.txt"),
+        "none": str(tmp_path / "missing"),
+        "tmp": str(tmp_path / "scratch"),
+    }
+
+
+def _argv(template: str, places: dict[str, str]) -> list[str]:
+    import shlex
+
+    return [w.format(**places) for w in shlex.split(template)]
+
+
+@pytest.mark.parametrize(("template", "expected"), CASES, ids=[c[0][:60] for c in CASES])
+def test_bad_arguments_give_one_line_and_status_2(places, capsys, template, expected):
+    Path(places["tmp"]).mkdir(exist_ok=True)
+    code = cli.main(_argv(template, places))
+    out, err = capsys.readouterr()
+    assert code == 2, err
+    assert out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "Traceback" not in err and " error: " in lines[0]
+    assert expected.format(**places) in lines[0]
+
+
+def test_every_command_is_in_the_matrix():
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    commands = set(sub.choices)
+    covered = {c[0].split()[0] for c in CASES}
+    assert commands <= covered, commands - covered
+    for group in ("scene", "memory"):
+        inner = next(a for a in sub.choices[group]._actions if a.dest.endswith("_command"))
+        covered_sub = {c[0].split()[1] for c in CASES if c[0].startswith(group + " ")}
+        assert set(inner.choices) <= covered_sub, set(inner.choices) - covered_sub
+
+
+def test_debug_lets_the_error_through_with_its_traceback(places):
+    with pytest.raises(FileNotFoundError, match="memory store not found"):
+        cli.main(["--debug", "memory", "locate", places["none"], places["img"]])
+
+
+def test_an_unexpected_error_is_one_line_with_status_3(monkeypatch, capsys, places):
+    import vmserv.cli.memory as memory_cli
+
+    def broken(*args, **kwargs):
+        raise TypeError("a bug")
+
+    monkeypatch.setattr(memory_cli, "load_grey_image", broken)
+    assert cli.main(["memory", "locate", places["mem"], places["img"]]) == 3
+    err = capsys.readouterr().err
+    assert err == (
+        "vmserv memory locate: error: unexpected TypeError: a bug (vmserv --debug shows the "
+        "traceback)\n"
+    )
+
+
+def test_help_is_not_an_error(capsys):
+    assert cli.main(["plan", "--help"]) == 0
+    assert "usage: vmserv plan" in capsys.readouterr().out
