@@ -292,5 +292,10 @@ def test_damaged_feature_blobs_are_named(mem):
 
 
 def test_sqlite_errors_name_the_store(tmp_path):
-    err = store_module.describe_sqlite_error(tmp_path, sqlite3.OperationalError("disk I/O error"))
+    describe = store_module.describe_sqlite_error
+    err = describe(tmp_path, sqlite3.OperationalError("disk I/O error"))
     assert str(err) == f"memory store {tmp_path}: SQLite error: disk I/O error"
+    err = describe(tmp_path, sqlite3.DatabaseError("database disk image is malformed"))
+    assert str(err).startswith(f"memory store {tmp_path} is damaged (database disk image is")
+    err = describe(tmp_path, sqlite3.IntegrityError("UNIQUE constraint failed: images.name"))
+    assert "damaged" not in str(err) and "UNIQUE constraint failed" in str(err)

@@ -95,12 +95,12 @@ def _array(b: bytes, dtype: str, cols: int) -> np.ndarray:
 def describe_sqlite_error(folder: Path, exc: sqlite3.Error) -> StoreError:
     """The :class:`StoreError` that says what an SQLite error means for the store ``folder``."""
     text = str(exc)
-    if "disk is full" in text or (isinstance(exc, sqlite3.OperationalError) and "full" in text):
+    if "disk is full" in text:
         return StoreError(
             f"memory store {folder}: cannot write, the disk is full ({text}); the last "
             "transaction was rolled back: free some space and run the build again to resume"
         )
-    if isinstance(exc, sqlite3.DatabaseError) and not isinstance(exc, sqlite3.OperationalError):
+    if type(exc) is sqlite3.DatabaseError or "malformed" in text or "not a database" in text:
         return StoreError(
             f"memory store {folder} is damaged ({text}): build the memory again into a new folder"
         )
