@@ -3,6 +3,8 @@
 #include "vmserv/control/interaction.hpp"
 #include "vmserv/control/step_outcome.hpp"
 
+#include <sstream>
+
 namespace vmserv {
 
 ServoFeatures ImageBasedServo::features(int k, const ImagePathData &path, const VisibleSet &visible) {
@@ -27,6 +29,22 @@ ServoFeatures ImageBasedServo::features(int k, const ImagePathData &path, const 
     f.inTarget.row(j) = im.pixels.row(rows[j]);
   }
   return f;
+}
+
+bool ImageBasedServo::target(int k, LawContext &ctx, StepResult &res, ServoFeatures &f) {
+  const ImagePathData &path = ctx.path;
+  res.attracted = k;
+  ctx.focus = {k, k - 1, k == path.last()};
+  f = features(k, path, ctx.visible);
+  const int n = static_cast<int>(f.ids.size());
+  res.numAttracted = static_cast<int>(path.image(k).ids.size());
+  res.numAttractedVisible = n;
+  if (n >= 4)
+    return true;
+  std::ostringstream os;
+  os << "only " << n << " points of target image " << k << " are visible: stopped";
+  res = stopStep(res, ControllerStatus::FeaturesLost, os.str(), ctx.numTracked);
+  return false;
 }
 
 bool ImageBasedServo::compute(int k, const ServoFeatures &f, const Points2 &desired,

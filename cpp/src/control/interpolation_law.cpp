@@ -7,7 +7,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <sstream>
 
 namespace vmserv {
 
@@ -41,17 +40,9 @@ StepResult InterpolationLaw::step(LawContext &ctx, StepResult res) {
   const CameraIntrinsics &cam = path.camera();
   const int N = path.last();
   const int k = m_target;
-  res.attracted = k;
-  ctx.focus = {k, k - 1, k == N};
-  const ServoFeatures f = ImageBasedServo::features(k, path, ctx.visible);
-  const int n = static_cast<int>(f.ids.size());
-  res.numAttracted = static_cast<int>(path.image(k).ids.size());
-  res.numAttractedVisible = n;
-  if (n < 4) {
-    std::ostringstream os;
-    os << "only " << n << " points of target image " << k << " are visible: stopped";
-    return stopStep(res, ControllerStatus::FeaturesLost, os.str(), ctx.numTracked);
-  }
+  ServoFeatures f;
+  if (!ImageBasedServo::target(k, ctx, res, f))
+    return res;
   Points2 desired = f.inTarget, desiredNext = f.inTarget;
   if (!m_reachingTarget) {
     if (!m_motion) {

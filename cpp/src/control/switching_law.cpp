@@ -3,7 +3,6 @@
 #include "vmserv/control/step_outcome.hpp"
 
 #include <algorithm>
-#include <sstream>
 
 namespace vmserv {
 
@@ -20,17 +19,9 @@ StepResult SwitchingLaw::step(LawContext &ctx, StepResult res) {
                              std::min(p.nH, std::max(4, static_cast<int>(path.matchingSet(m_target).size()))))
     ++m_target;
   const int k = m_target;
-  res.attracted = k;
-  ctx.focus = {k, k - 1, k == N};
-  const ServoFeatures f = ImageBasedServo::features(k, path, ctx.visible);
-  const int n = static_cast<int>(f.ids.size());
-  res.numAttracted = static_cast<int>(path.image(k).ids.size());
-  res.numAttractedVisible = n;
-  if (n < 4) {
-    std::ostringstream os;
-    os << "only " << n << " points of target image " << k << " are visible: stopped";
-    return stopStep(res, ControllerStatus::FeaturesLost, os.str(), ctx.numTracked);
-  }
+  ServoFeatures f;
+  if (!ImageBasedServo::target(k, ctx, res, f))
+    return res;
   ViewToImage view;
   if (!m_servo.compute(k, f, f.inTarget, f.inTarget, ctx, res, view))
     return res;

@@ -31,6 +31,10 @@ public:
 
   /** \brief The tracked points of path image \p k inside C_free. */
   static ServoFeatures features(int k, const ImagePathData &path, const VisibleSet &visible);
+  /** \brief Makes path image \p k the target of the step (res.attracted, the focus of the
+   *  reprojection) and collects its features into \p f. Returns false with res stopped
+   *  (FEATURES_LOST) when fewer than 4 of its points are visible. */
+  static bool target(int k, LawContext &ctx, StepResult &res, ServoFeatures &f);
   /** \brief The twist toward the desired features \p desired (now) and \p desiredNext (one period
    *  later), with the view to image \p k (its depth ratios); fills res.twist (unsaturated),
    *  res.conditionNumber and res.potential (the mean feature error [px]), and the view into \p view.
