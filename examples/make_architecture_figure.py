@@ -22,9 +22,9 @@ BOXES = {
     "store": (7.0, 5.2, 2.6, 1.0, "visual memory", "memory.store (SQLite)", OFFLINE),
     "locate": (10.2, 5.2, 3.2, 1.0, "locate + plan", "memory.visual_memory, planning", TASK),
     "path": (10.2, 3.5, 3.2, 1.0, "image path", "memory.image_path", TASK),
-    "geometry": (0.2, 1.6, 2.5, 1.1, "view geometry", "control/view_geometry", ONLINE),
+    "geometry": (0.2, 1.6, 2.5, 1.1, "view geometry", "KLT, control/view_geometry", ONLINE),
     "visibility": (3.0, 1.6, 2.5, 1.1, "visibility", "control/visibility", ONLINE),
-    "selection": (5.8, 1.6, 2.5, 1.1, "set selection", "control/set_selection", ONLINE),
+    "selection": (5.8, 1.6, 2.5, 1.1, "set selection", "control/matching_set_selection", ONLINE),
     "law": (8.6, 1.6, 2.6, 1.1, "law", "potential | final servo\n| comparison laws", ONLINE),
     "robot": (11.6, 1.6, 1.8, 1.1, "robot", "robots.registry", WORLD),
     "camera": (5.0, 0.0, 3.4, 0.9, "camera image", "sim.scene renderer / camera", WORLD),
@@ -109,8 +109,15 @@ def draw(out: Path) -> Path:
             )
         )
         if label:
+            horizontal = sa in ("left", "right") and sb in ("left", "right")
+            x, y = (p[0] + q[0]) / 2, (p[1] + q[1]) / 2
             ax.text(
-                (p[0] + q[0]) / 2 + 0.1, (p[1] + q[1]) / 2 + 0.1, label, fontsize=8, style="italic"
+                x,
+                y + 0.22 if horizontal else y,
+                label,
+                fontsize=8,
+                style="italic",
+                ha="center" if horizontal else "left",
             )
     ax.text(0.2, 6.45, "offline", color="#2060a0", fontsize=9, weight="bold")
     ax.text(10.2, 6.45, "per task", color="#308030", fontsize=9, weight="bold")
