@@ -18,7 +18,8 @@ inline py::array_t<std::uint8_t, py::array::c_style> checkedGreyArray(const py::
   py::array a = toArray(obj, name, "an (H, W) uint8 array");
   if (a.ndim() != 2)
     throw InvalidInput(name + ": expected a grey image of shape (H, W), got shape " + shapeString(a));
-  if (!a.dtype().is(py::dtype::of<std::uint8_t>()))
+  // equal(), not is(): an unpickled or re-created uint8 dtype is another object of the same type
+  if (!a.dtype().equal(py::dtype::of<std::uint8_t>()))
     throw InvalidInput(name + ": expected dtype uint8, got dtype '" + std::string(py::str(a.dtype())) + "'");
   return py::array_t<std::uint8_t, py::array::c_style>::ensure(a);
 }

@@ -199,3 +199,16 @@ def test_tracker_potential_and_saturation_check_their_arguments():
         _core.interaction_matrix(np.zeros((2, 2)), np.ones((2, 1)), 1.0)
     v, s = _core.saturate_twist(np.array([0.3, 0.4, 0.0, 0.0, 0.0, 0.1]), 0.1, 1.0)
     assert s == pytest.approx(0.2) and np.allclose(v, [0.06, 0.08, 0, 0, 0, 0.02])
+
+
+def test_an_unpickled_grey_image_is_accepted_like_the_original():
+    import pickle
+
+    img = (np.arange(48 * 64) % 251).astype(np.uint8).reshape(48, 64)
+    copy = pickle.loads(pickle.dumps(img))
+    tracker = vmserv._core.FeatureTracker()
+    pts = np.array([[20.0, 20.0], [40.0, 30.0]])
+    a = tracker.track(img, pts, img)
+    b = tracker.track(copy, pts, copy)
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
