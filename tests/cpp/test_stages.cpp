@@ -113,6 +113,94 @@ TEST(Visibility, GuidedRefinementFindsTheTruePixel) {
   EXPECT_FALSE(refineByGuidedMatching(path, G, Eigen::Vector2d(2, 2), off, frame, 8, 0.8));
 }
 
+// The same search through OpenCV (warpPerspective of the re-anchored patch, matchTemplate
+// TM_CCOEFF_NORMED, the parabola through the peak): the independent reference of the guided matching.
+bool refineWithOpenCv(const cv::Mat &path, const Eigen::Matrix3d &warp, const Eigen::Vector2d &m,
+                      cv::Point2f &p, const cv::Mat &frame, int radius, double minScore) {
+  const int half = 7, side = 15;
+  const int cx = static_cast<int>(std::lround(p.x)), cy = static_cast<int>(std::lround(p.y));
+  const int x0 = cx - half - radius, y0 = cy - half - radius, roi = side + 2 * radius;
+  if (x0 < 0 || y0 < 0 || x0 + roi > frame.cols || y0 + roi > frame.rows)
+    return false;
+  const Eigen::Vector3d q = warp * Eigen::Vector3d(m.x(), m.y(), 1.0);
+  Eigen::Matrix3d anchor = Eigen::Matrix3d::Identity(), shift = Eigen::Matrix3d::Identity();
+  anchor(0, 2) = cx - q.x() / q.z();
+  anchor(1, 2) = cy - q.y() / q.z();
+  shift(0, 2) = cx - half;
+  shift(1, 2) = cy - half;
+  const Eigen::Matrix3d M = (anchor * warp).inverse() * shift;
+  cv::Mat Mcv(3, 3, CV_64F), templ, score;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c)
+      Mcv.at<double>(r, c) = M(r, c);
+  cv::warpPerspective(path, templ, Mcv, cv::Size(side, side), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
+                      cv::BORDER_CONSTANT, cv::Scalar(0));
+  cv::matchTemplate(frame(cv::Rect(x0, y0, roi, roi)), templ, score, cv::TM_CCOEFF_NORMED);
+  double best;
+  cv::Point at;
+  cv::minMaxLoc(score, nullptr, &best, nullptr, &at);
+  if (!(best >= minScore))
+    return false;
+  auto peak = [](float a, float b, float c) {
+    const float den = a - 2.0f * b + c;
+    return std::abs(den) > 1e-6f ? std::clamp(0.5f * (a - c) / den, -0.5f, 0.5f) : 0.0f;
+  };
+  float dx = 0.0f, dy = 0.0f;
+  if (at.x > 0 && at.x < score.cols - 1)
+    dx = peak(score.at<float>(at.y, at.x - 1), score.at<float>(at.y, at.x), score.at<float>(at.y, at.x + 1));
+  if (at.y > 0 && at.y < score.rows - 1)
+    dy = peak(score.at<float>(at.y - 1, at.x), score.at<float>(at.y, at.x), score.at<float>(at.y + 1, at.x));
+  p = cv::Point2f(static_cast<float>(cx + at.x - radius) + dx, static_cast<float>(cy + at.y - radius) + dy);
+  return true;
+}
+
+TEST(Visibility, GuidedRefinementAgreesWithOpenCvsWarpAndTemplateMatching) {
+  cv::RNG rng(11);
+  cv::Mat noise(480, 640, CV_32F), path;
+  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
+  cv::GaussianBlur(noise, noise, cv::Size(0, 0), 2.5);
+  noise.convertTo(path, CV_8U);
+  std::vector<double> apart, off;
+  for (int trial = 0; trial < 60; ++trial) {
+    // a perspective warp near the identity: rotation, scale, shear, a little projective part
+    const double a = rng.uniform(-0.3, 0.3), s = rng.uniform(0.85, 1.2);
+    Eigen::Matrix3d G;
+    G << s * std::cos(a), -s * std::sin(a) + rng.uniform(-0.05, 0.05), rng.uniform(-20.0, 20.0),
+        s * std::sin(a), s * std::cos(a), rng.uniform(-20.0, 20.0), rng.uniform(-2e-4, 2e-4),
+        rng.uniform(-2e-4, 2e-4), 1.0;
+    cv::Mat Gcv(3, 3, CV_64F), frame;
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c)
+        Gcv.at<double>(r, c) = G(r, c);
+    cv::warpPerspective(path, frame, Gcv, path.size(), cv::INTER_LINEAR);
+    const Eigen::Vector2d m(rng.uniform(200.0, 440.0), rng.uniform(150.0, 330.0));
+    const Eigen::Vector3d t = G * Eigen::Vector3d(m.x(), m.y(), 1.0);
+    const cv::Point2f truth(static_cast<float>(t.x() / t.z()), static_cast<float>(t.y() / t.z()));
+    const int radius = trial % 2 ? 3 : 8; // the final stage's and the reprojection's searches
+    const double reach = radius - 1.5;    // the peak stays inside the window
+    const cv::Point2f guess(truth.x + static_cast<float>(rng.uniform(-reach, reach)),
+                            truth.y + static_cast<float>(rng.uniform(-reach, reach)));
+    cv::Point2f ours = guess, theirs = guess;
+    const bool okOurs = refineByGuidedMatching(path, G, m, ours, frame, radius, 0.8);
+    const bool okTheirs = refineWithOpenCv(path, G, m, theirs, frame, radius, 0.8);
+    EXPECT_EQ(okOurs, okTheirs) << "trial " << trial;
+    if (!(okOurs && okTheirs))
+      continue;
+    apart.push_back(cv::norm(ours - theirs));
+    off.push_back(cv::norm(ours - truth));
+  }
+  ASSERT_GE(apart.size(), 50u); // the warps are mild: nearly every point is found
+  auto median = [](std::vector<double> v) {
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  // OpenCV samples the warp on a 1/32-pixel grid and scores in float: a few hundredths apart
+  EXPECT_LT(median(apart), 0.03);
+  EXPECT_LT(*std::max_element(apart.begin(), apart.end()), 0.25);
+  EXPECT_LT(median(off), 0.15);
+  EXPECT_LT(*std::max_element(off.begin(), off.end()), 0.35);
+}
+
 TEST(MatchingSetSelection, IStarAndTheAttractedSetOnConstructedVisibility) {
   const test::SyntheticPath sp = makePath();
   const ImagePathData &path = sp.path;
