@@ -21,5 +21,6 @@ PYBIND11_MODULE(_core, m) {
   vmserv::bind::bindTypes(m);
   vmserv::bind::bindGeometry(m);
   vmserv::bind::bindScene(m);
+  vmserv::bind::bindScene3d(m);
   vmserv::bind::bindController(m);
 }

@@ -1,0 +1,284 @@
+#include "vmserv/sim/scene3d_renderer.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <sstream>
+
+namespace vmserv {
+
+struct Scene3dRenderer::Texture {
+  TextureCorners corners; // outer corners, as given
+  // Texel coordinates of a plane point P: column c = (P - tl).Eu - 1/2, row r = (P - tl).Ev - 1/2,
+  // so that texel (r, c) of the image has its centre at integer (r, c).
+  Eigen::Vector3d tl, Eu, Ev;
+  Eigen::Vector3d normal;    // unit, toward the side from which the texture is seen
+  double w = 0.0, h = 0.0;   // texels
+  int stride = 0;            // row length of the padded texture
+  std::vector<float> padded; // the image with kPadTexels replicated texels on every side
+};
+
+namespace {
+
+constexpr double kPlaneTolerance = 1e-9;
+constexpr double kShapeTolerance = 1e-6;
+constexpr double kNearDepth = 1e-6; // clipping distance of the projected outline (m)
+constexpr float kSameDepth = 1e-5f; // relative inverse-depth difference taken as equal
+
+void checkCorners(const TextureCorners &c) {
+  requireFinite(c, "corners_world");
+  const Eigen::Vector3d tl = c.row(0), tr = c.row(1), br = c.row(2), bl = c.row(3);
+  const Eigen::Vector3d eu = tr - tl, ev = bl - tl;
+  const double lu = eu.norm(), lv = ev.norm();
+  if (!(lu > 0.0) || !(lv > 0.0))
+    throw InvalidInput("corners_world: the texture has zero width or height");
+  const double scale = std::max(lu, lv);
+  if ((br - (tl + eu + ev)).norm() > kShapeTolerance * scale)
+    throw InvalidInput("corners_world: the corners do not form a parallelogram "
+                       "(expected the order top-left, top-right, bottom-right, bottom-left)");
+  if (std::abs(eu.dot(ev)) > kShapeTolerance * lu * lv)
+    throw InvalidInput("corners_world: the corners do not form a rectangle (edges not perpendicular)");
+}
+
+/** Lies on z = 0 and faces +z: what SceneRenderer accepts. */
+bool onTheFloor(const TextureCorners &c) {
+  for (int k = 0; k < 4; ++k)
+    if (std::abs(c(k, 2)) > kPlaneTolerance)
+      return false;
+  const Eigen::Vector3d eu = c.row(1) - c.row(0), ev = c.row(3) - c.row(0);
+  return ev.cross(eu).z() > 0.0;
+}
+
+using Polygon = std::vector<Eigen::Vector3d>;
+
+/** The part of a convex polygon (camera frame) with z >= kNearDepth (Sutherland-Hodgman). */
+Polygon clipNear(const Polygon &in) {
+  Polygon out;
+  for (std::size_t k = 0; k < in.size(); ++k) {
+    const Eigen::Vector3d &a = in[k], &b = in[(k + 1) % in.size()];
+    const bool aIn = a.z() >= kNearDepth, bIn = b.z() >= kNearDepth;
+    if (aIn)
+      out.push_back(a);
+    if (aIn != bIn)
+      out.push_back(a + (kNearDepth - a.z()) / (b.z() - a.z()) * (b - a));
+  }
+  return out;
+}
+
+} // namespace
+
+TextureCorners textureCornersFromPose(const Pose &wMt, double width, double height) {
+  requireRigid(wMt, "wMt");
+  if (!std::isfinite(width) || !(width > 0.0) || !std::isfinite(height) || !(height > 0.0)) {
+    std::ostringstream os;
+    os << "size: expected a finite positive width and height (m), got " << width << " x " << height;
+    throw InvalidInput(os.str());
+  }
+  const double local[4][2] = {
+      {-width / 2, height / 2}, {width / 2, height / 2}, {width / 2, -height / 2}, {-width / 2, -height / 2}};
+  TextureCorners out;
+  for (int k = 0; k < 4; ++k)
+    out.row(k) = (wMt.topLeftCorner<3, 3>() * Eigen::Vector3d(local[k][0], local[k][1], 0.0) +
+                  wMt.topRightCorner<3, 1>())
+                     .transpose();
+  return out;
+}
+
+Scene3dRenderer::Scene3dRenderer()
+    : m_mutex(std::make_unique<std::mutex>()) {}
+Scene3dRenderer::~Scene3dRenderer() = default;
+Scene3dRenderer::Scene3dRenderer(Scene3dRenderer &&) noexcept = default;
+Scene3dRenderer &Scene3dRenderer::operator=(Scene3dRenderer &&) noexcept = default;
+
+void Scene3dRenderer::setBackground(std::uint8_t level) {
+  std::lock_guard<std::mutex> lock(*m_mutex);
+  m_background = level;
+  m_planar.setBackground(level);
+}
+
+std::size_t Scene3dRenderer::addTexture(const vpImage<unsigned char> &image,
+                                        const TextureCorners &cornersWorld) {
+  if (image.getWidth() < 2 || image.getHeight() < 2) {
+    std::ostringstream os;
+    os << "image: a texture needs at least 2x2 texels, got " << image.getHeight() << "x" << image.getWidth();
+    throw InvalidInput(os.str());
+  }
+  checkCorners(cornersWorld);
+  const int w = static_cast<int>(image.getWidth()), h = static_cast<int>(image.getHeight()), p = kPadTexels;
+  auto tex = std::make_unique<Texture>();
+  tex->corners = cornersWorld;
+  const Eigen::Vector3d tl = cornersWorld.row(0).transpose();
+  const Eigen::Vector3d eu = (cornersWorld.row(1) - cornersWorld.row(0)).transpose() / w;
+  const Eigen::Vector3d ev = (cornersWorld.row(3) - cornersWorld.row(0)).transpose() / h;
+  tex->tl = tl;
+  tex->Eu = eu / eu.squaredNorm();
+  tex->Ev = ev / ev.squaredNorm();
+  tex->normal = ev.cross(eu).normalized();
+  tex->w = w;
+  tex->h = h;
+  tex->stride = w + 2 * p;
+  tex->padded.resize(static_cast<std::size_t>(tex->stride) * (h + 2 * p));
+  for (int i = 0; i < h + 2 * p; ++i) {
+    const int si = std::clamp(i - p, 0, h - 1);
+    for (int j = 0; j < tex->stride; ++j)
+      tex->padded[static_cast<std::size_t>(i) * tex->stride + j] = image[si][std::clamp(j - p, 0, w - 1)];
+  }
+
+  std::lock_guard<std::mutex> lock(*m_mutex);
+  if (m_planarCount == m_textures.size() && onTheFloor(cornersWorld)) {
+    m_planar.addTexture(image, cornersWorld);
+    ++m_planarCount;
+  }
+  m_textures.push_back(std::move(tex));
+  return m_textures.size() - 1;
+}
+
+const TextureCorners &Scene3dRenderer::textureCorners(std::size_t index) const {
+  if (index >= m_textures.size()) {
+    std::ostringstream os;
+    os << "index: texture " << index << " does not exist (" << m_textures.size() << " textures)";
+    throw InvalidInput(os.str());
+  }
+  return m_textures[index]->corners;
+}
+
+vpImage<unsigned char> Scene3dRenderer::render(const Pose &wMc, const CameraIntrinsics &cam) const {
+  vpImage<unsigned char> out;
+  render(wMc, cam, out);
+  return out;
+}
+
+void Scene3dRenderer::render(const Pose &wMc, const CameraIntrinsics &cam, vpImage<unsigned char> &out,
+                             vpImage<int> *labels) const {
+  cam.validate();
+  const Pose M = fromVisp(toVisp(wMc, "wMc"));
+  std::lock_guard<std::mutex> lock(*m_mutex);
+  if (!isPlanar()) {
+    renderDepthTested(M, cam, out, labels);
+    return;
+  }
+  m_planar.render(wMc, cam, out);
+  if (labels)
+    renderDepthTested(M, cam, m_scratch, labels);
+}
+
+void Scene3dRenderer::renderDepthTested(const Pose &M, const CameraIntrinsics &cam,
+                                        vpImage<unsigned char> &out, vpImage<int> *labels) const {
+  const int W = cam.width, H = cam.height;
+  if (out.getWidth() != static_cast<unsigned int>(W) || out.getHeight() != static_cast<unsigned int>(H))
+    out.resize(static_cast<unsigned int>(H), static_cast<unsigned int>(W));
+  out = m_background;
+  if (labels) {
+    if (labels->getWidth() != static_cast<unsigned int>(W) ||
+        labels->getHeight() != static_cast<unsigned int>(H))
+      labels->resize(static_cast<unsigned int>(H), static_cast<unsigned int>(W));
+    *labels = -1;
+  }
+  m_inverseDepth.assign(static_cast<std::size_t>(W) * H, 0.0f);
+
+  const Eigen::Matrix3d R = M.topLeftCorner<3, 3>();
+  const Eigen::Vector3d centre = M.topRightCorner<3, 1>();
+  // The world ray of pixel (j, i) is e0 + i ey + j ex (camera z component 1): along a row, every
+  // dot product of it is affine in j.
+  const Eigen::Vector3d ex = R.col(0) / cam.px, ey = R.col(1) / cam.py;
+  const Eigen::Vector3d e0 = R.col(2) - cam.u0 * ex - cam.v0 * ey;
+  std::vector<double> spanLo(static_cast<std::size_t>(H)), spanHi(static_cast<std::size_t>(H));
+
+  for (std::size_t k = 0; k < m_textures.size(); ++k) {
+    const Texture &tex = *m_textures[k];
+    // Signed distance of the camera centre from the plane: its back (or its edge) faces us.
+    const double dist = tex.normal.dot(centre - tex.tl);
+    if (!(dist > kPlaneTolerance))
+      continue;
+    // The texture's outline grown by one texel (its antialiased border), in the camera frame,
+    // clipped where it passes behind the camera, then projected.
+    const Eigen::Vector3d du = (tex.corners.row(1) - tex.corners.row(0)).transpose() / tex.w;
+    const Eigen::Vector3d dv = (tex.corners.row(3) - tex.corners.row(0)).transpose() / tex.h;
+    Polygon outline;
+    for (int q = 0; q < 4; ++q) {
+      const double su = (q == 1 || q == 2) ? 1.0 : -1.0, sv = (q >= 2) ? 1.0 : -1.0;
+      const Eigen::Vector3d P = tex.corners.row(q).transpose() + su * du + sv * dv;
+      outline.push_back(R.transpose() * (P - centre));
+    }
+    outline = clipNear(outline);
+    if (outline.size() < 3)
+      continue; // entirely behind the camera
+    std::vector<Eigen::Vector2d> poly;
+    double vmin = 1e300, vmax = -1e300;
+    for (const auto &X : outline) {
+      poly.emplace_back(cam.px * X.x() / X.z() + cam.u0, cam.py * X.y() / X.z() + cam.v0);
+      vmin = std::min(vmin, poly.back().y()), vmax = std::max(vmax, poly.back().y());
+    }
+    const int i0 = static_cast<int>(std::max(0.0, std::floor(vmin) - 1.0));
+    const int i1 = static_cast<int>(std::min(H - 1.0, std::ceil(vmax) + 1.0));
+    if (i0 > i1)
+      continue;
+    // Span of each row: where the row's centre line crosses the (convex) projected outline.
+    for (int i = i0; i <= i1; ++i)
+      spanLo[i] = 1e300, spanHi[i] = -1e300;
+    for (std::size_t e = 0; e < poly.size(); ++e) {
+      const Eigen::Vector2d &a = poly[e], &b = poly[(e + 1) % poly.size()];
+      const double ya = std::min(a.y(), b.y()), yb = std::max(a.y(), b.y());
+      const int r0 = static_cast<int>(std::max<double>(i0, std::ceil(ya - 1.0)));
+      const int r1 = static_cast<int>(std::min<double>(i1, std::floor(yb + 1.0)));
+      for (int i = r0; i <= r1; ++i) {
+        const double y = std::clamp(static_cast<double>(i), ya, yb);
+        const double x = (b.y() == a.y()) ? a.x() : a.x() + (y - a.y()) / (b.y() - a.y()) * (b.x() - a.x());
+        const double xl = (b.y() == a.y()) ? std::min(a.x(), b.x()) : x;
+        const double xr = (b.y() == a.y()) ? std::max(a.x(), b.x()) : x;
+        spanLo[i] = std::min(spanLo[i], xl), spanHi[i] = std::max(spanHi[i], xr);
+      }
+    }
+
+    const double c0 = (centre - tex.tl).dot(tex.Eu) - 0.5, r0 = (centre - tex.tl).dot(tex.Ev) - 0.5;
+    const double exn = ex.dot(tex.normal), exu = ex.dot(tex.Eu), exv = ex.dot(tex.Ev);
+    const double w = tex.w, h = tex.h, invDist = 1.0 / dist;
+    const float *texels = tex.padded.data();
+    const int stride = tex.stride, p = kPadTexels;
+    const int label = static_cast<int>(k);
+    for (int i = i0; i <= i1; ++i) {
+      if (!(spanLo[i] <= spanHi[i]))
+        continue;
+      const int j0 = static_cast<int>(std::max(0.0, std::floor(spanLo[i]) - 1.0));
+      const int j1 = static_cast<int>(std::min(W - 1.0, std::ceil(spanHi[i]) + 1.0));
+      const Eigen::Vector3d rowRay = e0 + i * ey;
+      const double rn = rowRay.dot(tex.normal), ru = rowRay.dot(tex.Eu), rv = rowRay.dot(tex.Ev);
+      unsigned char *o = out[i];
+      float *zb = m_inverseDepth.data() + static_cast<std::size_t>(i) * W;
+      int *lab = labels ? (*labels)[i] : nullptr;
+      for (int j = j0; j <= j1; ++j) {
+        const double nd = rn + j * exn;
+        if (!(nd < 0.0))
+          continue; // the ray meets the plane behind the camera, or not at all
+        const float invDepth = static_cast<float>(-nd * invDist);
+        if (invDepth < zb[j] * (1.0f - kSameDepth))
+          continue; // hidden by a nearer surface
+        const double lambda = -dist / nd;
+        const double c = c0 + lambda * (ru + j * exu), r = r0 + lambda * (rv + j * exv);
+        // Coverage: the bilinear interpolation of 1 on the texels and 0 around them.
+        const double fc = std::min(std::clamp(c + 1.0, 0.0, 1.0), std::clamp(w - c, 0.0, 1.0));
+        const double fr = std::min(std::clamp(r + 1.0, 0.0, 1.0), std::clamp(h - r, 0.0, 1.0));
+        const double a = fc * fr;
+        if (!(a > 0.0))
+          continue;
+        const double x = c + p, y = r + p; // in the padded texture, within [p - 1, w + p]
+        const int xi = static_cast<int>(x), yi = static_cast<int>(y);
+        const float ax = static_cast<float>(x - xi), ay = static_cast<float>(y - yi);
+        const float *t0 = texels + static_cast<std::ptrdiff_t>(yi) * stride + xi, *t1 = t0 + stride;
+        const float top = t0[0] + ax * (t0[1] - t0[0]), bottom = t1[0] + ax * (t1[1] - t1[0]);
+        const float value = top + ay * (bottom - top);
+        if (a >= 1.0)
+          o[j] = static_cast<unsigned char>(value + 0.5f);
+        else
+          o[j] = static_cast<unsigned char>(a * value + (1.0 - a) * o[j] + 0.5);
+        if (a >= 0.5) {
+          zb[j] = invDepth;
+          if (lab)
+            lab[j] = label;
+        }
+      }
+    }
+  }
+}
+
+} // namespace vmserv
