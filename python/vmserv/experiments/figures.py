@@ -6,6 +6,7 @@
   image plane along a run, from the controller's own homographies (Fig. 6).
 - :func:`plot_trajectories_2d`: camera XY trajectories of runs over the scene (Figs. 7 and 8).
 - :func:`plot_camera_path_3d`: the camera's 3D path over the scene with the path images' poses.
+- :func:`plot_scene_3d`: a 3D scene: its photographs as textured quads, base views, start, goal.
 
 Homographies are pixel collineations in the path's convention: ``collineations[i]`` = iG_{i+1}
 with p_i ~ iG_{i+1} p_{i+1}; the composed 0G_k = 0G_1 1G_2 ... (k-1)G_k maps image k onto image 0.
@@ -27,6 +28,7 @@ __all__ = [
     "plot_camera_path_3d",
     "plot_principal_point_trajectory",
     "plot_reprojection_on_first_image",
+    "plot_scene_3d",
     "plot_trajectories_2d",
     "transfer",
 ]
@@ -358,6 +360,87 @@ def plot_camera_path_3d(
     ax.set_zlabel("z (m)", fontsize=7)
     ax.tick_params(labelsize=6)
     ax.legend(loc="upper left", fontsize=7)
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    return _save(fig, out_png, dpi)
+
+
+def plot_scene_3d(
+    scene: Any,
+    out_png: str | Path,
+    base_poses: Sequence[np.ndarray] = (),
+    *,
+    start: np.ndarray | None = None,
+    goal: np.ndarray | None = None,
+    texels: int = 40,
+    title: str = "",
+    dpi: int = 110,
+) -> Path:
+    """A 3D scene in 3D: each photograph a quad coloured by its image (``texels`` x ``texels``
+    cells, grey levels), the base views as frustums, the start and the goal.
+
+    Parameters
+    ----------
+    scene : Scene; its textures' ``corners`` (4, 3) and ``image`` (H, W) uint8 are drawn
+    base_poses : camera poses wMc (4, 4) of the image base, drawn in orange
+    start, goal : optional (4, 4) poses wMc, drawn in green and red
+    """
+    import cv2
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    plt = _pyplot()
+    fig = plt.figure(figsize=(7.2, 5.4))
+    # One collection for every cell of every photograph, so that matplotlib sorts them by depth
+    # together; the cameras are drawn over them.
+    ax = fig.add_subplot(111, projection="3d", computed_zorder=False)
+    pts = [np.zeros((0, 3))]
+    n = max(2, int(texels))
+    s = np.linspace(0.0, 1.0, n + 1)
+    cells, colours = [], []
+    for t in scene.textures:
+        c = np.asarray(t.corners, dtype=float)
+        grid = c[0] + s[None, :, None] * (c[1] - c[0]) + s[:, None, None] * (c[3] - c[0])
+        quads = np.stack([grid[:-1, :-1], grid[:-1, 1:], grid[1:, 1:], grid[1:, :-1]], axis=2)
+        cells.append(quads.reshape(-1, 4, 3))
+        grey = cv2.resize(t.image, (n, n), interpolation=cv2.INTER_AREA).reshape(-1) / 255.0
+        colours.append(np.column_stack([grey, grey, grey, np.ones_like(grey)]))
+        pts.append(c)
+    if cells:
+        ax.add_collection3d(
+            Poly3DCollection(
+                np.concatenate(cells),
+                facecolors=np.concatenate(colours),
+                edgecolors="face",
+                linewidths=0.3,
+                zorder=1,
+            )
+        )
+    size = 0.08
+    for m in base_poses:
+        m = np.asarray(m, dtype=float)
+        _draw_frustum(ax, m, size, "tab:orange")
+        pts.append(m[None, :3, 3])
+    if len(base_poses):
+        ax.plot([], [], color="tab:orange", label=f"base views ({len(base_poses)})")
+    for pose, colour, name in ((start, "tab:green", "start"), (goal, "tab:red", "goal")):
+        if pose is not None:
+            m = np.asarray(pose, dtype=float)
+            _draw_frustum(ax, m, size * 1.5, colour, lw=1.4)
+            ax.plot([], [], color=colour, label=name)
+            pts.append(m[None, :3, 3])
+    allp = np.vstack(pts)
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_zlim(lo[2], hi[2])
+    ax.set_box_aspect(np.maximum(hi - lo, 1e-3))
+    ax.view_init(elev=30, azim=-70)
+    ax.set_xlabel("x (m)", fontsize=7)
+    ax.set_ylabel("y (m)", fontsize=7)
+    ax.set_zlabel("z (m)", fontsize=7)
+    ax.tick_params(labelsize=6)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper left", fontsize=7)
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
     return _save(fig, out_png, dpi)

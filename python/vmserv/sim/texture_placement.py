@@ -22,9 +22,7 @@ from vmserv.geometry.poses import pose_from_vector
 __all__ = ["floor_corners", "floor_pose_vector", "is_floor_pose", "texture_corners"]
 
 
-def floor_corners(
-    center: Sequence[float], width: float, height: float, yaw: float
-) -> np.ndarray:
+def floor_corners(center: Sequence[float], width: float, height: float, yaw: float) -> np.ndarray:
     """(4, 3) corners of a photograph lying face up on z = 0, turned by ``yaw`` (radians,
     counter-clockwise seen from above) about its centre ``(x, y)``."""
     local = np.array(
