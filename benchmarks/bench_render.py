@@ -1,4 +1,9 @@
-"""Render time of the planar scene simulator (prints figures; asserts nothing).
+"""Render time of the scene simulator, floor and 3D scenes (prints figures; asserts nothing).
+
+The 3D part renders the shipped 'room' scene (ten photographs on a floor, three walls and a
+box) from its base views, and for comparison times cv2.warpPerspective alone over each texture's
+projected bounding box: the warping step of the other design considered (warp each texture,
+then a masked per-pixel depth test), a lower bound of its cost.
 
 python benchmarks/bench_render.py [--repeat 50]
 """
@@ -8,11 +13,13 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from pathlib import Path
 
 import numpy as np
 
 import vmserv
 from vmserv.geometry.poses import look_down_pose
+from vmserv.sim.acquisition import AcquisitionSettings, plan_views
 from vmserv.sim.scene import Scene
 
 
@@ -24,6 +31,88 @@ def median_ms(fn, repeat: int) -> tuple[float, float]:
         fn()
         times.append((time.perf_counter() - t) * 1000.0)
     return statistics.median(times), max(times)
+
+
+def warp_lower_bound(scene: Scene, wMc: np.ndarray) -> list:
+    """One call per texture in front of the camera: (texture, 3x3 pixel -> texel homography,
+    bounding box (x0, y0, w, h)); the whole image when a corner is behind the camera."""
+
+    cam = scene.camera
+    K = np.array([[cam.px, 0, cam.u0], [0, cam.py, cam.v0], [0, 0, 1.0]])
+    R, centre = wMc[:3, :3], wMc[:3, 3]
+    calls = []
+    for t in scene.textures:
+        tl, tr, bl = t.corners[0], t.corners[1], t.corners[3]
+        h, w = t.image.shape
+        eu, ev = (tr - tl) / w, (bl - tl) / h
+        Eu, Ev = eu / (eu @ eu), ev / (ev @ ev)
+        n = np.cross(ev, eu)
+        n /= np.linalg.norm(n)
+        dist = n @ (centre - tl)
+        if dist <= 0:
+            continue  # its back faces the camera
+        c0, r0 = (centre - tl) @ Eu - 0.5, (centre - tl) @ Ev - 0.5
+        rows = np.array([c0 * n - dist * Eu, r0 * n - dist * Ev, n])
+        G = rows @ R @ np.linalg.inv(K)  # pixel (u, v, 1) -> texel (c, r, 1), up to scale
+        pc = (t.corners - centre) @ R
+        if np.all(pc[:, 2] <= 0):
+            continue
+        box = (0, 0, cam.width, cam.height)
+        if np.all(pc[:, 2] > 1e-3):
+            uv = pc[:, :2] / pc[:, 2:] * [cam.px, cam.py] + [cam.u0, cam.v0]
+            lo = np.clip(np.floor(uv.min(axis=0)), 0, [cam.width, cam.height]).astype(int)
+            hi = np.clip(np.ceil(uv.max(axis=0)) + 1, 0, [cam.width, cam.height]).astype(int)
+            box = (lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1])
+        if box[2] > 0 and box[3] > 0:
+            T = np.array([[1.0, 0, box[0]], [0, 1, box[1]], [0, 0, 1]])
+            calls.append((t.image, G @ T, box))
+    return calls
+
+
+def bench_3d(repeat: int) -> None:
+    import cv2
+
+    scene = Scene.load(ROOM)
+    cam = scene.camera
+    base = plan_views(scene, AcquisitionSettings.from_dict(scene.acquisition))
+    views = [scene.demo["start"], scene.demo["goal"], *(v.wMc for v in base)]
+    print(
+        f"room scene (3D): {len(scene.textures)} textures, camera {cam.width}x{cam.height}, "
+        f"{len(views)} views (demo start, goal, base views)"
+    )
+    times, warps = [], []
+    for wMc in views:
+        med, _ = median_ms(lambda w=wMc: scene.render(w), max(5, repeat // 5))
+        times.append(med)
+        calls = warp_lower_bound(scene, wMc)
+
+        def warp_all(calls=calls) -> None:
+            for img, G, (_, _, w, h) in calls:
+                cv2.warpPerspective(
+                    img,
+                    G,
+                    (w, h),
+                    flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                    borderMode=cv2.BORDER_REPLICATE,
+                )
+
+        warps.append(median_ms(warp_all, max(5, repeat // 5))[0])
+    med = statistics.median(times)
+    print(
+        f"  render, depth-tested loop: {med:6.2f} ms median over the views "
+        f"({1000.0 / med:.0f} frames/s), worst view {max(times):6.2f} ms "
+        f"({1000.0 / max(times):.0f} frames/s)"
+    )
+    print(
+        f"  cv2.warpPerspective alone over the textures' bounding boxes: "
+        f"{statistics.median(warps):6.2f} ms median, worst {max(warps):6.2f} ms"
+    )
+    wMc = views[0]
+    med, _ = median_ms(lambda: scene.coverage(wMc), repeat)
+    print(f"  textured fraction of a view (32x24 label grid): {med:6.3f} ms")
+
+
+ROOM = Path(vmserv.__file__).resolve().parent / "data" / "scenes" / "room" / "scene.yaml"
 
 
 def main() -> None:
@@ -56,6 +145,7 @@ def main() -> None:
     for _ in range(n):
         camera.apply_twist(twist, 0.01)
     print(f"SimulatedCamera.apply_twist: {(time.perf_counter() - t) / n * 1e6:.1f} us per call")
+    bench_3d(args.repeat)
 
 
 if __name__ == "__main__":
