@@ -201,6 +201,44 @@ TEST(Scene3dRenderer, TexturesBehindOrPartlyBehindTheCamera) {
   EXPECT_GT(checked, 1000);
 }
 
+TEST(Scene3dRenderer, LabelsOfAFloorSceneLeaveItsImageAndShowTheLaterOfOverlaps) {
+  // Two overlapping floor textures: coplanar, so the one added later is seen, by both paths.
+  CameraIntrinsics cam;
+  const TextureCorners first = textureCornersFromPose(poseOf(0.0, 0.0, 0, 0, 0, 0), 0.3, 0.3);
+  const TextureCorners second = textureCornersFromPose(poseOf(0.1, 0.0, 0, 0, 0, 0), 0.3, 0.3);
+  const Pose wMc = toEigen(downPose(0.05, 0.0, 0.8));
+  Scene3dRenderer floor, lifted;
+  floor.setBackground(kBackground);
+  lifted.setBackground(kBackground);
+  floor.addTexture(vpImage<unsigned char>(100, 100, 200), first);
+  floor.addTexture(vpImage<unsigned char>(100, 100, 60), second);
+  ASSERT_TRUE(floor.isPlanar());
+  // The same two, both 5 cm above the floor: the depth-tested path, the second still on top.
+  TextureCorners firstUp = first, secondUp = second;
+  firstUp.col(2).setConstant(0.05);
+  secondUp.col(2).setConstant(0.05);
+  lifted.addTexture(vpImage<unsigned char>(100, 100, 200), firstUp);
+  lifted.addTexture(vpImage<unsigned char>(100, 100, 60), secondUp);
+  ASSERT_FALSE(lifted.isPlanar());
+  const vpImage<unsigned char> plain = floor.render(wMc, cam);
+  vpImage<unsigned char> image;
+  vpImage<int> labels;
+  floor.render(wMc, cam, image, &labels);
+  EXPECT_EQ(std::memcmp(plain.bitmap, image.bitmap, plain.getSize()), 0);
+  // World x = 0.1 (both textures) is seen at u = 320 + 600 * 0.05 / 0.8; x = -0.1 (first only).
+  const int both = 320 + static_cast<int>(std::lround(600 * 0.05 / 0.8));
+  const int firstOnly = 320 - static_cast<int>(std::lround(600 * 0.15 / 0.8));
+  EXPECT_EQ(image[240][both], 60);
+  EXPECT_EQ(labels[240][both], 1);
+  EXPECT_EQ(labels[240][firstOnly], 0);
+  EXPECT_EQ(labels[20][20], -1);
+  vpImage<int> liftedLabels;
+  lifted.render(wMc, cam, image, &liftedLabels);
+  EXPECT_EQ(image[240][both], 60);
+  EXPECT_EQ(liftedLabels[240][both], 1);
+  EXPECT_EQ(image[240][firstOnly], 200);
+}
+
 TEST(Scene3dRenderer, RejectsBadInput) {
   Scene3dRenderer r;
   TextureCorners skewed = textureCornersFromPose(poseOf(0, 0, 1, 0.3, 0.2, 0), 0.2, 0.1);
