@@ -15,7 +15,7 @@ struct Scene3dRenderer::Texture {
   Eigen::Vector3d normal;    // unit, toward the side from which the texture is seen
   double w = 0.0, h = 0.0;   // texels
   int stride = 0;            // row length of the padded texture
-  std::vector<float> padded; // the image with kPadTexels replicated texels on every side
+  std::vector<unsigned char> padded; // the image with kPadTexels replicated texels on every side
 };
 
 namespace {
@@ -233,7 +233,7 @@ void Scene3dRenderer::renderDepthTested(const Pose &M, const CameraIntrinsics &c
     const double c0 = (centre - tex.tl).dot(tex.Eu) - 0.5, r0 = (centre - tex.tl).dot(tex.Ev) - 0.5;
     const double exn = ex.dot(tex.normal), exu = ex.dot(tex.Eu), exv = ex.dot(tex.Ev);
     const double w = tex.w, h = tex.h, invDist = 1.0 / dist;
-    const float *texels = tex.padded.data();
+    const unsigned char *texels = tex.padded.data();
     const int stride = tex.stride, p = kPadTexels;
     const int label = static_cast<int>(k);
     for (int i = i0; i <= i1; ++i) {
@@ -264,8 +264,9 @@ void Scene3dRenderer::renderDepthTested(const Pose &M, const CameraIntrinsics &c
         const double x = c + p, y = r + p; // in the padded texture, within [p - 1, w + p]
         const int xi = static_cast<int>(x), yi = static_cast<int>(y);
         const float ax = static_cast<float>(x - xi), ay = static_cast<float>(y - yi);
-        const float *t0 = texels + static_cast<std::ptrdiff_t>(yi) * stride + xi, *t1 = t0 + stride;
-        const float top = t0[0] + ax * (t0[1] - t0[0]), bottom = t1[0] + ax * (t1[1] - t1[0]);
+        const unsigned char *t0 = texels + static_cast<std::ptrdiff_t>(yi) * stride + xi, *t1 = t0 + stride;
+        const float t00 = t0[0], t01 = t0[1], t10 = t1[0], t11 = t1[1];
+        const float top = t00 + ax * (t01 - t00), bottom = t10 + ax * (t11 - t10);
         const float value = top + ay * (bottom - top);
         if (a >= 1.0)
           o[j] = static_cast<unsigned char>(value + 0.5f);
