@@ -1,9 +1,10 @@
 """Render time of the scene simulator, floor and 3D scenes (prints figures; asserts nothing).
 
 The 3D part renders the shipped 'room' scene (ten photographs on a floor, three walls and a
-box) from its base views, and for comparison times cv2.warpPerspective alone over each texture's
-projected bounding box: the warping step of the other design considered (warp each texture,
-then a masked per-pixel depth test), a lower bound of its cost.
+box) from its demo and base views, and for comparison times cv2.warpPerspective alone of each
+texture and its coverage (two channels) over its projected bounding box: the warping step of the
+other design considered (warp each texture, then a per-pixel depth test), a lower bound of its
+cost.
 
 python benchmarks/bench_render.py [--repeat 50]
 """
@@ -69,6 +70,18 @@ def warp_lower_bound(scene: Scene, wMc: np.ndarray) -> list:
     return calls
 
 
+def cpu_ms(fn, repeat: int) -> float:
+    """Median CPU time of the process (all threads) per call, ms: less sensitive than wall time
+    to other jobs on a shared machine."""
+    fn()
+    times = []
+    for _ in range(repeat):
+        t = time.process_time()
+        fn()
+        times.append((time.process_time() - t) * 1000.0)
+    return statistics.median(times)
+
+
 def bench_3d(repeat: int) -> None:
     import cv2
 
@@ -80,32 +93,31 @@ def bench_3d(repeat: int) -> None:
         f"room scene (3D): {len(scene.textures)} textures, camera {cam.width}x{cam.height}, "
         f"{len(views)} views (demo start, goal, base views)"
     )
-    times, warps = [], []
+    n = max(5, repeat // 5)
+    wall, cpu, warp_cpu = [], [], []
     for wMc in views:
-        med, _ = median_ms(lambda w=wMc: scene.render(w), max(5, repeat // 5))
-        times.append(med)
-        calls = warp_lower_bound(scene, wMc)
+        wall.append(median_ms(lambda w=wMc: scene.render(w), n)[0])
+        cpu.append(cpu_ms(lambda w=wMc: scene.render(w), n))
+        # The warping design's main step: each texture with its coverage as a second channel.
+        calls = [
+            (np.dstack([img, np.full_like(img, 255)]), G, box)
+            for img, G, box in warp_lower_bound(scene, wMc)
+        ]
 
         def warp_all(calls=calls) -> None:
             for img, G, (_, _, w, h) in calls:
-                cv2.warpPerspective(
-                    img,
-                    G,
-                    (w, h),
-                    flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                    borderMode=cv2.BORDER_REPLICATE,
-                )
+                cv2.warpPerspective(img, G, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
 
-        warps.append(median_ms(warp_all, max(5, repeat // 5))[0])
-    med = statistics.median(times)
+        warp_cpu.append(cpu_ms(warp_all, n))
+    med = statistics.median(wall)
     print(
         f"  render, depth-tested loop: {med:6.2f} ms median over the views "
-        f"({1000.0 / med:.0f} frames/s), worst view {max(times):6.2f} ms "
-        f"({1000.0 / max(times):.0f} frames/s)"
+        f"({1000.0 / med:.0f} frames/s), worst view {max(wall):6.2f} ms "
+        f"({1000.0 / max(wall):.0f} frames/s); CPU time {statistics.median(cpu):6.2f} ms median"
     )
     print(
-        f"  cv2.warpPerspective alone over the textures' bounding boxes: "
-        f"{statistics.median(warps):6.2f} ms median, worst {max(warps):6.2f} ms"
+        "  cv2.warpPerspective alone of (texel, coverage) over the textures' bounding boxes: "
+        f"CPU time {statistics.median(warp_cpu):6.2f} ms median, worst {max(warp_cpu):6.2f} ms"
     )
     wMc = views[0]
     med, _ = median_ms(lambda: scene.coverage(wMc), repeat)
