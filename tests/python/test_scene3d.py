@@ -210,6 +210,56 @@ def test_floor_scenes_render_as_scene_renderer_does():
         np.testing.assert_array_equal(a, b)
 
 
+@pytest.mark.parametrize(
+    "eye, target",
+    [
+        ([0.0, -0.2, 0.5], [0.0, 1.0, 0.5]),
+        ([0.25, 0.1, 0.7], [-0.05, 1.0, 0.45]),
+        ([-0.35, 0.3, 0.3], [0.05, 1.0, 0.55]),
+    ],
+)
+def test_edges_of_a_wall_land_on_its_projected_corners(eye, target):
+    """Antialiased edges: the detected sub-pixel corners of a uniform wall, seen obliquely, lie
+    within 0.25 px of the projections of its pose's corners (as for the floor renderer)."""
+    from test_scene import detected_corners, project
+
+    img = np.full((150, 200), 220, np.uint8)
+    vec = pose([0.0, 1.0, 0.5], (0, -1, 0))
+    r = _core.Scene3dRenderer()
+    r.set_background(30)
+    r.add_texture(img, _core.texture_corners_from_pose(pose_from_vector(vec), 0.4, 0.3))
+    wMc = look_at(np.array(eye), target)
+    view = r.render(wMc, CAM)
+    R = rotation_from_theta_u(vec[3:])
+    local = np.array([[-0.2, 0.15, 0], [0.2, 0.15, 0], [0.2, -0.15, 0], [-0.2, -0.15, 0]])
+    expected = project(wMc, local @ R.T + vec[:3])
+    assert np.all((expected > 10) & (expected < [630, 470])), "test set-up: quad inside the view"
+    # Level just off the mid grey 125, which an edge through a pixel centre takes exactly.
+    err = np.linalg.norm(detected_corners(view, expected, 125.3) - expected, axis=1)
+    assert err.max() < 0.25, f"corner errors {err} px"
+
+
+def test_texture_corners_from_a_pose():
+    from vmserv.sim.texture_placement import floor_pose_vector, is_floor_pose, texture_corners
+
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        vec = np.concatenate([rng.uniform(-1, 1, 3), rng.uniform(-2, 2, 3)])
+        w, h = rng.uniform(0.1, 1.0, 2)
+        R = rotation_from_theta_u(vec[3:])
+        # top-left, top-right, bottom-right, bottom-left: -x+y, +x+y, +x-y, -x-y in the frame
+        local = np.array([[-w, h, 0], [w, h, 0], [w, -h, 0], [-w, -h, 0]]) / 2
+        np.testing.assert_allclose(texture_corners(vec, w, h), local @ R.T + vec[:3], atol=1e-12)
+    assert is_floor_pose(floor_pose_vector((0.3, 0.2), 40.0))
+    assert not is_floor_pose([0.3, 0.2, 1e-3, 0, 0, 0.5])
+    with pytest.raises(ValueError, match="pose: expected 6 values"):
+        texture_corners([0, 0, 0, 0, 0], 1.0, 1.0)
+    with pytest.raises(ValueError, match="size"):
+        texture_corners([0, 0, 0, 0, 0, 0], 0.0, 1.0)
+    with pytest.raises(ValueError, match="size"):
+        texture_corners([0, 0, 1, 0.1, 0, 0], 1.0, -1.0)
+
+
 def test_errors_name_the_input():
     r = _core.Scene3dRenderer()
     with pytest.raises(ValueError, match="wMt.*rigid"):
