@@ -12,9 +12,9 @@ struct Scene3dRenderer::Texture {
   // Texel coordinates of a plane point P: column c = (P - tl).Eu - 1/2, row r = (P - tl).Ev - 1/2,
   // so that texel (r, c) of the image has its centre at integer (r, c).
   Eigen::Vector3d tl, Eu, Ev;
-  Eigen::Vector3d normal;    // unit, toward the side from which the texture is seen
-  double w = 0.0, h = 0.0;   // texels
-  int stride = 0;            // row length of the padded texture
+  Eigen::Vector3d normal;            // unit, toward the side from which the texture is seen
+  double w = 0.0, h = 0.0;           // texels
+  int stride = 0;                    // row length of the padded texture
   std::vector<unsigned char> padded; // the image with kPadTexels replicated texels on every side
 };
 
