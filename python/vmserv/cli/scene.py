@@ -1,4 +1,4 @@
-"""``vmserv scene {render,top,acquire}``: the planar scene simulator on the command line."""
+"""``vmserv scene {render,top,acquire}``: the scene simulator on the command line."""
 
 from __future__ import annotations
 
@@ -43,12 +43,32 @@ def _cmd_top(args: argparse.Namespace) -> int:
     import cv2
 
     scene = Scene.load(args.scene)
+    if not scene.is_planar:
+        return _draw_3d(scene, args.out)
     image = scene.top_view(metres_per_pixel=args.mm_per_pixel / 1000.0, margin=args.margin)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     if not cv2.imwrite(str(out), image):
         raise ValueError(f"--out: cannot write {out}")
     print(f"wrote {out} ({image.shape[1]}x{image.shape[0]}, {args.mm_per_pixel} mm per pixel)")
+    return 0
+
+
+def _draw_3d(scene: Scene, out: str) -> int:
+    from vmserv.experiments.figures import plot_scene_3d
+    from vmserv.sim.acquisition import AcquisitionSettings, plan_views
+
+    views = plan_views(scene, AcquisitionSettings.from_dict(scene.acquisition))
+    base = [v.wMc for v in views if v.kept]
+    path = plot_scene_3d(
+        scene,
+        out,
+        base,
+        start=scene.demo.get("start"),
+        goal=scene.demo.get("goal"),
+        title=scene.description or (scene.path.parent.name if scene.path else ""),
+    )
+    print(f"wrote {path} (3D figure: {len(scene.textures)} textures, {len(base)} base views)")
     return 0
 
 
@@ -71,13 +91,13 @@ def _cmd_acquire(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``vmserv scene {render,top,acquire}``."""
-    scene_help = "scene file (YAML), or 'default' for the scene shipped with vmserv"
+    scene_help = "scene file (YAML), or a scene shipped with vmserv: 'default', 'room'"
     p = subparsers.add_parser(
         "scene",
-        help="the planar scene simulator: render views, acquire an image base",
-        description="The planar scene simulator: photographs on the plane z = 0 seen by a "
-        "simulated camera. Poses are wMc 6-vectors 'tx ty tz tux tuy tuz' (metres, theta-u "
-        "radians); a camera at height h looking straight down is 'x y h 3.14159265 0 0'.",
+        help="the scene simulator: render views, acquire an image base",
+        description="The scene simulator: photographs on the plane z = 0 or anywhere in space "
+        "seen by a simulated camera. Poses are wMc 6-vectors 'tx ty tz tux tuy tuz' (metres, "
+        "theta-u radians); a camera at height h looking straight down is 'x y h 3.14159265 0 0'.",
     )
     sub = p.add_subparsers(dest="scene_command", metavar="SUBCOMMAND")
     p.set_defaults(func=lambda a: (p.print_help(), 0)[1])
@@ -97,8 +117,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     t = sub.add_parser(
         "top",
-        help="render an orthographic top view of the whole scene",
-        description="Render SCENE seen from straight above, without perspective.",
+        help="draw the whole scene: a top view, or a 3D figure of a 3D scene",
+        description="Render a planar SCENE seen from straight above, without perspective; draw "
+        "a 3D scene as a 3D figure (its photographs, base views, demo start and goal).",
     )
     t.add_argument("scene", metavar="SCENE", help=scene_help)
     t.add_argument("--out", required=True, help="output image file (.png)")

@@ -454,11 +454,12 @@ def plot_scene_3d(
         colours.append(np.column_stack([grey, grey, grey, np.ones_like(grey)]))
         pts.append(c)
     if cells:
+        rgba = np.concatenate(colours)
         ax.add_collection3d(
             Poly3DCollection(
                 np.concatenate(cells),
-                facecolors=np.concatenate(colours),
-                edgecolors="face",
+                facecolors=rgba,
+                edgecolors=rgba,  # no seams between the cells
                 linewidths=0.3,
                 zorder=1,
             )

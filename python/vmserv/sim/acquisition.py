@@ -1,4 +1,5 @@
-"""Image-base acquisition: views of a planar scene on a lawn-mower grid of camera poses.
+"""Image-base acquisition: views of a scene on a lawn-mower grid of camera poses, or at poses
+listed explicitly.
 
 The base is written to a folder::
 
@@ -11,7 +12,9 @@ The base is written to a folder::
 Poses are drawn on a grid over the textures' bounds, row by row from low y to high y, in a
 serpentine order (left to right, then right to left), so that consecutive views along a row
 overlap. Each pose is jittered in position, height, yaw and tilt by a seeded generator; poses
-whose view sees less than ``min_coverage`` of texture are skipped.
+whose view sees less than ``min_coverage`` of texture are skipped. A scene may instead list its
+base views explicitly (``acquisition: {poses: [[tx, ty, tz, tux, tuy, tuz], ...]}``, wMc): they
+are taken in that order, none skipped, and the grid settings do not apply.
 """
 
 from __future__ import annotations
@@ -43,6 +46,23 @@ __all__ = [
 ]
 
 
+def _pose_list(poses: Any) -> tuple[tuple[float, ...], ...]:
+    """``poses`` as a tuple of 6-tuples of finite floats; ValueError naming the entry."""
+    if not isinstance(poses, (list, tuple)):
+        raise ValueError(f"acquisition.poses: expected a list of 6-vectors, got {poses!r}")
+    out = []
+    for i, p in enumerate(poses):
+        where = f"acquisition.poses[{i}]"
+        if not isinstance(p, (list, tuple, np.ndarray)) or len(p) != 6:
+            raise ValueError(f"{where}: expected 6 numbers [tx, ty, tz, tux, tuy, tuz], got {p!r}")
+        if any(isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) for v in p):
+            raise ValueError(f"{where}: expected numbers, got {p!r}")
+        if not all(math.isfinite(v) for v in p):
+            raise ValueError(f"{where}: values must be finite, got {p!r}")
+        out.append(tuple(float(v) for v in p))
+    return tuple(out)
+
+
 @dataclass(frozen=True)
 class AcquisitionSettings:
     """How the image base is taken (lengths in metres, angles in degrees).
@@ -59,6 +79,8 @@ class AcquisitionSettings:
     tilt_jitter_deg : uniform noise on the tilt about the camera's x and y axes.
     min_coverage : views seeing less than this fraction of texture are skipped.
     seed : seed of the jitter; the same scene, settings and seed give the same base.
+    poses : the base views listed explicitly, each ``(tx, ty, tz, tux, tuy, tuz)`` (wMc,
+        metres and theta-u radians); when given, they replace the grid.
     """
 
     height: float = 0.8
@@ -71,10 +93,14 @@ class AcquisitionSettings:
     tilt_jitter_deg: float = 5.0
     min_coverage: float = 0.15
     seed: int = 0
+    poses: tuple[tuple[float, ...], ...] = ()
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "poses", _pose_list(self.poses))
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
+            if f.name == "poses":
+                continue
             if f.name == "seed":
                 if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                     raise ValueError(f"acquisition.seed: expected an integer >= 0, got {v!r}")
@@ -112,7 +138,10 @@ class AcquisitionSettings:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """The settings as plain values (poses as lists), as JSON writes them."""
+        d = dataclasses.asdict(self)
+        d["poses"] = [list(p) for p in self.poses]
+        return d
 
 
 @dataclass(frozen=True)
@@ -148,9 +177,13 @@ def plan_views(scene: Any, settings: AcquisitionSettings | None = None) -> list[
     """Every grid pose in acquisition (serpentine) order, kept or not.
 
     The jitter of each cell is drawn in row-major cell order from one generator seeded with
-    ``settings.seed``, so a pose does not depend on which other poses are skipped.
+    ``settings.seed``, so a pose does not depend on which other poses are skipped. Poses listed
+    in ``settings.poses`` replace the grid: all kept, in their order (row = index, col = 0).
     """
     s = settings or AcquisitionSettings()
+    if s.poses:
+        explicit = [pose_from_vector(p) for p in s.poses]
+        return [PlannedView(i, 0, M, scene.coverage(M), True) for i, M in enumerate(explicit)]
     xmin, ymin, xmax, ymax = scene.bounds()
     xs = _grid_axis(xmin - s.margin, xmax + s.margin, s.spacing)
     ys = _grid_axis(ymin - s.margin, ymax + s.margin, s.spacing)

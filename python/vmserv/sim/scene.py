@@ -1,4 +1,4 @@
-"""The planar scene: photographs stuck on the world plane z = 0, its YAML file, its rendering.
+"""The scene: photographs on the plane z = 0 or anywhere in space, its YAML file, its rendering.
 
 A scene file (YAML) reads::
 
@@ -9,14 +9,19 @@ A scene file (YAML) reads::
         center: [0.30, 0.20]      # metres
         width: 0.40               # metres; the height follows the image's aspect ratio
         yaw_deg: 0                # optional: counter-clockwise about +z, seen from above
+      - image: photos/b.png       # or anywhere: its pose wMt instead of center and yaw_deg
+        pose: [0.5, 1.0, 0.5, 1.5707963267948966, 0, 0]   # [tx ty tz tux tuy tuz]
+        width: 0.40
     acquisition: {height: 0.8}    # optional: settings of the image-base acquisition
     demo:                         # optional: start and goal poses wMc of the demonstration
       start: [0.26, 1.30, 0.8, 3.14159265, 0, 0]
       goal: [1.865, 1.30, 0.8, 3.14159265, 0, 0]
 
 At yaw 0 a photograph's width runs along world +x and its first pixel row lies toward +y, so
-that, seen from above, it reads as in its file. Poses are ``wMc`` (camera in world); the camera
-looks along its +z axis. See docs/scene.md.
+that, seen from above, it reads as in its file. A texture at ``pose`` (wMt) is centred on its
+frame's origin, its width along the frame's +x, its first row toward +y, seen from its +z side
+(see vmserv.sim.texture_placement). Poses are ``wMc`` (camera in world); the camera looks along
+its +z axis. See docs/scene.md.
 """
 
 from __future__ import annotations
@@ -28,12 +33,13 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
-from pydantic import BeforeValidator, Field
+from pydantic import BeforeValidator, Field, model_validator
 
 from vmserv import _core
 from vmserv.geometry.camera import Camera
 from vmserv.geometry.poses import look_down_pose, pose_from_vector
 from vmserv.schema import FiniteFloat, GreyLevel, Model, PositiveFloat, float_list, validate
+from vmserv.sim.texture_placement import floor_corners, texture_corners
 
 __all__ = [
     "DEFAULT_SCENE",
@@ -52,14 +58,25 @@ DEFAULT_SCENE = "default"
 DEMO_POSES = ("start", "goal")
 
 
+def shipped_scene_path(name: str) -> Path:
+    """Path of the YAML file of the scene ``name`` shipped inside the installed package."""
+    return Path(__file__).resolve().parents[1] / "data" / "scenes" / name / "scene.yaml"
+
+
 def default_scene_path() -> Path:
     """Path of the default scene's YAML file inside the installed package."""
-    return Path(__file__).resolve().parents[1] / "data" / "scenes" / "default" / "scene.yaml"
+    return shipped_scene_path(DEFAULT_SCENE)
 
 
 def resolve_scene_path(scene: str | Path) -> Path:
-    """``"default"`` -> the shipped default scene; anything else is a path to a scene file."""
-    return default_scene_path() if str(scene) == DEFAULT_SCENE else Path(scene)
+    """The name of a shipped scene (``"default"``, ``"room"``) -> its file, unless a file of
+    that name exists; anything else is a path to a scene file."""
+    text = str(scene)
+    if text and "/" not in text and "." not in text and not Path(text).is_file():
+        shipped = shipped_scene_path(text)
+        if shipped.is_file():
+            return shipped
+    return Path(scene)
 
 
 def load_grey_image(path: Path, what: str = "image") -> np.ndarray:
@@ -116,10 +133,24 @@ def _optional_block(value: Any) -> Any:
 
 
 class _TextureSpec(Model):
+    """A texture on the floor (``center``, ``yaw_deg``) or anywhere (``pose``, wMt)."""
+
     image: Annotated[str, BeforeValidator(_image_path)]
-    center: float_list(2)
     width: PositiveFloat
+    center: float_list(2) = (0.0, 0.0)
     yaw_deg: FiniteFloat = 0.0
+    pose: float_list(6) = ()
+
+    @model_validator(mode="after")
+    def _one_placement(self) -> _TextureSpec:
+        given = self.model_fields_set
+        if "center" not in given and "pose" not in given:
+            raise ValueError("missing 'center' (on the floor) or 'pose' (anywhere)")
+        if "center" in given and "pose" in given:
+            raise ValueError("give either 'center' (on the floor) or 'pose', not both")
+        if "pose" in given and "yaw_deg" in given:
+            raise ValueError("'yaw_deg' goes with 'center'; a pose holds its rotation")
+        return self
 
 
 class _DemoSpec(Model):
@@ -143,7 +174,7 @@ class _SceneSpec(Model):
 
 @dataclass(frozen=True, eq=False)
 class Texture:
-    """A photograph lying face up on the plane z = 0.
+    """A photograph lying face up on the plane z = 0, or anywhere at a pose wMt.
 
     Attributes
     ----------
@@ -151,7 +182,11 @@ class Texture:
         The grey texture, row 0 being the file's first row.
     corners : (4, 3) float64
         Outer world corners (metres) of the image's top-left, top-right, bottom-right and
-        bottom-left, on z = 0.
+        bottom-left.
+    pose : (6,) float64 or None
+        ``wMt`` as ``[tx, ty, tz, tux, tuy, tuz]`` when the texture was placed by ``pose``;
+        None when it was placed on the floor by ``center`` and ``yaw_deg``. For a pose off the
+        floor, ``center`` is (tx, ty) and ``yaw_deg`` is NaN.
     """
 
     name: str
@@ -162,6 +197,12 @@ class Texture:
     yaw_deg: float
     image: np.ndarray
     corners: np.ndarray
+    pose: np.ndarray | None = None
+
+    @property
+    def on_floor(self) -> bool:
+        """True when the texture lies on z = 0 facing +z."""
+        return bool(np.isfinite(self.yaw_deg))
 
     @property
     def texel_size(self) -> float:
@@ -173,21 +214,13 @@ class Texture:
         center: tuple[float, float], width: float, height: float, yaw_deg: float
     ) -> np.ndarray:
         """(4, 3) outer world corners (top-left, top-right, bottom-right, bottom-left)."""
-        local = np.array(
-            [
-                [-width / 2, height / 2],
-                [width / 2, height / 2],
-                [width / 2, -height / 2],
-                [-width / 2, -height / 2],
-            ]
-        )
-        a = math.radians(yaw_deg)
-        rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
-        xy = local @ rot.T + np.asarray(center, dtype=float)
-        return np.column_stack([xy, np.zeros(4)])
+        return floor_corners(center, width, height, math.radians(yaw_deg))
 
     def contains(self, xy: np.ndarray) -> np.ndarray:
-        """Boolean mask of the (N, 2) world points (x, y) that lie on this texture."""
+        """Boolean mask of the (N, 2) world points (x, y) on z = 0 that lie on this texture
+        (a floor texture only: ValueError otherwise)."""
+        if not self.on_floor:
+            raise ValueError(f"texture {self.name!r} is not on the floor z = 0")
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         a = math.radians(self.yaw_deg)
         d = xy - np.asarray(self.center)
@@ -197,7 +230,8 @@ class Texture:
 
 
 class Scene:
-    """Photographs on the plane z = 0, a camera, and optional acquisition and demo settings.
+    """Photographs on the plane z = 0 or anywhere, a camera, and optional acquisition and demo
+    settings. A scene whose photographs all lie on z = 0 facing +z is *planar*.
 
     Use :meth:`Scene.load` for a scene file, or build one from textures (for tests).
     """
@@ -221,7 +255,8 @@ class Scene:
         self.demo = dict(demo or {})
         self.path = path
         self.description = description
-        self._renderer = _core.SceneRenderer()
+        # Renders planar scenes through SceneRenderer, bit for bit; others with a depth test.
+        self._renderer = _core.Scene3dRenderer()
         self._renderer.set_background(self.background)
         for t in self.textures:
             self._renderer.add_texture(t.image, t.corners)
@@ -284,16 +319,25 @@ class Scene:
         if image.shape[0] < 2 or image.shape[1] < 2:
             raise ValueError(f"{where}.image: {image_path} is too small ({image.shape})")
         height = entry.width * image.shape[0] / image.shape[1]
-        center = (entry.center[0], entry.center[1])
+        pose = np.array(entry.pose) if entry.pose else None
+        if pose is None:
+            center, yaw_deg = (entry.center[0], entry.center[1]), entry.yaw_deg
+            corners = Texture.corners_of(center, entry.width, height, yaw_deg)
+        else:
+            floor = pose[2] == 0.0 and pose[3] == 0.0 and pose[4] == 0.0
+            center = (float(pose[0]), float(pose[1]))
+            yaw_deg = math.degrees(pose[5]) if floor else math.nan
+            corners = texture_corners(pose, entry.width, height)
         return Texture(
             name=Path(entry.image).stem,
             image_path=image_path,
             center=center,
             width=entry.width,
             height=height,
-            yaw_deg=entry.yaw_deg,
+            yaw_deg=yaw_deg,
             image=image,
-            corners=Texture.corners_of(center, entry.width, height, entry.yaw_deg),
+            corners=corners,
+            pose=pose,
         )
 
     # ----------------------------------------------------------------- geometry and rendering
@@ -313,6 +357,37 @@ class Scene:
         (H, W) uint8, C-contiguous.
         """
         return self._renderer.render(np.asarray(wMc, dtype=float), camera or self.camera)
+
+    @property
+    def is_planar(self) -> bool:
+        """True when every photograph lies on z = 0 facing +z (rendered by SceneRenderer)."""
+        return bool(self._renderer.is_planar)
+
+    def labels(
+        self, wMc: np.ndarray, camera: _core.CameraIntrinsics | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The view from ``wMc`` and, per pixel, the index of the texture it shows.
+
+        Returns
+        -------
+        image : (H, W) uint8
+        labels : (H, W) int32, the texture's index in ``textures``, -1 where none is seen.
+        """
+        return self._renderer.render_labels(np.asarray(wMc, dtype=float), camera or self.camera)
+
+    def _grid_labels(self, wMc: np.ndarray, camera, grid: tuple[int, int]) -> np.ndarray:
+        # A camera whose pixel centres are the rays of the grid that footprint() samples.
+        cam = camera or self.camera
+        gw, gh = grid
+        small = _core.CameraIntrinsics(
+            cam.px * gw / cam.width,
+            cam.py * gh / cam.height,
+            (cam.u0 + 0.5) * gw / cam.width - 0.5,
+            (cam.v0 + 0.5) * gh / cam.height - 0.5,
+            gw,
+            gh,
+        )
+        return self.labels(wMc, small)[1]
 
     def bounds(self) -> tuple[float, float, float, float]:
         """``(xmin, ymin, xmax, ymax)`` of all textures on the plane (metres)."""
@@ -354,7 +429,13 @@ class Scene:
         camera: _core.CameraIntrinsics | None = None,
         grid: tuple[int, int] = (32, 24),
     ) -> float:
-        """Fraction of the view (sampled on a pixel grid) that sees a texture, in [0, 1]."""
+        """Fraction of the view (sampled on a pixel grid) that sees a texture, in [0, 1].
+
+        For a planar scene, from the rays' points on z = 0; otherwise from the renderer's
+        labels (what the image shows, occlusions included).
+        """
+        if not self.is_planar:
+            return float((self._grid_labels(wMc, camera, grid) >= 0).mean())
         pts = self.footprint(wMc, camera, grid)
         if pts.size == 0:
             return 0.0
@@ -365,6 +446,10 @@ class Scene:
 
     def visible_textures(self, wMc: np.ndarray, min_fraction: float = 0.01) -> list[int]:
         """Indices of the textures covering at least ``min_fraction`` of the view."""
+        if not self.is_planar:
+            labels = self._grid_labels(wMc, None, (32, 24))
+            counts = np.bincount(labels[labels >= 0], minlength=len(self.textures))
+            return [i for i, n in enumerate(counts) if n >= min_fraction * labels.size]
         pts = self.footprint(wMc)
         n = 32 * 24
         return [i for i, t in enumerate(self.textures) if t.contains(pts).sum() >= min_fraction * n]

@@ -9,7 +9,7 @@
 #   ^  left wall  +-----------------------+  right wall
 #   |  hubble_b   |        [box]          |  astronaut    floor: gravel | coins
 #   +-------------------------------------> x  (the cameras stand at y < 0, looking at +y)
-description: a room with a box, ten photographs on the floor, three walls and the box
+description: a room corner with a box, ten photographs on its floor, three walls and the box
 camera: {width: 640, height: 480, px: 600.0, py: 600.0, u0: 320.0, v0: 240.0}
 background: 128
 textures:
