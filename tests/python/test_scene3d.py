@@ -139,7 +139,15 @@ def test_render_matches_a_ray_caster(room_renderer, name):
     textures = room()
     image, labels = room_renderer.render_labels(wMc, CAM)
     ref, ref_labels = ray_cast(textures, wMc)
-    # The floor extends behind every one of these cameras, the wall behind them is behind them.
+    # In every one of these views a texture is partly behind the camera (the floor, a wall);
+    # the wall behind the room is not seen.
+    straddling = []
+    for img, vec, width in textures:
+        height = width * img.shape[0] / img.shape[1]
+        corners = _core.texture_corners_from_pose(pose_from_vector(vec), width, height)
+        depth = (corners - wMc[:3, 3]) @ wMc[:3, 2]
+        straddling.append(depth.min() < 0 < depth.max())
+    assert any(straddling), "test set-up: a texture partly behind the camera"
     assert not (ref_labels == 6).any()
     assert len(np.unique(ref_labels[ref_labels >= 0])) >= 3, "test set-up: several surfaces"
     mask = interior(ref_labels)
