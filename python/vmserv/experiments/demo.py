@@ -31,6 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from vmserv.control.servo import TERMINAL
+
 __all__ = ["DemoRecorder", "cache_root", "prepare_memory", "run_demo"]
 
 _log = logging.getLogger(__name__)
@@ -146,7 +148,7 @@ class DemoRecorder:
             rep.append(p[out])
         rep_pts = np.vstack(rep) if rep else np.zeros((0, 2))
         text = [
-            f"step {k}  {result['status']}  attracted {result['attracted']}",
+            f"step {k}  {result['status'].name}  attracted {result['attracted']}",
             f"tracked {result['num_tracked']}  i* {result.get('i_star')}  "
             f"V {result.get('potential', float('nan')):.3g}",
         ]
@@ -180,7 +182,7 @@ class DemoRecorder:
         if st is not None:
             name = getattr(st, "value", str(st))
             self.robot_statuses[name] = self.robot_statuses.get(name, 0) + 1
-        terminal = result["status"] in ("CONVERGED", "STALLED")
+        terminal = result["status"] in TERMINAL
         if self.writer is None and k not in self.keep_frames and not terminal:
             return
         if k % self.frame_every == 0 or terminal or k in self.keep_frames:
