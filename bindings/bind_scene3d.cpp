@@ -18,7 +18,7 @@ py::array_t<std::int32_t> fromLabels(const vpImage<int> &labels) {
   return out;
 }
 
-Pose checkedPose(py::handle obj, const std::string &name) {
+Pose checkedPose(const py::handle &obj, const std::string &name) {
   const Pose M = toFixed<4, 4>(obj, name);
   requireRigid(M, name);
   return M;
@@ -28,31 +28,33 @@ Pose checkedPose(py::handle obj, const std::string &name) {
 void bindScene3d(py::module_ &m) {
   m.def(
       "texture_corners_from_pose",
-      [](py::handle wMt, double width, double height) {
+      [](ArrayLike wMt, double width, double height) {
         return Eigen::Matrix<double, 4, 3>(textureCornersFromPose(checkedPose(wMt, "wMt"), width, height));
       },
       py::arg("wMt"), py::arg("width"), py::arg("height"),
       "(4, 3) outer world corners (top-left, top-right, bottom-right, bottom-left of the image "
-      "file) of a width x height (m) photograph at pose wMt (4x4): centred on the frame's origin, "
-      "width along +x, first pixel row toward +y, seen from +z.");
+      "file) of a width x height [m] photograph at pose wMt (4x4): centred on the frame's origin, "
+      "width along +x, first pixel row toward +y, seen from +z. Raises ValueError for a pose that "
+      "is not rigid or a size that is not positive.");
 
   py::class_<Scene3dRenderer>(
       m, "Scene3dRenderer",
       "Grey photographs on rectangles anywhere in space, rendered with a per-pixel depth test "
       "(bilinear). Scenes lying entirely on z = 0 facing +z are rendered by SceneRenderer, "
       "bit-identically.")
-      .def(py::init<>())
+      .def(py::init<>(), "An empty scene (background grey level 128).")
       .def(
           "add_texture",
-          [](Scene3dRenderer &r, py::handle image, py::handle corners) {
+          [](Scene3dRenderer &r, ArrayLike image, ArrayLike corners) {
             const vpImage<unsigned char> img = toGreyImage(image, "image");
             const TextureCorners c = toFixed<4, 3>(corners, "corners_world");
             return r.addTexture(img, c);
           },
           py::arg("image"), py::arg("corners_world"),
-          "Add an (H, W) uint8 texture; corners_world (4, 3): outer world corners of its top-left, "
+          "Add an (H, W) uint8 texture; corners_world (4, 3) [m]: outer world corners of its top-left, "
           "top-right, bottom-right and bottom-left. It is seen from the side of "
-          "(bottom-left - top-left) x (top-right - top-left). Returns its index.")
+          "(bottom-left - top-left) x (top-right - top-left). Returns its index. Raises ValueError "
+          "for bad shapes or dtypes, or corners that are not a rectangle.")
       .def(
           "set_background",
           [](Scene3dRenderer &r, int level) {
@@ -60,12 +62,14 @@ void bindScene3d(py::module_ &m) {
               throw InvalidInput("level: expected a grey level in [0, 255], got " + std::to_string(level));
             r.setBackground(static_cast<std::uint8_t>(level));
           },
-          py::arg("level"), "Grey level (0-255) where no texture is seen.")
-      .def_property_readonly("background", &Scene3dRenderer::background)
-      .def_property_readonly("texture_count", &Scene3dRenderer::textureCount)
+          py::arg("level"),
+          "Grey level (0-255) where no texture is seen. Raises ValueError outside [0, 255].")
+      .def_property_readonly("background", &Scene3dRenderer::background,
+                             "Grey level where no texture is seen.")
+      .def_property_readonly("texture_count", &Scene3dRenderer::textureCount, "Number of textures added.")
       .def_property_readonly("is_planar", &Scene3dRenderer::isPlanar,
                              "True when every texture lies on z = 0 facing +z (SceneRenderer's path).")
-      .def("__len__", &Scene3dRenderer::textureCount)
+      .def("__len__", &Scene3dRenderer::textureCount, "Number of textures added.")
       .def(
           "texture_corners",
           [](const Scene3dRenderer &r, std::size_t i) {
@@ -74,7 +78,7 @@ void bindScene3d(py::module_ &m) {
           py::arg("index"), "(4, 3) outer world corners of texture `index`.")
       .def(
           "render",
-          [](const Scene3dRenderer &r, py::handle wMc, const CameraIntrinsics &cam) {
+          [](const Scene3dRenderer &r, ArrayLike wMc, const CameraIntrinsics &cam) {
             const Pose M = checkedPose(wMc, "wMc");
             vpImage<unsigned char> img;
             {
@@ -87,7 +91,7 @@ void bindScene3d(py::module_ &m) {
           "(H, W) uint8 C-contiguous view from a camera at pose wMc (4x4, camera in world).")
       .def(
           "render_labels",
-          [](const Scene3dRenderer &r, py::handle wMc, const CameraIntrinsics &cam) {
+          [](const Scene3dRenderer &r, ArrayLike wMc, const CameraIntrinsics &cam) {
             const Pose M = checkedPose(wMc, "wMc");
             vpImage<unsigned char> img;
             vpImage<int> labels;
