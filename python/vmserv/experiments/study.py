@@ -31,6 +31,7 @@ from vmserv.experiments.study_figures import write_figures
 from vmserv.experiments.study_settings import DEFAULT_SEEDS, DT, MAX_STEPS, METHODS
 from vmserv.memory.image_path import ImagePath
 from vmserv.progress import Progress, track
+from vmserv.schema import check_int
 
 _log = logging.getLogger(__name__)
 
@@ -203,6 +204,8 @@ def run_experiments(
         ``results.json``.
     """
     from vmserv.control.controller import METHODS as KNOWN
+
+    check_int(max_steps, "max_steps", 1)
 
     for m in methods:
         if m not in KNOWN:
