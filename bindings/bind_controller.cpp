@@ -65,6 +65,7 @@ py::typing::Dict<py::str, py::object> resultDict(const StepResult &r) {
   d["condition_number"] = r.conditionNumber;
   d["saturation"] = r.saturation;
   d["visible_per_image"] = r.visiblePerImage;
+  d["robot_velocity"] = Eigen::VectorXd(r.robotVelocity);
   return d;
 }
 
@@ -85,7 +86,8 @@ dict
     num_tracked, num_attracted, num_attracted_visible, num_added, num_removed, num_lost,
     num_outliers, num_left, num_rejected, num_direct (counts); potential (V of the attracted set);
     error_norm (||X|| in the final stage); condition_number (cond(L)); saturation (scale applied
-    to the twist, 1 when not saturated); visible_per_image (list of card(V_i)).
+    to the twist, 1 when not saturated); visible_per_image (list of card(V_i)); robot_velocity
+    ((k,) qdot with a robot Jacobian, twist = J qdot; (0,) without).
 
 Raises
 ------
@@ -143,6 +145,27 @@ void bindController(py::module_ &m) {
           },
           py::arg("image"), kStepDoc)
       .def("reset", &Controller::reset, "Forget the motion: the next frame is the initial image again.")
+      .def(
+          "set_robot_jacobian",
+          [](Controller &c, ArrayLike cVe, ArrayLike eJe, ArrayLike qdotMax) {
+            const py::array J = asNumericArray(eJe, "eJe");
+            if (J.ndim() != 2 || J.shape(0) != 6)
+              throw InvalidInput("eJe: expected shape (6, k), got " + shapeString(J));
+            const auto Jd = py::array_t<double, py::array::forcecast>::ensure(J);
+            Eigen::MatrixXd M(6, Jd.shape(1));
+            for (py::ssize_t r = 0; r < 6; ++r)
+              for (py::ssize_t k = 0; k < Jd.shape(1); ++k)
+                M(r, k) = Jd.at(r, k);
+            c.setRobotJacobian(toFixed<6, 6>(cVe, "cVe"), M, toVector(qdotMax, "qdot_max"));
+          },
+          py::arg("cVe"), py::arg("eJe"), py::arg("qdot_max"),
+          "Solve the laws on the robot's k velocities qdot (ViSP's L cVe eJe form): cVe (6, 6) the "
+          "camera's velocity twist matrix from the robot frame e, eJe (6, k), qdot_max (k,) the "
+          "largest |qdot_i|. step() then returns robot_velocity (k,) and twist = cVe eJe qdot. A unicycle's "
+          "eJe (columns e_vx, e_wz) gets its own final stage. Only with the proposed method. Raises "
+          "ValueError for bad shapes, non-finite values or non-positive bounds.")
+      .def("clear_robot_jacobian", &Controller::clearRobotJacobian,
+           "Back to 6-DOF camera twists (robot_velocity empty).")
       .def(
           "tracked_points",
           [](const Controller &c) {

@@ -10,4 +10,5 @@ void bindControllerParams(pybind11::module_ &m);
 void bindFeatureTracker(pybind11::module_ &m);
 void bindLaw(pybind11::module_ &m);
 void bindController(pybind11::module_ &m);
+void bindMobile(pybind11::module_ &m);
 } // namespace vmserv::bind

@@ -25,4 +25,5 @@ PYBIND11_MODULE(_core, m) {
   vmserv::bind::bindFeatureTracker(m);
   vmserv::bind::bindLaw(m);
   vmserv::bind::bindController(m);
+  vmserv::bind::bindMobile(m);
 }

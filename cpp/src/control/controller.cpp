@@ -9,6 +9,7 @@
 #include "vmserv/control/progress_monitor.hpp"
 #include "vmserv/control/step_outcome.hpp"
 #include "vmserv/control/switching_law.hpp"
+#include "vmserv/control/unicycle_final_law.hpp"
 #include "vmserv/control/visibility.hpp"
 #include "vmserv/control/visibility_potential_law.hpp"
 
@@ -78,6 +79,10 @@ FinalServoParams finalServoParams(const ControllerParams &p) {
           p.convergedSteps, p.convergenceFilter};
 }
 
+UnicycleFinalParams unicycleFinalParams(const ControllerParams &p) {
+  return {p.finalGain, p.planeDistance, 0.5 * p.convergedTranslation, p.convergedTranslation};
+}
+
 PotentialLawParams potentialLawParams(const ControllerParams &p) {
   return {p.mode, p.eps, p.planeDistance, p.holdGain, p.potentialYaw};
 }
@@ -94,6 +99,8 @@ struct Controller::Impl {
   MatchingSetSelection selection;
   VisibilityPotentialLaw potentialLaw;
   FinalServo finalServo;
+  const std::optional<RobotJacobian> &robot; // the laws solve on qdot when set
+  UnicycleFinalLaw unicycleFinal;
   InterpolationLaw interpolation;
   SwitchingLaw switching;
   ProgressMonitor progress;
@@ -106,7 +113,8 @@ struct Controller::Impl {
   int step = 0;
   std::mt19937 noise; // fault injection of tracking noise
 
-  Impl(const ImagePathData &p, const ControllerParams &cp, const VisibilityPotential &freeArea)
+  Impl(const ImagePathData &p, const ControllerParams &cp, const VisibilityPotential &freeArea,
+       const std::optional<RobotJacobian> &rj)
       : path(p)
       , params(cp)
       , tracker(trackerParams(cp))
@@ -115,12 +123,16 @@ struct Controller::Impl {
       , selection(p, {cp.mode, cp.nM, cp.breakSteps})
       , potentialLaw(freeArea, p.camera(), potentialLawParams(cp))
       , finalServo(finalServoParams(cp))
+      , robot(rj)
+      , unicycleFinal(unicycleFinalParams(cp))
       , interpolation(p, cp)
       , switching(p, cp)
       , noise(cp.seed) {}
 
   int numTracks() const { return static_cast<int>(tracks.size()); }
-  LawContext context() { return {path, params, geometry, visible, progress, finalServo, focus, numTracks()}; }
+  LawContext context() {
+    return {path, params, geometry, visible, progress, finalServo, focus, numTracks(), robot ? &*robot : nullptr};
+  }
 
   /** 1-2. KLT tracking (or the initial image psi_0) and the view geometry; the tracks that
    *  disagree with it are removed. False with res stopped when either fails. */
@@ -228,6 +240,11 @@ struct Controller::Impl {
     if (finalServo.converges(X))
       return stopStep(res, ControllerStatus::Converged, "", numTracks());
     res.twist = finalServo.twist(X);
+    if (robot) { // the robot's k DOF: a unicycle drives then turns; others take J^+ T
+      res.robotVelocity = robot->isUnicycle() ? unicycleFinal.velocity(X, *robot) : robot->project(res.twist);
+      res.saturation = robot->saturate(res.robotVelocity);
+      res.twist = robot->twist(res.robotVelocity);
+    }
     progress.record(2 * N + 1, X.norm(), params.stallSteps);
     res.conditionNumber = 1.0;
     return finishStep(res, ControllerStatus::FinalApproach, ctx.params, progress.stalled, numTracks());
@@ -259,7 +276,14 @@ Controller::Controller(ImagePathData path, ControllerParams params)
 Controller::~Controller() = default;
 
 void Controller::reset() {
-  m_impl = std::make_unique<Impl>(m_path, m_params, m_potential);
+  m_impl = std::make_unique<Impl>(m_path, m_params, m_potential, m_robot);
+}
+
+void Controller::setRobotJacobian(const Eigen::Matrix<double, 6, 6> &cVe, const Eigen::MatrixXd &eJe,
+                                  const Eigen::VectorXd &qdotMax) {
+  if (m_params.method != Method::Proposed)
+    throw InvalidInput("robot Jacobian: only the proposed method solves its laws on the robot's velocities");
+  m_robot.emplace(cVe, eJe, qdotMax);
 }
 
 std::vector<TrackedPoint> Controller::trackedPoints() const {

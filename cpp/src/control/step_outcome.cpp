@@ -8,13 +8,18 @@ StepResult stopStep(StepResult res, ControllerStatus status, const std::string &
   res.status = status;
   res.message = why;
   res.twist.setZero();
+  if (res.robotVelocity.size())
+    res.robotVelocity.setZero();
   res.numTracked = numTracked;
   return res;
 }
 
 StepResult finishStep(StepResult res, ControllerStatus status, const ControllerParams &params, bool stalled,
                       int numTracked) {
-  res.saturation = saturateTwist(res.twist, params.maxLinearSpeed, params.maxAngularSpeed);
+  const double scale = saturateTwist(res.twist, params.maxLinearSpeed, params.maxAngularSpeed);
+  if (res.robotVelocity.size()) // twist = J qdot: the same scale keeps both consistent
+    res.robotVelocity *= scale;
+  res.saturation *= scale;
   if (res.saturation == 0.0)
     return stopStep(res, ControllerStatus::NumericalFailure, "the law gave a non-finite twist: stopped",
                     numTracked);

@@ -99,6 +99,12 @@ bool VisibilityPotentialLaw::compute(int a, LawContext &ctx, StepResult &res) co
     return stop(ControllerStatus::NonPositiveDepth, e.what());
   }
   const Eigen::MatrixXd L = interactionMatrix(metric, rho, m_params.planeDistance);
+  if (ctx.robot) { // only the robot's k DOF: qdot = -eps (L J)^+ grad, saturated, twist = J qdot
+    res.robotVelocity = ctx.robot->descend(L, gradient, m_params.eps, res.conditionNumber);
+    res.saturation = ctx.robot->saturate(res.robotVelocity);
+    res.twist = ctx.robot->twist(res.robotVelocity);
+    return true;
+  }
   res.twist = twist(L, gradient, *view, res.conditionNumber);
   return true;
 }

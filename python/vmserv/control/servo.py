@@ -130,9 +130,15 @@ def run_servo(
         Optional (step, image) -> image, to inject faults (occlusion, noise, blank frames).
     on_step
         Optional callback (step, result, wMc, image), e.g. to write video frames.
+
+    A robot with ``robot_jacobian() -> (cVe, eJe, qdot_max)`` (a mobile base) has it passed to the
+    controller (``set_robot_jacobian``): every twist is then one the robot can execute.
     """
     check_int(max_steps, "max_steps", 1)
     check_number(dt, "dt", 0.0, above=True)
+    robot_jacobian = getattr(robot, "robot_jacobian", None)
+    if robot_jacobian is not None:
+        controller.set_robot_jacobian(*robot_jacobian())
     run = ServoRun(status="RUNNING", goal=goal)
     holding = 0
     t0 = time.perf_counter()

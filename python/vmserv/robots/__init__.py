@@ -8,6 +8,8 @@ The area sits above ``geometry`` (poses, twists) and below ``control`` (the loop
 - :mod:`~vmserv.robots.free_camera`: :class:`FreeFlyingCamera`, ViSP's simulated camera.
 - :mod:`~vmserv.robots.arm`: ``PybulletArm``, the gantry-mounted iiwa (loads pybullet; imported
   lazily, on first use of ``vmserv.robots.PybulletArm``).
+- :mod:`~vmserv.robots.mobile_base`: ``MobileBase``, a differential-drive Husky with a rigid
+  camera mount (loads pybullet; imported lazily).
 - :mod:`~vmserv.robots.registry`: the robot kinds (``--robot`` choices) and :func:`make_robot`;
   a new kind plugs in with :func:`register_robot_kind`.
 """
@@ -22,6 +24,7 @@ from vmserv.robots.robot import Robot, RobotStatus, check_pose, check_twist
 
 __all__ = [
     "FreeFlyingCamera",
+    "MobileBase",
     "PybulletArm",
     "Robot",
     "RobotStatus",
@@ -38,4 +41,8 @@ def __getattr__(name: str) -> Any:
         from vmserv.robots.arm import PybulletArm
 
         return PybulletArm
+    if name == "MobileBase":
+        from vmserv.robots.mobile_base import MobileBase
+
+        return MobileBase
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -68,7 +68,8 @@ def make_robot(kind: str, start_wMc: np.ndarray, **options: Any) -> Robot:
     """A robot of the given kind with its camera at ``start_wMc`` (4, 4).
 
     ``kind="arm"``: :class:`vmserv.robots.arm.PybulletArm` (``options`` are its keyword arguments);
-    ``kind="camera"``: :class:`vmserv.robots.free_camera.FreeFlyingCamera`.
+    ``kind="mobile"``: :class:`vmserv.robots.mobile_base.MobileBase` (its mount taken from
+    ``start_wMc``); ``kind="camera"``: :class:`vmserv.robots.free_camera.FreeFlyingCamera`.
 
     Raises
     ------
@@ -93,9 +94,18 @@ def _make_arm(start_wMc: np.ndarray, **options: Any) -> Robot:
     return arm
 
 
+def _make_mobile(start_wMc: np.ndarray, **options: Any) -> Robot:
+    from vmserv.robots.mobile_base import MobileBase  # pybullet is loaded only when asked for
+
+    return MobileBase(start_wMc, **options)
+
+
 def _make_camera(start_wMc: np.ndarray) -> Robot:
     return FreeFlyingCamera(start_wMc)
 
 
 register_robot_kind("arm", _make_arm, "a KUKA iiwa on an XY gantry, simulated in pybullet")
+register_robot_kind(
+    "mobile", _make_mobile, "a differential-drive Husky with a rigid camera, simulated in pybullet"
+)
 register_robot_kind("camera", _make_camera, "the free-flying camera (follows every twist)")

@@ -29,7 +29,9 @@ class RobotStatus(enum.StrEnum):
     down (its direction kept) so that every joint stays inside its position limits minus a margin
     and within its velocity limit. ``SINGULARITY_SLOWDOWN``: the motion was slowed because it
     approaches a singular configuration. ``SINGULARITY_HALT``: the motion would enter a singular
-    configuration; the robot did not move. Invalid input (wrong shape, non-finite values, dt <= 0)
+    configuration; the robot did not move. ``WHEEL_LIMIT``: a mobile base's wheel speeds were
+    scaled down (direction kept) to their speed or acceleration limits. ``BLOCKED``: the motion
+    would leave the base's workspace; it did not move. Invalid input (wrong shape, non-finite values, dt <= 0)
     raises ``ValueError`` instead of returning a status.
     """
 
@@ -37,6 +39,8 @@ class RobotStatus(enum.StrEnum):
     JOINT_LIMIT = "JOINT_LIMIT"
     SINGULARITY_SLOWDOWN = "SINGULARITY_SLOWDOWN"
     SINGULARITY_HALT = "SINGULARITY_HALT"
+    WHEEL_LIMIT = "WHEEL_LIMIT"
+    BLOCKED = "BLOCKED"
 
     @property
     def moved_as_commanded(self) -> bool:

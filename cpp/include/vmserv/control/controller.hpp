@@ -8,6 +8,7 @@
 #include "vmserv/control/controller_params.hpp"
 #include "vmserv/control/image_path.hpp"
 #include "vmserv/control/potential.hpp"
+#include "vmserv/control/robot_jacobian.hpp"
 #include "vmserv/geometry/collineation.hpp"
 
 #include <cstdint>
@@ -48,6 +49,8 @@ struct StepResult {
   double conditionNumber = 0.0;     ///< cond(L) of the law's matrix
   double saturation = 1.0;          ///< the scale applied to the twist (1: not saturated)
   std::vector<int> visiblePerImage; ///< card(V_i) for every path image
+  /// with a robot Jacobian J: the robot's velocities qdot (k), twist = J qdot; empty without one
+  Eigen::VectorXd robotVelocity;
 };
 
 class FeatureTracker;
@@ -78,6 +81,15 @@ public:
   bool isDirect(int i) const;
   /** \brief tG_i (pixels) of the last step, if known. */
   std::optional<Eigen::Matrix3d> currentHomography(int i) const;
+  /** \brief Solve the laws on the robot's k velocities qdot (twist = J qdot, J = cVe eJe, ViSP's
+   *  L cVe eJe form), |qdot_i| <= qdotMax_i; see RobotJacobian. Without it (the default) the laws
+   *  give a 6-DOF camera twist. Takes effect at the next step. */
+  void setRobotJacobian(const Eigen::Matrix<double, 6, 6> &cVe, const Eigen::MatrixXd &eJe,
+                        const Eigen::VectorXd &qdotMax);
+  /** \brief Back to 6-DOF camera twists. */
+  void clearRobotJacobian() { m_robot.reset(); }
+  /** \brief The robot Jacobian, if one is set. */
+  const std::optional<RobotJacobian> &robotJacobian() const { return m_robot; }
   /** \brief The free area. */
   const VisibilityPotential &freeArea() const { return m_potential; }
 
@@ -86,6 +98,7 @@ private:
   ImagePathData m_path;
   ControllerParams m_params;
   VisibilityPotential m_potential;
+  std::optional<RobotJacobian> m_robot;
   std::unique_ptr<Impl> m_impl;
 };
 

@@ -28,6 +28,7 @@ struct LawContext {
   FinalServo &finalServo;
   PerceptionFocus &focus;
   int numTracked; ///< tracks after the update, reported by stopped steps
+  const RobotJacobian *robot = nullptr; ///< the robot Jacobian, when the laws solve on qdot
 };
 
 } // namespace vmserv
