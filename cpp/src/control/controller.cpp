@@ -322,6 +322,8 @@ StepResult Controller::step(const unsigned char *data, int width, int height, st
   Impl &s = *m_impl;
   StepResult res;
   res.step = s.step++;
+  if (m_robot) // a stopped step still reports qdot = 0 of the robot's k DOF
+    res.robotVelocity = Eigen::VectorXd::Zero(m_robot->dof());
   const std::string fault = frameFault(data, width, height, rowStride, m_path.camera());
   if (!fault.empty())
     return stopStep(res, ControllerStatus::InvalidInput, fault, s.numTracks());
