@@ -12,9 +12,10 @@ namespace py = pybind11;
 namespace vmserv::bind {
 
 void bindMobile(py::module_ &m) {
-  py::class_<UnicycleBase>(m, "UnicycleBase",
-                           "A differential-drive base on the floor z = 0 (frame e: x forward, z up, origin at "
-                           "the axle's centre), (v, omega) integrated as ViSP's vpSimulatorPioneer.")
+  py::class_<UnicycleBase>(
+      m, "UnicycleBase",
+      "A differential-drive base on the floor z = 0 (frame e: x forward, z up, origin at "
+      "the axle's centre), (v, omega) integrated as ViSP's vpSimulatorPioneer.")
       .def(py::init<double, double, double>(), py::arg("x") = 0.0, py::arg("y") = 0.0, py::arg("theta") = 0.0,
            "A base at (x, y) [m] with heading theta [rad] about the world's z.")
       .def("apply_velocity", &UnicycleBase::applyVelocity, py::arg("v"), py::arg("omega"), py::arg("dt"),
@@ -22,9 +23,9 @@ void bindMobile(py::module_ &m) {
            "y += v sin(theta) dt, theta += omega dt. ValueError on non-finite values or dt < 0.")
       .def("set_state", &UnicycleBase::setState, py::arg("x"), py::arg("y"), py::arg("theta"),
            "Put the base at (x, y) [m], heading theta [rad].")
-      .def_property_readonly("state",
-                             [](const UnicycleBase &b) { return std::make_tuple(b.x(), b.y(), b.theta()); },
-                             "(x, y, theta) [m, m, rad].")
+      .def_property_readonly(
+          "state", [](const UnicycleBase &b) { return std::make_tuple(b.x(), b.y(), b.theta()); },
+          "(x, y, theta) [m, m, rad].")
       .def_property_readonly("pose", &UnicycleBase::pose, "wMe (4, 4): the base frame in the world.")
       .def_static("eJe", &UnicycleBase::eJe, "eJe (6, 2): the base-frame twist of qdot = (v, omega).");
   m.def(

@@ -167,7 +167,8 @@ TEST(RobotJacobian, UnicycleTwistIsFeasibleAndLowersThePotential) {
     const Pose cMc0 = c0Mc.inverse();
     Eigen::Matrix<double, Eigen::Dynamic, 3> now(cP.rows(), 3);
     for (Eigen::Index j = 0; j < cP.rows(); ++j)
-      now.row(j) = (cMc0.topLeftCorner<3, 3>() * cP.row(j).transpose() + cMc0.topRightCorner<3, 1>()).transpose();
+      now.row(j) =
+          (cMc0.topLeftCorner<3, 3>() * cP.row(j).transpose() + cMc0.topRightCorner<3, 1>()).transpose();
     px = project(cam, now);
     const double Vn = law.potential(px, g);
     EXPECT_LE(Vn, V + 1e-12) << "step " << k;
@@ -197,8 +198,8 @@ TEST(UnicycleFinalLaw, DrivesABaseToItsGoalIncludingOneBehindIt) {
   const Pose eMc = upwardMount();
   const RobotJacobian rj(velocityTwistMatrix(eMc.inverse()), UnicycleBase::eJe(), Eigen::Vector2d(0.3, 0.6));
   const double d = 2.1;
-  for (const Eigen::Vector3d &start : {Eigen::Vector3d(0.5, 0.4, 0.2), Eigen::Vector3d(-0.6, 0.1, 2.5),
-                                       Eigen::Vector3d(0.02, 0.3, -1.4)}) {
+  for (const Eigen::Vector3d &start :
+       {Eigen::Vector3d(0.5, 0.4, 0.2), Eigen::Vector3d(-0.6, 0.1, 2.5), Eigen::Vector3d(0.02, 0.3, -1.4)}) {
     UnicycleBase base(start.x(), start.y(), start.z());
     const UnicycleBase goal(0.0, 0.0, 0.0);
     UnicycleFinalLaw law({1.0, d, 5e-4, 1e-3});
@@ -213,6 +214,7 @@ TEST(UnicycleFinalLaw, DrivesABaseToItsGoalIncludingOneBehindIt) {
       base.applyVelocity(q(0), q(1), 0.04);
     }
     EXPECT_LT(std::hypot(base.x(), base.y()), 1e-3) << start.transpose();
-    EXPECT_LT(std::abs(std::atan2(std::sin(base.theta()), std::cos(base.theta()))), 1e-3) << start.transpose();
+    EXPECT_LT(std::abs(std::atan2(std::sin(base.theta()), std::cos(base.theta()))), 1e-3)
+        << start.transpose();
   }
 }

@@ -131,7 +131,8 @@ struct Controller::Impl {
 
   int numTracks() const { return static_cast<int>(tracks.size()); }
   LawContext context() {
-    return {path, params, geometry, visible, progress, finalServo, focus, numTracks(), robot ? &*robot : nullptr};
+    return {
+        path, params, geometry, visible, progress, finalServo, focus, numTracks(), robot ? &*robot : nullptr};
   }
 
   /** 1-2. KLT tracking (or the initial image psi_0) and the view geometry; the tracks that

@@ -78,7 +78,7 @@ def mount_from_start(start_wMc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     wMc = check_pose(start_wMc, "start_wMc")
     R = wMc[:3, :3]
     if wMc[2, 3] <= 0.0:
-        raise ValueError(f"start_wMc: the camera must be above the floor z = 0, got z = {wMc[2, 3]}")
+        raise ValueError(f"start_wMc: the camera must be above the floor z = 0, got {wMc[2, 3]}")
     forward = R[:, 1] if abs(R[2, 2]) >= UPWARD_COS else R[:, 2]
     f = forward[:2]
     if np.linalg.norm(f) < 0.1:
@@ -343,7 +343,7 @@ class MobileBase:
         """
         wMe, eMc = mount_from_start(wMc)
         if np.abs(eMc - self._eMc).max() > 1e-6:
-            raise ValueError("wMc: not reachable with this camera mount (height, pitch or roll differ)")
+            raise ValueError("wMc: not reachable with this mount (height, pitch or roll differ)")
         self._wheels = np.zeros(2)
         self._set_base(wMe[0, 3], wMe[1, 3], float(np.arctan2(wMe[1, 0], wMe[0, 0])))
 

@@ -31,8 +31,8 @@ class RobotStatus(enum.StrEnum):
     approaches a singular configuration. ``SINGULARITY_HALT``: the motion would enter a singular
     configuration; the robot did not move. ``WHEEL_LIMIT``: a mobile base's wheel speeds were
     scaled down (direction kept) to their speed or acceleration limits. ``BLOCKED``: the motion
-    would leave the base's workspace; it did not move. Invalid input (wrong shape, non-finite values, dt <= 0)
-    raises ``ValueError`` instead of returning a status.
+    would leave the base's workspace; it did not move. Invalid input (wrong shape, non-finite
+    values, dt <= 0) raises ``ValueError`` instead of returning a status.
     """
 
     OK = "OK"

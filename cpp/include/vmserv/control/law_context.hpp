@@ -27,7 +27,7 @@ struct LawContext {
   ProgressMonitor &progress;
   FinalServo &finalServo;
   PerceptionFocus &focus;
-  int numTracked; ///< tracks after the update, reported by stopped steps
+  int numTracked;                       ///< tracks after the update, reported by stopped steps
   const RobotJacobian *robot = nullptr; ///< the robot Jacobian, when the laws solve on qdot
 };
 

@@ -16,7 +16,8 @@ public:
   /** \brief From \p cVe (6 x 6, the camera's velocity twist matrix from the robot frame e),
    *  \p eJe (6 x k, 1 <= k <= 6) and \p qdotMax (k, the largest |qdot_i|, positive). Throws
    *  InvalidInput on bad sizes, non-finite values or a non-positive bound. */
-  RobotJacobian(const Eigen::Matrix<double, 6, 6> &cVe, const Eigen::MatrixXd &eJe, const Eigen::VectorXd &qdotMax);
+  RobotJacobian(const Eigen::Matrix<double, 6, 6> &cVe, const Eigen::MatrixXd &eJe,
+                const Eigen::VectorXd &qdotMax);
 
   /** \brief The number k of controllable degrees of freedom. */
   int dof() const { return static_cast<int>(m_J.cols()); }

@@ -13,8 +13,8 @@ namespace vmserv {
 
 /** \brief The parameters of the unicycle's final law. */
 struct UnicycleFinalParams {
-  double gain = 1.0;          ///< lambda [1/s]: v = lambda rho cos(alpha), omega = 2 lambda alpha
-  double planeDistance = 0.8; ///< d [m]: t = d (t/d)
+  double gain = 1.0;           ///< lambda [1/s]: v = lambda rho cos(alpha), omega = 2 lambda alpha
+  double planeDistance = 0.8;  ///< d [m]: t = d (t/d)
   double reachedRadius = 5e-4; ///< the position is reached under this distance [m]...
   double leaveRadius = 1e-3;   ///< ...and driven to again beyond this one [m]
 };
