@@ -127,7 +127,7 @@ def test_the_registry_does_not_load_pybullet():
         "make_robot('camera', np.eye(4)); print('pybullet' in sys.modules, robot_kinds())"
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert r.stdout.strip() == "False ['arm', 'camera']"
+    assert r.stdout.strip() == "False ['arm', 'camera', 'mobile']"
 
 
 def test_descriptor_choices_come_from_the_registry(monkeypatch):
