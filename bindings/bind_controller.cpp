@@ -121,7 +121,8 @@ ValueError
 void bindController(py::module_ &m) {
   py::class_<Controller>(m, "Controller",
                          "The online controller of Section III.B: feed it every camera frame with step() and "
-                         "apply the returned twist.")
+                         "apply the returned twist. Thread-safe: calls from several threads are serialized "
+                         "(each step runs whole, one after the other); one controller follows one camera.")
       .def(
           py::init([](const py::sequence &points, const py::sequence &ids, const py::sequence &Gs,
                       const CameraIntrinsics &cam, const ControllerParams &params, const py::object &images) {
@@ -142,7 +143,9 @@ void bindController(py::module_ &m) {
             return resultDict(r);
           },
           py::arg("image"), kStepDoc)
-      .def("reset", &Controller::reset, "Forget the motion: the next frame is the initial image again.")
+      // Released: reset waits for a step of another thread to end.
+      .def("reset", &Controller::reset, py::call_guard<py::gil_scoped_release>(),
+           "Forget the motion: the next frame is the initial image again.")
       .def(
           "tracked_points",
           [](const Controller &c) {

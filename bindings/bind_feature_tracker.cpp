@@ -13,7 +13,8 @@ namespace vmserv::bind {
 void bindFeatureTracker(py::module_ &m) {
   py::class_<FeatureTracker>(m, "FeatureTracker",
                              "KLT tracking (ViSP's vpKltOpencv) with a photometric check: a track whose "
-                             "patch no longer matches its reference patch (zero-mean NCC) is dropped.")
+                             "patch no longer matches its reference patch (zero-mean NCC) is dropped. Thread-safe: "
+                             "concurrent track() calls on one tracker are serialized.")
       .def(py::init([](int window, int levels, double minEig, double minNcc) {
              // The rules of the controller's settings of its own tracker.
              paramRule("klt_window").require(window, "window");
@@ -59,7 +60,8 @@ void bindFeatureTracker(py::module_ &m) {
           py::arg("reference"), py::arg("points"), py::arg("current"),
           "Track (N, 2) pixel points of the (H, W) uint8 reference image into the current one. Returns "
           "(rows (M,) int64 of the points kept, their (M, 2) pixel positions in the current image). "
-          "Raises ValueError for bad shapes or dtypes.");
+          "Raises ValueError for bad shapes or dtypes, an empty image, images of different sizes or a "
+          "point beyond single precision.");
 }
 
 } // namespace vmserv::bind

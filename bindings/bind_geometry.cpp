@@ -4,6 +4,7 @@
 
 #include "vmserv/geometry/collineation.hpp"
 #include "vmserv/geometry/homography.hpp"
+#include "vmserv/geometry/pose.hpp"
 
 #include <pybind11/stl.h>
 
@@ -13,6 +14,7 @@ namespace {
 PlanarMotion motionFrom(ArrayLike R, ArrayLike t, ArrayLike n) {
   PlanarMotion s;
   s.R = toFixed<3, 3>(R, "R");
+  requireRotation(s.R, "R");
   s.tOverD = toFixed<3, 1>(t, "t_over_d");
   s.n = toFixed<3, 1>(n, "n");
   if (!(s.n.norm() > 0.0))
@@ -106,7 +108,8 @@ void bindGeometry(py::module_ &m) {
                            "One solution of aHb = R + t_over_d n^T: rotation aRb, translation over plane "
                            "distance atb / d_b, unit plane normal n in frame b.")
       .def(py::init(&motionFrom), py::arg("R"), py::arg("t_over_d"), py::arg("n"),
-           "From R (3, 3), t_over_d (3,) and a non-zero normal n (3,), normalized here.")
+           "From a rotation R (3, 3), t_over_d (3,) and a non-zero normal n (3,), normalized here. Raises "
+           "ValueError naming a bad argument.")
       .def_readonly("R", &PlanarMotion::R, "(3, 3) rotation aRb.")
       .def_readonly("t_over_d", &PlanarMotion::tOverD, "(3,) atb / d_b.")
       .def_readonly("n", &PlanarMotion::n, "(3,) unit normal of the plane in frame b.")
@@ -154,8 +157,15 @@ void bindGeometry(py::module_ &m) {
         "(6,) partial pose error X = [-t/d, -theta u(R)] of the current frame a toward the desired b: "
         "zero at the goal.");
   m.def(
-      "theta_u", [](ArrayLike R) { return thetaU(toFixed<3, 3>(R, "R")); }, py::arg("R"),
-      "(3,) theta u of a (3, 3) rotation matrix [rad] (ViSP's vpThetaUVector).");
+      "theta_u",
+      [](ArrayLike R) {
+        const Eigen::Matrix3d M = toFixed<3, 3>(R, "R");
+        requireRotation(M, "R");
+        return thetaU(M);
+      },
+      py::arg("R"),
+      "(3,) theta u of a (3, 3) rotation matrix [rad] (ViSP's vpThetaUVector). Raises ValueError for a "
+      "matrix that is not a rotation (|R^T R - I| over 1e-6, or a reflection).");
 }
 
 } // namespace vmserv::bind

@@ -71,7 +71,7 @@ void bindScene(py::module_ &m) {
       "Free-flying camera (ViSP's vpSimulatorCamera): apply_twist(v, dt) sets "
       "wMc <- wMc exp(v dt), v = [vx vy vz wx wy wz] in the camera frame. Class "
       "attributes max_translation_velocity [m/s] and max_rotation_velocity [rad/s]: "
-      "the largest speeds apply_twist accepts.");
+      "the largest speeds apply_twist accepts; max_time_step [s], its largest dt.");
   cam.def(py::init([](ArrayLike wMc) { return SimulatedCamera(toPose(wMc, "wMc")); }), py::arg("wMc"),
           "A camera at the (4, 4) rigid pose wMc (camera in world). Raises ValueError for a pose that is "
           "not rigid.")
@@ -85,9 +85,11 @@ void bindScene(py::module_ &m) {
             c.applyTwist(toFixed<6, 1>(twist, "twist"), dt);
           },
           py::arg("twist"), py::arg("dt"),
-          "Apply the camera-frame twist (6,) [m/s, rad/s] for dt >= 0 seconds.");
+          "Apply the camera-frame twist (6,) [m/s, rad/s] for 0 <= dt <= max_time_step seconds. Raises "
+          "ValueError for a non-finite value, a component beyond the speed limits or dt out of range.");
   cam.attr("max_translation_velocity") = SimulatedCamera::kMaxTranslationVelocity;
   cam.attr("max_rotation_velocity") = SimulatedCamera::kMaxRotationVelocity;
+  cam.attr("max_time_step") = SimulatedCamera::kMaxTimeStep;
 }
 
 } // namespace vmserv::bind

@@ -125,6 +125,7 @@ def test_statuses_modes_and_methods_are_python_enums():
         "STALLED",
         "NUMERICAL_FAILURE",
         "INVALID_INPUT",
+        "INITIAL_VIEW_MISMATCH",
     ]
     assert [m.name for m in vmserv.Method] == ["PROPOSED", "INTERPOLATION", "SWITCHING"]
     assert [m.name for m in vmserv.ControlMode] == ["PAPER", "DEFAULT"]

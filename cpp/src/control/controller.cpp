@@ -2,6 +2,7 @@
 
 #include "vmserv/control/feature_tracker.hpp"
 #include "vmserv/control/final_servo.hpp"
+#include "vmserv/control/guided_matching.hpp"
 #include "vmserv/control/homography_view_geometry.hpp"
 #include "vmserv/control/interpolation_law.hpp"
 #include "vmserv/control/law_context.hpp"
@@ -82,6 +83,13 @@ PotentialLawParams potentialLawParams(const ControllerParams &p) {
   return {p.mode, p.eps, p.planeDistance, p.holdGain, p.potentialYaw};
 }
 
+// The first frame must show the initial path image psi_0 where its points are: each is searched
+// for within this radius of its own position (the first frame's tracks start there) ...
+constexpr int kStartSearchRadiusPx = 4;
+// ... and counts as found when its patch matches this well (zero-mean NCC; unrelated texture or
+// noise scores far below, a flat frame does not score at all).
+constexpr double kStartMinScore = 0.8;
+
 } // namespace
 
 /** The controller's state: one member a stage, and what passes from one frame to the next. */
@@ -126,6 +134,8 @@ struct Controller::Impl {
    *  disagree with it are removed. False with res stopped when either fails. */
   bool trackAndEstimate(const cv::Mat &frame, TrackSet &current, StepResult &res) {
     if (!initialized) {
+      if (!showsInitialImage(frame, res))
+        return false;
       geometry.initializeAtStart(); // the first frame is psi_0: tG_i = 0G_i
       const PathImage &im0 = path.image(0);
       for (Eigen::Index r = 0; r < im0.pixels.rows(); ++r)
@@ -159,6 +169,34 @@ struct Controller::Impl {
     res.numOutliers = current.removeIf([&](std::size_t k) { return g.outlier[k] != 0; });
     res.numRemoved += res.numOutliers;
     return true;
+  }
+
+  /** Whether the first frame shows psi_0: at least min_tracked points of path image 0 in C_free
+   *  are found there (guided matching at their own positions). False with res stopped
+   *  (INITIAL_VIEW_MISMATCH) otherwise. Without the path image's grey image there is nothing to
+   *  compare with and the frame is taken as it is. */
+  bool showsInitialImage(const cv::Mat &frame, StepResult &res) {
+    const PathImage &im0 = path.image(0);
+    if (im0.grey.empty())
+      return true;
+    int candidates = 0, found = 0;
+    for (Eigen::Index r = 0; r < im0.pixels.rows(); ++r) {
+      const double u = im0.pixels(r, 0), v = im0.pixels(r, 1);
+      if (!visibility.inFreeArea(u, v))
+        continue;
+      ++candidates;
+      cv::Point2f p(static_cast<float>(u), static_cast<float>(v));
+      if (refineByGuidedMatching(im0.grey, Eigen::Matrix3d::Identity(), Eigen::Vector2d(u, v), p, frame,
+                                 kStartSearchRadiusPx, kStartMinScore))
+        ++found;
+    }
+    if (found >= params.minTracked)
+      return true;
+    std::ostringstream os;
+    os << "the first frame does not show the initial path image: " << found << " of its " << candidates
+       << " points found where it has them (minimum " << params.minTracked << "): stopped";
+    res = stopStep(res, ControllerStatus::InitialViewMismatch, os.str(), 0);
+    return false;
   }
 
   /** KLT from the last frame, with the tracks' sources, and the injected noise. */
@@ -259,10 +297,12 @@ Controller::Controller(ImagePathData path, ControllerParams params)
 Controller::~Controller() = default;
 
 void Controller::reset() {
+  std::lock_guard<std::mutex> lock(m_mutex);
   m_impl = std::make_unique<Impl>(m_path, m_params, m_potential);
 }
 
 std::vector<TrackedPoint> Controller::trackedPoints() const {
+  std::lock_guard<std::mutex> lock(m_mutex);
   const TrackSet &t = m_impl->tracks;
   std::vector<TrackedPoint> out;
   out.reserve(t.size());
@@ -274,6 +314,7 @@ std::vector<TrackedPoint> Controller::trackedPoints() const {
 Points2 Controller::reprojected(int i) const {
   if (i < 0 || i >= m_path.numImages())
     throw InvalidInput("reprojected: image index out of range");
+  std::lock_guard<std::mutex> lock(m_mutex);
   const Eigen::Index rows = m_path.image(i).pixels.rows();
   Points2 out(rows, 2);
   Eigen::Index n = 0;
@@ -287,14 +328,17 @@ Points2 Controller::reprojected(int i) const {
 }
 
 bool Controller::isDirect(int i) const {
+  std::lock_guard<std::mutex> lock(m_mutex);
   return m_impl->geometry.isDirect(i);
 }
 
 std::optional<Eigen::Matrix3d> Controller::currentHomography(int i) const {
+  std::lock_guard<std::mutex> lock(m_mutex);
   return m_impl->geometry.collineation(i);
 }
 
 StepResult Controller::step(const unsigned char *data, int width, int height, std::size_t rowStride) {
+  std::lock_guard<std::mutex> lock(m_mutex);
   Impl &s = *m_impl;
   StepResult res;
   res.step = s.step++;

@@ -1,7 +1,11 @@
 #include "vmserv/control/feature_tracker.hpp"
 
 #include <cmath>
+#include <sstream>
+#include <string>
 #include <unordered_map>
+
+#include "vmserv/types.hpp"
 
 #include <opencv2/imgproc.hpp>
 #include <visp3/klt/vpKltOpencv.h>
@@ -19,6 +23,20 @@ FeatureTracker::FeatureTracker(const TrackerParams &params)
 }
 
 FeatureTracker::~FeatureTracker() = default;
+
+namespace {
+
+void checkImage(const cv::Mat &img, const char *name) {
+  if (img.empty() || img.rows <= 0 || img.cols <= 0) {
+    std::ostringstream os;
+    os << name << ": the image is empty (" << img.rows << "x" << img.cols << ")";
+    throw InvalidInput(os.str());
+  }
+  if (img.type() != CV_8UC1)
+    throw InvalidInput(std::string(name) + ": expected an 8-bit grey image");
+}
+
+} // namespace
 
 double patchNcc(const cv::Mat &a, cv::Point2f pa, const cv::Mat &b, cv::Point2f pb, int side) {
   cv::Mat qa, qb;
@@ -39,8 +57,29 @@ void FeatureTracker::track(const cv::Mat &reference, const std::vector<cv::Point
                            std::vector<cv::Point2f> &outPoints) {
   outIds.clear();
   outPoints.clear();
+  if (ids.size() != points.size()) {
+    std::ostringstream os;
+    os << "ids: " << ids.size() << " ids for " << points.size() << " points";
+    throw InvalidInput(os.str());
+  }
+  // KLT spins without end on an empty image: every check comes before it.
+  checkImage(reference, "reference");
+  checkImage(current, "current");
+  if (reference.size() != current.size()) {
+    std::ostringstream os;
+    os << "current: the image is " << current.rows << "x" << current.cols << ", the reference "
+       << reference.rows << "x" << reference.cols << ": both must have one size";
+    throw InvalidInput(os.str());
+  }
+  for (std::size_t i = 0; i < points.size(); ++i)
+    if (!(std::isfinite(points[i].x) && std::isfinite(points[i].y))) {
+      std::ostringstream os;
+      os << "points: row " << i << " is not a finite single-precision pixel position";
+      throw InvalidInput(os.str());
+    }
   if (points.empty())
     return;
+  std::lock_guard<std::mutex> lock(m_mutex);
   std::unordered_map<long, cv::Point2f> before;
   for (std::size_t i = 0; i < ids.size(); ++i)
     before.emplace(ids[i], points[i]);

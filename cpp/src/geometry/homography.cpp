@@ -70,14 +70,19 @@ Eigen::Matrix3d fitDLT(const Points2 &pb, const Points2 &pa, const std::vector<i
   return G / n;
 }
 
-} // namespace
-
-void checkCorrespondences(const Points2 &pb, const Points2 &pa, int minCount) {
+// Row i of points_b corresponds to row i of points_a: both sets have one row a correspondence.
+void requireSameLength(const Points2 &pb, const Points2 &pa) {
   if (pb.rows() != pa.rows()) {
     std::ostringstream os;
     os << "correspondences: points_b has " << pb.rows() << " rows but points_a has " << pa.rows();
     throw InvalidInput(os.str());
   }
+}
+
+} // namespace
+
+void checkCorrespondences(const Points2 &pb, const Points2 &pa, int minCount) {
+  requireSameLength(pb, pa);
   if (pb.rows() < minCount) {
     std::ostringstream os;
     os << "correspondences: need at least " << minCount << ", got " << pb.rows();
@@ -115,14 +120,13 @@ Eigen::Matrix3d homographyDLT(const Points2 &pb, const Points2 &pa) {
 }
 
 Eigen::VectorXd transferErrors(const Eigen::Matrix3d &aGb, const Points2 &pb, const Points2 &pa) {
+  requireSameLength(pb, pa);
   Eigen::VectorXd e(pb.rows());
   for (Eigen::Index i = 0; i < pb.rows(); ++i) {
     const Eigen::Vector3d q = aGb * Eigen::Vector3d(pb(i, 0), pb(i, 1), 1.0);
-    if (std::abs(q.z()) < 1e-12) {
-      e(i) = std::numeric_limits<double>::infinity();
-      continue;
-    }
-    e(i) = std::hypot(q.x() / q.z() - pa(i, 0), q.y() / q.z() - pa(i, 1));
+    // Mapped to infinity, or beyond what a double holds (an overflow would give inf - inf = NaN).
+    const double err = std::hypot(q.x() / q.z() - pa(i, 0), q.y() / q.z() - pa(i, 1));
+    e(i) = (std::abs(q.z()) < 1e-12 || !std::isfinite(err)) ? std::numeric_limits<double>::infinity() : err;
   }
   return e;
 }

@@ -5,6 +5,28 @@
 
 namespace vmserv {
 
+namespace {
+// Why R is not a rotation, or empty if it is one.
+std::string rotationFault(const Eigen::Matrix3d &R) {
+  const double dev = (R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff();
+  if (!(dev <= kRigidTolerance)) {
+    std::ostringstream os;
+    os << "not orthonormal (max |R^T R - I| = " << dev << ", tolerance " << kRigidTolerance << ")";
+    return os.str();
+  }
+  if (!(R.determinant() > 0.0))
+    return "a reflection (determinant -1)";
+  return "";
+}
+} // namespace
+
+void requireRotation(const Eigen::Matrix3d &R, const std::string &name) {
+  requireFinite(R, name);
+  const std::string fault = rotationFault(R);
+  if (!fault.empty())
+    throw InvalidInput(name + ": not a rotation matrix: " + fault);
+}
+
 void requireRigid(const Pose &aMb, const std::string &name) {
   requireFinite(aMb, name);
   const Eigen::RowVector4d last = aMb.row(3);
@@ -13,17 +35,9 @@ void requireRigid(const Pose &aMb, const std::string &name) {
     os << name << ": not a rigid transform: its last row is [" << last << "], expected [0 0 0 1]";
     throw InvalidInput(os.str());
   }
-  const Eigen::Matrix3d R = aMb.topLeftCorner<3, 3>();
-  const double dev = (R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff();
-  if (!(dev <= kRigidTolerance)) {
-    std::ostringstream os;
-    os << name << ": not a rigid transform: its rotation block is not orthonormal (max |R^T R - I| = " << dev
-       << ", tolerance " << kRigidTolerance << ")";
-    throw InvalidInput(os.str());
-  }
-  if (!(R.determinant() > 0.0))
-    throw InvalidInput(name +
-                       ": not a rigid transform: its rotation block has determinant -1 (a reflection)");
+  const std::string fault = rotationFault(aMb.topLeftCorner<3, 3>());
+  if (!fault.empty())
+    throw InvalidInput(name + ": not a rigid transform: its rotation block is " + fault);
 }
 
 Pose orthonormalized(const Pose &aMb) {

@@ -39,9 +39,9 @@ void SimulatedCamera::setPose(const Pose &wMc) {
 
 void SimulatedCamera::applyTwist(const Vector6 &v, double dt) {
   requireFinite(v, "twist");
-  if (!std::isfinite(dt) || dt < 0.0) {
+  if (!(dt >= 0.0 && dt <= kMaxTimeStep)) {
     std::ostringstream os;
-    os << "dt: expected a finite time step >= 0 s, got " << dt;
+    os << "dt: expected a time step in [0, " << kMaxTimeStep << "] s, got " << dt;
     throw InvalidInput(os.str());
   }
   for (int k = 0; k < 6; ++k) {

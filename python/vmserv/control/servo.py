@@ -36,6 +36,7 @@ HOLDING = frozenset(
         ControllerStatus.NON_POSITIVE_DEPTH,
         ControllerStatus.NUMERICAL_FAILURE,
         ControllerStatus.INVALID_INPUT,
+        ControllerStatus.INITIAL_VIEW_MISMATCH,
     }
 )
 

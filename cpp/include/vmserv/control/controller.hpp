@@ -12,6 +12,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
@@ -52,7 +53,12 @@ struct StepResult {
 
 class FeatureTracker;
 
-/** \brief The controller. Feed it every camera frame with step(); apply the returned twist. */
+/** \brief The controller. Feed it every camera frame with step(); apply the returned twist.
+ *
+ *  Thread-safe: step(), reset() and the queries of the last step are serialized by an internal
+ *  mutex, so that calls from several threads never see a half-updated state (each step runs whole,
+ *  one after the other, and gets its own step index). One controller still follows one camera:
+ *  frames of several cameras interleaved into one controller make no meaningful motion. */
 class Controller {
 public:
   Controller(ImagePathData path, ControllerParams params);
@@ -87,6 +93,7 @@ private:
   ControllerParams m_params;
   VisibilityPotential m_potential;
   std::unique_ptr<Impl> m_impl;
+  mutable std::mutex m_mutex; // guards m_impl: held by step(), reset() and the queries of the last step
 };
 
 /** \brief Scale the whole twist so that |v| <= maxLinear and |w| <= maxAngular, direction kept;

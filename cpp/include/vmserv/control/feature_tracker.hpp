@@ -7,6 +7,7 @@
 #include <opencv2/core.hpp>
 
 #include <memory>
+#include <mutex>
 #include <vector>
 
 class vpKltOpencv;
@@ -23,20 +24,28 @@ struct TrackerParams {
   double minNcc = 0.7;   ///< tracks with a lower zero-mean NCC are dropped
 };
 
-/** \brief Tracks a set of identified points from a reference image into a new image. */
+/** \brief Tracks a set of identified points from a reference image into a new image.
+ *
+ *  Thread-safe: concurrent calls of track() on one tracker are serialized by an internal mutex
+ *  (the underlying KLT tracker keeps state between its initialization and its tracking). */
 class FeatureTracker {
 public:
   explicit FeatureTracker(const TrackerParams &params = {});
   ~FeatureTracker();
 
   /** \brief Track \p points (with \p ids) of \p reference into \p current. Lost, out-of-image and
-   *  photometrically inconsistent tracks are dropped: the survivors are in outIds/outPoints. */
+   *  photometrically inconsistent tracks are dropped: the survivors are in outIds/outPoints.
+   *  Throws InvalidInput (naming "reference", "current", "points" or "ids") for an empty image, an
+   *  image that is not 8-bit grey, images of different sizes, ids and points of different lengths,
+   *  or a non-finite point. */
   void track(const cv::Mat &reference, const std::vector<cv::Point2f> &points, const std::vector<long> &ids,
              const cv::Mat &current, std::vector<long> &outIds, std::vector<cv::Point2f> &outPoints);
 
 private:
   TrackerParams m_params;
   std::unique_ptr<vpKltOpencv> m_klt;
+  std::mutex m_mutex; // guards m_klt
+
 };
 
 /** \brief Zero-mean normalized cross-correlation of the \p side x \p side patches of \p a at \p pa

@@ -36,7 +36,8 @@ void checkCorrespondences(const Points2 &pb, const Points2 &pa, int minCount = 4
 Eigen::Matrix3d homographyDLT(const Points2 &pb, const Points2 &pa);
 
 /** \brief Transfer error |p_a - aGb p_b| in pixels, one value a row (infinite for points mapped to
- *  infinity). */
+ *  infinity or beyond the range of a double, never NaN). Throws InvalidInput if \p pb and \p pa
+ *  differ in length. */
 Eigen::VectorXd transferErrors(const Eigen::Matrix3d &aGb, const Points2 &pb, const Points2 &pa);
 
 /** \brief Robust homography: seeded RANSAC on minimal samples (ViSP's DLT), refit on the consensus

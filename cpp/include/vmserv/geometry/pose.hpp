@@ -16,8 +16,12 @@ using Pose = Eigen::Matrix4d;
 /** \brief Largest deviation of a pose's rotation from orthonormality that requireRigid() accepts. */
 constexpr double kRigidTolerance = 1e-6;
 
+/** \brief Throws InvalidInput naming \p name unless \p R is finite, |R^T R - I| <=
+ *  kRigidTolerance (entry-wise) and det R > 0: a rotation, not a reflection. */
+void requireRotation(const Eigen::Matrix3d &R, const std::string &name);
+
 /** \brief Throws InvalidInput naming \p name unless \p aMb is finite, its last row is [0 0 0 1],
- *  and its rotation block R has |R^T R - I| <= kRigidTolerance (entry-wise) and det R > 0. */
+ *  and its rotation block is a rotation (requireRotation()). */
 void requireRigid(const Pose &aMb, const std::string &name);
 
 /** \brief \p aMb with its rotation block projected onto SO(3) (nearest rotation, by SVD). */

@@ -25,6 +25,9 @@ public:
   static constexpr double kMaxTranslationVelocity = 1e6;
   /** \brief Largest |wx|, |wy|, |wz| accepted (rad/s). */
   static constexpr double kMaxRotationVelocity = 1e6;
+  /** \brief Largest time step accepted (s): a control period, not a journey. With the velocity
+   *  limits it bounds one motion to 6e7 m and 6e7 rad, far within the range of a double. */
+  static constexpr double kMaxTimeStep = 60.0;
 
   /** \brief A camera at pose \p wMc (camera in world); throws InvalidInput unless it is rigid. */
   explicit SimulatedCamera(const Pose &wMc = Pose::Identity());
@@ -36,8 +39,9 @@ public:
   Pose pose() const;
   /** \brief Moves the camera to \p wMc; throws InvalidInput unless it is rigid. */
   void setPose(const Pose &wMc);
-  /** \brief Applies the camera-frame twist \p v for \p dt seconds (dt >= 0): wMc <- wMc exp(v dt).
-   *  Throws InvalidInput on non-finite values, dt < 0, or a component beyond the limits. */
+  /** \brief Applies the camera-frame twist \p v for \p dt seconds (0 <= dt <= kMaxTimeStep):
+   *  wMc <- wMc exp(v dt). Throws InvalidInput on non-finite values, dt out of range, or a
+   *  component beyond the limits. */
   void applyTwist(const Vector6 &v, double dt);
 
 private:
