@@ -79,26 +79,33 @@ void bindGeometry(py::module_ &m) {
       "(N,) transfer errors |p_a - G p_b| [px] (infinite for points mapped to infinity).");
   m.def(
       "metric_from_pixel",
-      [](ArrayLike G, const CameraIntrinsics &c) { return metricFromPixel(toFixed<3, 3>(G, "G"), c); },
+      [](ArrayLike G, const CameraIntrinsics &c) {
+        return finiteResult(metricFromPixel(toFixed<3, 3>(G, "G"), c), "metric_from_pixel");
+      },
       py::arg("G"), py::arg("camera"), "H = K^-1 G K: the (3, 3) metric collineation of a pixel homography.");
   m.def(
       "pixel_from_metric",
-      [](ArrayLike H, const CameraIntrinsics &c) { return pixelFromMetric(toFixed<3, 3>(H, "H"), c); },
+      [](ArrayLike H, const CameraIntrinsics &c) {
+        return finiteResult(pixelFromMetric(toFixed<3, 3>(H, "H"), c), "pixel_from_metric");
+      },
       py::arg("H"), py::arg("camera"), "G = K H K^-1: the (3, 3) pixel homography of a metric collineation.");
   m.def(
-      "normalize_collineation", [](ArrayLike H) { return normalizeCollineation(toFixed<3, 3>(H, "H")); },
+      "normalize_collineation",
+      [](ArrayLike H) { return finiteResult(normalizeCollineation(toFixed<3, 3>(H, "H")), "normalize_collineation"); },
       py::arg("H"),
       "H scaled to middle singular value 1 and positive determinant. Raises ValueError for a singular "
       "matrix.");
   m.def(
       "compose_chain",
-      [](const py::sequence &chain) { return composeChain(toFixedList<3, 3>(chain, "chain")); },
+      [](const py::sequence &chain) {
+        return finiteResult(composeChain(toFixedList<3, 3>(chain, "chain")), "compose_chain");
+      },
       py::arg("chain"),
       "iH_k = iH_{i+1} ... {k-1}H_k (eq. 2), normalized: the product of (3, 3) matrices in order.");
   m.def(
       "transfer_points",
       [](ArrayLike H, ArrayLike p) {
-        return fromPoints2(transferPoints(toFixed<3, 3>(H, "H"), toPoints2(p, "points")));
+        return fromPoints2(finiteResult(transferPoints(toFixed<3, 3>(H, "H"), toPoints2(p, "points")), "transfer_points"));
       },
       py::arg("H"), py::arg("points"),
       "m_a ~ H m_b for (N, 2) points (metric or pixel, as H is). Raises ValueError for a point mapped "
@@ -113,7 +120,10 @@ void bindGeometry(py::module_ &m) {
       .def_readonly("R", &PlanarMotion::R, "(3, 3) rotation aRb.")
       .def_readonly("t_over_d", &PlanarMotion::tOverD, "(3,) atb / d_b.")
       .def_readonly("n", &PlanarMotion::n, "(3,) unit normal of the plane in frame b.")
-      .def("collineation", &collineationFromMotion, "The (3, 3) metric collineation R + t_over_d n^T.");
+      .def(
+          "collineation",
+          [](const PlanarMotion &s) { return finiteResult(collineationFromMotion(s), "collineation"); },
+          "The (3, 3) metric collineation R + t_over_d n^T.");
 
   m.def(
       "decompose_collineation_all",
@@ -149,11 +159,15 @@ void bindGeometry(py::module_ &m) {
       "solution is physically valid.");
   m.def(
       "depth_ratios",
-      [](const PlanarMotion &s, ArrayLike p) { return depthRatios(s, toPoints2(p, "points_a")); },
+      [](const PlanarMotion &s, ArrayLike p) {
+        return finiteResult(depthRatios(s, toPoints2(p, "points_a")), "depth_ratios");
+      },
       py::arg("motion"), py::arg("points_a"),
       "(N,) depth ratios rho_j = Z_a,j / d_b of eq. (1) for (N, 2) metric points of image a. Raises "
       "ValueError if a depth is not positive.");
-  m.def("partial_pose", &partialPose, py::arg("motion"),
+  m.def(
+      "partial_pose", [](const PlanarMotion &s) { return finiteResult(partialPose(s), "partial_pose"); },
+      py::arg("motion"),
         "(6,) partial pose error X = [-t/d, -theta u(R)] of the current frame a toward the desired b: "
         "zero at the goal.");
   m.def(

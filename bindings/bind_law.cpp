@@ -37,15 +37,26 @@ void bindLaw(py::module_ &m) {
            py::arg("t") = 0.5,
            "The potential of the free area (pixels, finite, u_min < u_max, v_min < v_max), sharpness k > 0 "
            "[1/px], offset t. Raises ValueError naming a bad argument.")
-      .def("g", &VisibilityPotential::g, py::arg("x"), "g(x) = x (atan(k pi x) / pi + t), x in pixels.")
-      .def("dg", &VisibilityPotential::dg, py::arg("x"),
-           "dg/dx = atan(k pi x) / pi + t + k x / (1 + (k pi x)^2).")
+      .def(
+          "g",
+          [](const VisibilityPotential &p, double x) {
+            ParamRule::finite().require(x, "x");
+            return finiteResult(p.g(x), "g");
+          },
+          py::arg("x"), "g(x) = x (atan(k pi x) / pi + t), x finite, in pixels.")
+      .def(
+          "dg",
+          [](const VisibilityPotential &p, double x) {
+            ParamRule::finite().require(x, "x");
+            return finiteResult(p.dg(x), "dg");
+          },
+          py::arg("x"), "dg/dx = atan(k pi x) / pi + t + k x / (1 + (k pi x)^2), x finite, in pixels.")
       .def(
           "evaluate",
           [](const VisibilityPotential &p, ArrayLike pts) {
             Points2 g;
             const double v = p.evaluate(toPoints2(pts, "pixels"), &g);
-            return std::make_tuple(v, fromPoints2(g));
+            return std::make_tuple(finiteResult(v, "evaluate"), fromPoints2(finiteResult(g, "evaluate")));
           },
           py::arg("pixels"),
           "(V, dV/d(u, v)): the potential summed over (N, 2) pixel points and its (N, 2) gradient.");
@@ -53,7 +64,7 @@ void bindLaw(py::module_ &m) {
   m.def(
       "interaction_matrix",
       [](ArrayLike metric, ArrayLike rho, double d) {
-        return interactionMatrix(toPoints2(metric, "points"), toVector(rho, "rho"), d);
+        return finiteResult(interactionMatrix(toPoints2(metric, "points"), toVector(rho, "rho"), d), "interaction_matrix");
       },
       py::arg("points"), py::arg("rho"), py::arg("d"),
       "The (2N, 6) interaction matrix [S / d, Q] of N normalized metric points (x, y) (N, 2) with depth "

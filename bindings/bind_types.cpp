@@ -15,7 +15,8 @@ void bindTypes(py::module_ &m) {
           py::arg("px") = 600.0, py::arg("py") = 600.0, py::arg("u0") = 320.0, py::arg("v0") = 240.0,
           py::arg("width") = 640, py::arg("height") = 480,
           "Focal lengths px, py [px] > 0, principal point (u0, v0) [px], image size width x height [px] > 0. "
-          "Raises ValueError for a non-finite or non-positive value.")
+          "Focal lengths in [1e-3, 1e7], |u0|, |v0| <= 1e7, at most 100 megapixels. Raises ValueError for a "
+          "value out of range.")
       .def_readonly("px", &CameraIntrinsics::px, "Horizontal focal length [px].")
       .def_readonly("py", &CameraIntrinsics::py, "Vertical focal length [px].")
       .def_readonly("u0", &CameraIntrinsics::u0, "Principal point, column [px].")
@@ -27,13 +28,13 @@ void bindTypes(py::module_ &m) {
       .def(
           "to_metric",
           [](const CameraIntrinsics &c, ArrayLike p) {
-            return fromPoints2(c.toMetric(toPoints2(p, "pixels")));
+            return fromPoints2(finiteResult(c.toMetric(toPoints2(p, "pixels")), "to_metric"));
           },
           py::arg("pixels"), "(N, 2) pixel points (u, v) -> (N, 2) normalized metric points (x, y).")
       .def(
           "to_pixels",
           [](const CameraIntrinsics &c, ArrayLike p) {
-            return fromPoints2(c.toPixels(toPoints2(p, "metric")));
+            return fromPoints2(finiteResult(c.toPixels(toPoints2(p, "metric")), "to_pixels"));
           },
           py::arg("metric"), "(N, 2) normalized metric points (x, y) -> (N, 2) pixel points (u, v).")
       .def(

@@ -7,6 +7,7 @@
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 
+#include <cmath>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -138,6 +139,22 @@ inline std::vector<long> toIds(const py::handle &obj, const std::string &name) {
     throw InvalidInput(name + " must be one-dimensional, got shape " + shapeString(a));
   auto d = py::array_t<long long, py::array::c_style | py::array::forcecast>::ensure(a);
   return std::vector<long>(d.data(), d.data() + d.shape(0));
+}
+
+/** \p value if every entry is finite; otherwise InvalidInput "what: the result is not finite
+ *  (...)": the inputs, each finite, were too large or too small for a double. Every floating-point
+ *  result that crosses the boundary goes through here. */
+template <class M> inline const M &finiteResult(const M &value, const std::string &what) {
+  for (Eigen::Index r = 0; r < value.rows(); ++r)
+    for (Eigen::Index c = 0; c < value.cols(); ++c)
+      if (!std::isfinite(value(r, c)))
+        throw InvalidInput(what + ": the result is not finite (an input is too large or too small)");
+  return value;
+}
+inline double finiteResult(double value, const std::string &what) {
+  if (!std::isfinite(value))
+    throw InvalidInput(what + ": the result is not finite (an input is too large or too small)");
+  return value;
 }
 
 inline py::array_t<double> fromPoints2(const Points2 &p) {

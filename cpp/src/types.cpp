@@ -10,8 +10,26 @@ void CameraIntrinsics::validate() const {
     throw InvalidInput("camera intrinsics: px, py, u0, v0 must be finite");
   if (!(px > 0.0 && py > 0.0))
     throw InvalidInput("camera intrinsics: focal lengths px and py must be positive");
+  if (!(px >= kMinFocalPx && py >= kMinFocalPx && px <= kMaxFocalPx && py <= kMaxFocalPx)) {
+    std::ostringstream os;
+    os << "camera intrinsics: focal lengths px and py must lie in [" << kMinFocalPx << ", " << kMaxFocalPx
+       << "] px, got " << px << " and " << py;
+    throw InvalidInput(os.str());
+  }
+  if (!(std::abs(u0) <= kMaxPrincipalPointPx && std::abs(v0) <= kMaxPrincipalPointPx)) {
+    std::ostringstream os;
+    os << "camera intrinsics: the principal point (u0, v0) must lie within " << kMaxPrincipalPointPx
+       << " px of the origin, got (" << u0 << ", " << v0 << ")";
+    throw InvalidInput(os.str());
+  }
   if (width <= 0 || height <= 0)
     throw InvalidInput("camera intrinsics: width and height must be positive");
+  if (static_cast<double>(width) * static_cast<double>(height) > kMaxImagePixels) {
+    std::ostringstream os;
+    os << "camera intrinsics: a " << width << "x" << height << " image exceeds " << kMaxImagePixels / 1e6
+       << " megapixels";
+    throw InvalidInput(os.str());
+  }
 }
 
 Eigen::Matrix3d CameraIntrinsics::K() const {

@@ -196,6 +196,7 @@ TEST(ControllerStatus, NamesAreUpperSnakeCase) {
       {ControllerStatus::Stalled, "STALLED"},
       {ControllerStatus::NumericalFailure, "NUMERICAL_FAILURE"},
       {ControllerStatus::InvalidInput, "INVALID_INPUT"},
+      {ControllerStatus::InitialViewMismatch, "INITIAL_VIEW_MISMATCH"},
   };
   for (const auto &[s, name] : expected)
     EXPECT_EQ(statusName(s), name);

@@ -22,6 +22,14 @@ public:
 
 /** \brief Pinhole intrinsics without distortion, pixels: u = px x + u0, v = py y + v0. */
 struct CameraIntrinsics {
+  /** \brief Focal lengths px, py lie in [kMinFocalPx, kMaxFocalPx] (pixels). */
+  static constexpr double kMinFocalPx = 1e-3;
+  static constexpr double kMaxFocalPx = 1e7;
+  /** \brief |u0| and |v0| are at most this (pixels). */
+  static constexpr double kMaxPrincipalPointPx = 1e7;
+  /** \brief width x height is at most this: 100 megapixels, 100 MB a grey image. */
+  static constexpr double kMaxImagePixels = 1e8;
+
   double px = 600.0;
   double py = 600.0;
   double u0 = 320.0;
@@ -29,7 +37,9 @@ struct CameraIntrinsics {
   int width = 640;
   int height = 480;
 
-  /** \brief Throws InvalidInput unless all values are finite, focal lengths and size positive. */
+  /** \brief Throws InvalidInput unless all values are finite, focal lengths in [kMinFocalPx,
+   *  kMaxFocalPx], the principal point within kMaxPrincipalPointPx, the size positive and of at
+   *  most kMaxImagePixels. */
   void validate() const;
   /** \brief K = [px 0 u0; 0 py v0; 0 0 1]. */
   Eigen::Matrix3d K() const;

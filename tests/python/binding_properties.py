@@ -1,0 +1,420 @@
+"""Property-based checks of every function and class of ``vmserv._core`` (hypothesis): for
+arguments of random shapes, dtypes, strides (non-contiguous views), sizes from 0 and values with
+NaN, infinities and extremes, a call returns a finite result or raises ValueError or TypeError;
+it never crashes, hangs, or returns a non-finite value.
+
+The properties are run by ``test_bindings_properties.py``, each in a child interpreter (a crash
+would otherwise kill pytest). ``VMSERV_PROPERTY_EXAMPLES`` sets the number of examples of each
+(default 40); the examples are derandomized, so that a run is repeatable.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from vmserv import _core
+
+EXAMPLES = int(os.environ.get("VMSERV_PROPERTY_EXAMPLES", "40"))
+SETTINGS = settings(
+    max_examples=EXAMPLES,
+    deadline=None,
+    database=None,
+    derandomize=True,
+    suppress_health_check=list(HealthCheck),
+)
+
+# ---- values and arrays -----------------------------------------------------------------------
+
+SPECIAL = [0.0, -0.0, 1.0, -1.0, 1e-300, -1e-300, 1e300, -1e300, 1.7e308, math.nan, math.inf, -math.inf]
+#: mostly ordinary values, so that calls get past the checks into the core, and the specials
+FLOATS = st.one_of(
+    st.floats(-1000.0, 1000.0, allow_nan=False),
+    st.sampled_from(SPECIAL),
+    st.floats(allow_nan=True, allow_infinity=True),
+)
+DTYPES = [np.float64, np.float32, np.int64, np.int32, np.uint8, np.bool_, np.complex128]
+
+
+def _cast(a: np.ndarray, dtype: Any) -> np.ndarray:
+    with np.errstate(all="ignore"):
+        if np.issubdtype(dtype, np.integer) or dtype is np.bool_:
+            a = np.nan_to_num(a, nan=0.0, posinf=1e9, neginf=-1e9).clip(-1e9, 1e9)
+        return a.astype(dtype)
+
+
+@st.composite
+def arrays_like(draw: st.DrawFn, shape: tuple[int, ...], elements: st.SearchStrategy = FLOATS) -> Any:
+    """Mostly an array of ``shape`` (``-1`` in it: any size 0..30); else another shape, another
+    dtype, a non-contiguous view, or no array at all."""
+    kind = draw(st.sampled_from(["good"] * 5 + ["view", "dtype", "shape", "object"]))
+    if kind == "object":
+        return draw(st.sampled_from([None, "text", 3.0, [1.0, 2.0], [[1.0, 2.0], [3.0]], {"a": 1}, b"\x00"]))
+    concrete = tuple(draw(st.integers(0, 30)) if d == -1 else d for d in shape)
+    if kind == "shape":
+        concrete = tuple(draw(st.lists(st.integers(0, 5), min_size=0, max_size=3)))
+    if kind == "view":  # the expected shape, as a strided view of a larger array
+        big = draw(hnp.arrays(np.float64, tuple(2 * d + 1 for d in concrete), elements=elements))
+        a = big[tuple(slice(1, None, 2) for _ in concrete)]
+        return a.T.copy().T if draw(st.booleans()) and a.ndim == 2 else a
+    a = draw(hnp.arrays(np.float64, concrete, elements=elements))
+    if kind == "dtype":
+        a = _cast(a, draw(st.sampled_from(DTYPES)))
+    return a
+
+
+def points(n: int | None = None) -> st.SearchStrategy:
+    return arrays_like((-1 if n is None else n, 2))
+
+
+MATRIX3 = arrays_like((3, 3))
+VEC3 = arrays_like((3,))
+TWIST = arrays_like((6,))
+
+
+@st.composite
+def rotations(draw: st.DrawFn) -> np.ndarray:
+    """A rotation (from a random theta u) most of the time, else any 3x3 array."""
+    if draw(st.integers(0, 3)) == 0:
+        return draw(MATRIX3)
+    tu = np.array(draw(st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3)))
+    th = np.linalg.norm(tu)
+    k = np.array([[0, -tu[2], tu[1]], [tu[2], 0, -tu[0]], [-tu[1], tu[0], 0]])
+    if th < 1e-12:
+        return np.eye(3)
+    return np.eye(3) + math.sin(th) / th * k + (1 - math.cos(th)) / th**2 * k @ k
+
+
+@st.composite
+def poses(draw: st.DrawFn) -> Any:
+    """A rigid pose (its translation anything finite or not) most of the time, else any array."""
+    if draw(st.integers(0, 4)) == 0:
+        return draw(arrays_like((4, 4)))
+    M = np.eye(4)
+    M[:3, :3] = draw(rotations())
+    M[:3, 3] = draw(st.lists(FLOATS, min_size=3, max_size=3))
+    return M
+
+
+@st.composite
+def cameras(draw: st.DrawFn, max_size: int = 64) -> Any:
+    """Small intrinsics, or None when the drawn values are refused (the refusal is checked)."""
+    args = [draw(FLOATS) if draw(st.booleans()) else v for v in (600.0, 600.0, 32.0, 24.0)]
+    size = [draw(st.integers(-2, max_size)), draw(st.integers(-2, max_size))]
+    return call_checked(_core.CameraIntrinsics, *args, *size)
+
+
+def grey_images(max_side: int = 40) -> st.SearchStrategy:
+    def make(args: tuple) -> Any:
+        h, w, seed, kind = args
+        img = np.random.default_rng(seed).integers(0, 256, (h, w), dtype=np.uint8)
+        if kind == 1:
+            return np.ascontiguousarray(np.repeat(np.repeat(img, 2, 0), 2, 1)[::2, ::2])[:, :]
+        if kind == 2:
+            return np.repeat(np.repeat(img, 2, 0), 2, 1)[::2, ::2].T  # non-contiguous
+        if kind == 3:
+            return img.astype(np.float32)
+        if kind == 4:
+            return img[..., None]
+        return img
+
+    return st.tuples(
+        st.integers(0, max_side), st.integers(0, max_side), st.integers(0, 2**16), st.integers(0, 5)
+    ).map(make)
+
+
+# ---- the property ----------------------------------------------------------------------------
+
+REFUSALS = (ValueError, TypeError)
+
+
+def check_finite(value: Any, where: str = "result", allow_inf: bool = False) -> None:
+    """Every float in ``value`` (arrays, tuples, lists, dicts, bound objects) is finite (or at
+    least not NaN when ``allow_inf``)."""
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind in "fc":
+            bad = np.isnan(value) if allow_inf else ~np.isfinite(value)
+            assert not bad.any(), f"{where}: non-finite values in {value!r}"
+    elif isinstance(value, float):
+        assert (not math.isnan(value)) if allow_inf else math.isfinite(value), f"{where}: {value!r}"
+    elif isinstance(value, (tuple, list)):
+        for i, v in enumerate(value):
+            check_finite(v, f"{where}[{i}]", allow_inf)
+    elif isinstance(value, dict):
+        for k, v in value.items():
+            check_finite(v, f"{where}[{k!r}]", allow_inf)
+    elif isinstance(value, (_core.HomographyFit, _core.PlanarMotion)):
+        for name in dir(value):
+            if not name.startswith("_") and not callable(getattr(value, name)):
+                check_finite(getattr(value, name), f"{where}.{name}", allow_inf)
+
+
+def call_checked(fn: Callable, *args: Any, allow_inf: bool = False, **kwargs: Any) -> Any:
+    """``fn(*args, **kwargs)``: a finite result, or None when it raised ValueError or TypeError
+    with a message. Any other exception fails the property."""
+    try:
+        out = fn(*args, **kwargs)
+    except REFUSALS as e:
+        assert str(e), f"{fn}: an error without a message"
+        return None
+    check_finite(out, getattr(fn, "__name__", str(fn)), allow_inf)
+    return out
+
+
+# ---- geometry --------------------------------------------------------------------------------
+
+
+@SETTINGS
+@given(points(), points(), FLOATS, st.integers(-2, 30), FLOATS, st.integers(-2, 10), st.integers(0, 9))
+def estimate_homography(b, a, thr, it, conf, mi, seed):
+    call_checked(_core.estimate_homography, b, a, thr, it, conf, mi, seed)
+
+
+@SETTINGS
+@given(points(), points())
+def homography_dlt(b, a):
+    call_checked(_core.homography_dlt, b, a)
+
+
+@SETTINGS
+@given(MATRIX3, points(), points())
+def transfer_errors(G, b, a):
+    # documented: infinite for a point mapped to infinity; never NaN
+    call_checked(_core.transfer_errors, G, b, a, allow_inf=True)
+
+
+@SETTINGS
+@given(MATRIX3, cameras())
+def metric_and_pixel(G, cam):
+    if cam is not None:
+        call_checked(_core.metric_from_pixel, G, cam)
+        call_checked(_core.pixel_from_metric, G, cam)
+
+
+@SETTINGS
+@given(MATRIX3)
+def normalize_collineation(H):
+    call_checked(_core.normalize_collineation, H)
+
+
+@SETTINGS
+@given(st.one_of(st.lists(MATRIX3, max_size=4), st.sampled_from([None, "abc", 3, [[1, 2]]])))
+def compose_chain(chain):
+    call_checked(_core.compose_chain, chain)
+
+
+@SETTINGS
+@given(MATRIX3, points())
+def transfer_points(H, p):
+    call_checked(_core.transfer_points, H, p)
+
+
+@SETTINGS
+@given(MATRIX3, st.one_of(st.none(), points()), st.one_of(st.none(), VEC3), st.booleans())
+def decompose_collineation(H, pts, normal, with_previous):
+    call_checked(_core.decompose_collineation_all, H, pts)
+    previous = None
+    if with_previous:
+        previous = call_checked(_core.PlanarMotion, np.eye(3), np.zeros(3), np.array([0.0, 0.0, 1.0]))
+    call_checked(_core.decompose_collineation, H, normal, previous, pts)
+
+
+@SETTINGS
+@given(rotations(), VEC3, VEC3, points())
+def planar_motion(R, t, n, pts):
+    m = call_checked(_core.PlanarMotion, R, t, n)
+    if m is not None:
+        call_checked(m.collineation)
+        call_checked(_core.partial_pose, m)
+        call_checked(_core.depth_ratios, m, pts)
+
+
+@SETTINGS
+@given(rotations())
+def theta_u(R):
+    call_checked(_core.theta_u, R)
+
+
+@SETTINGS
+@given(
+    st.one_of(FLOATS, st.integers(-(2**70), 2**70), st.none()),
+    FLOATS, FLOATS, FLOATS,
+    st.one_of(st.integers(-5, 70000), st.just(2**40)), st.integers(-5, 70000), points(),
+)  # fmt: skip
+def camera_intrinsics(px, py, u0, v0, w, h, p):
+    cam = call_checked(_core.CameraIntrinsics, px, py, u0, v0, w, h)
+    if cam is not None:
+        call_checked(lambda: cam.K)
+        call_checked(cam.to_metric, p)
+        call_checked(cam.to_pixels, p)
+        call_checked(repr, cam)
+
+
+# ---- the law ---------------------------------------------------------------------------------
+
+
+@SETTINGS
+@given(points(), arrays_like((-1,)), FLOATS)
+def interaction_matrix(p, rho, d):
+    call_checked(_core.interaction_matrix, p, rho, d)
+
+
+@SETTINGS
+@given(TWIST, FLOATS, FLOATS)
+def saturate_twist(t, vmax, wmax):
+    out = call_checked(_core.saturate_twist, t, vmax, wmax)
+    if out is not None:
+        v, s = out
+        assert np.linalg.norm(v[:3]) <= vmax * (1 + 1e-12) and np.linalg.norm(v[3:]) <= wmax * (1 + 1e-12)
+        assert 0.0 <= s <= 1.0
+
+
+@SETTINGS
+@given(FLOATS, FLOATS, FLOATS, FLOATS, FLOATS, FLOATS, FLOATS, points())
+def visibility_potential(u0, u1, v0, v1, k, t, x, p):
+    pot = call_checked(_core.VisibilityPotential, u0, u1, v0, v1, k, t)
+    if pot is not None:
+        call_checked(pot.g, x)
+        call_checked(pot.dg, x)
+        call_checked(pot.evaluate, p)
+
+
+@SETTINGS
+@given(
+    st.integers(-2, 40), st.integers(-2, 6), FLOATS, FLOATS,
+    grey_images(), points(), grey_images(),
+)  # fmt: skip
+def feature_tracker(window, levels, min_eig, min_ncc, ref, pts, cur):
+    t = call_checked(_core.FeatureTracker, window, levels, min_eig, min_ncc)
+    t = t if t is not None else _core.FeatureTracker()
+    out = call_checked(t.track, ref, pts, cur)
+    if out is not None:
+        rows, q = out
+        assert len(rows) == len(q) and q.shape[1:] == (2,)
+
+
+# ---- the simulator ---------------------------------------------------------------------------
+
+
+@SETTINGS
+@given(grey_images(12), arrays_like((4, 3)), st.integers(-300, 300), poses(), cameras(48), st.integers(-2, 3))
+def scene_renderer(img, corners, level, wMc, cam, index):
+    r = _core.SceneRenderer()
+    call_checked(r.add_texture, img, corners)
+    # a valid texture too, so that the render has something to draw
+    square = np.array([[-0.5, 0.5, 0], [0.5, 0.5, 0], [0.5, -0.5, 0], [-0.5, -0.5, 0.0]])
+    r.add_texture(np.random.default_rng(0).integers(0, 256, (8, 8), dtype=np.uint8), square)
+    call_checked(r.set_background, level)
+    call_checked(r.texture_corners, index)
+    if cam is not None:
+        out = call_checked(r.render, wMc, cam)
+        if out is not None:
+            assert out.shape == (cam.height, cam.width) and out.dtype == np.uint8
+    assert len(r) == r.texture_count
+
+
+@SETTINGS
+@given(poses(), poses(), TWIST, FLOATS)
+def simulated_camera(start, other, twist, dt):
+    cam = call_checked(_core.SimulatedCamera, start)
+    cam = cam if cam is not None else _core.SimulatedCamera(np.eye(4))
+    call_checked(cam.set_pose, other)
+    call_checked(cam.apply_twist, twist, dt)
+    check_finite(cam.pose, "pose")
+
+
+# ---- the controller --------------------------------------------------------------------------
+
+PARAM_NAMES = [n for n in dir(_core.ControllerParams) if not n.startswith("_") and n != "validate"]
+
+
+@SETTINGS
+@given(
+    st.lists(
+        st.tuples(
+            st.sampled_from(PARAM_NAMES),
+            st.one_of(FLOATS, st.integers(-(2**40), 2**40), st.booleans(), st.none(), st.text(max_size=3)),
+        ),
+        max_size=4,
+    )
+)
+def controller_params(changes):
+    p = _core.ControllerParams()
+    for name, value in changes:
+        call_checked(setattr, p, name, value)
+    call_checked(p.validate)
+    call_checked(repr, p)
+
+
+@st.composite
+def image_paths(draw: st.DrawFn) -> tuple:
+    n = draw(st.integers(0, 3))
+    rng = np.random.default_rng(draw(st.integers(0, 2**16)))
+    pts, ids = [], []
+    for _ in range(n):
+        if draw(st.integers(0, 4)) == 0:
+            pts.append(draw(points()))
+            ids.append(draw(arrays_like((-1,))))
+        else:
+            m = draw(st.integers(0, 40))
+            pts.append(rng.uniform(0, 64, (m, 2)))
+            ids.append(np.arange(m))
+    Gs = [draw(MATRIX3) if draw(st.integers(0, 4)) == 0 else np.eye(3) for _ in range(max(0, n - 1))]
+    images = draw(st.one_of(st.none(), st.lists(grey_images(48), max_size=n)))
+    return pts, ids, Gs, images
+
+
+@SETTINGS
+@given(image_paths(), cameras(48), st.lists(grey_images(48), min_size=1, max_size=3), st.integers(-1, 3))
+def controller(path, cam, frames, i):
+    pts, ids, Gs, images = path
+    cam = cam if cam is not None else _core.CameraIntrinsics(600.0, 600.0, 32.0, 24.0, 48, 48)
+    params = _core.ControllerParams()
+    params.min_tracked = 4
+    ctl = call_checked(_core.Controller, pts, ids, Gs, cam, params, images)
+    if ctl is None:
+        return
+    for f in frames:
+        r = call_checked(ctl.step, f)
+        if r is not None:
+            assert isinstance(r["status"], _core.ControllerStatus)
+            assert r["twist"].shape == (6,)
+            assert np.linalg.norm(r["twist"][:3]) <= params.max_linear_speed * (1 + 1e-9)
+            assert np.linalg.norm(r["twist"][3:]) <= params.max_angular_speed * (1 + 1e-9)
+    call_checked(ctl.tracked_points)
+    call_checked(ctl.reprojected, i)
+    call_checked(ctl.is_direct, i)
+    call_checked(ctl.current_homography, i)
+    call_checked(lambda: (ctl.num_images, ctl.free_area, ctl.params))
+    ctl.reset()
+
+
+#: each property, and the names of ``_core`` it calls
+PROPERTIES: dict[str, tuple[Callable, tuple[str, ...]]] = {
+    "estimate_homography": (estimate_homography, ("estimate_homography", "HomographyFit")),
+    "homography_dlt": (homography_dlt, ("homography_dlt",)),
+    "transfer_errors": (transfer_errors, ("transfer_errors",)),
+    "metric_and_pixel": (metric_and_pixel, ("metric_from_pixel", "pixel_from_metric")),
+    "normalize_collineation": (normalize_collineation, ("normalize_collineation",)),
+    "compose_chain": (compose_chain, ("compose_chain",)),
+    "transfer_points": (transfer_points, ("transfer_points",)),
+    "decompose_collineation": (decompose_collineation, ("decompose_collineation", "decompose_collineation_all")),
+    "planar_motion": (planar_motion, ("PlanarMotion", "partial_pose", "depth_ratios")),
+    "theta_u": (theta_u, ("theta_u",)),
+    "camera_intrinsics": (camera_intrinsics, ("CameraIntrinsics",)),
+    "interaction_matrix": (interaction_matrix, ("interaction_matrix",)),
+    "saturate_twist": (saturate_twist, ("saturate_twist",)),
+    "visibility_potential": (visibility_potential, ("VisibilityPotential",)),
+    "feature_tracker": (feature_tracker, ("FeatureTracker",)),
+    "scene_renderer": (scene_renderer, ("SceneRenderer",)),
+    "simulated_camera": (simulated_camera, ("SimulatedCamera",)),
+    "controller_params": (controller_params, ("ControllerParams", "Method", "ControlMode")),
+    "controller": (controller, ("Controller", "ControllerStatus")),
+}
