@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <iomanip>
 #include <sstream>
 #include <string>
@@ -37,7 +38,8 @@ std::string floatLiteral(double v) {
   for (; digits < 17; ++digits) {
     std::ostringstream probe;
     probe << std::scientific << std::setprecision(digits - 1) << v;
-    if (std::stod(probe.str()) == v)
+    // strtod, not stod: stod throws out_of_range on a subnormal value such as 1e-308.
+    if (std::strtod(probe.str().c_str(), nullptr) == v)
       break;
   }
   const int exponent = static_cast<int>(std::floor(std::log10(std::fabs(v))));

@@ -11,10 +11,11 @@
 namespace vmserv::bind {
 
 void bindFeatureTracker(py::module_ &m) {
-  py::class_<FeatureTracker>(m, "FeatureTracker",
-                             "KLT tracking (ViSP's vpKltOpencv) with a photometric check: a track whose "
-                             "patch no longer matches its reference patch (zero-mean NCC) is dropped. Thread-safe: "
-                             "concurrent track() calls on one tracker are serialized.")
+  py::class_<FeatureTracker>(
+      m, "FeatureTracker",
+      "KLT tracking (ViSP's vpKltOpencv) with a photometric check: a track whose "
+      "patch no longer matches its reference patch (zero-mean NCC) is dropped. Thread-safe: "
+      "concurrent track() calls on one tracker are serialized.")
       .def(py::init([](int window, int levels, double minEig, double minNcc) {
              // The rules of the controller's settings of its own tracker.
              paramRule("klt_window").require(window, "window");

@@ -91,7 +91,9 @@ void bindGeometry(py::module_ &m) {
       py::arg("H"), py::arg("camera"), "G = K H K^-1: the (3, 3) pixel homography of a metric collineation.");
   m.def(
       "normalize_collineation",
-      [](ArrayLike H) { return finiteResult(normalizeCollineation(toFixed<3, 3>(H, "H")), "normalize_collineation"); },
+      [](ArrayLike H) {
+        return finiteResult(normalizeCollineation(toFixed<3, 3>(H, "H")), "normalize_collineation");
+      },
       py::arg("H"),
       "H scaled to middle singular value 1 and positive determinant. Raises ValueError for a singular "
       "matrix.");
@@ -105,7 +107,8 @@ void bindGeometry(py::module_ &m) {
   m.def(
       "transfer_points",
       [](ArrayLike H, ArrayLike p) {
-        return fromPoints2(finiteResult(transferPoints(toFixed<3, 3>(H, "H"), toPoints2(p, "points")), "transfer_points"));
+        return fromPoints2(
+            finiteResult(transferPoints(toFixed<3, 3>(H, "H"), toPoints2(p, "points")), "transfer_points"));
       },
       py::arg("H"), py::arg("points"),
       "m_a ~ H m_b for (N, 2) points (metric or pixel, as H is). Raises ValueError for a point mapped "
@@ -168,8 +171,8 @@ void bindGeometry(py::module_ &m) {
   m.def(
       "partial_pose", [](const PlanarMotion &s) { return finiteResult(partialPose(s), "partial_pose"); },
       py::arg("motion"),
-        "(6,) partial pose error X = [-t/d, -theta u(R)] of the current frame a toward the desired b: "
-        "zero at the goal.");
+      "(6,) partial pose error X = [-t/d, -theta u(R)] of the current frame a toward the desired b: "
+      "zero at the goal.");
   m.def(
       "theta_u",
       [](ArrayLike R) {

@@ -64,7 +64,8 @@ void bindLaw(py::module_ &m) {
   m.def(
       "interaction_matrix",
       [](ArrayLike metric, ArrayLike rho, double d) {
-        return finiteResult(interactionMatrix(toPoints2(metric, "points"), toVector(rho, "rho"), d), "interaction_matrix");
+        return finiteResult(interactionMatrix(toPoints2(metric, "points"), toVector(rho, "rho"), d),
+                            "interaction_matrix");
       },
       py::arg("points"), py::arg("rho"), py::arg("d"),
       "The (2N, 6) interaction matrix [S / d, Q] of N normalized metric points (x, y) (N, 2) with depth "

@@ -33,13 +33,40 @@ SETTINGS = settings(
 
 # ---- values and arrays -----------------------------------------------------------------------
 
-SPECIAL = [0.0, -0.0, 1.0, -1.0, 1e-300, -1e-300, 1e300, -1e300, 1.7e308, math.nan, math.inf, -math.inf]
+ORDINARY = st.floats(-1000.0, 1000.0, allow_nan=False)
+SPECIAL = [
+    0.0,
+    -0.0,
+    1.0,
+    -1.0,
+    1e-300,
+    -1e-300,
+    1e300,
+    -1e300,
+    1.7e308,
+    math.nan,
+    math.inf,
+    -math.inf,
+]
 #: mostly ordinary values, so that calls get past the checks into the core, and the specials
 FLOATS = st.one_of(
     st.floats(-1000.0, 1000.0, allow_nan=False),
     st.sampled_from(SPECIAL),
     st.floats(allow_nan=True, allow_infinity=True),
 )
+
+
+@st.composite
+def mostly(draw: st.DrawFn, good: st.SearchStrategy, bad: st.SearchStrategy) -> Any:
+    """``good`` three times in four, else ``bad``: most calls get past the checks into the core."""
+    return draw(bad) if draw(st.integers(0, 3)) == 0 else draw(good)
+
+
+def number(good: st.SearchStrategy) -> st.SearchStrategy:
+    """Mostly a value of ``good``, else any float (NaN, infinities, extremes)."""
+    return mostly(good, FLOATS)
+
+
 DTYPES = [np.float64, np.float32, np.int64, np.int32, np.uint8, np.bool_, np.complex128]
 
 
@@ -51,12 +78,20 @@ def _cast(a: np.ndarray, dtype: Any) -> np.ndarray:
 
 
 @st.composite
-def arrays_like(draw: st.DrawFn, shape: tuple[int, ...], elements: st.SearchStrategy = FLOATS) -> Any:
+def arrays_like(
+    draw: st.DrawFn, shape: tuple[int, ...], elements: st.SearchStrategy = FLOATS
+) -> Any:
     """Mostly an array of ``shape`` (``-1`` in it: any size 0..30); else another shape, another
     dtype, a non-contiguous view, or no array at all."""
-    kind = draw(st.sampled_from(["good"] * 5 + ["view", "dtype", "shape", "object"]))
+    kind = draw(
+        st.sampled_from(["clean"] * 6 + ["good"] * 2 + ["view"] * 2 + ["dtype", "shape", "object"])
+    )
+    if kind == "clean":
+        elements = ORDINARY
     if kind == "object":
-        return draw(st.sampled_from([None, "text", 3.0, [1.0, 2.0], [[1.0, 2.0], [3.0]], {"a": 1}, b"\x00"]))
+        return draw(
+            st.sampled_from([None, "text", 3.0, [1.0, 2.0], [[1.0, 2.0], [3.0]], {"a": 1}, b"\x00"])
+        )
     concrete = tuple(draw(st.integers(0, 30)) if d == -1 else d for d in shape)
     if kind == "shape":
         concrete = tuple(draw(st.lists(st.integers(0, 5), min_size=0, max_size=3)))
@@ -65,6 +100,8 @@ def arrays_like(draw: st.DrawFn, shape: tuple[int, ...], elements: st.SearchStra
         a = big[tuple(slice(1, None, 2) for _ in concrete)]
         return a.T.copy().T if draw(st.booleans()) and a.ndim == 2 else a
     a = draw(hnp.arrays(np.float64, concrete, elements=elements))
+    if kind == "clean" and draw(st.booleans()):
+        a = _cast(a, draw(st.sampled_from([np.float32, np.int64])))
     if kind == "dtype":
         a = _cast(a, draw(st.sampled_from(DTYPES)))
     return a
@@ -79,11 +116,13 @@ VEC3 = arrays_like((3,))
 TWIST = arrays_like((6,))
 
 
+def rotations() -> st.SearchStrategy:
+    """A rotation (from a random theta u) most of the time, else anything for a 3x3 array."""
+    return mostly(proper_rotations(), MATRIX3)
+
+
 @st.composite
-def rotations(draw: st.DrawFn) -> np.ndarray:
-    """A rotation (from a random theta u) most of the time, else any 3x3 array."""
-    if draw(st.integers(0, 3)) == 0:
-        return draw(MATRIX3)
+def proper_rotations(draw: st.DrawFn) -> np.ndarray:
     tu = np.array(draw(st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3)))
     th = np.linalg.norm(tu)
     k = np.array([[0, -tu[2], tu[1]], [tu[2], 0, -tu[0]], [-tu[1], tu[0], 0]])
@@ -98,7 +137,7 @@ def poses(draw: st.DrawFn) -> Any:
     if draw(st.integers(0, 4)) == 0:
         return draw(arrays_like((4, 4)))
     M = np.eye(4)
-    M[:3, :3] = draw(rotations())
+    M[:3, :3] = draw(proper_rotations())
     M[:3, 3] = draw(st.lists(FLOATS, min_size=3, max_size=3))
     return M
 
@@ -106,9 +145,42 @@ def poses(draw: st.DrawFn) -> Any:
 @st.composite
 def cameras(draw: st.DrawFn, max_size: int = 64) -> Any:
     """Small intrinsics, or None when the drawn values are refused (the refusal is checked)."""
-    args = [draw(FLOATS) if draw(st.booleans()) else v for v in (600.0, 600.0, 32.0, 24.0)]
-    size = [draw(st.integers(-2, max_size)), draw(st.integers(-2, max_size))]
+    args = [draw(FLOATS) if draw(st.integers(0, 7)) == 0 else v for v in (60.0, 60.0, 32.0, 24.0)]
+    size = [draw(mostly(st.just(max_size), st.integers(-2, max_size))) for _ in range(2)]
     return call_checked(_core.CameraIntrinsics, *args, *size)
+
+
+@st.composite
+def homographies(draw: st.DrawFn) -> np.ndarray:
+    """A pixel homography near the identity (a small motion seen by a 640x480 camera)."""
+    d = draw(hnp.arrays(np.float64, (3, 3), elements=st.floats(-0.2, 0.2)))
+    return np.eye(3) + d * np.array([[1.0, 1.0, 100.0], [1.0, 1.0, 100.0], [1e-4, 1e-4, 0.0]])
+
+
+@st.composite
+def correspondences(draw: st.DrawFn) -> tuple:
+    """(points_b, points_a): N points through a homography, with noise and some outliers."""
+    n = draw(st.integers(0, 30))
+    rng = np.random.default_rng(draw(st.integers(0, 2**16)))
+    b = rng.uniform(0, 640, (n, 2))
+    q = np.column_stack([b, np.ones(n)]) @ draw(homographies()).T
+    a = q[:, :2] / q[:, 2:3] + rng.normal(0.0, 0.5, (n, 2))
+    k = draw(st.integers(0, n))
+    a[:k] = rng.uniform(0, 640, (k, 2))
+    return b, a
+
+
+PAIRS = mostly(correspondences(), st.tuples(points(), points()))
+HOMOGRAPHY = mostly(homographies(), MATRIX3)
+
+
+@st.composite
+def collineations(draw: st.DrawFn) -> np.ndarray:
+    """A metric collineation R + t n^T of a plane in front of both cameras."""
+    R = draw(proper_rotations()) if draw(st.booleans()) else np.eye(3)
+    t = np.array(draw(st.lists(st.floats(-0.5, 0.5), min_size=3, max_size=3)))
+    n = np.array([draw(st.floats(-0.3, 0.3)), draw(st.floats(-0.3, 0.3)), 1.0])
+    return R + np.outer(t, n / np.linalg.norm(n))
 
 
 def grey_images(max_side: int = 40) -> st.SearchStrategy:
@@ -125,9 +197,9 @@ def grey_images(max_side: int = 40) -> st.SearchStrategy:
             return img[..., None]
         return img
 
-    return st.tuples(
-        st.integers(0, max_side), st.integers(0, max_side), st.integers(0, 2**16), st.integers(0, 5)
-    ).map(make)
+    side = mostly(st.just(max_side), st.integers(0, max_side))
+    kind = mostly(st.sampled_from([0, 1, 2]), st.integers(0, 5))
+    return st.tuples(side, side, st.integers(0, 2**16), kind).map(make)
 
 
 # ---- the property ----------------------------------------------------------------------------
@@ -172,26 +244,34 @@ def call_checked(fn: Callable, *args: Any, allow_inf: bool = False, **kwargs: An
 
 
 @SETTINGS
-@given(points(), points(), FLOATS, st.integers(-2, 30), FLOATS, st.integers(-2, 10), st.integers(0, 9))
-def estimate_homography(b, a, thr, it, conf, mi, seed):
-    call_checked(_core.estimate_homography, b, a, thr, it, conf, mi, seed)
+@given(
+    PAIRS,
+    number(st.floats(0.5, 5.0)),
+    mostly(st.integers(1, 50), st.integers(-2, 3)),
+    number(st.floats(0.5, 0.999)),
+    mostly(st.integers(4, 10), st.integers(-2, 3)),
+    st.integers(0, 9),
+)
+def estimate_homography(pair, thr, it, conf, mi, seed):
+    call_checked(_core.estimate_homography, *pair, thr, it, conf, mi, seed)
 
 
 @SETTINGS
-@given(points(), points())
-def homography_dlt(b, a):
-    call_checked(_core.homography_dlt, b, a)
+@given(PAIRS)
+def homography_dlt(pair):
+    call_checked(_core.homography_dlt, *pair)
 
 
 @SETTINGS
-@given(MATRIX3, points(), points())
-def transfer_errors(G, b, a):
+@given(HOMOGRAPHY, PAIRS)
+def transfer_errors(G, pair):
+    b, a = pair
     # documented: infinite for a point mapped to infinity; never NaN
     call_checked(_core.transfer_errors, G, b, a, allow_inf=True)
 
 
 @SETTINGS
-@given(MATRIX3, cameras())
+@given(HOMOGRAPHY, cameras())
 def metric_and_pixel(G, cam):
     if cam is not None:
         call_checked(_core.metric_from_pixel, G, cam)
@@ -199,30 +279,42 @@ def metric_and_pixel(G, cam):
 
 
 @SETTINGS
-@given(MATRIX3)
+@given(mostly(collineations(), MATRIX3))
 def normalize_collineation(H):
     call_checked(_core.normalize_collineation, H)
 
 
 @SETTINGS
-@given(st.one_of(st.lists(MATRIX3, max_size=4), st.sampled_from([None, "abc", 3, [[1, 2]]])))
+@given(
+    mostly(
+        st.lists(mostly(collineations(), MATRIX3), max_size=4),
+        st.sampled_from([None, "abc", 3, [[1]]]),
+    )
+)
 def compose_chain(chain):
     call_checked(_core.compose_chain, chain)
 
 
 @SETTINGS
-@given(MATRIX3, points())
+@given(HOMOGRAPHY, points())
 def transfer_points(H, p):
     call_checked(_core.transfer_points, H, p)
 
 
 @SETTINGS
-@given(MATRIX3, st.one_of(st.none(), points()), st.one_of(st.none(), VEC3), st.booleans())
+@given(
+    mostly(collineations(), MATRIX3),
+    mostly(st.none(), arrays_like((-1, 2), st.floats(-0.5, 0.5))),
+    mostly(st.none(), VEC3),
+    st.booleans(),
+)
 def decompose_collineation(H, pts, normal, with_previous):
     call_checked(_core.decompose_collineation_all, H, pts)
     previous = None
     if with_previous:
-        previous = call_checked(_core.PlanarMotion, np.eye(3), np.zeros(3), np.array([0.0, 0.0, 1.0]))
+        previous = call_checked(
+            _core.PlanarMotion, np.eye(3), np.zeros(3), np.array([0.0, 0.0, 1.0])
+        )
     call_checked(_core.decompose_collineation, H, normal, previous, pts)
 
 
@@ -260,24 +352,37 @@ def camera_intrinsics(px, py, u0, v0, w, h, p):
 # ---- the law ---------------------------------------------------------------------------------
 
 
-@SETTINGS
-@given(points(), arrays_like((-1,)), FLOATS)
-def interaction_matrix(p, rho, d):
-    call_checked(_core.interaction_matrix, p, rho, d)
+@st.composite
+def interaction_inputs(draw: st.DrawFn) -> tuple:
+    n = draw(st.integers(0, 20))
+    p = draw(hnp.arrays(np.float64, (n, 2), elements=st.floats(-1.0, 1.0)))
+    rho = draw(hnp.arrays(np.float64, (n,), elements=st.floats(0.1, 3.0)))
+    return p, rho, draw(st.floats(0.1, 5.0))
 
 
 @SETTINGS
-@given(TWIST, FLOATS, FLOATS)
+@given(mostly(interaction_inputs(), st.tuples(points(), arrays_like((-1,)), FLOATS)))
+def interaction_matrix(args):
+    call_checked(_core.interaction_matrix, *args)
+
+
+@SETTINGS
+@given(TWIST, number(st.floats(0.01, 10.0)), number(st.floats(0.01, 10.0)))
 def saturate_twist(t, vmax, wmax):
     out = call_checked(_core.saturate_twist, t, vmax, wmax)
     if out is not None:
         v, s = out
-        assert np.linalg.norm(v[:3]) <= vmax * (1 + 1e-12) and np.linalg.norm(v[3:]) <= wmax * (1 + 1e-12)
+        assert np.linalg.norm(v[:3]) <= vmax * (1 + 1e-12) and np.linalg.norm(v[3:]) <= wmax * (
+            1 + 1e-12
+        )
         assert 0.0 <= s <= 1.0
 
 
 @SETTINGS
-@given(FLOATS, FLOATS, FLOATS, FLOATS, FLOATS, FLOATS, FLOATS, points())
+@given(
+    number(st.just(0.0)), number(st.just(640.0)), number(st.just(0.0)), number(st.just(480.0)),
+    number(st.floats(0.01, 10.0)), number(st.floats(-2.0, 2.0)), number(ORDINARY), points(),
+)  # fmt: skip
 def visibility_potential(u0, u1, v0, v1, k, t, x, p):
     pot = call_checked(_core.VisibilityPotential, u0, u1, v0, v1, k, t)
     if pot is not None:
@@ -286,12 +391,27 @@ def visibility_potential(u0, u1, v0, v1, k, t, x, p):
         call_checked(pot.evaluate, p)
 
 
+@st.composite
+def tracking_inputs(draw: st.DrawFn) -> tuple:
+    """A textured reference, the same shifted by a few pixels, points inside it."""
+    h, w = draw(st.integers(8, 64)), draw(st.integers(8, 64))
+    rng = np.random.default_rng(draw(st.integers(0, 2**16)))
+    ref = np.kron(rng.integers(0, 256, (h // 4 + 1, w // 4 + 1)), np.ones((4, 4)))[:h, :w].astype(
+        np.uint8
+    )
+    cur = np.roll(ref, (draw(st.integers(-3, 3)), draw(st.integers(-3, 3))), axis=(0, 1))
+    pts = rng.uniform(0, 1, (draw(st.integers(0, 30)), 2)) * [w, h]
+    return ref, pts, cur
+
+
 @SETTINGS
 @given(
-    st.integers(-2, 40), st.integers(-2, 6), FLOATS, FLOATS,
-    grey_images(), points(), grey_images(),
+    mostly(st.integers(3, 21), st.integers(-2, 40)), mostly(st.integers(0, 3), st.integers(-2, 6)),
+    number(st.floats(1e-6, 1e-2)), number(st.floats(-0.9, 0.9)),
+    mostly(tracking_inputs(), st.tuples(grey_images(), points(), grey_images())),
 )  # fmt: skip
-def feature_tracker(window, levels, min_eig, min_ncc, ref, pts, cur):
+def feature_tracker(window, levels, min_eig, min_ncc, inputs):
+    ref, pts, cur = inputs
     t = call_checked(_core.FeatureTracker, window, levels, min_eig, min_ncc)
     t = t if t is not None else _core.FeatureTracker()
     out = call_checked(t.track, ref, pts, cur)
@@ -303,8 +423,35 @@ def feature_tracker(window, levels, min_eig, min_ncc, ref, pts, cur):
 # ---- the simulator ---------------------------------------------------------------------------
 
 
+@st.composite
+def texture_corners(draw: st.DrawFn) -> np.ndarray:
+    """Top-left, top-right, bottom-right, bottom-left of a rectangle on z = 0, seen from above."""
+    c = np.array([draw(st.floats(-1.0, 1.0)), draw(st.floats(-1.0, 1.0))])
+    w, h, a = draw(st.floats(0.05, 2.0)), draw(st.floats(0.05, 2.0)), draw(st.floats(-3.2, 3.2))
+    ex, ey = np.array([math.cos(a), math.sin(a)]), np.array([-math.sin(a), math.cos(a)])
+    xy = [c + s * w / 2 * ex + r * h / 2 * ey for s, r in ((-1, 1), (1, 1), (1, -1), (-1, -1))]
+    return np.column_stack([np.array(xy), np.zeros(4)])
+
+
+@st.composite
+def views(draw: st.DrawFn) -> np.ndarray:
+    """A camera over the plane looking down (tilted, turned), or anywhere at all."""
+    M = np.eye(4)
+    M[:3, :3] = (
+        np.diag([1.0, -1.0, -1.0]) @ draw(proper_rotations())
+        if draw(st.booleans())
+        else np.diag([1.0, -1.0, -1.0])
+    )
+    M[:3, 3] = [draw(st.floats(-1.5, 1.5)), draw(st.floats(-1.5, 1.5)), draw(st.floats(-1.0, 3.0))]
+    return M
+
+
 @SETTINGS
-@given(grey_images(12), arrays_like((4, 3)), st.integers(-300, 300), poses(), cameras(48), st.integers(-2, 3))
+@given(
+    grey_images(12), mostly(texture_corners(), arrays_like((4, 3))),
+    mostly(st.integers(0, 255), st.integers(-300, 300)), mostly(views(), poses()), cameras(48),
+    st.integers(-2, 3),
+)  # fmt: skip
 def scene_renderer(img, corners, level, wMc, cam, index):
     r = _core.SceneRenderer()
     call_checked(r.add_texture, img, corners)
@@ -321,7 +468,12 @@ def scene_renderer(img, corners, level, wMc, cam, index):
 
 
 @SETTINGS
-@given(poses(), poses(), TWIST, FLOATS)
+@given(
+    poses(),
+    poses(),
+    mostly(arrays_like((6,), st.floats(-2.0, 2.0)), TWIST),
+    number(st.floats(0.0, 1.0)),
+)
 def simulated_camera(start, other, twist, dt):
     cam = call_checked(_core.SimulatedCamera, start)
     cam = cam if cam is not None else _core.SimulatedCamera(np.eye(4))
@@ -340,7 +492,9 @@ PARAM_NAMES = [n for n in dir(_core.ControllerParams) if not n.startswith("_") a
     st.lists(
         st.tuples(
             st.sampled_from(PARAM_NAMES),
-            st.one_of(FLOATS, st.integers(-(2**40), 2**40), st.booleans(), st.none(), st.text(max_size=3)),
+            st.one_of(
+                FLOATS, st.integers(-(2**40), 2**40), st.booleans(), st.none(), st.text(max_size=3)
+            ),
         ),
         max_size=4,
     )
@@ -353,31 +507,47 @@ def controller_params(changes):
     call_checked(repr, p)
 
 
+def _texture(seed: int, side: int = 64) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return np.kron(rng.integers(0, 256, (side // 4, side // 4)), np.ones((4, 4))).astype(np.uint8)
+
+
 @st.composite
 def image_paths(draw: st.DrawFn) -> tuple:
-    n = draw(st.integers(0, 3))
-    rng = np.random.default_rng(draw(st.integers(0, 2**16)))
+    """(points, ids, collineations, images, frames) of a path over one 64x64 texture, its points
+    inside C_free, and frames that show it (shifted a little) or not; else anything."""
+    seed = draw(st.integers(0, 2**16))
+    rng = np.random.default_rng(seed)
+    tex = _texture(seed)
+    good = draw(st.integers(0, 3)) > 0  # a valid path, else any field may be anything
+
+    def field(valid: Any, other: st.SearchStrategy) -> Any:
+        return valid if good else draw(mostly(st.just(valid), other))
+
+    n = draw(st.integers(2, 3)) if good else draw(st.integers(0, 3))
     pts, ids = [], []
     for _ in range(n):
-        if draw(st.integers(0, 4)) == 0:
-            pts.append(draw(points()))
-            ids.append(draw(arrays_like((-1,))))
-        else:
-            m = draw(st.integers(0, 40))
-            pts.append(rng.uniform(0, 64, (m, 2)))
-            ids.append(np.arange(m))
-    Gs = [draw(MATRIX3) if draw(st.integers(0, 4)) == 0 else np.eye(3) for _ in range(max(0, n - 1))]
-    images = draw(st.one_of(st.none(), st.lists(grey_images(48), max_size=n)))
-    return pts, ids, Gs, images
+        m = draw(st.integers(0, 40))
+        pts.append(field(rng.uniform(20, 44, (m, 2)), points()))
+        ids.append(field(np.arange(m), arrays_like((-1,))))
+    Gs = [field(np.eye(3), MATRIX3) for _ in range(max(0, n - 1))]
+    images = field([tex] * n, st.one_of(st.none(), st.lists(grey_images(64), max_size=n)))
+    shown = st.tuples(st.integers(-1, 1), st.integers(-1, 1)).map(
+        lambda d: np.roll(tex, d, axis=(0, 1))
+    )
+    frames = draw(st.lists(mostly(shown, grey_images(64)), min_size=1, max_size=4))
+    return pts, ids, Gs, images, frames
 
 
 @SETTINGS
-@given(image_paths(), cameras(48), st.lists(grey_images(48), min_size=1, max_size=3), st.integers(-1, 3))
-def controller(path, cam, frames, i):
-    pts, ids, Gs, images = path
-    cam = cam if cam is not None else _core.CameraIntrinsics(600.0, 600.0, 32.0, 24.0, 48, 48)
+@given(image_paths(), mostly(st.none(), cameras(64)), st.integers(-1, 3))
+def controller(path, cam, i):
+    pts, ids, Gs, images, frames = path
+    cam = cam if cam is not None else _core.CameraIntrinsics(60.0, 60.0, 32.0, 32.0, 64, 64)
     params = _core.ControllerParams()
     params.min_tracked = 4
+    params.n_h = 4
+    params.final_min_points = 4
     ctl = call_checked(_core.Controller, pts, ids, Gs, cam, params, images)
     if ctl is None:
         return
@@ -388,6 +558,11 @@ def controller(path, cam, frames, i):
             assert r["twist"].shape == (6,)
             assert np.linalg.norm(r["twist"][:3]) <= params.max_linear_speed * (1 + 1e-9)
             assert np.linalg.norm(r["twist"][3:]) <= params.max_angular_speed * (1 + 1e-9)
+            moving = r["status"] in (
+                _core.ControllerStatus.RUNNING,
+                _core.ControllerStatus.FINAL_APPROACH,
+            )
+            assert moving or not r["twist"].any(), r
     call_checked(ctl.tracked_points)
     call_checked(ctl.reprojected, i)
     call_checked(ctl.is_direct, i)
@@ -405,7 +580,10 @@ PROPERTIES: dict[str, tuple[Callable, tuple[str, ...]]] = {
     "normalize_collineation": (normalize_collineation, ("normalize_collineation",)),
     "compose_chain": (compose_chain, ("compose_chain",)),
     "transfer_points": (transfer_points, ("transfer_points",)),
-    "decompose_collineation": (decompose_collineation, ("decompose_collineation", "decompose_collineation_all")),
+    "decompose_collineation": (
+        decompose_collineation,
+        ("decompose_collineation", "decompose_collineation_all"),
+    ),
     "planar_motion": (planar_motion, ("PlanarMotion", "partial_pose", "depth_ratios")),
     "theta_u": (theta_u, ("theta_u",)),
     "camera_intrinsics": (camera_intrinsics, ("CameraIntrinsics",)),

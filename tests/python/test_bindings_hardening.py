@@ -124,8 +124,9 @@ THREADED = """
         t.join()
     assert not errors, errors
     steps = sorted(r["step"] for r in results)
-    print(len(results), steps == list(range(len(results))),
-          all(np.isfinite(r["twist"]).all() for r in results), sorted({{r["status"].name for r in results}}))
+    finite = all(np.isfinite(r["twist"]).all() for r in results)
+    names = sorted({{r["status"].name for r in results}})
+    print(len(results), steps == list(range(len(results))), finite, names)
 """
 
 
@@ -300,6 +301,9 @@ def test_camera_intrinsics_refuse_extreme_values(kwargs, message):
         vmserv.CameraIntrinsics(**kwargs)
 
 
+TINY_FOCAL = vmserv.CameraIntrinsics(px=1e-3, py=1e-3)
+
+
 @pytest.mark.parametrize(
     ("call", "message"),
     [
@@ -307,7 +311,7 @@ def test_camera_intrinsics_refuse_extreme_values(kwargs, message):
          "interaction_matrix: the result is not finite"),
         (lambda: vmserv.CameraIntrinsics(px=1e-3).to_metric(np.array([[1e306, 0.0]])),
          "to_metric: the result is not finite"),
-        (lambda: _core.metric_from_pixel(np.full((3, 3), 1e307), vmserv.CameraIntrinsics(px=1e-3, py=1e-3)),
+        (lambda: _core.metric_from_pixel(np.full((3, 3), 1e307), TINY_FOCAL),
          "metric_from_pixel: the result is not finite"),
     ],
 )  # fmt: skip
@@ -325,7 +329,9 @@ def bottom(gt_path_cache):
 
 
 @pytest.mark.parametrize("frame", ["black", "grey", "noise", "unrelated", "shifted"])
-def test_the_controller_does_not_start_on_a_frame_that_is_not_the_initial_image(scene, bottom, frame):
+def test_the_controller_does_not_start_on_a_frame_that_is_not_the_initial_image(
+    scene, bottom, frame
+):
     path, views = bottom
     first = {
         "black": lambda: np.zeros((480, 640), np.uint8),
@@ -356,6 +362,8 @@ def test_the_initial_image_itself_starts_with_every_point_found(scene, bottom):
 def test_without_path_images_the_first_frame_is_taken_as_it_is(bottom):
     path, _ = bottom
     cam = vmserv.CameraIntrinsics()
-    ctl = _core.Controller(path.points, path.point_ids, path.collineations, cam, controller_params())
+    ctl = _core.Controller(
+        path.points, path.point_ids, path.collineations, cam, controller_params()
+    )
     r = ctl.step(np.zeros((480, 640), np.uint8))
     assert r["status"] is not ControllerStatus.INITIAL_VIEW_MISMATCH

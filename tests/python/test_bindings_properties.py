@@ -28,4 +28,6 @@ def test_every_public_name_of_the_module_has_a_property():
     public = {n for n in dir(_core) if not n.startswith("_")}
     covered = {n for _, names in PROPERTIES.values() for n in names}
     assert public - covered == set(), f"names without a property: {sorted(public - covered)}"
-    assert covered - public == set(), f"properties of names that do not exist: {sorted(covered - public)}"
+    assert covered - public == set(), (
+        f"properties of names that do not exist: {sorted(covered - public)}"
+    )

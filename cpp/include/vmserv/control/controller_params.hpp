@@ -37,9 +37,9 @@ namespace vmserv {
   X(NonPositiveDepth, "NON_POSITIVE_DEPTH", "a depth ratio was not positive: zero twist")                    \
   X(Stalled, "STALLED", "no progress for too many steps: zero twist (terminal until reset)")                 \
   X(NumericalFailure, "NUMERICAL_FAILURE", "the law gave a non-finite twist: zero twist")                    \
-  X(InvalidInput, "INVALID_INPUT", "the image was unusable (size, emptiness): zero twist")                  \
+  X(InvalidInput, "INVALID_INPUT", "the image was unusable (size, emptiness): zero twist")                   \
   X(InitialViewMismatch, "INITIAL_VIEW_MISMATCH",                                                            \
-    "the first frame does not show the initial path image (too few of its points found): zero twist, "      \
+    "the first frame does not show the initial path image (too few of its points found): zero twist, "       \
     "not started")
 
 #define VMSERV_ENUMERATOR_(cpp, py, doc) cpp,

@@ -45,7 +45,6 @@ private:
   TrackerParams m_params;
   std::unique_ptr<vpKltOpencv> m_klt;
   std::mutex m_mutex; // guards m_klt
-
 };
 
 /** \brief Zero-mean normalized cross-correlation of the \p side x \p side patches of \p a at \p pa
