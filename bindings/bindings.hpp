@@ -6,6 +6,7 @@ namespace vmserv::bind {
 void bindTypes(pybind11::module_ &m);
 void bindGeometry(pybind11::module_ &m);
 void bindScene(pybind11::module_ &m);
+void bindScene3d(pybind11::module_ &m);
 void bindControllerParams(pybind11::module_ &m);
 void bindFeatureTracker(pybind11::module_ &m);
 void bindLaw(pybind11::module_ &m);
