@@ -467,6 +467,33 @@ def scene_renderer(img, corners, level, wMc, cam, index):
     assert len(r) == r.texture_count
 
 
+SIDE = st.floats(0.01, 3.0)
+
+
+@SETTINGS
+@given(
+    grey_images(12), mostly(texture_corners(), arrays_like((4, 3))), mostly(views(), poses()),
+    cameras(48), poses(), number(SIDE), number(SIDE), st.integers(-2, 3),
+)  # fmt: skip
+def scene3d_renderer(img, corners, wMc, cam, wMt, width, height, index):
+    r = _core.Scene3dRenderer()
+    call_checked(r.add_texture, img, corners)
+    tilted = call_checked(_core.texture_corners_from_pose, wMt, width, height)
+    if tilted is not None:
+        texture = np.random.default_rng(1).integers(0, 256, (8, 8), dtype=np.uint8)
+        call_checked(r.add_texture, texture, tilted)
+    call_checked(r.texture_corners, index)
+    if cam is not None:
+        out = call_checked(r.render, wMc, cam)
+        labelled = call_checked(r.render_labels, wMc, cam)
+        if labelled is not None:
+            image, labels = labelled
+            assert image.shape == labels.shape == (cam.height, cam.width)
+            assert labels.min(initial=-1) >= -1 and labels.max(initial=-1) < len(r)
+            assert out is not None and np.array_equal(out, image)
+    assert len(r) == r.texture_count and r.is_planar in (True, False)
+
+
 @SETTINGS
 @given(
     poses(),
@@ -593,6 +620,7 @@ PROPERTIES: dict[str, tuple[Callable, tuple[str, ...]]] = {
     "feature_tracker": (feature_tracker, ("FeatureTracker",)),
     "scene_renderer": (scene_renderer, ("SceneRenderer",)),
     "simulated_camera": (simulated_camera, ("SimulatedCamera",)),
+    "scene3d_renderer": (scene3d_renderer, ("Scene3dRenderer", "texture_corners_from_pose")),
     "controller_params": (controller_params, ("ControllerParams", "Method", "ControlMode")),
     "controller": (controller, ("Controller", "ControllerStatus")),
 }
