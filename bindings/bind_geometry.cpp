@@ -4,6 +4,7 @@
 
 #include "vmserv/geometry/collineation.hpp"
 #include "vmserv/geometry/homography.hpp"
+#include "vmserv/geometry/pose.hpp"
 
 #include <pybind11/stl.h>
 
@@ -13,6 +14,7 @@ namespace {
 PlanarMotion motionFrom(ArrayLike R, ArrayLike t, ArrayLike n) {
   PlanarMotion s;
   s.R = toFixed<3, 3>(R, "R");
+  requireRotation(s.R, "R");
   s.tOverD = toFixed<3, 1>(t, "t_over_d");
   s.n = toFixed<3, 1>(n, "n");
   if (!(s.n.norm() > 0.0))
@@ -77,26 +79,36 @@ void bindGeometry(py::module_ &m) {
       "(N,) transfer errors |p_a - G p_b| [px] (infinite for points mapped to infinity).");
   m.def(
       "metric_from_pixel",
-      [](ArrayLike G, const CameraIntrinsics &c) { return metricFromPixel(toFixed<3, 3>(G, "G"), c); },
+      [](ArrayLike G, const CameraIntrinsics &c) {
+        return finiteResult(metricFromPixel(toFixed<3, 3>(G, "G"), c), "metric_from_pixel");
+      },
       py::arg("G"), py::arg("camera"), "H = K^-1 G K: the (3, 3) metric collineation of a pixel homography.");
   m.def(
       "pixel_from_metric",
-      [](ArrayLike H, const CameraIntrinsics &c) { return pixelFromMetric(toFixed<3, 3>(H, "H"), c); },
+      [](ArrayLike H, const CameraIntrinsics &c) {
+        return finiteResult(pixelFromMetric(toFixed<3, 3>(H, "H"), c), "pixel_from_metric");
+      },
       py::arg("H"), py::arg("camera"), "G = K H K^-1: the (3, 3) pixel homography of a metric collineation.");
   m.def(
-      "normalize_collineation", [](ArrayLike H) { return normalizeCollineation(toFixed<3, 3>(H, "H")); },
+      "normalize_collineation",
+      [](ArrayLike H) {
+        return finiteResult(normalizeCollineation(toFixed<3, 3>(H, "H")), "normalize_collineation");
+      },
       py::arg("H"),
       "H scaled to middle singular value 1 and positive determinant. Raises ValueError for a singular "
       "matrix.");
   m.def(
       "compose_chain",
-      [](const py::sequence &chain) { return composeChain(toFixedList<3, 3>(chain, "chain")); },
+      [](const py::sequence &chain) {
+        return finiteResult(composeChain(toFixedList<3, 3>(chain, "chain")), "compose_chain");
+      },
       py::arg("chain"),
       "iH_k = iH_{i+1} ... {k-1}H_k (eq. 2), normalized: the product of (3, 3) matrices in order.");
   m.def(
       "transfer_points",
       [](ArrayLike H, ArrayLike p) {
-        return fromPoints2(transferPoints(toFixed<3, 3>(H, "H"), toPoints2(p, "points")));
+        return fromPoints2(
+            finiteResult(transferPoints(toFixed<3, 3>(H, "H"), toPoints2(p, "points")), "transfer_points"));
       },
       py::arg("H"), py::arg("points"),
       "m_a ~ H m_b for (N, 2) points (metric or pixel, as H is). Raises ValueError for a point mapped "
@@ -106,11 +118,15 @@ void bindGeometry(py::module_ &m) {
                            "One solution of aHb = R + t_over_d n^T: rotation aRb, translation over plane "
                            "distance atb / d_b, unit plane normal n in frame b.")
       .def(py::init(&motionFrom), py::arg("R"), py::arg("t_over_d"), py::arg("n"),
-           "From R (3, 3), t_over_d (3,) and a non-zero normal n (3,), normalized here.")
+           "From a rotation R (3, 3), t_over_d (3,) and a non-zero normal n (3,), normalized here. Raises "
+           "ValueError naming a bad argument.")
       .def_readonly("R", &PlanarMotion::R, "(3, 3) rotation aRb.")
       .def_readonly("t_over_d", &PlanarMotion::tOverD, "(3,) atb / d_b.")
       .def_readonly("n", &PlanarMotion::n, "(3,) unit normal of the plane in frame b.")
-      .def("collineation", &collineationFromMotion, "The (3, 3) metric collineation R + t_over_d n^T.");
+      .def(
+          "collineation",
+          [](const PlanarMotion &s) { return finiteResult(collineationFromMotion(s), "collineation"); },
+          "The (3, 3) metric collineation R + t_over_d n^T.");
 
   m.def(
       "decompose_collineation_all",
@@ -146,16 +162,27 @@ void bindGeometry(py::module_ &m) {
       "solution is physically valid.");
   m.def(
       "depth_ratios",
-      [](const PlanarMotion &s, ArrayLike p) { return depthRatios(s, toPoints2(p, "points_a")); },
+      [](const PlanarMotion &s, ArrayLike p) {
+        return finiteResult(depthRatios(s, toPoints2(p, "points_a")), "depth_ratios");
+      },
       py::arg("motion"), py::arg("points_a"),
       "(N,) depth ratios rho_j = Z_a,j / d_b of eq. (1) for (N, 2) metric points of image a. Raises "
       "ValueError if a depth is not positive.");
-  m.def("partial_pose", &partialPose, py::arg("motion"),
-        "(6,) partial pose error X = [-t/d, -theta u(R)] of the current frame a toward the desired b: "
-        "zero at the goal.");
   m.def(
-      "theta_u", [](ArrayLike R) { return thetaU(toFixed<3, 3>(R, "R")); }, py::arg("R"),
-      "(3,) theta u of a (3, 3) rotation matrix [rad] (ViSP's vpThetaUVector).");
+      "partial_pose", [](const PlanarMotion &s) { return finiteResult(partialPose(s), "partial_pose"); },
+      py::arg("motion"),
+      "(6,) partial pose error X = [-t/d, -theta u(R)] of the current frame a toward the desired b: "
+      "zero at the goal.");
+  m.def(
+      "theta_u",
+      [](ArrayLike R) {
+        const Eigen::Matrix3d M = toFixed<3, 3>(R, "R");
+        requireRotation(M, "R");
+        return thetaU(M);
+      },
+      py::arg("R"),
+      "(3,) theta u of a (3, 3) rotation matrix [rad] (ViSP's vpThetaUVector). Raises ValueError for a "
+      "matrix that is not a rotation (|R^T R - I| over 1e-6, or a reflection).");
 }
 
 } // namespace vmserv::bind

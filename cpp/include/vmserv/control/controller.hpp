@@ -13,6 +13,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <vector>
@@ -55,7 +56,12 @@ struct StepResult {
 
 class FeatureTracker;
 
-/** \brief The controller. Feed it every camera frame with step(); apply the returned twist. */
+/** \brief The controller. Feed it every camera frame with step(); apply the returned twist.
+ *
+ *  Thread-safe: step(), reset() and the queries of the last step are serialized by an internal
+ *  mutex, so that calls from several threads never see a half-updated state (each step runs whole,
+ *  one after the other, and gets its own step index). One controller still follows one camera:
+ *  frames of several cameras interleaved into one controller make no meaningful motion. */
 class Controller {
 public:
   Controller(ImagePathData path, ControllerParams params);
@@ -87,7 +93,7 @@ public:
   void setRobotJacobian(const Eigen::Matrix<double, 6, 6> &cVe, const Eigen::MatrixXd &eJe,
                         const Eigen::VectorXd &qdotMax);
   /** \brief Back to 6-DOF camera twists. */
-  void clearRobotJacobian() { m_robot.reset(); }
+  void clearRobotJacobian();
   /** \brief The robot Jacobian, if one is set. */
   const std::optional<RobotJacobian> &robotJacobian() const { return m_robot; }
   /** \brief The free area. */
@@ -100,6 +106,7 @@ private:
   VisibilityPotential m_potential;
   std::optional<RobotJacobian> m_robot;
   std::unique_ptr<Impl> m_impl;
+  mutable std::mutex m_mutex; // guards m_impl: held by step(), reset() and the queries of the last step
 };
 
 /** \brief Scale the whole twist so that |v| <= maxLinear and |w| <= maxAngular, direction kept;
