@@ -509,6 +509,34 @@ def simulated_camera(start, other, twist, dt):
     check_finite(cam.pose, "pose")
 
 
+@SETTINGS
+@given(
+    st.tuples(number(st.floats(-10.0, 10.0)), number(st.floats(-10.0, 10.0)), FLOATS),
+    st.lists(
+        st.tuples(
+            number(st.floats(-2.0, 2.0)), number(st.floats(-2.0, 2.0)), number(st.floats(0.0, 1.0))
+        ),
+        max_size=5,
+    ),
+)
+def unicycle_base(start, commands):
+    base = call_checked(_core.UnicycleBase, *start)
+    base = base if base is not None else _core.UnicycleBase()
+    for v, omega, dt in commands:
+        call_checked(base.apply_velocity, v, omega, dt)
+        check_finite(base.state, "state")
+        check_finite(base.pose, "pose")
+    check_finite(base.eJe(), "eJe")
+
+
+@SETTINGS
+@given(poses())
+def velocity_twist_matrix(aMb):
+    V = call_checked(_core.velocity_twist_matrix, aMb)
+    if V is not None:
+        assert V.shape == (6, 6)
+
+
 # ---- the controller --------------------------------------------------------------------------
 
 PARAM_NAMES = [n for n in dir(_core.ControllerParams) if not n.startswith("_") and n != "validate"]
@@ -620,6 +648,8 @@ PROPERTIES: dict[str, tuple[Callable, tuple[str, ...]]] = {
     "feature_tracker": (feature_tracker, ("FeatureTracker",)),
     "scene_renderer": (scene_renderer, ("SceneRenderer",)),
     "simulated_camera": (simulated_camera, ("SimulatedCamera",)),
+    "unicycle_base": (unicycle_base, ("UnicycleBase",)),
+    "velocity_twist_matrix": (velocity_twist_matrix, ("velocity_twist_matrix",)),
     "scene3d_renderer": (scene3d_renderer, ("Scene3dRenderer", "texture_corners_from_pose")),
     "controller_params": (controller_params, ("ControllerParams", "Method", "ControlMode")),
     "controller": (controller, ("Controller", "ControllerStatus")),

@@ -1,5 +1,7 @@
 #include "vmserv/sim/unicycle_base.hpp"
 
+#include "vmserv/geometry/pose.hpp"
+
 #include <cmath>
 
 namespace vmserv {
@@ -40,6 +42,7 @@ Eigen::Matrix<double, 6, 2> UnicycleBase::eJe() {
 }
 
 Eigen::Matrix<double, 6, 6> velocityTwistMatrix(const Pose &aMb) {
+  requireRigid(aMb, "aMb");
   const Eigen::Matrix3d R = aMb.topLeftCorner<3, 3>();
   const Eigen::Vector3d t = aMb.topRightCorner<3, 1>();
   Eigen::Matrix3d tx;
@@ -48,6 +51,8 @@ Eigen::Matrix<double, 6, 6> velocityTwistMatrix(const Pose &aMb) {
   V.topLeftCorner<3, 3>() = R;
   V.topRightCorner<3, 3>() = tx * R;
   V.bottomRightCorner<3, 3>() = R;
+  if (!V.allFinite())
+    throw InvalidInput("aMb: its translation is too large for a velocity twist matrix");
   return V;
 }
 

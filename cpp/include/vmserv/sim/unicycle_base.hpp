@@ -35,7 +35,8 @@ private:
   double m_x, m_y, m_theta;
 };
 
-/** \brief The velocity twist matrix aVb (6 x 6) of the pose aMb: [R, [t]x R; 0, R]. */
+/** \brief The velocity twist matrix aVb (6 x 6) of the pose aMb: [R, [t]x R; 0, R]. Throws
+ *  InvalidInput unless aMb is rigid and the result finite. */
 Eigen::Matrix<double, 6, 6> velocityTwistMatrix(const Pose &aMb);
 
 } // namespace vmserv
