@@ -48,7 +48,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 def _cmd_top(args: argparse.Namespace) -> int:
     scene = Scene.load(args.scene)
     out = _output_file(args.out)
-    if not scene.is_planar:
+    if not scene.is_planar and scene.ceiling_height is None:
         return _draw_3d(scene, out)
     image = scene.top_view(metres_per_pixel=args.mm_per_pixel / 1000.0, margin=args.margin)
     write_image(out, image, "--out")

@@ -370,6 +370,18 @@ class Scene:
         """True when every photograph lies on z = 0 facing +z (rendered by SceneRenderer)."""
         return bool(self._renderer.is_planar)
 
+    @property
+    def ceiling_height(self) -> float | None:
+        """The height of the ceiling when every photograph lies on one horizontal plane above the
+        floor facing down (-z), seen from below; None otherwise."""
+        c = np.stack([t.corners for t in self.textures])  # (n, 4, 3)
+        z = float(c[0, 0, 2])
+        if z <= 0.0 or not np.allclose(c[:, :, 2], z, rtol=0.0, atol=1e-9):
+            return None
+        # the seen side is +z of the texture's frame: -(TR - TL) x (BL - TL)
+        facing = -np.cross(c[:, 1] - c[:, 0], c[:, 3] - c[:, 0])
+        return z if bool(np.all(facing[:, 2] < 0.0)) else None
+
     def labels(
         self, wMc: np.ndarray, camera: _core.CameraIntrinsics | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
@@ -467,7 +479,9 @@ class Scene:
         """A camera high above the scene that sees the whole plane without perspective.
 
         A camera looking straight down at a plane parallel to its image sees it as a scaled copy,
-        so the view of this camera is an orthographic top view (+x right, +y up).
+        so the view of this camera is an orthographic top view (+x right, +y up). For a ceiling
+        scene (:attr:`ceiling_height`) the camera is as far below the ceiling, looking straight
+        up: the view from below (+x right, +y down), the photographs reading as in their files.
 
         Returns
         -------
@@ -487,11 +501,17 @@ class Scene:
         f = height / metres_per_pixel
         cam = _core.CameraIntrinsics(f, f, (w - 1) / 2.0, (h - 1) / 2.0, w, h)
         cx = xmin + (w - 1) / 2.0 * metres_per_pixel
+        ceiling = self.ceiling_height
+        if ceiling is not None:
+            wMc = np.eye(4)
+            wMc[:3, 3] = cx, ymin + (h - 1) / 2.0 * metres_per_pixel, ceiling - height
+            return wMc, cam
         cy = ymax - (h - 1) / 2.0 * metres_per_pixel
         return look_down_pose(cx, cy, height), cam
 
     def top_view(self, metres_per_pixel: float = 0.004, margin: float = 0.1) -> np.ndarray:
-        """Orthographic grey picture of the whole plane seen from above (+y up), (H, W) uint8.
+        """Orthographic grey picture of the whole plane seen from above (+y up), or of a ceiling
+        seen from below (+y down), (H, W) uint8.
 
         See :meth:`top_view_camera` for its geometry.
         """
