@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vmserv.geometry.poses import pose_from_vector
+from vmserv.geometry.poses import pose_distance, pose_from_vector
 from vmserv.sim.acquisition import AcquisitionSettings
 from vmserv.sim.scene import Scene
 
@@ -58,3 +58,60 @@ def test_ceiling_route_is_an_l_with_far_apart_ends(ceiling):
     start, goal = ceiling.demo["start"], ceiling.demo["goal"]
     assert not set(ceiling.visible_textures(start)) & set(ceiling.visible_textures(goal))
     assert min(ceiling.coverage(p) for p in poses) > 0.2
+
+
+@pytest.fixture(scope="module")
+def ceiling_memory(ceiling, tmp_path_factory):
+    from vmserv.experiments.demo import prepare_memory
+
+    _, memory, _ = prepare_memory(
+        ceiling, cache_dir=tmp_path_factory.mktemp("ceiling"), progress=False
+    )
+    return memory
+
+
+# The last 3.5 m of the L: from 1 m before the corner heading +y, around it, to the demo's goal
+# heading +x; the whole L (6.5 m) is `vmserv demo --robot mobile` (docs/mobile.md).
+LEG = ([0.5, 3.0, 0.3, 0, 0, 0], [3.0, 4.0, 0.3, 0, 0, -np.pi / 2])
+
+
+def test_mobile_base_drives_the_end_of_the_l_under_the_ceiling(ceiling, ceiling_memory):
+    pytest.importorskip("pybullet")
+    from vmserv import ControllerStatus
+    from vmserv.control.controller import make_controller
+    from vmserv.control.servo import run_servo
+    from vmserv.experiments.demo import robot_controller_params
+    from vmserv.memory.planning import plan_path
+    from vmserv.memory.visual_memory import VisualMemory
+    from vmserv.robots import make_robot
+
+    start, goal = (pose_from_vector(p) for p in LEG)
+    with VisualMemory.open(ceiling_memory) as memory:
+        path = plan_path(memory, ceiling.render(start), ceiling.render(goal))
+    assert path.num_images >= 4, path.names  # through base views around the corner
+    params = robot_controller_params("mobile", ceiling, start)
+    assert params["plane_distance"] == pytest.approx(2.1)
+    ctl = make_controller(path, **params)
+    wheels, lateral = [], []
+    with make_robot("mobile", start) as robot:
+
+        def record(k, res, wMc, image):
+            wheels.append(robot.simulator_wheel_speeds())
+            lin, _ = robot.simulator_velocity()
+            lateral.append(float(robot.base_pose()[:2, 1] @ lin[:2]))
+
+        run = run_servo(ctl, robot, ceiling.render, goal=goal, max_steps=2500, on_step=record)
+        final = robot.base_pose() @ robot.eMc  # pybullet's base pose and the rigid mount
+        limit, qdot_max = robot.max_wheel_speed, robot.qdot_max
+    s = run.summary()
+    assert s["status"] == ControllerStatus.CONVERGED.name, s
+    t_err, r_err = pose_distance(final, goal)
+    assert t_err < 0.02 and r_err < 1.0, (t_err, r_err)
+    assert s["path_length_m"] > np.hypot(2.5, 1.0), s  # at least the straight line
+    wheels = np.array(wheels)
+    assert np.abs(wheels).max() <= limit + 1e-9
+    assert np.abs(wheels).max() > 0.1 * limit  # it did drive
+    assert np.abs(lateral).max() < 1e-9  # no sideways motion, from pybullet's base velocity
+    q = np.array([st["robot_velocity"] for st in run.steps])
+    assert q.shape == (len(run.steps), 2)
+    assert np.all(np.abs(q) <= qdot_max + 1e-12)

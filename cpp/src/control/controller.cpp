@@ -80,7 +80,10 @@ FinalServoParams finalServoParams(const ControllerParams &p) {
 }
 
 UnicycleFinalParams unicycleFinalParams(const ControllerParams &p) {
-  return {p.finalGain, p.planeDistance, 0.5 * p.convergedTranslation, p.convergedTranslation};
+  // the position is reached under half the tolerance; while the base turns in place its
+  // estimate wanders by a few millimetres (2 m under a ceiling): it drives again only beyond
+  // twice the tolerance, not to chatter between driving and turning
+  return {p.finalGain, p.planeDistance, 0.5 * p.convergedTranslation, 2.0 * p.convergedTranslation};
 }
 
 PotentialLawParams potentialLawParams(const ControllerParams &p) {
@@ -246,7 +249,17 @@ struct Controller::Impl {
       res.saturation = robot->saturate(res.robotVelocity);
       res.twist = robot->twist(res.robotVelocity);
     }
-    progress.record(2 * N + 1, X.norm(), params.stallSteps);
+    if (robot && robot->isUnicycle()) {
+      // a unicycle's progress: the distance to the goal's position while it drives there (its
+      // heading error may grow meanwhile, and so may ||X||), then its heading error
+      const BaseGoal g = unicycleFinal.goal(X, robot->cMe());
+      if (unicycleFinal.turningInPlace())
+        progress.record(2 * N + 2, std::abs(g.heading), params.stallSteps);
+      else
+        progress.record(2 * N + 1, std::hypot(g.x, g.y), params.stallSteps);
+    } else {
+      progress.record(2 * N + 1, X.norm(), params.stallSteps);
+    }
     res.conditionNumber = 1.0;
     return finishStep(res, ControllerStatus::FinalApproach, ctx.params, progress.stalled, numTracks());
   }
