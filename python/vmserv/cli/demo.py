@@ -1,4 +1,4 @@
-"""``vmserv demo``: the whole pipeline on the default scene, with the pybullet arm."""
+"""``vmserv demo``: the whole pipeline on a scene, with the pybullet arm or another robot."""
 
 from __future__ import annotations
 
@@ -18,6 +18,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     summary = run_demo(
         args.out,
         robot=args.robot,
+        scene=args.scene,
         fresh=args.rebuild,
         progress=not args.quiet,
         video=not args.no_video,
@@ -33,15 +34,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``vmserv demo``."""
     p = subparsers.add_parser(
         "demo",
-        help="the whole pipeline on the default scene, on the pybullet arm, with a video",
-        description="Acquire the default scene's image base and build its memory (cached), "
-        "plan an image path between two views that share no point, run the controller on the "
-        "arm, and write a video, the figures and summary.json to --out. Exit 0 when the run "
-        "converges, 1 otherwise.",
+        help="the whole pipeline on a scene, on the pybullet arm or the mobile base, with a video",
+        description="Acquire a scene's image base and build its memory (cached), plan an image "
+        "path between two views that share no point, run the controller on the robot, and write "
+        "a video, the figures and summary.json to --out. The scene is the default one for the "
+        "arm and the camera, the ceiling for the mobile base, unless --scene names another. "
+        "Exit 0 when the run converges, 1 otherwise.",
     )
     p.add_argument("--out", default="out/demo", help="output folder (default: out/demo)")
     p.add_argument(
         "--robot", choices=robot_kinds(), default="arm", help="robot carrying the camera"
+    )
+    p.add_argument(
+        "--scene",
+        default=None,
+        help="a shipped scene's name or a scene.yaml with a demo block (default: 'default' for "
+        "the arm and the camera, 'ceiling' for the mobile base)",
     )
     p.add_argument(
         "--rebuild", action="store_true", help="rebuild the cached image base and memory"

@@ -1,4 +1,4 @@
-"""``vmserv demo``: the whole pipeline on the default scene, with the pybullet arm.
+"""``vmserv demo``: the whole pipeline on a scene, with the pybullet arm or the mobile base.
 
 1. The default scene's image base is acquired and its memory built, once: both are cached under
    ``$VMSERV_CACHE`` (default ``~/.cache/vmserv``) in a folder keyed by a hash of the scene (its
@@ -7,8 +7,12 @@
    ``demo.goal``; they share no point (checked through the memory).
 3. The image path is planned through the memory (``vmserv.memory.planning.plan_path``).
 4. The controller (``vmserv.control.controller.make_controller``) drives the arm
-   (``vmserv.robots.arm``): the eye-in-hand image is rendered by the scene renderer from the
-   arm's camera pose at each step.
+   (``vmserv.robots.arm``), the free camera or the mobile base (``vmserv.robots.mobile_base``,
+   on the ``ceiling`` scene unless another is given; its tolerances :data:`MOBILE_TOLERANCES`,
+   its ``plane_distance`` the ceiling's height above the camera): the eye-in-hand image is
+   rendered by the scene renderer from the robot's camera pose at each step. The video's left
+   half is the arm seen from outside, or the base on the scene's plan
+   (:class:`vmserv.experiments.floor_plan.FloorPlanView`).
 5. Written to the output folder: ``demo.mp4`` (or ``demo.gif``), the figures
    (``fig5_reprojection.png``, ``fig6_principal_point.png``, ``camera_path_3d.png``,
    ``trajectory_2d.png``), ``summary.json``, the run's log (``run/``) and the path
@@ -33,7 +37,15 @@ import numpy as np
 
 from vmserv.control.servo import TERMINAL
 
-__all__ = ["DemoRecorder", "cache_root", "prepare_memory", "run_demo"]
+__all__ = [
+    "DEFAULT_SCENES",
+    "MOBILE_TOLERANCES",
+    "DemoRecorder",
+    "cache_root",
+    "prepare_memory",
+    "robot_controller_params",
+    "run_demo",
+]
 
 _log = logging.getLogger(__name__)
 
@@ -51,6 +63,11 @@ EYE_MARGIN = 0.2
 KEEP_FRAME_EVERY = 150
 DT = 0.04
 MAX_STEPS = 4000
+#: the scene of each robot when none is given
+DEFAULT_SCENES = {"arm": "default", "camera": "default", "mobile": "ceiling"}
+#: the mobile base's convergence tolerances (docs/mobile.md): a base's wheels and its unicycle
+#: final law do not reach the free camera's 1 mm and 0.1 degree in a reasonable time
+MOBILE_TOLERANCES = {"converged_translation": 0.005, "converged_rotation_deg": 0.5}
 
 
 def cache_root() -> Path:
@@ -102,6 +119,17 @@ def prepare_memory(
     return base, mem, False
 
 
+def robot_controller_params(robot: str, scene: Any, start: np.ndarray) -> dict[str, float]:
+    """Controller parameters beyond the defaults: a mobile base's tolerances
+    (:data:`MOBILE_TOLERANCES`) and, under a ceiling, ``plane_distance`` = the ceiling's height
+    above the start camera (m)."""
+    params: dict[str, float] = dict(MOBILE_TOLERANCES) if robot == "mobile" else {}
+    ceiling = scene.ceiling_height
+    if ceiling is not None:
+        params["plane_distance"] = ceiling - float(np.asarray(start, dtype=float)[2, 3])
+    return params
+
+
 def _say(msg: str, enabled: bool = True) -> None:
     if enabled:
         _log.info("[demo] %s", msg)
@@ -113,7 +141,8 @@ class DemoRecorder:
     Parameters
     ----------
     controller : the bound controller
-    robot : the arm (``render_external``) or any robot (then the left half shows a blank)
+    robot : the arm (``render_external``) or any robot (then the left half shows
+        ``external(robot)`` if set, a blank otherwise)
     writer : :class:`vmserv.experiments.video.FrameWriter`, or None for no video
     frame_every : write a frame every this many steps (and at the last step)
     """
@@ -134,6 +163,8 @@ class DemoRecorder:
         self.render_ms = 0.0
         #: keywords of ``render_external`` (eye, target, fov_deg)
         self.external_view: dict[str, Any] = {}
+        #: robot -> (H, W, 3) RGB external view, for a robot without ``render_external``
+        self.external: Any = None
 
     def eye_in_hand(self, k: int, result: dict, image: np.ndarray) -> np.ndarray:
         from vmserv.experiments.video import draw_eye_in_hand
@@ -169,6 +200,8 @@ class DemoRecorder:
         right = self.eye_in_hand(k, result, image)
         if hasattr(self.robot, "render_external"):
             left = self.robot.render_external(*HALF_SIZE, trajectory=True, **self.external_view)
+        elif self.external is not None:
+            left = self.external(self.robot)
         else:
             left = np.full((HALF_SIZE[1], HALF_SIZE[0], 3), 60, np.uint8)
         self.render_ms += 1e3 * (time.perf_counter() - t0)
@@ -213,7 +246,7 @@ def run_demo(
     fresh: bool = False,
     progress: bool = True,
     *,
-    scene: str = "default",
+    scene: str | None = None,
     video: bool = True,
     max_steps: int = MAX_STEPS,
     cache_dir: str | Path | None = None,
@@ -223,10 +256,12 @@ def run_demo(
     Parameters
     ----------
     out_dir : folder of the outputs (created)
-    robot : ``"arm"`` (the pybullet arm) or ``"camera"`` (the free-flying camera)
+    robot : ``"arm"`` (the pybullet arm), ``"camera"`` (the free-flying camera) or
+        ``"mobile"`` (the differential-drive base)
     fresh : rebuild the cached image base and memory
     progress : progress bars and messages on stderr
-    scene : the scene ("default" or a scene file with a ``demo`` block)
+    scene : the scene (a shipped scene's name or a scene file with a ``demo`` block); None:
+        the robot's in :data:`DEFAULT_SCENES`
     video : write the video
     max_steps : bound on the control steps
     cache_dir : where the base and memory are cached (default :func:`cache_root`)
@@ -245,6 +280,9 @@ def run_demo(
     from vmserv.sim.scene import Scene
 
     t_start = time.perf_counter()
+    if robot not in DEFAULT_SCENES:
+        raise ValueError(f"--robot: expected one of {sorted(DEFAULT_SCENES)}, got {robot!r}")
+    scene = DEFAULT_SCENES[robot] if scene is None else scene
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     sc = Scene.load(scene)
@@ -278,7 +316,8 @@ def run_demo(
     )
     path.save(out / "image_path.npz")
 
-    ctl = make_controller(path)
+    ctl_params = robot_controller_params(robot, sc, start)
+    ctl = make_controller(path, **ctl_params)
     if robot == "arm":
         xmin, ymin, xmax, ymax = sc.bounds()
         rob = make_robot("arm", start, base_xy=((xmin + xmax) / 2, (ymin + ymax) / 2))
@@ -287,16 +326,30 @@ def run_demo(
         except Exception:
             rob.close()
             raise
-    elif robot == "camera":
-        rob = make_robot("camera", start)
     else:
-        raise ValueError(f"--robot: expected 'arm' or 'camera', got {robot!r}")
+        rob = make_robot(robot, start)
 
     writer = FrameWriter(out / "demo.mp4", fps=VIDEO_FPS) if video else None
     recorder = DemoRecorder(ctl, rob, writer)
     recorder.keep_frames = set(range(0, max_steps, KEEP_FRAME_EVERY))
     if robot == "arm":
         recorder.external_view = _external_view(sc)
+    gt = load_poses(base / "poses.json")
+    if robot == "mobile":
+        from vmserv.experiments.floor_plan import FloorPlanView
+
+        plan = FloorPlanView(sc, views=list(gt.values()), goal=goal, size=HALF_SIZE)
+        recorder.external = plan.render
+    wheel_speeds: list[np.ndarray] = []
+    lateral_speeds: list[float] = []
+
+    def on_step(k: int, result: dict, wMc: np.ndarray, image: np.ndarray) -> None:
+        recorder(k, result, wMc, image)
+        if robot == "mobile":  # the simulator's truth: wheel joints and the base's velocity
+            wheel_speeds.append(rob.simulator_wheel_speeds())
+            lin, _ = rob.simulator_velocity()
+            lateral_speeds.append(abs(float(rob.base_pose()[:2, 1] @ lin[:2])))
+
     render_times: list[float] = []
 
     def render(wMc: np.ndarray) -> np.ndarray:
@@ -313,10 +366,11 @@ def run_demo(
             dt=DT,
             max_steps=max_steps,
             goal=goal,
-            on_step=recorder,
+            on_step=on_step,
             progress=progress,
         )
-        final_wMc = rob.pose()
+        final_wMc = rob.base_pose() @ rob.eMc if robot == "mobile" else rob.pose()
+        wheel_limit = getattr(rob, "max_wheel_speed", None)
     finally:
         video_path = writer.close() if writer is not None else None
         if hasattr(rob, "close"):
@@ -332,7 +386,6 @@ def run_demo(
     np.save(out / "run" / "homographies_0.npy", _stack(recorder.homographies))
 
     # Ground truth of the path images, for the figures only.
-    gt = load_poses(base / "poses.json")
     view_poses = [start] + [gt[n] for n in path.names[1:-1] if n in gt] + [goal]
     poses = np.array(run.poses)
     figures.plot_reprojection_on_first_image(path, out / "fig5_reprojection.png")
@@ -348,6 +401,7 @@ def run_demo(
         scene=sc,
         views=view_poses,
         title="camera trajectory over the scene (path images: ground truth)",
+        base_views=list(gt.values()),
     )
 
     summary = run.summary()
@@ -356,6 +410,8 @@ def run_demo(
         final_translation_error_m=t_err,
         final_rotation_error_deg=r_err,
         robot=robot,
+        scene=str(sc.path),
+        controller_params=ctl_params,
         robot_statuses=recorder.robot_statuses,
         path_images=list(path.names),
         path_matches=matches,
@@ -368,6 +424,12 @@ def run_demo(
         video_frame_ms_mean=recorder.render_ms / max(len(recorder.frames_drawn), 1),
         total_wall_time_s=time.perf_counter() - t_start,
     )
+    if robot == "mobile":
+        summary.update(
+            max_wheel_speed_rad_s=float(np.abs(wheel_speeds).max()) if wheel_speeds else 0.0,
+            wheel_speed_limit_rad_s=wheel_limit,
+            max_lateral_speed_m_s=max(lateral_speeds, default=0.0),
+        )
     with open(out / "summary.json", "w") as f:
         json.dump(summary, f, indent=2)
     return summary

@@ -263,12 +263,14 @@ _PLOT_MARGIN = 0.3
 
 
 def _draw_top_view(ax: Any, scene: Any) -> tuple[float, float, float, float]:
-    """The scene's top view (grey, z = 0 seen from above) under the plot; returns the plot's
-    (xmin, ymin, xmax, ymax) in metres."""
+    """The scene's top view (grey, z = 0 seen from above; a ceiling seen from below, the y axis
+    pointing down) under the plot; returns the plot's (xmin, ymin, xmax, ymax) in metres."""
     m = _TOP_VIEW_MARGIN
     img = scene.top_view(metres_per_pixel=0.006, margin=m)
     xmin, ymin, xmax, ymax = scene.bounds()
-    ax.imshow(img, cmap="gray", extent=(xmin - m, xmax + m, ymin - m, ymax + m), alpha=0.55)
+    below = scene.ceiling_height is not None
+    y_extent = (ymax + m, ymin - m) if below else (ymin - m, ymax + m)
+    ax.imshow(img, cmap="gray", extent=(xmin - m, xmax + m, *y_extent), alpha=0.55)
     p = _PLOT_MARGIN
     return xmin - p, ymin - p, xmax + p, ymax + p
 
@@ -281,6 +283,7 @@ def plot_trajectories_2d(
     title: str = "camera trajectories (top view)",
     *,
     styles: Mapping[str, Mapping[str, Any]] | None = None,
+    base_views: Any = None,
     dpi: int = 100,
 ) -> Path:
     """Figs. 7 and 8: camera XY trajectories of several runs over the scene, seen from above.
@@ -296,10 +299,15 @@ def plot_trajectories_2d(
         (M, 4, 4) array or (M, 3) positions): drawn as dots a, b, c, ... joined in path order.
         Evaluation only.
     styles : optional mapping name -> matplotlib line keywords (colour, ls, lw) of a trajectory
+    base_views : optional ground-truth poses of all the image base's views, as ``views``: drawn
+        as small blue dots. Evaluation only.
     """
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.8))
     box = _draw_top_view(ax, scene) if scene is not None else None
+    bp = _view_positions(base_views)
+    if len(bp):
+        ax.scatter(bp[:, 0], bp[:, 1], s=10, color="tab:blue", zorder=2, label="base views")
     vp = _view_positions(views)
     if len(vp):
         ax.plot(vp[:, 0], vp[:, 1], ":", color="0.3", lw=1)
@@ -322,7 +330,10 @@ def plot_trajectories_2d(
         ax.plot(p[-1, 0], p[-1, 1], "*", color=line.get_color(), ms=8, zorder=5)
     if box is not None:
         ax.set_xlim(box[0], box[2])
-        ax.set_ylim(box[1], box[3])
+        below = scene.ceiling_height is not None
+        ax.set_ylim(*((box[3], box[1]) if below else (box[1], box[3])))
+        if below:
+            title += " (the ceiling seen from below)"
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
