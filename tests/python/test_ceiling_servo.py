@@ -115,3 +115,30 @@ def test_mobile_base_drives_the_end_of_the_l_under_the_ceiling(ceiling, ceiling_
     q = np.array([st["robot_velocity"] for st in run.steps])
     assert q.shape == (len(run.steps), 2)
     assert np.all(np.abs(q) <= qdot_max + 1e-12)
+
+
+def test_floor_plan_shows_the_ceiling_from_below_and_the_base_where_it_is(ceiling):
+    from types import SimpleNamespace
+
+    from vmserv.experiments.floor_plan import FloorPlanView
+
+    plan = FloorPlanView(ceiling, views=None, goal=None, size=(320, 240))
+    astronaut = next(t for t in ceiling.textures if t.name == "astronaut")
+    tl, br = plan.to_pixels(astronaut.corners[[0, 2], :2])
+    assert tl[0] < br[0] and tl[1] < br[1]  # the file's first row on top, not mirrored
+    wMe = np.eye(4)
+    wMe[:2, 3] = 1.5, 4.0
+    robot = SimpleNamespace(
+        pose=lambda: pose_from_vector([1.5, 4.0, 0.3, 0, 0, -np.pi / 2]),
+        base_pose=lambda: wMe,
+        trajectory=np.array([[0.5, 0.0], [0.5, 4.0], [1.5, 4.0]]),
+    )
+    img = plan.render(robot)
+    assert img.shape == (240, 320, 3) and img.dtype == np.uint8
+    yellow = np.all(np.abs(img.astype(int) - [255, 210, 0]) < 40, axis=2)
+    v, u = np.nonzero(yellow)
+    centre = plan.to_pixels(np.array([[1.5, 4.0]]))[0]
+    scale = np.linalg.norm(np.diff(plan.to_pixels(np.array([[0.0, 0.0], [1.0, 0.0]])), axis=0))
+    assert len(u) > 20
+    assert u.min() < centre[0] < u.max() and v.min() < centre[1] < v.max()
+    assert max(u.max() - u.min(), v.max() - v.min()) < 1.2 * scale  # the base, not the plan
