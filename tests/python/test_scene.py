@@ -267,7 +267,8 @@ def test_scene_file_loads(tmp_path):
         (GOOD.replace("px: 600.0, ", ""), "camera: missing required field 'px'"),
         (GOOD.replace("width: 640", "width: 0"), "camera.width: expected a positive integer"),
         (GOOD.replace("[0.30, 0.20]", "[0.30]"), r"textures\[0\].center: expected a list of 2"),
-        (GOOD.replace("width: 0.40", "width: -1"), r"textures\[0\].width: expected a positive"),
+        (GOOD.replace("width: 0.40", "width: -1"), r"textures\[0\].width: expected .* > 0"),
+        (GOOD.replace("width: 0.40", "width: 1e300"), r"textures\[0\].width: .*<= 1000"),
         (GOOD + "background: 300\n", "background"),
         (GOOD + "demo: {start: [0, 0, 1, 3.14, 0, 0]}\n", "demo: missing required field 'goal'"),
         (GOOD + "demo: {start: [0, 0, 1], goal: [0, 0, 1, 3.14, 0, 0]}\n", "demo.start"),
@@ -281,6 +282,16 @@ def test_scene_file_errors_name_the_field(tmp_path, text, message):
     with pytest.raises(ValueError, match=message) as err:
         Scene.load(path)
     assert str(path) in str(err.value)
+
+
+def test_a_camera_below_the_floor_sees_nothing_and_reports_it(scene):
+    # looking up at the floor from below: the textures' backs are not drawn
+    wMc = np.eye(4)
+    wMc[:3, 3] = [0.9, 0.6, -0.8]
+    assert float(scene.render(wMc).std()) == 0.0
+    assert scene.coverage(wMc) == 0.0 and scene.visible_textures(wMc) == []
+    # the same view from above sees texture
+    assert scene.coverage(look_down_pose(0.9, 0.6, 0.8)) > 0.3
 
 
 def test_missing_image_names_the_file(tmp_path):

@@ -42,7 +42,6 @@ from vmserv.schema import (
     FiniteFloat,
     GreyLevel,
     Model,
-    PositiveFloat,
     check_number,
     float_list,
     validate,
@@ -140,11 +139,19 @@ def _optional_block(value: Any) -> Any:
     return value
 
 
+#: the widest texture a scene may hold [m]: far beyond a room, a view sees one magnified texel
+MAX_TEXTURE_WIDTH_M = 1000.0
+
+
+def _texture_width(value: Any) -> float:
+    return check_number(value, "", 0.0, MAX_TEXTURE_WIDTH_M, above=True)
+
+
 class _TextureSpec(Model):
     """A texture on the floor (``center``, ``yaw_deg``) or anywhere (``pose``, wMt)."""
 
     image: Annotated[str, BeforeValidator(_image_path)]
-    width: PositiveFloat
+    width: Annotated[float, BeforeValidator(_texture_width)]
     center: float_list(2) = (0.0, 0.0)
     yaw_deg: FiniteFloat = 0.0
     pose: float_list(6) = ()
@@ -425,7 +432,8 @@ class Scene:
 
         Returns
         -------
-        (N, 2) float64; rays that do not meet the plane in front of the camera are left out.
+        (N, 2) float64; rays that do not meet the plane in front of the camera are left out, and
+        so are all of them from a camera below the plane (a floor texture's back is not drawn).
         """
         cam = camera or self.camera
         M = np.asarray(wMc, dtype=float)
@@ -439,7 +447,7 @@ class Scene:
         origin = M[:3, 3]
         with np.errstate(divide="ignore", invalid="ignore"):
             lam = -origin[2] / rays_w[:, 2]
-        ok = np.isfinite(lam) & (lam > 0)
+        ok = np.isfinite(lam) & (lam > 0) & (origin[2] > 0)
         return origin[:2] + lam[ok, None] * rays_w[ok, :2]
 
     def coverage(
