@@ -367,3 +367,33 @@ def test_without_path_images_the_first_frame_is_taken_as_it_is(bottom):
     )
     r = ctl.step(np.zeros((480, 640), np.uint8))
     assert r["status"] is not ControllerStatus.INITIAL_VIEW_MISMATCH
+
+
+def test_a_texture_far_larger_than_the_view_is_drawn_or_refused_never_lost():
+    # a texture 1e300 m wide would render as the background (one texel magnified past what the
+    # simulator resolves): refused by name; one 1e5 m wide around the view is drawn whole
+    out = run_ok(
+        """
+        import numpy as np, vmserv._core as c
+        cam = c.CameraIntrinsics(600, 600, 320, 240, 640, 480)
+        wMc = np.eye(4)
+        wMc[:3, :3] = np.diag([1.0, -1.0, -1.0])
+        wMc[2, 3] = 0.8
+        img = np.full((30, 40), 200, np.uint8)
+        for s in (1e300, 1e5):
+            r = c.SceneRenderer()
+            r.set_background(7)
+            corners = np.array([[-s, s, 0], [s, s, 0], [s, -s, 0], [-s, -s, 0]], float)
+            try:
+                r.add_texture(img, corners)
+            except ValueError as e:
+                print("refused", e)
+                continue
+            out = r.render(wMc, cam)
+            print("drawn", int(out.min()), int(out.max()))
+        """,
+        timeout=60,
+    )
+    lines = out.strip().splitlines()
+    assert lines[0].startswith("refused corners_world: a coordinate of 1e+300 m is beyond"), out
+    assert lines[1] == "drawn 200 200", out

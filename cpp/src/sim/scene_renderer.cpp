@@ -24,11 +24,19 @@ namespace {
 
 constexpr double kPlaneTolerance = 1e-9;
 constexpr double kShapeTolerance = 1e-6;
+constexpr double kMaxCoordinate = 1e6;    // [m]
 constexpr double kNearDepth = 1e-3;       // vpImageSimulator's near clipping distance (m)
 constexpr double kMinVisibleDepth = 1e-2; // a texture whose corners are all nearer is skipped (m)
 
 void checkCorners(const TextureCorners &c) {
   requireFinite(c, "corners_world");
+  if (c.cwiseAbs().maxCoeff() > kMaxCoordinate) {
+    std::ostringstream os;
+    os << "corners_world: a coordinate of " << c.cwiseAbs().maxCoeff() << " m is beyond the "
+       << kMaxCoordinate
+       << " m the renderer draws (a view inside so large a texture would see one magnified texel)";
+    throw InvalidInput(os.str());
+  }
   for (int k = 0; k < 4; ++k)
     if (std::abs(c(k, 2)) > kPlaneTolerance) {
       std::ostringstream os;
@@ -179,10 +187,12 @@ void SceneRenderer::render(const Pose &wMc, const CameraIntrinsics &cam, vpImage
     if (inFront) {
       if (umax < -1.0 || vmax < -1.0 || umin > W || vmin > H)
         continue;
-      j0 = std::max(0, static_cast<int>(std::floor(umin)) - 1);
-      j1 = std::min(W - 1, static_cast<int>(std::ceil(umax)) + 1);
-      i0 = std::max(0, static_cast<int>(std::floor(vmin)) - 1);
-      i1 = std::min(H - 1, static_cast<int>(std::ceil(vmax)) + 1);
+      // clamped before the cast: a corner far outside the image (1e300 px) is no int
+      auto pixel = [](double x, int size) { return static_cast<int>(std::clamp(x, -2.0, size + 2.0)); };
+      j0 = std::max(0, pixel(std::floor(umin), W) - 1);
+      j1 = std::min(W - 1, pixel(std::ceil(umax), W) + 1);
+      i0 = std::max(0, pixel(std::floor(vmin), H) - 1);
+      i1 = std::min(H - 1, pixel(std::ceil(vmax), H) + 1);
     }
     // Where the simulator leaves a pixel unwritten, the composite below then keeps what is there.
     for (int i = i0; i <= i1; ++i)
