@@ -354,6 +354,20 @@ def _draw_frustum(ax: Any, wMc: np.ndarray, size: float, colour: Any, lw: float 
     ax.plot(ring[:, 0], ring[:, 1], ring[:, 2], color=colour, lw=lw)
 
 
+def _frame_3d(ax: Any, lo: np.ndarray, hi: np.ndarray, elev: float, azim: float) -> None:
+    """Limits [lo, hi] (3,) with equal metres on every axis, the view angle and the axis labels of
+    a 3D figure."""
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_zlim(lo[2], hi[2])
+    ax.set_box_aspect(np.maximum(hi - lo, 1e-3))
+    ax.view_init(elev=elev, azim=azim)
+    ax.set_xlabel("x (m)", fontsize=7)
+    ax.set_ylabel("y (m)", fontsize=7)
+    ax.set_zlabel("z (m)", fontsize=7)
+    ax.tick_params(labelsize=6)
+
+
 def plot_camera_path_3d(
     traj: Any,
     out_png: str | Path,
@@ -409,15 +423,7 @@ def plot_camera_path_3d(
     lo, hi = allp.min(axis=0), allp.max(axis=0)
     hi[2] = max(hi[2], 0.1) + size
     lo[2] = min(lo[2], 0.0)
-    ax.set_xlim(lo[0], hi[0])
-    ax.set_ylim(lo[1], hi[1])
-    ax.set_zlim(lo[2], hi[2])
-    ax.set_box_aspect(np.maximum(hi - lo, 1e-3))
-    ax.view_init(elev=50, azim=-65)
-    ax.set_xlabel("x (m)", fontsize=7)
-    ax.set_ylabel("y (m)", fontsize=7)
-    ax.set_zlabel("z (m)", fontsize=7)
-    ax.tick_params(labelsize=6)
+    _frame_3d(ax, lo, hi, elev=50, azim=-65)
     ax.legend(loc="upper left", fontsize=7)
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
@@ -489,16 +495,7 @@ def plot_scene_3d(
             ax.plot([], [], color=colour, label=name)
             pts.append(m[None, :3, 3])
     allp = np.vstack(pts)
-    lo, hi = allp.min(axis=0), allp.max(axis=0)
-    ax.set_xlim(lo[0], hi[0])
-    ax.set_ylim(lo[1], hi[1])
-    ax.set_zlim(lo[2], hi[2])
-    ax.set_box_aspect(np.maximum(hi - lo, 1e-3))
-    ax.view_init(elev=30, azim=-70)
-    ax.set_xlabel("x (m)", fontsize=7)
-    ax.set_ylabel("y (m)", fontsize=7)
-    ax.set_zlabel("z (m)", fontsize=7)
-    ax.tick_params(labelsize=6)
+    _frame_3d(ax, allp.min(axis=0), allp.max(axis=0), elev=30, azim=-70)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="upper left", fontsize=7)
     ax.set_title(title, fontsize=9)
