@@ -13,6 +13,7 @@
 
 #include <gtest/gtest.h>
 #include <opencv2/imgproc.hpp>
+#include <set>
 #include <visp3/core/vpExponentialMap.h>
 
 using namespace vmserv;
@@ -199,6 +200,127 @@ TEST(Visibility, GuidedRefinementAgreesWithOpenCvsWarpAndTemplateMatching) {
   EXPECT_LT(*std::max_element(apart.begin(), apart.end()), 0.25);
   EXPECT_LT(median(off), 0.15);
   EXPECT_LT(*std::max_element(off.begin(), off.end()), 0.35);
+}
+
+TEST(Visibility, MeasureCountsTheVisiblePointsOfEachPathImage) {
+  const test::SyntheticPath sp = makePath();
+  const VisibilityPotential free = VisibilityPotential::freeArea(640, 480, 20.0);
+  const Visibility vis(sp.path, free, VisibilityParams{});
+  // every third point of every path image tracked, half of them inside C_free
+  TrackSet t;
+  std::set<long> seen, inside;
+  for (int i = 0; i < sp.path.numImages(); ++i)
+    for (std::size_t r = 0; r < sp.path.image(i).ids.size(); r += 3) {
+      const long id = sp.path.image(i).ids[r];
+      if (!seen.insert(id).second)
+        continue;
+      const bool in = seen.size() % 2 == 0;
+      t.add(id, in ? cv::Point2f(320.0f, 240.0f) : cv::Point2f(5.0f, 5.0f), i);
+      if (in)
+        inside.insert(id);
+    }
+  VisibleSet v;
+  vis.measure(t, v);
+  ASSERT_EQ(static_cast<int>(v.perImage.size()), sp.path.numImages());
+  for (int i = 0; i < sp.path.numImages(); ++i) {
+    int expected = 0; // card(V_i): the image's points that are tracked inside C_free
+    for (long id : sp.path.image(i).ids)
+      expected += inside.count(id) ? 1 : 0;
+    EXPECT_EQ(v.perImage[i], expected) << "image " << i;
+    EXPECT_EQ(v.count(sp.path.image(i).ids), expected) << "image " << i;
+  }
+  EXPECT_EQ(v.positionOf.size(), inside.size());
+}
+
+namespace {
+
+// A view geometry that knows the true warp of one path image: the current frame is that image
+// shifted by a known translation. Only what remeasure asks is answered.
+class ShiftedImageGeometry : public ViewGeometry {
+public:
+  explicit ShiftedImageGeometry(Eigen::Matrix3d G)
+      : m_G(std::move(G)) {}
+  void reset() override {}
+  void initializeAtStart() override {}
+  GeometryUpdate update(const TrackSet &, int, int) override { return {}; }
+  bool known(int) const override { return true; }
+  bool isDirect(int) const override { return true; }
+  bool predict(int, int, Eigen::Vector2d &) const override { return false; }
+  std::optional<Eigen::Matrix3d> localWarp(int, int) const override { return m_G; }
+  std::optional<ViewToImage> viewTo(int, std::string &) override { return std::nullopt; }
+  Eigen::VectorXd depthRatios(int, const std::vector<long> &, const Points2 &) override { return {}; }
+
+private:
+  Eigen::Matrix3d m_G;
+};
+
+} // namespace
+
+TEST(Visibility, RemeasureMovesEveryTrackOfTheImageOntoItsTruePixel) {
+  // a textured path image with 120 points; the frame is the texture shifted by (2.6, -1.3) px
+  cv::RNG rng(5);
+  cv::Mat noise(480, 640, CV_32F), grey, frame;
+  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
+  cv::GaussianBlur(noise, noise, cv::Size(0, 0), 2.0);
+  noise.convertTo(grey, CV_8U);
+  const double sx = 2.6, sy = -1.3;
+  const cv::Mat shift = (cv::Mat_<double>(2, 3) << 1, 0, sx, 0, 1, sy);
+  cv::warpAffine(grey, frame, shift, grey.size(), cv::INTER_LINEAR);
+  const int n = 120;
+  std::vector<PathImage> images(2);
+  for (PathImage &im : images) {
+    im.pixels.resize(n, 2);
+    im.ids.resize(n);
+  }
+  for (int k = 0; k < n; ++k) {
+    const double u = 40.0 + 560.0 * ((k * 37) % n) / n, v = 40.0 + 400.0 * ((k * 53) % n) / n;
+    for (PathImage &im : images) {
+      im.pixels.row(k) << u, v;
+      im.ids[k] = 1000 + k;
+    }
+  }
+  images[1].grey = grey;
+  const ImagePathData path(images, {Eigen::Matrix3d::Identity()}, test::PlanarScene{}.cam);
+  const VisibilityPotential free = VisibilityPotential::freeArea(640, 480, 20.0);
+  VisibilityParams p;
+  p.refineRadius = 4;
+  const Visibility vis(path, free, p);
+  Eigen::Matrix3d G = Eigen::Matrix3d::Identity();
+  G(0, 2) = sx;
+  G(1, 2) = sy;
+  const ShiftedImageGeometry geometry(G);
+  // tracks off by up to 1.5 px (KLT drift); one track of a point no path image holds: left alone
+  TrackSet t;
+  for (int k = 0; k < n; ++k) {
+    const float du = static_cast<float>(1.5 * std::cos(k)), dv = static_cast<float>(1.5 * std::sin(k));
+    t.add(1000 + k,
+          {static_cast<float>(images[1].pixels(k, 0) + sx) + du,
+           static_cast<float>(images[1].pixels(k, 1) + sy) + dv},
+          1);
+  }
+  t.add(7, {100.0f, 100.0f}, 1);
+  vis.remeasure(1, t, geometry, frame);
+  // from 1.5 px off to the true pixel, within the parabola's sub-pixel bias (a few tenths at most)
+  std::vector<double> off;
+  for (int k = 0; k < n; ++k) {
+    off.push_back(std::hypot(t.points[k].x - (images[1].pixels(k, 0) + sx),
+                             t.points[k].y - (images[1].pixels(k, 1) + sy)));
+    EXPECT_LT(off.back(), 0.45) << "track " << k;
+  }
+  std::nth_element(off.begin(), off.begin() + n / 2, off.end());
+  EXPECT_LT(off[n / 2], 0.2);
+  EXPECT_EQ(t.points[n], cv::Point2f(100.0f, 100.0f));
+  // the same tracks re-measured a few at a time (below the threshold of the parallel search)
+  // land on the same pixels, to the bit
+  TrackSet few;
+  for (int k = 0; k < 5; ++k)
+    few.add(1000 + k,
+            {static_cast<float>(images[1].pixels(k, 0) + sx + 1.5 * std::cos(k)),
+             static_cast<float>(images[1].pixels(k, 1) + sy + 1.5 * std::sin(k))},
+            1);
+  vis.remeasure(1, few, geometry, frame);
+  for (int k = 0; k < 5; ++k)
+    EXPECT_EQ(few.points[k], t.points[k]) << "track " << k;
 }
 
 TEST(MatchingSetSelection, IStarAndTheAttractedSetOnConstructedVisibility) {

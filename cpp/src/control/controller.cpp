@@ -116,8 +116,12 @@ struct Controller::Impl {
   SwitchingLaw switching;
   ProgressMonitor progress;
   PerceptionFocus focus;
-  TrackSet tracks;    // the tracks of lastImage
-  cv::Mat lastImage;  // the last good frame
+  TrackSet tracks;   // the tracks of lastImage
+  cv::Mat lastImage; // the last good frame
+  // Two frame buffers, written in turn: the one that is not lastImage receives the next frame,
+  // so that a step copies the caller's image without allocating (and faulting in) 300 KB anew.
+  cv::Mat frameBuffers[2];
+  int nextBuffer = 0;
   VisibleSet visible; // V_i of the last frame
   bool initialized = false;
   bool finalStage = false; // the proposed law's final servo has started
@@ -245,6 +249,7 @@ struct Controller::Impl {
     visibility.addEntering(current, geometry, frame, towards, behind, changes);
     initialized = true;
     lastImage = frame;
+    nextBuffer ^= 1;
     tracks = std::move(current);
     res.numLeft = changes.left;
     res.numAdded = changes.added;
@@ -396,7 +401,8 @@ StepResult Controller::step(const unsigned char *data, int width, int height, st
   if (s.progress.stalled)
     return stopStep(res, ControllerStatus::Stalled, "no progress: stopped (reset to start again)",
                     s.numTracks());
-  const cv::Mat frame = cv::Mat(height, width, CV_8UC1, const_cast<unsigned char *>(data), rowStride).clone();
+  cv::Mat &frame = s.frameBuffers[s.nextBuffer];
+  cv::Mat(height, width, CV_8UC1, const_cast<unsigned char *>(data), rowStride).copyTo(frame);
   TrackSet current;
   if (!s.trackAndEstimate(frame, current, res)) // 1-2. tracking, view geometry
     return res;

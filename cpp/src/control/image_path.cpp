@@ -47,8 +47,10 @@ ImagePathData::ImagePathData(std::vector<PathImage> images, std::vector<Eigen::M
   for (std::size_t i = 0; i < m_G.size(); ++i)
     m_G[i] = normalizeCollineation(m_G[i]); // throws on non-finite or singular
   for (std::size_t i = 0; i < m_images.size(); ++i)
-    for (long id : m_images[i].ids)
+    for (long id : m_images[i].ids) {
       m_last[id] = static_cast<int>(i); // images in order: the last assignment is the last image
+      m_holders[id].push_back(static_cast<int>(i));
+    }
   m_matching.resize(m_G.size());
   for (std::size_t i = 0; i < m_G.size(); ++i) {
     for (long id : m_images[i].ids)

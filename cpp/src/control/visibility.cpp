@@ -7,7 +7,14 @@
 #include <numeric>
 #include <unordered_set>
 
+#include <opencv2/core/utility.hpp>
+
 namespace vmserv {
+
+namespace {
+// Below this many points, spreading the re-measurement over threads costs more than it saves.
+constexpr std::size_t kParallelMinPoints = 32;
+} // namespace
 
 int VisibleSet::count(const std::vector<long> &ids) const {
   int c = 0;
@@ -27,18 +34,40 @@ void Visibility::remeasure(int image, TrackSet &tracks, const ViewGeometry &geom
   const PathImage &im = m_path.image(image);
   if (im.grey.empty() || m_params.refineRadius <= 0)
     return;
+  struct Job {
+    std::size_t track;
+    int row;
+    Eigen::Matrix3d warp;
+    cv::Point2f at;
+    bool found;
+  };
+  std::vector<Job> jobs;
+  jobs.reserve(tracks.size());
   for (std::size_t k = 0; k < tracks.size(); ++k) {
     const int row = m_path.rowOf(image, tracks.ids[k]);
     if (row < 0)
       continue;
     const std::optional<Eigen::Matrix3d> warp = geometry.localWarp(image, row);
-    if (!warp)
-      continue;
-    cv::Point2f q = tracks.points[k];
-    if (refineByGuidedMatching(im.grey, *warp, im.pixels.row(row).transpose(), q, frame, 3,
-                               m_params.refineMinScore))
-      tracks.points[k] = q;
+    if (warp)
+      jobs.push_back({k, row, *warp, tracks.points[k], false});
   }
+  // Each point is searched for on its own (the search's buffers are per thread): the points are
+  // spread over the cores as OpenCV spreads KLT's, with the same result as one after the other.
+  auto search = [&](const cv::Range &range) {
+    for (int j = range.start; j < range.end; ++j) {
+      Job &job = jobs[j];
+      job.found = refineByGuidedMatching(im.grey, job.warp, im.pixels.row(job.row).transpose(), job.at, frame,
+                                         3, m_params.refineMinScore);
+    }
+  };
+  const cv::Range all(0, static_cast<int>(jobs.size()));
+  if (jobs.size() >= kParallelMinPoints)
+    cv::parallel_for_(all, search);
+  else
+    search(all);
+  for (const Job &job : jobs)
+    if (job.found)
+      tracks.points[job.track] = job.at;
 }
 
 int Visibility::removeLeaving(TrackSet &tracks, int behind) const {
@@ -103,10 +132,12 @@ void Visibility::measure(const TrackSet &tracks, VisibleSet &visible) const {
   for (std::size_t k = 0; k < tracks.size(); ++k)
     if (m_free.contains(tracks.points[k].x, tracks.points[k].y))
       visible.positionOf.emplace(tracks.ids[k], tracks.points[k]);
-  const int N = m_path.last();
-  visible.perImage.assign(N + 1, 0);
-  for (int i = 0; i <= N; ++i)
-    visible.perImage[i] = visible.count(m_path.image(i).ids);
+  // card(V_i) from the visible points' holders: a few images a point, instead of a look-up of
+  // every point of every path image
+  visible.perImage.assign(m_path.numImages(), 0);
+  for (const auto &entry : visible.positionOf)
+    for (int i : m_path.imagesOf(entry.first))
+      ++visible.perImage[i];
 }
 
 } // namespace vmserv

@@ -44,6 +44,12 @@ public:
     const auto it = m_last.find(id);
     return it == m_last.end() ? -1 : it->second;
   }
+  /** \brief The path images that hold point \p id, in order (empty if none). */
+  const std::vector<int> &imagesOf(long id) const {
+    static const std::vector<int> none;
+    const auto it = m_holders.find(id);
+    return it == m_holders.end() ? none : it->second;
+  }
   /** \brief Ids of M_i, the points matched between psi_i and psi_{i+1}. */
   const std::vector<long> &matchingSet(int i) const { return m_matching.at(i); }
 
@@ -54,6 +60,7 @@ private:
   std::vector<std::unordered_map<long, int>> m_rows;
   std::vector<std::vector<long>> m_matching;
   std::unordered_map<long, int> m_last;
+  std::unordered_map<long, std::vector<int>> m_holders;
 };
 
 } // namespace vmserv
