@@ -114,3 +114,43 @@ def test_base_follows_the_unicycle_kinematics():
             robot.apply_twist(J @ q, 0.04)
             ref.apply_velocity(q[0], q[1], 0.04)
         np.testing.assert_allclose(robot.base_pose(), np.array(ref.pose), atol=1e-9)
+
+
+def test_external_view_shows_a_ceiling_photo_from_below_and_the_base(tmp_path):
+    cv2 = pytest.importorskip("cv2")
+    photo = np.zeros((60, 80, 3), np.uint8)  # BGR quadrants
+    photo[:30, :40] = (0, 0, 255)  # top-left red
+    photo[:30, 40:] = (0, 255, 0)  # top-right green
+    photo[30:, :40] = (255, 0, 0)  # bottom-left blue
+    photo[30:, 40:] = (255, 255, 255)  # bottom-right white
+    cv2.imwrite(str(tmp_path / "photo.png"), photo)
+    centre = np.array([1.0, 3.5, 2.4])
+    # Seen from below: the width along +x, the first pixel row toward -y (TL, TR, BR, BL), so
+    # that the texture's +z (x cross y) points down, as a ceiling texture's does.
+    corners = centre + np.array([[-0.4, -0.3, 0], [0.4, -0.3, 0], [0.4, 0.3, 0], [-0.4, 0.3, 0]])
+    with MobileBase(UP) as base:
+        base.add_textured_quad(tmp_path / "photo.png", corners)
+        view = {"eye": [1.0, 2.0, 0.4], "target": [1.0, 3.5, 2.4], "fov_deg": 60.0}
+        img = base.render_external(160, 120, trajectory=False, **view)
+        assert img.shape == (120, 160, 3) and img.dtype == np.uint8
+        # a point at (dx, dy) of the centre lies at texture (dx, -dy): its quadrant's colour
+        expected = {(-0.2, -0.15): (255, 0, 0), (0.2, -0.15): (0, 255, 0)}
+        expected |= {(-0.2, 0.15): (0, 0, 255), (0.2, 0.15): (255, 255, 255)}
+        for (dx, dy), rgb in expected.items():
+            p = centre + [dx, dy, 0.0]
+            u, v = base.project_external(p[None], 160, 120, **view)[0]
+            pixel = img[int(round(v)), int(round(u))].astype(int)
+            assert np.abs(pixel - rgb).max() < 60, ((dx, dy), pixel, rgb)
+        # the following view shows the Husky where pybullet has it (not the floor's grey)
+        follow = base.render_external(160, 120, trajectory=False)
+        u, v = base.project_external(base.base_pose()[:3, 3][None] + [0, 0, 0.3], 160, 120)[0]
+        pixel = follow[int(round(v)), int(round(u))].astype(int)
+        floor = np.round(np.array([0.42, 0.44, 0.47]) * 255)
+        assert np.abs(pixel - floor).max() > 30, pixel
+        # the axle's path is drawn once the base has moved (1.2 m: beyond the body above it)
+        twist = base.cVe @ base.eJe @ np.array([0.2, 0.0])
+        for _ in range(60):
+            base.apply_twist(twist, 0.1)
+        with_path = base.render_external(160, 120)
+        without = base.render_external(160, 120, trajectory=False)
+        assert (np.abs(with_path.astype(int) - without).sum(axis=2) > 60).sum() >= 10

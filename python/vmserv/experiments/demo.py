@@ -30,6 +30,7 @@ import logging
 import os
 import shutil
 import time
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -141,8 +142,8 @@ class DemoRecorder:
     Parameters
     ----------
     controller : the bound controller
-    robot : the arm (``render_external``) or any robot (then the left half shows
-        ``external(robot)`` if set, a blank otherwise)
+    robot : the robot; the left half shows ``external(robot)`` if set, else the robot's own
+        ``render_external`` if it has one, else a blank
     writer : :class:`vmserv.experiments.video.FrameWriter`, or None for no video
     frame_every : write a frame every this many steps (and at the last step)
     """
@@ -163,7 +164,7 @@ class DemoRecorder:
         self.render_ms = 0.0
         #: keywords of ``render_external`` (eye, target, fov_deg)
         self.external_view: dict[str, Any] = {}
-        #: robot -> (H, W, 3) RGB external view, for a robot without ``render_external``
+        #: robot -> (H, W, 3) RGB external view, in place of the robot's ``render_external``
         self.external: Any = None
 
     def eye_in_hand(self, k: int, result: dict, image: np.ndarray) -> np.ndarray:
@@ -198,10 +199,10 @@ class DemoRecorder:
 
         t0 = time.perf_counter()
         right = self.eye_in_hand(k, result, image)
-        if hasattr(self.robot, "render_external"):
-            left = self.robot.render_external(*HALF_SIZE, trajectory=True, **self.external_view)
-        elif self.external is not None:
+        if self.external is not None:
             left = self.external(self.robot)
+        elif hasattr(self.robot, "render_external"):
+            left = self.robot.render_external(*HALF_SIZE, trajectory=True, **self.external_view)
         else:
             left = np.full((HALF_SIZE[1], HALF_SIZE[0], 3), 60, np.uint8)
         self.render_ms += 1e3 * (time.perf_counter() - t0)
@@ -235,9 +236,19 @@ def _external_view(scene: Any) -> dict[str, Any]:
     return {"eye": [bx + 0.3, by - 2.6, 2.4], "target": [bx, by + 0.2, 0.6], "fov_deg": 58.0}
 
 
-def _external_view_setup(arm: Any, scene: Any) -> None:
+def _external_view_setup(robot: Any, scene: Any) -> None:
     for t in scene.textures:
-        arm.add_textured_quad(t.image_path, t.corners)
+        robot.add_textured_quad(t.image_path, t.corners)
+
+
+def _external_with_plan(robot: Any, plan: Any) -> np.ndarray:
+    """A mobile robot's external view (the viewpoint following it) with the plan in its
+    top-left corner."""
+    left = robot.render_external(*HALF_SIZE, trajectory=True)
+    small = plan.render(robot)
+    h, w = small.shape[:2]
+    left[2 : 2 + h, 2 : 2 + w] = small
+    return left
 
 
 def run_demo(
@@ -328,6 +339,12 @@ def run_demo(
             raise
     else:
         rob = make_robot(robot, start)
+        if hasattr(rob, "add_textured_quad"):
+            try:
+                _external_view_setup(rob, sc)
+            except Exception:
+                rob.close()
+                raise
 
     writer = FrameWriter(out / "demo.mp4", fps=VIDEO_FPS) if video else None
     recorder = DemoRecorder(ctl, rob, writer)
@@ -338,8 +355,9 @@ def run_demo(
     if robot == "mobile":
         from vmserv.experiments.floor_plan import FloorPlanView
 
-        plan = FloorPlanView(sc, views=list(gt.values()), goal=goal, size=HALF_SIZE)
-        recorder.external = plan.render
+        inset = (HALF_SIZE[0] * 2 // 5, HALF_SIZE[1] * 2 // 5)
+        plan = FloorPlanView(sc, views=list(gt.values()), goal=goal, size=inset)
+        recorder.external = partial(_external_with_plan, plan=plan)
     wheel_speeds: list[np.ndarray] = []
     lateral_speeds: list[float] = []
 

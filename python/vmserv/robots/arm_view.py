@@ -15,6 +15,8 @@ from typing import Any
 import numpy as np
 import pybullet as pb
 
+from vmserv.robots.pybullet_scene import add_textured_quad
+
 __all__ = ["ArmExternalView"]
 
 
@@ -35,43 +37,12 @@ class ArmExternalView:
             corners (pixel rows go from the top edge to the bottom edge). (4, 2): on z = 0.
             A photograph lying face up, seen from above, then reads as in its file.
         z_offset : float
-            Lift (m) above the given corners so that the quad is drawn over the ground.
+            Shift (m) toward the photograph's seen side (up for a floor photograph) so that the
+            quad is drawn over the ground.
         """
-        import cv2
-
-        c = np.asarray(corners, dtype=float)
-        if c.shape == (4, 2):
-            c = np.hstack([c, np.zeros((4, 1))])
-        if c.shape != (4, 3) or not np.all(np.isfinite(c)):
-            raise ValueError(f"corners must be finite with shape (4, 3) or (4, 2), got {c.shape}")
-        img = cv2.imread(os.fspath(image_file), cv2.IMREAD_COLOR)
-        if img is None:
-            raise FileNotFoundError(f"cannot read image {os.fspath(image_file)!r}")
-        scale = 1024.0 / max(img.shape[:2])
-        if scale < 1.0:
-            img = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
-        k = len(self._quads)
-        tex = self._workdir / f"photo_{k}.png"
-        cv2.imwrite(str(tex), img)
-        c = c + np.array([0.0, 0.0, z_offset])
-        # Texture v runs up the image (v = 1 on the first pixel row).
-        uv = [(0.0, 1.0), (1.0, 1.0), (1.0, 0.0), (0.0, 0.0)]
-        normal = np.cross(c[1] - c[0], c[3] - c[0])  # points down for a face-up photo
-        tris = [(0, 3, 2), (0, 2, 1)] if normal[2] <= 0.0 else [(0, 1, 2), (0, 2, 3)]
-        obj = self._workdir / f"photo_{k}.obj"
-        mtl = self._workdir / f"photo_{k}.mtl"
-        mtl.write_text(f"newmtl photo_{k}\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\nd 1\nillum 1\n"
-                       f"map_Kd {tex.name}\n")  # fmt: skip
-        lines = [f"mtllib {mtl.name}", f"o photo_{k}"]
-        lines += [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in c]
-        lines += [f"vt {u:.1f} {v:.1f}" for u, v in uv]
-        lines += ["vn 0 0 1", f"usemtl photo_{k}"]
-        lines += ["f " + " ".join(f"{i + 1}/{i + 1}/1" for i in t) for t in tris]
-        obj.write_text("\n".join(lines) + "\n")
-        vis = pb.createVisualShape(pb.GEOM_MESH, fileName=str(obj), physicsClientId=self._cid)
-        body = pb.createMultiBody(baseMass=0.0, baseVisualShapeIndex=vis, physicsClientId=self._cid)
-        tex_id = pb.loadTexture(str(tex), physicsClientId=self._cid)
-        pb.changeVisualShape(body, -1, textureUniqueId=tex_id, physicsClientId=self._cid)
+        body = add_textured_quad(
+            self._cid, self._workdir, len(self._quads), image_file, corners, offset=z_offset
+        )
         self._quads.append(body)
         return body
 

@@ -28,6 +28,7 @@ import pybullet as pb
 import pybullet_data
 
 from vmserv import _core
+from vmserv.robots.mobile_view import MobileExternalView
 from vmserv.robots.robot import RobotStatus, check_pose, check_twist
 
 __all__ = ["MobileBase", "MobileStepReport", "mount_from_start"]
@@ -99,7 +100,7 @@ def _base_pose(x: float, y: float, yaw: float) -> np.ndarray:
     return M
 
 
-class MobileBase:
+class MobileBase(MobileExternalView):
     """The Husky with a rigid camera mount (see the module docstring).
 
     Parameters
@@ -352,6 +353,7 @@ class MobileBase:
         if not getattr(self, "_closed", True):
             self._closed = True
             pb.disconnect(physicsClientId=self._cid)
+            self._close_view()
 
     def __enter__(self) -> MobileBase:
         return self
