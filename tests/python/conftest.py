@@ -47,3 +47,21 @@ def small_memory(small_base, tmp_path_factory):
     mem = tmp_path_factory.mktemp("small_memory") / "mem"
     build_memory(small_base, mem, feature_settings=FAST)
     return mem
+
+
+@pytest.fixture
+def quadrant_photo(tmp_path):
+    """A photograph file of four coloured quadrants and the RGB colour of each, by its corner
+    ("tl", "tr", "bl", "br": top-left ... bottom-right as the file reads)."""
+    import cv2
+    import numpy as np
+
+    photo = np.zeros((60, 80, 3), np.uint8)  # BGR
+    photo[:30, :40] = (0, 0, 255)  # top-left red
+    photo[:30, 40:] = (0, 255, 0)  # top-right green
+    photo[30:, :40] = (255, 0, 0)  # bottom-left blue
+    photo[30:, 40:] = (255, 255, 255)  # bottom-right white
+    path = tmp_path / "photo.png"
+    cv2.imwrite(str(path), photo)
+    colours = {"tl": (255, 0, 0), "tr": (0, 255, 0), "bl": (0, 0, 255), "br": (255, 255, 255)}
+    return path, colours

@@ -234,25 +234,19 @@ def test_make_robot_arm():
         make_robot("arm", np.eye(3))
 
 
-def test_external_view_shows_the_photo_not_mirrored(arm, tmp_path):
-    cv2 = pytest.importorskip("cv2")
-    photo = np.zeros((60, 80, 3), np.uint8)  # BGR quadrants
-    photo[:30, :40] = (0, 0, 255)  # top-left red
-    photo[:30, 40:] = (0, 255, 0)  # top-right green
-    photo[30:, :40] = (255, 0, 0)  # bottom-left blue
-    photo[30:, 40:] = (255, 255, 255)  # bottom-right white
-    cv2.imwrite(str(tmp_path / "photo.png"), photo)
+def test_external_view_shows_the_photo_not_mirrored(arm, quadrant_photo):
+    photo, colour = quadrant_photo
     centre = np.array([1.0, -0.6])
     # Yaw 0: the width along +x, the first row toward +y (corners TL, TR, BR, BL).
     corners = centre + np.array([[-0.4, 0.3], [0.4, 0.3], [0.4, -0.3], [-0.4, -0.3]])
-    arm.add_textured_quad(tmp_path / "photo.png", corners)
+    arm.add_textured_quad(photo, corners)
     arm.reset(START)
     # Seen from above, image up = world +y, image right = world +x.
     view = {"eye": [1.0, -0.6, 3.0], "target": [1.0, -0.5999, 0.0]}
     img = arm.render_external(160, 120, trajectory=False, **view)
     assert img.shape == (120, 160, 3) and img.dtype == np.uint8
-    expected = {(-0.2, 0.15): (255, 0, 0), (0.2, 0.15): (0, 255, 0)}
-    expected |= {(-0.2, -0.15): (0, 0, 255), (0.2, -0.15): (255, 255, 255)}
+    expected = {(-0.2, 0.15): colour["tl"], (0.2, 0.15): colour["tr"]}
+    expected |= {(-0.2, -0.15): colour["bl"], (0.2, -0.15): colour["br"]}
     for (dx, dy), rgb in expected.items():
         u, v = arm.project_external(np.array([[*(centre + [dx, dy]), 0.0]]), 160, 120, **view)[0]
         pixel = img[int(round(v)), int(round(u))].astype(int)

@@ -116,26 +116,20 @@ def test_base_follows_the_unicycle_kinematics():
         np.testing.assert_allclose(robot.base_pose(), np.array(ref.pose), atol=1e-9)
 
 
-def test_external_view_shows_a_ceiling_photo_from_below_and_the_base(tmp_path):
-    cv2 = pytest.importorskip("cv2")
-    photo = np.zeros((60, 80, 3), np.uint8)  # BGR quadrants
-    photo[:30, :40] = (0, 0, 255)  # top-left red
-    photo[:30, 40:] = (0, 255, 0)  # top-right green
-    photo[30:, :40] = (255, 0, 0)  # bottom-left blue
-    photo[30:, 40:] = (255, 255, 255)  # bottom-right white
-    cv2.imwrite(str(tmp_path / "photo.png"), photo)
+def test_external_view_shows_a_ceiling_photo_from_below_and_the_base(quadrant_photo):
+    photo, colour = quadrant_photo
     centre = np.array([1.0, 3.5, 2.4])
     # Seen from below: the width along +x, the first pixel row toward -y (TL, TR, BR, BL), so
     # that the texture's +z (x cross y) points down, as a ceiling texture's does.
     corners = centre + np.array([[-0.4, -0.3, 0], [0.4, -0.3, 0], [0.4, 0.3, 0], [-0.4, 0.3, 0]])
     with MobileBase(UP) as base:
-        base.add_textured_quad(tmp_path / "photo.png", corners)
+        base.add_textured_quad(photo, corners)
         view = {"eye": [1.0, 2.0, 0.4], "target": [1.0, 3.5, 2.4], "fov_deg": 60.0}
         img = base.render_external(160, 120, trajectory=False, **view)
         assert img.shape == (120, 160, 3) and img.dtype == np.uint8
         # a point at (dx, dy) of the centre lies at texture (dx, -dy): its quadrant's colour
-        expected = {(-0.2, -0.15): (255, 0, 0), (0.2, -0.15): (0, 255, 0)}
-        expected |= {(-0.2, 0.15): (0, 0, 255), (0.2, 0.15): (255, 255, 255)}
+        expected = {(-0.2, -0.15): colour["tl"], (0.2, -0.15): colour["tr"]}
+        expected |= {(-0.2, 0.15): colour["bl"], (0.2, 0.15): colour["br"]}
         for (dx, dy), rgb in expected.items():
             p = centre + [dx, dy, 0.0]
             u, v = base.project_external(p[None], 160, 120, **view)[0]

@@ -15,7 +15,13 @@ from typing import Any
 import numpy as np
 import pybullet as pb
 
-from vmserv.robots.pybullet_scene import add_textured_quad
+from vmserv.robots.pybullet_scene import (
+    add_textured_quad,
+    draw_path,
+    project,
+    render,
+    view_matrices,
+)
 
 __all__ = ["ArmExternalView"]
 
@@ -80,20 +86,12 @@ class ArmExternalView:
         bx, by = self._base_xy
         eye = [bx + 1.0, by - 3.6, 3.0] if eye is None else list(eye)
         target = [bx, by + 0.1, 0.6] if target is None else list(target)
-        view = pb.computeViewMatrix(eye, target, [0, 0, 1], physicsClientId=self._cid)
-        proj = pb.computeProjectionMatrixFOV(
-            fov_deg, width / height, 0.1, 30.0, physicsClientId=self._cid
-        )
-        return view, proj
+        return view_matrices(self._cid, width, height, eye, target, fov_deg)
 
     def project_external(self, points: np.ndarray, width: int, height: int, **view) -> np.ndarray:
-        """Pixel positions (k, 2) (u right, v down) of world points (k, 3) in the external view."""
-        v, p = self.view_matrices(width, height, **view)
-        m = np.asarray(p).reshape(4, 4).T @ np.asarray(v).reshape(4, 4).T
-        pts = np.asarray(points, dtype=float).reshape(-1, 3)
-        clip = m @ np.hstack([pts, np.ones((len(pts), 1))]).T
-        ndc = clip[:3] / clip[3]
-        return np.stack([(ndc[0] + 1.0) * 0.5 * width, (1.0 - ndc[1]) * 0.5 * height], axis=1)
+        """Pixel positions (k, 2) (u right, v down) of world points (k, 3) in the external view
+        (NaN behind its camera)."""
+        return project(self.view_matrices(width, height, **view), points, width, height)
 
     def render_external(
         self, width: int = 320, height: int = 240, *, trajectory: bool = True, **view: Any
@@ -105,25 +103,7 @@ class ArmExternalView:
         the camera's path since :meth:`reset` is drawn on the image.
         """
         self._add_decor()
-        vm, pm = self.view_matrices(width, height, **view)
-        _, _, rgba, _, _ = pb.getCameraImage(
-            width,
-            height,
-            viewMatrix=vm,
-            projectionMatrix=pm,
-            renderer=pb.ER_TINY_RENDERER,
-            lightDirection=[0.4, -0.6, 1.0],
-            shadow=0,
-            physicsClientId=self._cid,
-        )
-        rgb = np.ascontiguousarray(
-            np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[..., :3]
-        )
+        rgb = render(self._cid, width, height, self.view_matrices(width, height, **view))
         if trajectory and len(self._trail) > 1:
-            import cv2
-
-            uv = self.project_external(self.trajectory, width, height, **view)
-            pts = np.round(uv * 4).astype(np.int32).reshape(-1, 1, 2)
-            thick = max(1, width // 320)
-            cv2.polylines(rgb, [pts], False, (255, 40, 40), thick, cv2.LINE_AA, shift=2)
+            draw_path(rgb, self.project_external(self.trajectory, width, height, **view))
         return rgb

@@ -18,7 +18,13 @@ from typing import Any
 import numpy as np
 import pybullet as pb
 
-from vmserv.robots.pybullet_scene import add_textured_quad
+from vmserv.robots.pybullet_scene import (
+    add_textured_quad,
+    draw_path,
+    project,
+    render,
+    view_matrices,
+)
 
 __all__ = ["MobileExternalView"]
 
@@ -91,24 +97,12 @@ class MobileExternalView:
             follow = self.following_view()
             eye = follow["eye"] if eye is None else eye
             target = follow["target"] if target is None else target
-        view = pb.computeViewMatrix(list(eye), list(target), [0, 0, 1], physicsClientId=self._cid)
-        proj = pb.computeProjectionMatrixFOV(
-            fov_deg, width / height, 0.05, 40.0, physicsClientId=self._cid
-        )
-        return view, proj
+        return view_matrices(self._cid, width, height, eye, target, fov_deg, near=0.05, far=40.0)
 
     def project_external(self, points: np.ndarray, width: int, height: int, **view) -> np.ndarray:
         """Pixel positions (k, 2) (u right, v down) of world points (k, 3) in the external view
         (NaN behind its camera)."""
-        v, p = self.view_matrices(width, height, **view)
-        m = np.asarray(p).reshape(4, 4).T @ np.asarray(v).reshape(4, 4).T
-        pts = np.asarray(points, dtype=float).reshape(-1, 3)
-        clip = m @ np.hstack([pts, np.ones((len(pts), 1))]).T
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ndc = clip[:3] / clip[3]
-        uv = np.stack([(ndc[0] + 1.0) * 0.5 * width, (1.0 - ndc[1]) * 0.5 * height], axis=1)
-        uv[~(clip[3] > 0)] = np.nan
-        return uv
+        return project(self.view_matrices(width, height, **view), points, width, height)
 
     def render_external(
         self, width: int = 320, height: int = 240, *, trajectory: bool = True, **view: Any
@@ -120,35 +114,13 @@ class MobileExternalView:
         ``trajectory``, the axle's path since the last reset is drawn on the floor.
         """
         self._add_floor()
-        vm, pm = self.view_matrices(width, height, **view)
-        _, _, rgba, _, _ = pb.getCameraImage(
-            width,
-            height,
-            viewMatrix=vm,
-            projectionMatrix=pm,
-            renderer=pb.ER_TINY_RENDERER,
-            lightDirection=[0.4, -0.6, 1.0],
-            # mostly ambient light: a ceiling's photographs, lit from above, are seen from below
-            lightAmbientCoeff=0.85,
-            lightDiffuseCoeff=0.25,
-            lightSpecularCoeff=0.0,
-            shadow=0,
-            physicsClientId=self._cid,
-        )
-        rgb = np.ascontiguousarray(
-            np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[..., :3]
-        )
+        # mostly ambient light: a ceiling's photographs, lit from above, are seen from below
+        light = {"lightAmbientCoeff": 0.85, "lightDiffuseCoeff": 0.25, "lightSpecularCoeff": 0.0}
+        rgb = render(self._cid, width, height, self.view_matrices(width, height, **view), **light)
         trail = self.trajectory  # type: ignore[attr-defined]
         if trajectory and len(trail) > 1:
-            import cv2
-
             pts3 = np.column_stack([trail, np.full(len(trail), 0.01)])
-            uv = self.project_external(pts3, width, height, **view)
-            uv = uv[np.all(np.isfinite(uv), axis=1)]
-            if len(uv) > 1:
-                pts = np.round(uv * 4).astype(np.int32).reshape(-1, 1, 2)
-                cv2.polylines(rgb, [pts], False, (255, 40, 40), max(1, width // 320),
-                              cv2.LINE_AA, shift=2)  # fmt: skip
+            draw_path(rgb, self.project_external(pts3, width, height, **view))
         return rgb
 
     def _close_view(self) -> None:

@@ -1,20 +1,30 @@
-"""The scene's photographs as textured quads in a pybullet world, for external views.
+"""A robot's external view in its pybullet world: the scene's photographs, the camera, the image.
 
-One function a robot's external view calls for each texture of the scene: the photograph on a
-quad with explicit texture coordinates (a box shows only a patch of a texture), facing the side
-the scene's renderer draws it from, so that pybullet's TinyRenderer shows it as the camera does:
-reading as in its file from its seen side.
+What the arm's and the mobile base's external views share: each texture of the scene as a
+photograph on a quad with explicit texture coordinates (a box shows only a patch of a texture),
+facing the side the scene's renderer draws it from, so that pybullet's TinyRenderer shows it as
+the robot's camera does (reading as in its file from its seen side); the external camera's
+matrices, the projection of world points through them, the TinyRenderer image and the path drawn
+on it.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import pybullet as pb
 
-__all__ = ["add_textured_quad", "seen_side_normal"]
+__all__ = [
+    "add_textured_quad",
+    "draw_path",
+    "project",
+    "render",
+    "seen_side_normal",
+    "view_matrices",
+]
 
 #: longest side (texels) of a texture handed to pybullet; larger photographs are reduced
 MAX_TEXTURE_SIDE = 1024
@@ -102,3 +112,73 @@ def add_textured_quad(
     tex_id = pb.loadTexture(str(tex), physicsClientId=client)
     pb.changeVisualShape(body, -1, textureUniqueId=tex_id, physicsClientId=client)
     return body
+
+
+def view_matrices(
+    client: int,
+    width: int,
+    height: int,
+    eye: Sequence[float],
+    target: Sequence[float],
+    fov_deg: float,
+    near: float = 0.1,
+    far: float = 30.0,
+) -> tuple[list[float], list[float]]:
+    """pybullet (view, projection) matrices (column-major 16-lists) of a camera at ``eye``
+    looking at ``target`` (world, m), +z up, ``fov_deg`` vertical field of view."""
+    view = pb.computeViewMatrix(list(eye), list(target), [0, 0, 1], physicsClientId=client)
+    proj = pb.computeProjectionMatrixFOV(fov_deg, width / height, near, far, physicsClientId=client)
+    return view, proj
+
+
+def project(
+    matrices: tuple[list[float], list[float]], points: np.ndarray, width: int, height: int
+) -> np.ndarray:
+    """Pixel positions (k, 2) (u right, v down) of world points (k, 3) through pybullet's
+    (view, projection) ``matrices``; NaN for points behind the camera."""
+    v, p = matrices
+    m = np.asarray(p).reshape(4, 4).T @ np.asarray(v).reshape(4, 4).T
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    clip = m @ np.hstack([pts, np.ones((len(pts), 1))]).T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ndc = clip[:3] / clip[3]
+    uv = np.stack([(ndc[0] + 1.0) * 0.5 * width, (1.0 - ndc[1]) * 0.5 * height], axis=1)
+    uv[~(clip[3] > 0)] = np.nan
+    return uv
+
+
+def render(
+    client: int,
+    width: int,
+    height: int,
+    matrices: tuple[list[float], list[float]],
+    **light: float,
+) -> np.ndarray:
+    """(height, width, 3) uint8 RGB image of the world by pybullet's TinyRenderer (software;
+    works in DIRECT mode); ``light`` keywords (``lightAmbientCoeff``, ...) go to
+    ``getCameraImage``."""
+    vm, pm = matrices
+    _, _, rgba, _, _ = pb.getCameraImage(
+        width,
+        height,
+        viewMatrix=vm,
+        projectionMatrix=pm,
+        renderer=pb.ER_TINY_RENDERER,
+        lightDirection=[0.4, -0.6, 1.0],
+        shadow=0,
+        physicsClientId=client,
+        **light,
+    )
+    return np.ascontiguousarray(np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[..., :3])
+
+
+def draw_path(rgb: np.ndarray, uv: np.ndarray) -> None:
+    """Draw the pixel polyline ``uv`` (k, 2) in red on ``rgb`` (in place); rows with NaN (points
+    behind the camera) are left out."""
+    import cv2
+
+    uv = uv[np.all(np.isfinite(uv), axis=1)]
+    if len(uv) > 1:
+        pts = np.round(uv * 4).astype(np.int32).reshape(-1, 1, 2)
+        thick = max(1, rgb.shape[1] // 320)
+        cv2.polylines(rgb, [pts], False, (255, 40, 40), thick, cv2.LINE_AA, shift=2)
