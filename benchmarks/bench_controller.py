@@ -45,7 +45,7 @@ def main() -> None:
     path, frames = record_frames()
     ctl = make_controller(path, max_tracked=220)
     tracker = vmserv._core.FeatureTracker()
-    step_ms, klt_ms, counts = [], [], []
+    step_ms, klt_ms, counts, stages = [], [], [], []
     ctl.step(frames[0])  # the initial image: no tracking
     for k in range(1, len(frames)):
         points = ctl.tracked_points()[1]  # the tracks the step is about to follow
@@ -59,11 +59,19 @@ def main() -> None:
                 tracker.track(frames[k - 1], points, frames[k])
                 klt_ms.append(1e3 * (time.perf_counter() - t0))
         counts.append(r["num_tracked"])
+        stages.append(r["status"].name)
     s, k = float(np.median(step_ms)), float(np.median(klt_ms))
     print(f"frames: {len(frames)} (640x480), tracked points: median {int(np.median(counts))}")
     print(f"controller step: median {s:.2f} ms, p90 {np.percentile(step_ms, 90):.2f} ms")
     print(f"KLT tracking alone: median {k:.2f} ms, p90 {np.percentile(klt_ms, 90):.2f} ms")
     print(f"ratio step / tracking (medians): {s / k:.2f} (target <= {TARGET_RATIO})")
+    for stage in sorted(set(stages)):
+        pick = [i for i, st in enumerate(stages) if st == stage]
+        ss = float(np.median([step_ms[i] for i in pick]))
+        kk = float(np.median([klt_ms[i] for i in pick]))
+        print(
+            f"  {stage}: {len(pick)} steps, step {ss:.2f} ms, KLT {kk:.2f} ms, ratio {ss / kk:.2f}"
+        )
 
 
 if __name__ == "__main__":
