@@ -6,11 +6,12 @@ import argparse
 import json
 from pathlib import Path
 
-from vmserv.cli.arguments import integer
+from vmserv.cli.arguments import integer, number
 from vmserv.memory.build import AUTO_SHORTLIST_ABOVE, build_memory
 from vmserv.memory.features import FeatureSettings, descriptor_kinds
 from vmserv.memory.graph_drawing import draw_graph
 from vmserv.memory.image_path import ImagePath
+from vmserv.memory.image_sources import DEFAULT_KEYFRAME_OVERLAP
 from vmserv.memory.matching import MatchSettings
 from vmserv.memory.retrieval import MAX_VOTE_K
 from vmserv.memory.visual_memory import VisualMemory
@@ -29,6 +30,9 @@ def _cmd_build(args: argparse.Namespace) -> int:
     rep = build_memory(
         args.dir,
         args.out,
+        camera=args.camera,
+        every=args.every,
+        keyframe_overlap=args.keyframe_overlap,
         feature_settings=fs,
         match_settings=ms,
         pairs=args.pairs,
@@ -102,12 +106,31 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     b = sub.add_parser(
         "build",
-        help="build (or resume) a memory from a folder of images",
-        description="Build a memory from DIR: DIR/images/*.png (or DIR/*.png etc.) and "
-        "DIR/camera.json ({px, py, u0, v0, width, height}). Re-running resumes.",
+        help="build (or resume) a memory from a folder of images or a video",
+        description="Build a memory from SOURCE: a folder, DIR/images/*.png (or DIR/*.png etc.) "
+        "and DIR/camera.json ({px, py, u0, v0, width, height}), or a video file with --camera. "
+        "Images are undistorted on reading when the calibration has distortion (docs/cameras.md). "
+        "Re-running resumes.",
     )
-    b.add_argument("dir", help="image folder (as `vmserv scene acquire` writes it)")
+    b.add_argument(
+        "dir",
+        metavar="SOURCE",
+        help="image folder (as `vmserv scene acquire` writes it) or video file (.mp4, .avi, ...)",
+    )
     b.add_argument("--out", required=True, help="memory folder to write")
+    b.add_argument(
+        "--camera",
+        help="calibration file: camera.json, a ViSP camera XML (vpXmlParserCamera) or an OpenCV "
+        "YAML/XML with camera_matrix and distortion_coefficients (default: SOURCE/camera.json)",
+    )
+    keep = b.add_mutually_exclusive_group()
+    keep.add_argument("--every", type=integer(1), help="keep every k-th image or frame")
+    keep.add_argument(
+        "--keyframe-overlap",
+        type=number(0.0, 1.0, above=True),
+        help="keep key frames: a new one when the overlap with the last drops below this "
+        f"fraction (a video's default: {DEFAULT_KEYFRAME_OVERLAP})",
+    )
     b.add_argument("--descriptor", choices=descriptor_kinds(), default=FeatureSettings.descriptor)
     b.add_argument("--max-points", type=integer(1), default=FeatureSettings.max_points)
     b.add_argument(

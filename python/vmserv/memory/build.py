@@ -15,12 +15,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import cv2
-import numpy as np
-
+from vmserv.geometry.calibration import Calibration, load_calibration
 from vmserv.geometry.camera import Camera, as_camera
 from vmserv.image_files import write_image
 from vmserv.memory.features import Features, FeatureSettings, extract_features
+from vmserv.memory.image_sources import IMAGE_SUFFIXES, ImageSource, list_images, read_grey
 from vmserv.memory.matching import MatchSettings, PairMatch, match_features, pair_seed
 from vmserv.memory.retrieval import RetrievalIndex
 from vmserv.memory.store import MemoryStore, copy_path
@@ -38,7 +37,6 @@ __all__ = [
 
 _log = logging.getLogger(__name__)
 
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm")
 # Above this many images, "auto" pairs switches from all pairs to the retrieval shortlist.
 AUTO_SHORTLIST_ABOVE = 150
 
@@ -70,58 +68,13 @@ class BuildReport:
     num_edges: int = 0
 
 
-def list_images(source: str | Path) -> tuple[Path, list[Path], list[tuple[str, str]]]:
-    """The images of a source: ``DIR/images/`` if present, else DIR.
-
-    Returns
-    -------
-    folder : Path
-        The folder the images were listed from.
-    files : list of Path
-        The regular files (or links to them) with an image suffix, sorted.
-    rejected : list of (str, str)
-        (path, reason) of the entries with an image suffix that are not readable files: a
-        folder named ``x.png``, a broken symbolic link (they are skipped, not read).
-    """
-    source = Path(source)
-    if not source.is_dir():
-        raise FileNotFoundError(f"image folder not found: {source}")
-    folder = source / "images" if (source / "images").is_dir() else source
-    files, rejected = [], []
-    for p in sorted(folder.iterdir()):
-        if p.suffix.lower() not in IMAGE_SUFFIXES:
-            continue
-        if p.is_file():
-            files.append(p)
-        elif p.is_symlink() and not p.exists():
-            rejected.append((str(p), "a broken symbolic link"))
-        elif p.is_dir():
-            rejected.append((str(p), "a folder, not an image file"))
-        else:
-            rejected.append((str(p), "not a regular file"))
-    return folder, files, rejected
-
-
-def read_grey(data: bytes, path: Path, camera: dict) -> np.ndarray:
-    """Decode image bytes to (H, W) uint8 grey; ValueError with the reason on failure."""
-    if len(data) == 0:
-        raise ValueError("empty file")
-    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_GRAYSCALE)
-    if img is None:
-        raise ValueError("not a decodable image")
-    if img.shape != (camera["height"], camera["width"]):
-        raise ValueError(
-            f"size {img.shape[1]}x{img.shape[0]} differs from the camera's "
-            f"{camera['width']}x{camera['height']}"
-        )
-    return img
-
-
 def build_memory(
     source: str | Path,
     out: str | Path,
     *,
-    camera: Camera | Any | None = None,
+    camera: Calibration | Any | None = None,
+    every: int | None = None,
+    keyframe_overlap: float | None = None,
     feature_settings: FeatureSettings | None = None,
     match_settings: MatchSettings | None = None,
     pairs: str = "auto",
@@ -131,17 +84,25 @@ def build_memory(
     report: Callable[[str], None] | None = None,
     _match: Callable[..., PairMatch] = match_features,
 ) -> BuildReport:
-    """Build (or resume building) a memory from a folder of images.
+    """Build (or resume building) a memory from a folder of images or a video file.
 
     Parameters
     ----------
     source : str or Path
-        A folder as ``vmserv scene acquire`` writes it (``images/`` and ``camera.json``), or any
-        folder of images with a ``camera.json`` beside them.
+        A folder as ``vmserv scene acquire`` writes it (``images/`` and ``camera.json``), any
+        folder of images with a ``camera.json`` beside them, or a video file (see
+        ``vmserv.memory.image_sources``).
     out : str or Path
         The memory folder (created if missing; resumed if it holds a store).
-    camera : Camera, CameraIntrinsics or dict, optional
-        Intrinsics (validated); default: ``SOURCE/camera.json``.
+    camera : Calibration, Camera, CameraIntrinsics, dict or path, optional
+        The camera: a calibration (with distortion), intrinsics (validated), or a calibration
+        file (``vmserv.geometry.calibration.load_calibration``); default:
+        ``SOURCE/camera.json`` (required for a video). With distortion, every image is
+        undistorted once on reading to the calibration's pinhole camera; the memory's
+        ``camera`` is that pinhole camera and its ``calibration`` the one given.
+    every, keyframe_overlap : optional
+        Which images to keep: every k-th, or key frames by overlap (see
+        ``ImageSource.images``); a folder keeps all by default, a video uses key frames.
     feature_settings, match_settings : optional
         Defaults of ``FeatureSettings`` and ``MatchSettings``. A resumed store must have been
         built with the same settings.
@@ -168,14 +129,21 @@ def build_memory(
     check_int(shortlist_k, "shortlist_k", 1)
     check_int(batch_size, "batch_size", 1)
     source = Path(source)
-    folder, files, rejected = list_images(source)
-    if camera is None:
-        cam_file = source / "camera.json"
-        if not cam_file.exists():
-            cam_file = folder / "camera.json"
-        camera = Camera.load(cam_file).to_dict()
-    else:
-        camera = as_camera(camera).to_dict()
+    src = ImageSource(source)
+    folder, rejected = src.folder, list(src.rejected)
+    calibration = _calibration(camera, src)
+    undistort = calibration.undistorter(what=_calibration_name(camera, src))
+    raw_camera = calibration.camera.to_dict()
+    camera = calibration.pinhole().to_dict()
+    selected_failures: list[tuple[str, str]] = []
+    files = src.images(
+        undistort, every=every, keyframe_overlap=keyframe_overlap, failures=selected_failures
+    )
+    rejected += selected_failures
+    if not files and src.kind == "video":
+        raise ValueError(
+            f"memory build: no frame of {source} kept (none has enough corners to track)"
+        )
     if not files:
         others = f"; {len(rejected)} entries are not files" if rejected else ""
         raise ValueError(
@@ -192,6 +160,7 @@ def build_memory(
     store = MemoryStore(out, create=True)
     try:
         with store.transaction():
+            fresh = store.get_meta("camera") is None
             for key, value in (
                 ("camera", camera),
                 ("feature_settings", fs.to_dict()),
@@ -205,6 +174,16 @@ def build_memory(
                         f"memory build: the store {out} was built with another {key} "
                         f"({old}); build into a new folder"
                     )
+            # The calibration is kept only with distortion (a pinhole store reads as before).
+            cal = calibration.to_dict() if calibration.has_distortion else None
+            old = store.get_meta("calibration")
+            if old != cal and (old is not None or not fresh):
+                raise ValueError(
+                    f"memory build: the store {out} was built with another calibration "
+                    f"({old or 'none: a pinhole camera'}); build into a new folder"
+                )
+            if cal is not None and old is None:
+                store.set_meta("calibration", cal)
             store.set_build_state(images_done=0, pairs_total=None, pairs_done=0, **state)
         # 1. Features, one transaction an image.
         stored = store.image_rows()
@@ -213,25 +192,25 @@ def build_memory(
             for name in sorted(set(stored) - present):
                 store.delete_image(name)
                 copy_path(store.image_dir, name).unlink(missing_ok=True)
-        for path in track(files, desc="features", unit="images", enabled=progress, logger=_log):
+        for item in track(files, desc="features", unit="images", enabled=progress, logger=_log):
             try:
-                data = path.read_bytes()
+                data = item.read_bytes()
             except OSError as exc:
                 data, unreadable = b"", f"cannot read the file ({exc.strerror or exc})"
             else:
                 unreadable = None
             sha = hashlib.sha256(data).hexdigest()
-            name = path.name
+            name = item.name
             if unreadable is None and name in stored and stored[name][1] == sha:
                 rep.skipped_images += 1
                 continue
             try:
                 if unreadable is not None:
                     raise ValueError(unreadable)
-                grey = read_grey(data, path, camera)
+                grey = undistort.image(item.decode(data, raw_camera), item.path)
             except ValueError as exc:
-                rep.failures.append((str(path), str(exc)))
-                say(f"memory build: skipped {path}: {exc}")
+                rep.failures.append((item.path, str(exc)))
+                say(f"memory build: skipped {item.path}: {exc}")
                 if name in stored:
                     with store.transaction():
                         store.delete_image(name)
@@ -242,7 +221,7 @@ def build_memory(
                 if name in stored:
                     store.delete_image(name)
                 store.put_image(
-                    name, str(path), (grey.shape[1], grey.shape[0]), sha, feats.points,
+                    name, item.path, (grey.shape[1], grey.shape[0]), sha, feats.points,
                     feats.descriptors,
                 )  # fmt: skip
                 state["images_done"] = rep.skipped_images + rep.new_images + 1 + len(rep.failures)
@@ -312,6 +291,31 @@ def build_memory(
     finally:
         store.close()
     return rep
+
+
+def _calibration(camera: Any, src: ImageSource) -> Calibration:
+    """The calibration of a build: given (a record or a file), or SOURCE/camera.json."""
+    if isinstance(camera, Calibration):
+        return camera
+    if isinstance(camera, (str, Path)):
+        return load_calibration(camera)
+    if camera is not None:
+        return Calibration.pinhole_camera(as_camera(camera))
+    if src.kind == "video":
+        raise ValueError(
+            f"memory build: a video ({src.path}) needs its camera: give a calibration file "
+            "(camera.json, a ViSP camera XML or an OpenCV YAML/XML)"
+        )
+    cam_file = src.path / "camera.json"
+    if not cam_file.exists():
+        cam_file = src.folder / "camera.json"
+    return Calibration.pinhole_camera(Camera.load(cam_file))
+
+
+def _calibration_name(camera: Any, src: ImageSource) -> str:
+    if isinstance(camera, (str, Path)):
+        return str(camera)
+    return "the memory's calibration" if camera is not None else f"{src.path}/camera.json"
 
 
 def _shortlist(store: MemoryStore, k: int) -> list[tuple[str, str]]:
