@@ -7,6 +7,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+from recordings import distort_frames, true_overlap, write_video
 
 from vmserv.geometry.calibration import Calibration
 from vmserv.geometry.camera import Camera
@@ -24,33 +25,6 @@ def motion() -> list[np.ndarray]:
     return [
         look_down_pose(x, 0.26 + 0.03 * np.sin(3 * x), 0.8, yaw=0.15 * np.sin(2 * x)) for x in xs
     ]
-
-
-def write_video(path, frames) -> None:
-    h, w = frames[0].shape
-    out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (w, h), isColor=False)
-    assert out.isOpened()
-    for f in frames:
-        out.write(f)
-    out.release()
-
-
-def true_overlap(scene_camera: Camera, wMa: np.ndarray, wMb: np.ndarray) -> float:
-    """Fraction of view a's frame inside view b's, through the plane z = 0 (ground truth)."""
-    c = scene_camera
-    K = np.array([[c.px, 0, c.u0], [0, c.py, c.v0], [0, 0, 1.0]])
-
-    def plane_to_image(wMc):
-        cMw = np.linalg.inv(wMc)
-        return K @ np.column_stack([cMw[:3, 0], cMw[:3, 1], cMw[:3, 3]])
-
-    aGb = plane_to_image(wMa) @ np.linalg.inv(plane_to_image(wMb))
-    w, h = c.width, c.height
-    rect = np.array([[0, 0], [w, 0], [w, h], [0, h]], np.float64)
-    pb = np.column_stack([rect, np.ones(4)]) @ aGb.T
-    poly = (pb[:, :2] / pb[:, 2:]).astype(np.float32)
-    area, _ = cv2.intersectConvexConvex(rect.astype(np.float32), poly)
-    return float(area) / (w * h)
 
 
 @pytest.fixture(scope="module")
@@ -107,23 +81,12 @@ def test_a_memory_from_every_kth_frame(recording, tmp_path):
         assert mem.graph.number_of_edges() >= len(mem.names) - 1
 
 
-def _distort(images, cal: Calibration):
-    """What a lens with ``cal``'s distortion records of pinhole images (OpenCV's inverse map)."""
-    c = cal.camera
-    u, v = np.meshgrid(np.arange(c.width, dtype=np.float64), np.arange(c.height, dtype=np.float64))
-    raw = np.column_stack([u.ravel(), v.ravel()]).reshape(-1, 1, 2)
-    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
-    at = cv2.undistortPointsIter(raw, cal.K, cal.dist_coeffs, None, cal.K, crit)
-    at = at.reshape(c.height, c.width, 2).astype(np.float32)
-    return [cv2.remap(im, at[..., 0], at[..., 1], cv2.INTER_LINEAR) for im in images]
-
-
 def test_a_memory_from_a_distorted_video_works_in_the_pinhole_camera(recording, scene, tmp_path):
     _, _, poses, frames = recording
     cam = Camera.from_intrinsics(scene.camera)
     cal = Calibration(camera=cam, distortion=(-0.3, 0.09, 0, 0, 0), model="opencv")
     video = tmp_path / "lens.avi"
-    write_video(video, _distort(frames, cal))
+    write_video(video, distort_frames(frames, cal))
     calib_file = tmp_path / "calib.yaml"
     fs = cv2.FileStorage(str(calib_file), cv2.FILE_STORAGE_WRITE)
     fs.write("image_width", cam.width)
@@ -141,7 +104,7 @@ def test_a_memory_from_a_distorted_video_works_in_the_pinhole_camera(recording, 
     truth = frames[idx].astype(int)
     inner = (slice(40, -40), slice(40, -40))
     assert np.median(np.abs(copy - truth)[inner]) <= 4  # undistorted back to the render
-    raw = _distort([frames[idx]], cal)[0].astype(int)
+    raw = distort_frames([frames[idx]], cal)[0].astype(int)
     assert np.median(np.abs(raw - truth)[inner]) > 3 * np.median(np.abs(copy - truth)[inner])
     with pytest.raises(ValueError, match="another calibration"):
         build_memory(video, tmp_path / "m", camera=Calibration.pinhole_camera(cam), every=4)

@@ -8,7 +8,9 @@ from pathlib import Path
 
 from vmserv.cli.arguments import integer, number
 from vmserv.control.controller import METHODS, MODES, make_controller
+from vmserv.control.replay import replay_recording
 from vmserv.control.servo import run_servo
+from vmserv.geometry.calibration import load_calibration
 from vmserv.geometry.poses import parse_pose
 from vmserv.memory.planning import plan_path, summary
 from vmserv.memory.visual_memory import VisualMemory
@@ -18,7 +20,50 @@ from vmserv.sim.scene import Scene, load_grey_image
 __all__ = ["register"]
 
 
+def _cmd_replay(args: argparse.Namespace) -> int:
+    for given, what in ((args.scene, "SCENE"), (args.start, "--start"), (args.goal, "--goal")):
+        if given is not None:
+            raise ValueError(f"--replay runs no scene: drop {what} (give --desired-image)")
+    desired = load_grey_image(Path(args.desired_image), "--desired-image")
+    calibration = load_calibration(args.camera) if args.camera else None
+    path, run = replay_recording(
+        args.memory,
+        args.replay,
+        desired,
+        calibration=calibration,
+        calibration_name=args.camera or "",
+        mode=args.mode,
+        method=args.method,
+        seed=args.seed,
+        max_steps=args.max_steps,
+        progress=not args.json,
+    )
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path.save(out / "image_path.npz")
+    if not args.json:
+        print(summary(path))
+    run.save(out)
+    s = run.summary()
+    s.update({"method": args.method, "mode": args.mode, "path_images": path.names})
+    with open(out / "summary.json", "w") as f:
+        json.dump(s, f, indent=2)
+    if args.json:
+        print(json.dumps(s))
+    else:
+        for key, value in s.items():
+            print(f"{key}: {value}")
+    return 0 if run.steps else 1
+
+
 def _cmd_servo(args: argparse.Namespace) -> int:
+    if args.replay:
+        return _cmd_replay(args)
+    if args.camera:
+        raise ValueError("--camera is for --replay (a simulated camera is the scene's)")
+    for given, what in ((args.scene, "scene"), (args.start, "--start")):
+        if given is None:
+            raise ValueError(f"the following arguments are required: {what}")
     scene = Scene.load(args.scene)
     start = parse_pose(args.start, "--start")
     goal = parse_pose(args.goal, "--goal") if args.goal else None
@@ -74,12 +119,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "--desired-image), plan the image path in the memory, and run the controller in the "
             "loop with the simulated robot. Writes RUN_DIR/{image_path.npz, log.json, poses.npy, "
             "summary.json}. Errors against the goal come from the simulator (ground truth). "
-            "Exit status 0 when CONVERGED, 1 otherwise."
+            "Exit status 0 when CONVERGED, 1 otherwise. With --replay FOLDER_OR_VIDEO (no SCENE, "
+            "no --start): the controller runs open-loop on the recorded frames, from the first "
+            "frame to --desired-image, and log.json holds its twist, status and tracked points "
+            "per frame (exit status 0 when frames were replayed)."
         ),
     )
-    p.add_argument("scene", help="scene YAML file, or 'default'")
+    p.add_argument("scene", nargs="?", help="scene YAML file, or 'default'")
     p.add_argument("--memory", required=True, help="memory folder (vmserv memory build)")
-    p.add_argument("--start", required=True, help='start pose wMc "tx ty tz tux tuy tuz"')
+    p.add_argument("--start", help='start pose wMc "tx ty tz tux tuy tuz" (required with SCENE)')
+    p.add_argument(
+        "--replay",
+        metavar="FOLDER_OR_VIDEO",
+        help="replay a recording open-loop instead of simulating (docs/cameras.md)",
+    )
+    p.add_argument(
+        "--camera",
+        help="with --replay: the recording camera's calibration file (default: the memory's)",
+    )
     target = p.add_mutually_exclusive_group(required=True)
     target.add_argument(
         "--goal", help='goal pose wMc "tx ty tz tux tuy tuz" (the errors are measured to it)'
@@ -93,7 +150,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--mode", default="default", choices=list(MODES))
     p.add_argument("--robot", default="camera", choices=robot_kinds(), help=robot_kind_help())
     p.add_argument("--dt", type=number(0.0, above=True), default=0.04, help="control period (s)")
-    p.add_argument("--max-steps", type=integer(1), default=4000)
+    p.add_argument(
+        "--max-steps", type=integer(1), default=4000, help="steps (frames with --replay)"
+    )
     p.add_argument("--seed", type=integer(0), default=1, help="seed of the random estimators")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=_cmd_servo)
