@@ -70,6 +70,14 @@ CASES: list[tuple[str, ...]] = [
     ("memory build {base} --out {tmp}/m --shortlist-k 0", "argument --shortlist-k: "),
     ("memory build {base} --out {tmp}/m --pairs some", "argument --pairs: invalid choice"),
     ("memory build {base} --out {file}/m", "cannot create the memory store {file}/m"),
+    ("memory build {base} --out {tmp}/m --every 0", "argument --every: expected an integer >= 1"),
+    ("memory build {base} --out {tmp}/m --keyframe-overlap 1.5", "argument --keyframe-overlap: "),
+    (
+        "memory build {base} --out {tmp}/m --every 2 --keyframe-overlap 0.5",
+        "argument --keyframe-overlap: not allowed with argument --every",
+    ),
+    ("memory build {base} --out {tmp}/m --camera {file}", "calibration {file}: unknown format"),
+    ("memory build {none}.mp4 --out {tmp}/m", "video file not found: {none}.mp4"),
     # memory locate
     ("memory locate {mem}", "the following arguments are required: image"),
     (
@@ -143,6 +151,14 @@ CASES: list[tuple[str, ...]] = [
         "servo default --memory {mem} --start '0 0 1 3.14 0 0' --goal '0 0 1 3.14 0 0' "
         "--out {tmp}/s --method bogus",
         "argument --method: invalid choice: 'bogus'",
+    ),
+    (
+        "servo --memory {mem} --replay {base} --goal '0 0 1 0 0 0' --out {tmp}/s",
+        "--replay runs no scene: drop --goal",
+    ),
+    (
+        "servo --memory {mem} --replay {none}.avi --desired-image {img} --out {tmp}/s",
+        "video file not found: {none}.avi",
     ),
     # demo
     ("demo --robot tank", "argument --robot: invalid choice: 'tank'"),

@@ -4,11 +4,14 @@ without lens distortion), and the errors on bad input."""
 
 from __future__ import annotations
 
+import json
+
 import cv2
 import numpy as np
 import pytest
 from recordings import distort_frames, true_overlap, write_video
 
+from vmserv import cli
 from vmserv.geometry.calibration import Calibration
 from vmserv.geometry.camera import Camera
 from vmserv.geometry.poses import look_down_pose
@@ -81,7 +84,9 @@ def test_a_memory_from_every_kth_frame(recording, tmp_path):
         assert mem.graph.number_of_edges() >= len(mem.names) - 1
 
 
-def test_a_memory_from_a_distorted_video_works_in_the_pinhole_camera(recording, scene, tmp_path):
+def test_a_memory_from_a_distorted_video_works_in_the_pinhole_camera(
+    recording, scene, tmp_path, capsys
+):
     _, _, poses, frames = recording
     cam = Camera.from_intrinsics(scene.camera)
     cal = Calibration(camera=cam, distortion=(-0.3, 0.09, 0, 0, 0), model="opencv")
@@ -99,6 +104,7 @@ def test_a_memory_from_a_distorted_video_works_in_the_pinhole_camera(recording, 
     with VisualMemory.open(tmp_path / "m") as mem:
         assert Camera.from_dict(mem.camera) == cal.pinhole() == cam
         assert Calibration.from_dict(mem.store.get_meta("calibration")) == cal
+        mem_names = mem.names
         idx = int(mem.names[1].split("_")[1].split(".")[0])
         copy = mem.image(mem.names[1]).astype(int)
     truth = frames[idx].astype(int)
@@ -106,6 +112,11 @@ def test_a_memory_from_a_distorted_video_works_in_the_pinhole_camera(recording, 
     assert np.median(np.abs(copy - truth)[inner]) <= 4  # undistorted back to the render
     raw = distort_frames([frames[idx]], cal)[0].astype(int)
     assert np.median(np.abs(raw - truth)[inner]) > 3 * np.median(np.abs(copy - truth)[inner])
+    # a query from the same lens is undistorted by locate as the base was
+    query = tmp_path / "query.png"
+    cv2.imwrite(str(query), distort_frames([frames[idx + 1]], cal)[0])
+    assert cli.main(["memory", "locate", str(tmp_path / "m"), str(query), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["best"] == mem_names[1]
     with pytest.raises(ValueError, match="another calibration"):
         build_memory(video, tmp_path / "m", camera=Calibration.pinhole_camera(cam), every=4)
 

@@ -120,6 +120,8 @@ def test_replay_bad_input_names_the_file(recorded, tmp_path, capsys):
     folder.mkdir()
     for k in (0, 1, 2):
         cv2.imwrite(str(folder / f"{k:03d}.png"), frames[k])
+    _, run = replay_recording(d / "mem", folder, frames[-1])
+    assert [s["frame"] for s in run.steps] == ["000.png", "001.png", "002.png"]
     cv2.imwrite(str(folder / "003.png"), frames[3][:240, :320])
     with pytest.raises(ValueError, match=r"003\.png: size 320x240 differs"):
         replay_recording(d / "mem", folder, frames[-1])

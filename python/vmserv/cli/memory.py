@@ -7,6 +7,8 @@ import json
 from pathlib import Path
 
 from vmserv.cli.arguments import integer, number
+from vmserv.geometry.calibration import Calibration
+from vmserv.geometry.camera import Camera
 from vmserv.memory.build import AUTO_SHORTLIST_ABOVE, build_memory
 from vmserv.memory.features import FeatureSettings, descriptor_kinds
 from vmserv.memory.graph_drawing import draw_graph
@@ -52,6 +54,9 @@ def _cmd_build(args: argparse.Namespace) -> int:
 def _cmd_locate(args: argparse.Namespace) -> int:
     img = load_grey_image(Path(args.image), "image")
     with VisualMemory.open(args.memory) as mem:
+        cal = Calibration.of_memory(mem.camera, mem.store.get_meta("calibration"), args.memory)
+        if cal.has_distortion:  # a query from the memory's real camera: undistorted as the base
+            img = cal.undistorter(Camera.from_dict(mem.camera)).image(img, args.image)
         loc = mem.locate(img, k=args.k, candidates=args.candidates)
     result = {
         "image": args.image,

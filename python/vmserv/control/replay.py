@@ -135,10 +135,8 @@ def replay_frames(
 
 def memory_calibration(memory: VisualMemory) -> Calibration:
     """The calibration a memory was built with (its pinhole camera when it records none)."""
-    stored = memory.store.get_meta("calibration")
-    if stored is not None:
-        return Calibration.from_dict(stored, f"memory {memory.folder}: calibration")
-    return Calibration.pinhole_camera(Camera.from_dict(memory.camera))
+    where = f"memory {memory.folder}"
+    return Calibration.of_memory(memory.camera, memory.store.get_meta("calibration"), where)
 
 
 def replay_recording(

@@ -119,6 +119,14 @@ class Calibration(Model):
         """The calibration of a camera without distortion."""
         return cls(camera=camera)
 
+    @classmethod
+    def of_memory(cls, camera: Any, calibration: Any, where: str = "memory") -> Calibration:
+        """The calibration a memory was built with, from its ``camera`` and ``calibration``
+        entries (the latter None for a pinhole memory: its camera then)."""
+        if calibration is not None:
+            return cls.from_dict(calibration, f"{where}: calibration")
+        return cls.pinhole_camera(Camera.from_dict(camera, f"{where}: camera"))
+
     # ------------------------------------------------------------------ geometry
 
     @property
