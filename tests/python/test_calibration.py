@@ -100,7 +100,7 @@ def test_visp_model_is_opencv_k1_and_its_inverse_beats_kdu():
         [cam.u0 + cam.px * xd * (1 + kdu * rd2), cam.v0 + cam.py * yd * (1 + kdu * rd2)]
     )
     kdu_err = np.abs(kdu_uv - uv).max()
-    assert 0.0 < kdu_err < 2.0
+    assert 0.0 < kdu_err < 1.0
 
 
 @pytest.mark.parametrize("suffix", [".yaml", ".xml"])
