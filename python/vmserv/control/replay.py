@@ -15,7 +15,7 @@ import logging
 import time
 from collections import Counter
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -48,7 +48,6 @@ class ReplayRun(ServoRun):
     """
 
     source: str = ""
-    status_counts: dict[str, int] = field(default_factory=dict)
 
     def summary(self) -> dict:
         statuses = [s["status"].name for s in self.steps]

@@ -158,11 +158,11 @@ class SourceImage:
     image: np.ndarray | None = None
 
     def read_bytes(self) -> bytes:
-        """The file's bytes, or the recorded frame's pixels (what identifies the image)."""
-        if self.image is not None:
-            return self.image.tobytes()
-        assert self.file is not None
-        return self.file.read_bytes()
+        """The file's bytes, or a video frame's pixels (what identifies the image)."""
+        if self.file is not None:
+            return self.file.read_bytes()
+        assert self.image is not None
+        return self.image.tobytes()
 
     def decode(self, data: bytes, camera: dict) -> np.ndarray:
         """The recorded (H, W) uint8 grey image (``ValueError`` with the reason when it cannot
