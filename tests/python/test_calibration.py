@@ -121,6 +121,32 @@ def test_opencv_files_read(tmp_path, suffix):
     assert (cal.camera.width, cal.camera.height) == (640, 480)
 
 
+def test_plain_yaml_as_ros_writes_it(tmp_path):
+    f = tmp_path / "ost.yaml"
+    f.write_text(
+        "image_width: 640\nimage_height: 480\ncamera_name: narrow\n"
+        "camera_matrix:\n  rows: 3\n  cols: 3\n"
+        "  data: [612.1, 0, 321.5, 0, 611.8, 239.2, 0, 0, 1]\n"
+        "distortion_model: plumb_bob\n"
+        "distortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [-0.21, 0.04, 0.001, 0, 0]\n"
+    )
+    cal = load_calibration(f)
+    assert (cal.camera.px, cal.camera.py, cal.camera.u0, cal.camera.v0) == (
+        612.1,
+        611.8,
+        321.5,
+        239.2,
+    )
+    assert cal.distortion == (-0.21, 0.04, 0.001, 0.0, 0.0)
+    fisheye = f.read_text().replace("plumb_bob", "equidistant")
+    f.write_text(fisheye)
+    with pytest.raises(ValueError, match=f"{f}: distortion_model equidistant is not read"):
+        load_calibration(f)
+    f.write_text("image_width: 640\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [1, 2]\n")
+    with pytest.raises(ValueError, match=f"{f}: camera_matrix: not rows x cols"):
+        load_calibration(f)
+
+
 def test_camera_json_reads_as_today_and_with_distortion(tmp_path):
     plain = tmp_path / "camera.json"
     CAM.save(plain)

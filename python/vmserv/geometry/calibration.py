@@ -9,7 +9,9 @@ Files read by :func:`load_calibration`:
   ``<image_width>``, ``<image_height>``, ``<model><type>perspectiveProjWithDistortion`` or
   ``perspectiveProjWithoutDistortion</type><px><py><u0><v0>[<kud><kdu>]``);
 - an OpenCV calibration file, YAML or XML (``cv2.FileStorage``), with ``camera_matrix``,
-  ``distortion_coefficients``, ``image_width`` and ``image_height``.
+  ``distortion_coefficients``, ``image_width`` and ``image_height``; or the same fields in a
+  plain YAML file (no ``%YAML:1.0`` header, matrices as ``{rows, cols, data}``), as ROS's
+  ``camera_calibration`` writes it.
 
 ViSP's model with distortion maps an undistorted normalized point (x, y) to pixels by
 ``u = u0 + px x (1 + kud r^2)``, ``v = v0 + py y (1 + kud r^2)``, ``r^2 = x^2 + y^2``: it is
@@ -454,6 +456,8 @@ def _read_opencv(path: Path) -> Calibration:
     except (cv2.error, SystemError):
         fs = None
     if fs is None or not fs.isOpened():
+        if path.suffix.lower() in (".yaml", ".yml"):
+            return _read_plain_yaml(path)
         raise ValueError("not a file OpenCV's FileStorage reads (YAML with %YAML:1.0, or XML)")
     try:
         K = _fs_matrix(fs, "camera_matrix")
@@ -466,6 +470,48 @@ def _read_opencv(path: Path) -> Calibration:
             size[field] = node.real()
     finally:
         fs.release()
+    return _opencv_calibration(K, D, size)
+
+
+def _read_plain_yaml(path: Path) -> Calibration:
+    """The same fields in a YAML file without OpenCV's header and tags, as ROS's
+    ``camera_calibration`` writes it (``camera_matrix: {rows, cols, data}``)."""
+    import yaml
+
+    try:
+        values = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (yaml.YAMLError, UnicodeDecodeError):
+        values = None
+    if not isinstance(values, dict) or "camera_matrix" not in values:
+        raise ValueError(
+            "not a file OpenCV's FileStorage reads (YAML with %YAML:1.0, or XML), nor a YAML "
+            "mapping with camera_matrix"
+        )
+
+    def matrix(key: str) -> np.ndarray:
+        node = values.get(key)
+        if not isinstance(node, dict) or "data" not in node:
+            raise ValueError(f"missing {key} (a mapping with rows, cols, data)")
+        try:
+            data = np.asarray(node["data"], dtype=np.float64)
+            return data.reshape(int(node.get("rows", 1)), int(node.get("cols", data.size)))
+        except (TypeError, ValueError):
+            raise ValueError(f"{key}: not rows x cols numbers ({node!r})") from None
+
+    model = values.get("distortion_model", "plumb_bob")
+    if model not in ("plumb_bob", "rational_polynomial"):
+        raise ValueError(f"distortion_model {model} is not read (plumb_bob, rational_polynomial)")
+    K, D = matrix("camera_matrix"), matrix("distortion_coefficients")
+    size = {}
+    for key, field in (("image_width", "width"), ("image_height", "height")):
+        v = values.get(key)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ValueError(f"missing or non-numeric {key}")
+        size[field] = v
+    return _opencv_calibration(K, D, size)
+
+
+def _opencv_calibration(K: np.ndarray, D: np.ndarray, size: dict) -> Calibration:
     if K.shape != (3, 3):
         raise ValueError(f"camera_matrix: expected 3x3, got {K.shape[0]}x{K.shape[1]}")
     if not np.all(np.isfinite(K)) or not np.allclose(K[2], [0, 0, 1]) or K[1, 0] != 0:
