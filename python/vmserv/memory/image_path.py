@@ -5,6 +5,15 @@ with its interest points in pixels and a global point id per point. Ids chain al
 same 3D point seen in several images of the path has one id, so the matching set M_i between
 psi_i and psi_{i+1} is the set of ids the two images share. The N pixel homographies
 ``collineations[i]`` = iG_{i+1} map psi_{i+1} to psi_i: p_i ~ iG_{i+1} p_{i+1}.
+
+Beyond the plane, ``edge_models[i]`` says which model verified the pair (i, i + 1):
+``"homography"`` or ``"fundamental"``; for a fundamental edge ``collineations[i]`` is the
+homography fitted to that edge's inliers (its best planar approximation, a local warp only).
+``structure`` holds the local 3D reconstruction of a non-planar path
+(``vmserv.memory.path_structure.PathStructure``), None for a planar one.
+
+File format: version 2 adds ``edge_models`` and ``structure``; a version-1 file reads as a
+planar path (all edges homographies, no structure).
 """
 
 from __future__ import annotations
@@ -16,7 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
-FORMAT_VERSION = 1
+from vmserv.memory.path_structure import PathStructure
+
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)
+EDGE_MODELS = ("homography", "fundamental")
 
 
 class _VersionError(ValueError):
@@ -43,6 +56,11 @@ class ImagePath:
         Per image, the (H, W) uint8 grey image, for figures and for checks; may be empty.
     meta : dict
         Free-form provenance (memory path, votes, ...), saved as JSON.
+    edge_models : list of str
+        N models, one per consecutive pair (i, i + 1): "homography" or "fundamental" (default
+        all "homography").
+    structure : PathStructure or None
+        Poses iM0 and per-point depths of a non-planar path, None for a planar path.
     """
 
     names: list[str]
@@ -52,8 +70,13 @@ class ImagePath:
     camera: dict
     images: list[np.ndarray] = field(default_factory=list)
     meta: dict = field(default_factory=dict)
+    edge_models: list[str] = field(default_factory=list)
+    structure: PathStructure | None = None
 
     def __post_init__(self) -> None:
+        if not self.edge_models:
+            self.edge_models = ["homography"] * max(len(self.names) - 1, 0)
+        self.edge_models = [str(m) for m in self.edge_models]
         self.points = [np.ascontiguousarray(p, np.float64).reshape(-1, 2) for p in self.points]
         self.point_ids = [np.ascontiguousarray(i, dtype=np.int64).ravel() for i in self.point_ids]
         self.collineations = [np.asarray(G, dtype=np.float64) for G in self.collineations]
@@ -92,6 +115,25 @@ class ImagePath:
                 raise ValueError(f"image path: camera intrinsics lack '{key}'")
         if self.images and len(self.images) != n:
             raise ValueError(f"image path: {n} names but {len(self.images)} images")
+        if len(self.edge_models) != n - 1:
+            raise ValueError(
+                f"image path: {n} images need {n - 1} edge models, got {len(self.edge_models)}"
+            )
+        for i, m in enumerate(self.edge_models):
+            if m not in EDGE_MODELS:
+                raise ValueError(
+                    f"image path: edge model {i} is {m!r}, not one of {', '.join(EDGE_MODELS)}"
+                )
+        if self.structure is not None:
+            try:
+                self.structure.validate([len(p) for p in self.points])
+            except ValueError as exc:
+                raise ValueError(f"image path: {exc}") from None
+
+    @property
+    def is_planar(self) -> bool:
+        """Every edge is a homography."""
+        return all(m == "homography" for m in self.edge_models)
 
     def matching_set(self, i: int) -> np.ndarray:
         """Ids of M_i, the points matched between psi_i and psi_{i+1} (sorted)."""
@@ -116,7 +158,12 @@ class ImagePath:
             "camera": self.camera,
             "has_images": bool(self.images),
             "meta": self.meta,
+            "edge_models": self.edge_models,
+            "structure": None,
         }
+        if self.structure is not None:
+            header["structure"], s_arrays = self.structure.to_arrays()
+            arrays.update(s_arrays)
         arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
         tmp = path.with_name(path.name + ".tmp.npz")
         np.savez_compressed(tmp, **arrays)
@@ -132,12 +179,15 @@ class ImagePath:
             with np.load(path) as z:
                 header = json.loads(bytes(z["header"]).decode())
                 version = header.get("format_version")
-                if version != FORMAT_VERSION:
+                if version not in READABLE_VERSIONS:
                     raise _VersionError(
                         f"image path {path}: format version {version} is not supported "
-                        f"(this vmserv reads version {FORMAT_VERSION})"
+                        f"(this vmserv reads versions {', '.join(map(str, READABLE_VERSIONS))})"
                     )
                 n = len(header["names"])
+                structure = None
+                if version >= 2 and header.get("structure") is not None:
+                    structure = PathStructure.from_arrays(header["structure"], z, n)
                 return cls(
                     names=list(header["names"]),
                     points=[z[f"points_{i}"] for i in range(n)],
@@ -146,6 +196,8 @@ class ImagePath:
                     camera=dict(header["camera"]),
                     images=[z[f"image_{i}"] for i in range(n)] if header["has_images"] else [],
                     meta=dict(header.get("meta", {})),
+                    edge_models=list(header["edge_models"]) if version >= 2 else [],
+                    structure=structure,
                 )
         except _VersionError:
             raise

@@ -1,8 +1,10 @@
 """Robust pairwise matching and the base graph (Section II.A).
 
 Two images are matched in two stages: descriptor matching (mutual nearest neighbours that also
-pass Lowe's ratio test), then a seeded RANSAC homography (the scene is planar) through the bound
-``vmserv.estimate_homography``, so that only geometrically consistent matches remain.
+pass Lowe's ratio test), then a seeded RANSAC homography through the bound
+``vmserv.estimate_homography``, so that only geometrically consistent matches remain; where the
+scene is not planar, a fundamental matrix verifies the pair instead when Torr's GRIC prefers it
+(``two_view_geometry``).
 
 The graph has a node per image and an edge where at least ``min_matches`` points match,
 weighted by 1 / #matches. The paper's threshold is 4, the algebraic minimum of a homography;
@@ -22,6 +24,7 @@ import numpy as np
 
 from vmserv._core import estimate_homography, homography_dlt, transfer_errors
 from vmserv.memory.features import Features
+from vmserv.memory.two_view_geometry import FUNDAMENTAL, fit_fundamental, select_model
 
 
 @dataclass(frozen=True)
@@ -79,13 +82,21 @@ class PairMatch:
     num_putative : int
         Descriptor matches before the geometric verification.
     rms_error_px : float
-        RMS transfer error of the verified matches, pixels (nan when none).
+        RMS transfer error of the verified matches, pixels (nan when none); for a fundamental
+        edge, the RMS distance of the matches to their epipolar lines.
+    model : str
+        The model that verified the pair: "homography" or "fundamental" (then G is the
+        homography fitted to the inliers, a local planar approximation).
+    fundamental : ndarray or None
+        (3, 3) aFb with p_a^T aFb p_b = 0 (pixels) for a fundamental edge, else None.
     """
 
     pairs: np.ndarray
     G: np.ndarray | None
     num_putative: int
     rms_error_px: float = float("nan")
+    model: str = "homography"
+    fundamental: np.ndarray | None = None
 
     @property
     def num_matches(self) -> int:
@@ -141,6 +152,85 @@ def match_descriptors(
 
 
 def verify_matches(
+    points_a: np.ndarray,
+    points_b: np.ndarray,
+    pairs: np.ndarray,
+    settings: MatchSettings,
+    seed: int = 0,
+    *,
+    fundamental: bool = True,
+) -> PairMatch:
+    """Keep the putative matches consistent with the pair's geometry: a homography
+    p_a ~ aGb p_b, or a fundamental matrix p_a^T aFb p_b = 0 where GRIC prefers it
+    (``vmserv.memory.two_view_geometry``; a planar pair keeps its homography verification).
+
+    Parameters
+    ----------
+    points_a, points_b : ndarray
+        (n_a, 2) and (n_b, 2) pixel coordinates (u, v) of the two images' points.
+    pairs : ndarray
+        (m, 2) putative index pairs (i in a, j in b).
+    settings : MatchSettings
+    seed : int
+        RANSAC seed.
+    fundamental : bool
+        Also fit a fundamental matrix and select the model by GRIC (False: the homography
+        verification alone).
+
+    Returns
+    -------
+    PairMatch
+        ``model`` "homography" (the result of the homography verification) or "fundamental"
+        (the matches within ``threshold_px`` of their epipolar lines in both images, ``G`` the
+        homography fitted to them by least squares); empty when neither model has
+        ``settings.min_matches`` inliers.
+    """
+    hm = _verify_homography(points_a, points_b, pairs, settings, seed)
+    if not fundamental:
+        return hm
+    return _select_pair_model(hm, points_a, points_b, pairs, settings, seed)
+
+
+def _select_pair_model(
+    hm: PairMatch,
+    points_a: np.ndarray,
+    points_b: np.ndarray,
+    pairs: np.ndarray,
+    settings: MatchSettings,
+    seed: int,
+) -> PairMatch:
+    """The homography verification ``hm``, or the fundamental-matrix one when GRIC prefers it."""
+    pairs = np.asarray(pairs, np.int64).reshape(-1, 2)
+    n = len(pairs)
+    if n < max(8, settings.min_matches):
+        return hm
+    pa = points_a[pairs[:, 0]]
+    pb = points_b[pairs[:, 1]]
+    fit = fit_fundamental(
+        pa, pb, settings.threshold_px, max_iterations=settings.max_iterations, seed=seed
+    )
+    if fit is None or fit.inliers.sum() < settings.min_matches:
+        return hm
+    key = pairs[:, 0] * (int(pairs[:, 1].max()) + 1) + pairs[:, 1]
+    hkey = hm.pairs[:, 0] * (int(pairs[:, 1].max()) + 1) + hm.pairs[:, 1]
+    h_inliers = np.isin(key, hkey) if hm.G is not None else np.zeros(n, bool)
+    choice = select_model(pa, pb, hm.G, h_inliers, fit, settings.threshold_px)
+    if choice.model != FUNDAMENTAL:
+        return hm
+    inl = fit.inliers
+    G = None
+    try:  # the best planar approximation of the edge, a local warp for guided matching
+        G = np.asarray(homography_dlt(pb[inl], pa[inl]), np.float64)
+    except ValueError:
+        G = hm.G
+    if G is None or not _is_sane(G):
+        return hm
+    return PairMatch(
+        pairs[inl], G / np.linalg.norm(G), n, fit.rms_error_px, FUNDAMENTAL, fit.F.copy()
+    )
+
+
+def _verify_homography(
     points_a: np.ndarray,
     points_b: np.ndarray,
     pairs: np.ndarray,

@@ -10,6 +10,12 @@ re-estimated (seeded RANSAC, then least squares over the inliers); the point ide
 chained by a union-find (networkx's) over these matches, so that a 3D point seen in several
 consecutive path images has one id. Every interest point of a path image is kept; a point
 matched with neither neighbour has an id of its own.
+
+Each edge of the path keeps the model that verified it (``ImagePath.edge_models``: homography or
+fundamental matrix, chosen by GRIC, see ``two_view_geometry``). When any edge is not a
+homography, the path's local 3D structure is reconstructed (``path_structure``: poses from the
+essential matrices, scale chained along the path, depths of the points); an all-homography
+path has none, and is exactly the planar path.
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ from networkx.utils import UnionFind
 from vmserv.memory.features import Features, as_grey
 from vmserv.memory.image_path import ImagePath
 from vmserv.memory.matching import PairMatch, match_features, pair_seed, verify_matches
+from vmserv.memory.path_structure import reconstruct_path_structure
 from vmserv.memory.visual_memory import NotLocatedError, VisualMemory
 
 
@@ -74,7 +81,8 @@ def _flip(pm: PairMatch) -> PairMatch:
     G = None if pm.G is None else np.linalg.inv(pm.G)
     if G is not None:
         G = G / np.linalg.norm(G)
-    return PairMatch(pm.pairs[:, ::-1].copy(), G, pm.num_putative, pm.rms_error_px)
+    F = None if pm.fundamental is None else pm.fundamental.T.copy()
+    return PairMatch(pm.pairs[:, ::-1].copy(), G, pm.num_putative, pm.rms_error_px, pm.model, F)
 
 
 def plan_path(
@@ -181,7 +189,7 @@ def plan_path(
         return pm
 
     points = [features_of(n).points for n in route]
-    matches, collineations, per_pair = [], [], []
+    matches, collineations, per_pair, edge_models = [], [], [], []
     for i in range(len(route) - 1):
         a, b = route[i], route[i + 1]
         pm = stored(a, b)
@@ -190,10 +198,20 @@ def plan_path(
             re = pm
         matches.append(re.pairs)
         collineations.append(re.G / re.G[2, 2] if abs(re.G[2, 2]) > 1e-12 else re.G)
+        edge_models.append(re.model)
         per_pair.append(
-            {"from": a, "to": b, "matches": re.num_matches, "rms_error_px": re.rms_error_px}
+            {
+                "from": a,
+                "to": b,
+                "matches": re.num_matches,
+                "rms_error_px": re.rms_error_px,
+                "model": re.model,
+            }
         )
     ids = chain_point_ids([len(p) for p in points], matches)
+    structure = None
+    if any(m != "homography" for m in edge_models):
+        structure = reconstruct_path_structure(points, ids, matches, memory.camera, names=route)
     images = []
     if include_images:
         images = [grey[n] if n in grey else memory.image(n) for n in route]
@@ -214,6 +232,8 @@ def plan_path(
         camera=dict(memory.camera),
         images=images,
         meta=meta,
+        edge_models=edge_models,
+        structure=structure,
     )
 
 

@@ -1,0 +1,566 @@
+"""Local 3D structure along an image path: the path images' poses and their points' depths.
+
+For a path whose scene is not planar, the planner reconstructs, up to one global scale, the pose
+of each path image's camera and the 3D position of the points the path images share
+(docs/nonplanar.md). This module holds the result, ``PathStructure``, and its reconstruction,
+``reconstruct_path_structure``.
+
+Frames follow ViSP's notation: ``poses[i]`` is iM0, the pose of path image 0's camera frame in
+path image i's camera frame, so that a point X0 of frame 0 is ``X_i = iM0 @ [X0, 1]`` in image
+i's frame. Translations are in the path's global scale: the baseline of the first reconstructed
+edge (edge 0, between psi_0 and psi_1, unless that edge has too little parallax) is 1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from vmserv.geometry.poses import invert_pose
+from vmserv.memory.two_view_geometry import (
+    RelativePose,
+    camera_matrix,
+    normalized,
+    relative_pose,
+)
+
+STATUS_OK = "ok"
+
+
+@dataclass
+class PathStructure:
+    """The reconstructed poses and depths of the N + 1 images of a path.
+
+    Attributes
+    ----------
+    poses : list of ndarray
+        N + 1 (4, 4) float64 poses iM0 (image 0's camera frame in image i's camera frame).
+        An image the reconstruction could not place (``reconstructed[i]`` False) has an
+        all-NaN pose.
+    depths : list of ndarray
+        Per image, (n_i,) float64 depth Z of each of its points in its own camera frame (same
+        order as ``ImagePath.points[i]``), in the path's scale; NaN where not reconstructed.
+    reprojection_rms_px : list of float
+        N values: per edge (i, i + 1), the RMS reprojection error (pixels) of the reconstructed
+        points the two images share, in both images (NaN when the edge has none).
+    status : str
+        ``"ok"``, or a sentence saying where the chain broke and why.
+    point_ids : ndarray
+        (m,) int64 global point ids (``ImagePath.point_ids``) of the reconstructed points.
+    points_frame0 : ndarray
+        (m, 3) float64 their positions in path frame 0 (path scale).
+    reconstructed : list of bool
+        N + 1 flags: the image's pose is known.
+    edge_notes : list of str
+        N notes: how each edge's far image was placed (essential matrix, PnP, broken).
+    """
+
+    poses: list[np.ndarray]
+    depths: list[np.ndarray]
+    reprojection_rms_px: list[float]
+    status: str = STATUS_OK
+    point_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    points_frame0: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    reconstructed: list[bool] = field(default_factory=list)
+    edge_notes: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.poses = [np.asarray(M, dtype=np.float64) for M in self.poses]
+        self.depths = [np.asarray(d, dtype=np.float64).ravel() for d in self.depths]
+        self.reprojection_rms_px = [float(r) for r in self.reprojection_rms_px]
+        self.point_ids = np.asarray(self.point_ids, dtype=np.int64).ravel()
+        self.points_frame0 = np.asarray(self.points_frame0, dtype=np.float64).reshape(-1, 3)
+        if not self.reconstructed:
+            self.reconstructed = [bool(np.all(np.isfinite(M))) for M in self.poses]
+        self.reconstructed = [bool(r) for r in self.reconstructed]
+        if not self.edge_notes:
+            self.edge_notes = [""] * max(len(self.poses) - 1, 0)
+        self.edge_notes = [str(t) for t in self.edge_notes]
+        self._index = {int(k): j for j, k in enumerate(self.point_ids)}
+        self.validate()
+
+    @property
+    def ok(self) -> bool:
+        """The whole path is reconstructed."""
+        return self.status == STATUS_OK
+
+    def validate(self, num_points: list[int] | None = None) -> None:
+        """Raise ValueError naming the first inconsistency (``num_points``: n_i per image)."""
+        n = len(self.poses)
+        if n < 2:
+            raise ValueError(f"path structure: needs at least 2 poses, got {n}")
+        if len(self.depths) != n or len(self.reconstructed) != n:
+            raise ValueError(
+                f"path structure: {n} poses but {len(self.depths)} depth arrays and "
+                f"{len(self.reconstructed)} reconstructed flags"
+            )
+        if len(self.reprojection_rms_px) != n - 1:
+            raise ValueError(
+                f"path structure: {n} images need {n - 1} reprojection errors, got "
+                f"{len(self.reprojection_rms_px)}"
+            )
+        if len(self.edge_notes) != n - 1:
+            raise ValueError(
+                f"path structure: {n} images need {n - 1} edge notes, got {len(self.edge_notes)}"
+            )
+        for i, (M, done) in enumerate(zip(self.poses, self.reconstructed)):
+            if M.shape != (4, 4):
+                raise ValueError(f"path structure: pose {i} has shape {M.shape}, not (4, 4)")
+            if done and not np.all(np.isfinite(M)):
+                raise ValueError(f"path structure: pose {i} is marked reconstructed but not finite")
+            if done and not np.allclose(M[3], [0, 0, 0, 1]):
+                raise ValueError(f"path structure: pose {i} is not a rigid transformation")
+        if num_points is not None:
+            if len(num_points) != n:
+                raise ValueError(f"path structure: {n} images, but the path has {len(num_points)}")
+            for i, (d, m) in enumerate(zip(self.depths, num_points)):
+                if len(d) != m:
+                    raise ValueError(f"path structure: image {i} has {m} points, {len(d)} depths")
+        if len(self.point_ids) != len(self.points_frame0):
+            raise ValueError(
+                f"path structure: {len(self.point_ids)} point ids but "
+                f"{len(self.points_frame0)} 3D points"
+            )
+        if not np.all(np.isfinite(self.points_frame0)):
+            raise ValueError("path structure: non-finite 3D points")
+        if not self.status:
+            raise ValueError("path structure: empty status")
+
+    def point_in_frame0(self, point_id: int) -> np.ndarray:
+        """(3,) position in path frame 0 of the reconstructed point of global id ``point_id``.
+
+        Raises
+        ------
+        KeyError
+            The point was not reconstructed.
+        """
+        j = self._index.get(int(point_id))
+        if j is None:
+            raise KeyError(f"path structure: point id {point_id} was not reconstructed")
+        return self.points_frame0[j].copy()
+
+    def points_in_frame0(self, point_ids: np.ndarray) -> np.ndarray:
+        """(k, 3) positions in frame 0 of the given ids; NaN rows for ids not reconstructed."""
+        ids = np.asarray(point_ids, np.int64).ravel()
+        out = np.full((len(ids), 3), np.nan)
+        for r, k in enumerate(ids):
+            j = self._index.get(int(k))
+            if j is not None:
+                out[r] = self.points_frame0[j]
+        return out
+
+    def to_arrays(self) -> tuple[dict, dict[str, np.ndarray]]:
+        """(JSON header, arrays) for a file; inverse of :meth:`from_arrays`."""
+        arrays = {f"S_pose_{i}": M for i, M in enumerate(self.poses)}
+        arrays.update({f"S_depth_{i}": d for i, d in enumerate(self.depths)})
+        arrays["S_point_ids"] = self.point_ids
+        arrays["S_points_frame0"] = self.points_frame0
+        header = {
+            "status": self.status,
+            "reprojection_rms_px": [
+                None if not np.isfinite(r) else r for r in self.reprojection_rms_px
+            ],
+            "reconstructed": self.reconstructed,
+            "edge_notes": self.edge_notes,
+        }
+        return header, arrays
+
+    @classmethod
+    def from_arrays(cls, header: dict, arrays, num_images: int) -> PathStructure:
+        return cls(
+            poses=[arrays[f"S_pose_{i}"] for i in range(num_images)],
+            depths=[arrays[f"S_depth_{i}"] for i in range(num_images)],
+            reprojection_rms_px=[
+                float("nan") if r is None else float(r) for r in header["reprojection_rms_px"]
+            ],
+            status=str(header["status"]),
+            point_ids=arrays["S_point_ids"],
+            points_frame0=arrays["S_points_frame0"],
+            reconstructed=list(header["reconstructed"]),
+            edge_notes=list(header.get("edge_notes", [])),
+        )
+
+
+@dataclass(frozen=True)
+class ReconstructionSettings:
+    """How a path's structure is reconstructed.
+
+    Attributes
+    ----------
+    threshold_px : float
+        RANSAC threshold of the essential matrix (epipolar distance) and of PnP (reprojection).
+    min_parallax_deg : float
+        An edge whose median rotation-compensated parallax is below it is degenerate: its
+        pose comes from the points already reconstructed (PnP), not from E.
+    min_point_parallax_deg : float
+        A point is triangulated only from two views whose rays meet at least at this angle.
+    max_reprojection_px : float
+        A triangulated point is kept only if it reprojects within this in every view seeing it.
+    min_points : int
+        Fewest points for an essential matrix, for the scale from one pair to the next, for PnP.
+    seed : int
+        RANSAC seed (OpenCV's ``cv2.setRNGSeed``), for repeatable results.
+    """
+
+    threshold_px: float = 1.0
+    min_parallax_deg: float = 1.0
+    min_point_parallax_deg: float = 0.5
+    max_reprojection_px: float = 2.0
+    min_points: int = 12
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("threshold_px", "max_reprojection_px"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"reconstruction settings: {name} must be positive, got {v}")
+        for name in ("min_parallax_deg", "min_point_parallax_deg"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and 0 <= v < 90):
+                raise ValueError(f"reconstruction settings: {name} must lie in [0, 90), got {v}")
+        if self.min_points < 6:
+            raise ValueError(
+                f"reconstruction settings: min_points must be at least 6, got {self.min_points}"
+            )
+
+
+def _project(M: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Normalized (x, y) (k, 2) and depths (k,) of points X (k, 3) seen from pose M (4, 4)."""
+    Xc = X @ M[:3, :3].T + M[:3, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return Xc[:, :2] / Xc[:, 2:], Xc[:, 2]
+
+
+def _triangulate_views(Ms: list[np.ndarray], xs: list[np.ndarray]) -> np.ndarray:
+    """Linear (DLT) triangulation of k points from v >= 2 views: poses Ms (cMw) and
+    normalized coordinates xs (each (k, 2)); (k, 3) world points."""
+    k = len(xs[0])
+    A = np.zeros((k, 2 * len(Ms), 4))
+    for v, (M, x) in enumerate(zip(Ms, xs)):
+        P = M[:3]
+        A[:, 2 * v] = x[:, :1] * P[2] - P[0]
+        A[:, 2 * v + 1] = x[:, 1:2] * P[2] - P[1]
+    _, _, Vt = np.linalg.svd(A)
+    Xh = Vt[:, -1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return Xh[:, :3] / Xh[:, 3:]
+
+
+def _ray_angle_deg(Ma: np.ndarray, Mb: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """(k,) angle at X between the rays to the two camera centres, degrees."""
+    ca = -Ma[:3, :3].T @ Ma[:3, 3]
+    cb = -Mb[:3, :3].T @ Mb[:3, 3]
+    ra, rb = X - ca, X - cb
+    cos = np.sum(ra * rb, axis=1) / (np.linalg.norm(ra, axis=1) * np.linalg.norm(rb, axis=1))
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+class _Reconstruction:
+    """The incremental reconstruction of one path, in the frame of its seed image."""
+
+    def __init__(self, points, point_ids, matches, camera, names, settings):
+        self.K = camera_matrix(camera)
+        self.f = 0.5 * (self.K[0, 0] + self.K[1, 1])
+        self.x = [normalized(p, self.K) for p in points]
+        self.ids = point_ids
+        self.matches = matches
+        self.names = names
+        self.s = settings
+        n = len(points)
+        self.M: list[np.ndarray | None] = [None] * n
+        self.X: dict[int, np.ndarray] = {}  # point id -> position in the seed frame
+        self.where = [{int(k): j for j, k in enumerate(ids)} for ids in point_ids]
+
+    def edge(self, i: int) -> str:
+        return f"edge {i} ({self.names[i]} - {self.names[i + 1]})"
+
+    def triangulate_edge(self, i: int, inliers: np.ndarray) -> None:
+        """Triangulate the matches of edge i (its E inliers) not reconstructed yet."""
+        m = self.matches[i][inliers]
+        ids = self.ids[i][m[:, 0]]
+        new = np.array([int(k) not in self.X for k in ids], bool)
+        if not new.any():
+            return
+        m, ids = m[new], ids[new]
+        Ma, Mb = self.M[i], self.M[i + 1]
+        xa, xb = self.x[i][m[:, 0]], self.x[i + 1][m[:, 1]]
+        X = _triangulate_views([Ma, Mb], [xa, xb])
+        ok = self._good(X, [(Ma, xa), (Mb, xb)])
+        ok &= _ray_angle_deg(Ma, Mb, X) >= self.s.min_point_parallax_deg
+        for k, Xk in zip(ids[ok], X[ok]):
+            self.X[int(k)] = Xk
+
+    def _good(self, X: np.ndarray, views) -> np.ndarray:
+        ok = np.all(np.isfinite(X), axis=1)
+        for M, x in views:
+            proj, z = _project(M, X)
+            err = self.f * np.linalg.norm(proj - x, axis=1)
+            ok &= (z > 0) & (err <= self.s.max_reprojection_px)
+        return ok
+
+    def known(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """(indices of image i's points that are reconstructed, their 3D positions)."""
+        js = [j for j, k in enumerate(self.ids[i]) if int(k) in self.X]
+        if not js:
+            return np.zeros(0, np.int64), np.zeros((0, 3))
+        return np.array(js), np.array([self.X[int(self.ids[i][j])] for j in js])
+
+    def pnp(self, i: int) -> tuple[np.ndarray | None, str]:
+        """Image i's pose from its reconstructed points (RANSAC PnP, refined)."""
+        js, X = self.known(i)
+        if len(js) < self.s.min_points:
+            return None, f"only {len(js)} of its points are reconstructed (< {self.s.min_points})"
+        cv2.setRNGSeed(self.s.seed)
+        img = np.ascontiguousarray(self.x[i][js], np.float64)
+        ok, rvec, tvec, inl = cv2.solvePnPRansac(
+            X, img, np.eye(3), None, reprojectionError=self.s.threshold_px / self.f,
+            iterationsCount=1000, confidence=0.999, flags=cv2.SOLVEPNP_EPNP,
+        )  # fmt: skip
+        if not ok or inl is None or len(inl) < self.s.min_points:
+            n_in = 0 if inl is None else len(inl)
+            return None, f"PnP found {n_in} consistent points (< {self.s.min_points})"
+        inl = inl.ravel()
+        rvec, tvec = cv2.solvePnPRefineLM(X[inl], img[inl], np.eye(3), None, rvec, tvec)
+        M = np.eye(4)
+        M[:3, :3] = cv2.Rodrigues(rvec)[0]
+        M[:3, 3] = tvec.ravel()
+        return M, "ok"
+
+    def chain_scale(self, i: int, rel: RelativePose) -> tuple[float | None, str]:
+        """The length of edge i's baseline in the reconstruction's scale, from the depths in
+        image i of the points edge i shares with the points already reconstructed."""
+        m = self.matches[i][rel.inliers]
+        ids = self.ids[i][m[:, 0]]
+        shared = np.array([int(k) in self.X for k in ids], bool)
+        if shared.sum() < self.s.min_points:
+            return None, (
+                f"it shares only {int(shared.sum())} reconstructed points with the previous "
+                f"edges (< {self.s.min_points})"
+            )
+        m = m[shared]
+        X_known = np.array([self.X[int(k)] for k in ids[shared]])
+        _, z_known = _project(self.M[i], X_known)
+        Mb = rel.bMa  # unit baseline, frame a = image i
+        X_unit = _triangulate_views([np.eye(4), Mb], [self.x[i][m[:, 0]], self.x[i + 1][m[:, 1]]])
+        z_unit = X_unit[:, 2]
+        ok = (z_unit > 0) & (z_known > 0) & np.isfinite(z_unit)
+        ok &= _ray_angle_deg(np.eye(4), Mb, X_unit) >= self.s.min_point_parallax_deg
+        if ok.sum() < self.s.min_points:
+            return None, (
+                f"only {int(ok.sum())} of its shared points triangulate in front of both "
+                f"cameras (< {self.s.min_points})"
+            )
+        return float(np.median(z_known[ok] / z_unit[ok])), "ok"
+
+    def refine_points(self) -> None:
+        """Triangulate every point again from all the posed views that see it; drop the points
+        that then reproject beyond max_reprojection_px in a view or lie behind one."""
+        obs: dict[int, list[tuple[int, int]]] = {}
+        for i, M in enumerate(self.M):
+            if M is None:
+                continue
+            for j, k in enumerate(self.ids[i]):
+                if int(k) in self.X:
+                    obs.setdefault(int(k), []).append((i, j))
+        for k, views in obs.items():
+            if len(views) < 2:
+                continue
+            Ms = [self.M[i] for i, _ in views]
+            xs = [self.x[i][j][None] for i, j in views]
+            X = _triangulate_views(Ms, xs)
+            if self._good(X, list(zip(Ms, xs)))[0]:
+                self.X[k] = X[0]
+            elif not self._good(self.X[k][None], list(zip(Ms, xs)))[0]:
+                del self.X[k]
+
+
+def reconstruct_path_structure(
+    points: list[np.ndarray],
+    point_ids: list[np.ndarray],
+    matches: list[np.ndarray],
+    camera: dict,
+    names: list[str] | None = None,
+    settings: ReconstructionSettings | None = None,
+) -> PathStructure:
+    """Local 3D along a path: the poses iM0 and the points' depths, up to one global scale.
+
+    For each edge (i, i + 1) the relative pose comes from the essential matrix of its matches
+    (``two_view_geometry.relative_pose``: five-point RANSAC, cheirality, the parallax check).
+    The first edge with enough parallax fixes the frame and the scale (its baseline is 1) and
+    its matches are triangulated; each next edge's baseline is scaled by the points it shares
+    with those already reconstructed (the median ratio of their depths in image i), and its
+    new points are triangulated. An edge with too little parallax (a pure rotation, too short
+    a baseline) has no usable translation direction: its far image is placed by PnP on the
+    points already reconstructed instead; so are the images before the first usable edge.
+    Every point is finally triangulated again from all the posed views that see it and kept
+    only if it lies in front of them and reprojects within ``max_reprojection_px``.
+
+    Parameters
+    ----------
+    points : list of ndarray
+        Per path image, (n_i, 2) pixel coordinates (u, v).
+    point_ids : list of ndarray
+        Per image, (n_i,) int64 global ids chained along the path.
+    matches : list of ndarray
+        N arrays (m_i, 2) of point indices (in image i, in image i + 1) of the verified
+        matches of each edge.
+    camera : dict
+        Intrinsics ``{"px", "py", "u0", "v0", ...}`` of all the images.
+    names : list of str, optional
+        Image names, for the status.
+    settings : ReconstructionSettings, optional
+
+    Returns
+    -------
+    PathStructure
+        ``status`` "ok" when every image is placed; otherwise a sentence naming the edge where
+        the chain broke and why (the images beyond it have all-NaN poses and NaN depths).
+        ``edge_notes`` says, per edge, how its far image was placed.
+    """
+    s = settings or ReconstructionSettings()
+    n = len(points)
+    if n < 2 or len(point_ids) != n or len(matches) != n - 1:
+        raise ValueError(
+            f"reconstruct_path_structure: {n} point arrays, {len(point_ids)} id arrays and "
+            f"{len(matches)} match arrays (need N + 1, N + 1 and N, N >= 1)"
+        )
+    names = list(names) if names is not None else [f"psi_{i}" for i in range(n)]
+    points = [np.asarray(p, np.float64).reshape(-1, 2) for p in points]
+    point_ids = [np.asarray(k, np.int64).ravel() for k in point_ids]
+    matches = [np.asarray(m, np.int64).reshape(-1, 2) for m in matches]
+    for i, m in enumerate(matches):
+        if len(m) and (
+            m.min() < 0 or m[:, 0].max() >= len(points[i]) or m[:, 1].max() >= len(points[i + 1])
+        ):
+            raise ValueError(f"reconstruct_path_structure: edge {i}'s matches index no point")
+    r = _Reconstruction(points, point_ids, matches, camera, names, s)
+    rel = [
+        relative_pose(
+            points[i][matches[i][:, 0]], points[i + 1][matches[i][:, 1]], camera,
+            threshold_px=s.threshold_px, min_inliers=s.min_points,
+            min_parallax_deg=s.min_parallax_deg, seed=s.seed,
+        )
+        for i in range(n - 1)
+    ]  # fmt: skip
+    notes = ["" for _ in range(n - 1)]
+    status = STATUS_OK
+    seed_edge = next((i for i, p in enumerate(rel) if not p.degenerate), None)
+    if seed_edge is None:
+        why = "; ".join(f"{r.edge(i)}: {p.status}" for i, p in enumerate(rel))
+        return _unreconstructed(
+            points, f"no edge of the path gives a relative pose from its essential matrix ({why})"
+        )
+    k = seed_edge
+    r.M[k] = np.eye(4)
+    r.M[k + 1] = rel[k].bMa.copy()
+    r.triangulate_edge(k, rel[k].inliers)
+    notes[k] = (
+        f"essential matrix (median parallax {rel[k].median_parallax_deg:.1f} deg), baseline 1"
+    )
+    for i in range(k + 1, n - 1):  # forward along the path
+        p = rel[i]
+        placed = None
+        why = p.status
+        if not p.degenerate:
+            scale, why = r.chain_scale(i, p)
+            if scale is not None:
+                step = p.bMa.copy()
+                step[:3, 3] *= scale
+                placed = step @ r.M[i]
+                notes[i] = (
+                    f"essential matrix (median parallax {p.median_parallax_deg:.1f} deg), "
+                    f"scale chained by the shared points"
+                )
+        if placed is None:
+            placed, why_pnp = r.pnp(i + 1)
+            if placed is None:
+                status = (
+                    f"the chain breaks at {r.edge(i)}: no pose from its essential matrix "
+                    f"({why}) and none from the points reconstructed so far ({why_pnp}); "
+                    f"images {i + 1} to {n - 1} are not reconstructed"
+                )
+                notes[i] = "chain broken"
+                break
+            notes[i] = f"{why}: the pose of image {i + 1} from its reconstructed points (PnP)"
+        r.M[i + 1] = placed
+        if not p.degenerate:
+            r.triangulate_edge(i, p.inliers)
+    for i in range(k - 1, -1, -1):  # images before the first usable edge
+        placed, why_pnp = r.pnp(i)
+        if placed is None:
+            status = (
+                f"the chain breaks at {r.edge(i)}: {rel[i].status}, and image {i} cannot be "
+                f"placed from the points reconstructed after it ({why_pnp}); no pose is "
+                f"expressed in image 0's frame"
+            )
+            notes[i] = "chain broken"
+            return _unreconstructed(points, status, notes)
+        r.M[i] = placed
+        notes[i] = f"{rel[i].status}: the pose of image {i} from its reconstructed points (PnP)"
+    r.refine_points()
+    return _structure_in_frame0(r, status, notes)
+
+
+def _unreconstructed(points, status: str, notes: list[str] | None = None) -> PathStructure:
+    n = len(points)
+    return PathStructure(
+        poses=[np.full((4, 4), np.nan) for _ in range(n)],
+        depths=[np.full(len(p), np.nan) for p in points],
+        reprojection_rms_px=[float("nan")] * (n - 1),
+        status=status,
+        reconstructed=[False] * n,
+        edge_notes=notes or ["not reconstructed"] * (n - 1),
+    )
+
+
+def _structure_in_frame0(r: _Reconstruction, status: str, notes: list[str]) -> PathStructure:
+    n = len(r.M)
+    kM0 = invert_pose(r.M[0])
+    poses = [np.full((4, 4), np.nan) if M is None else M @ kM0 for M in r.M]
+    ids = np.array(sorted(r.X), np.int64)
+    Xk = np.array([r.X[int(k)] for k in ids]).reshape(-1, 3)
+    X0 = Xk @ r.M[0][:3, :3].T + r.M[0][:3, 3] if len(ids) else np.zeros((0, 3))
+    depths, errs = [], []
+    for i in range(n):
+        d = np.full(len(r.ids[i]), np.nan)
+        if r.M[i] is not None:
+            js, X = r.known(i)
+            if len(js):
+                d[js] = _project(r.M[i], X)[1]
+        depths.append(d)
+    for i in range(n - 1):
+        if r.M[i] is None or r.M[i + 1] is None:
+            errs.append(float("nan"))
+            continue
+        m = r.matches[i]
+        ids_i = r.ids[i][m[:, 0]] if len(m) else np.zeros(0, np.int64)
+        sel = np.array([int(k) in r.X for k in ids_i], bool)
+        if not sel.any():
+            errs.append(float("nan"))
+            continue
+        X = np.array([r.X[int(k)] for k in ids_i[sel]])
+        e = []
+        for img, col in ((i, 0), (i + 1, 1)):
+            proj, _ = _project(r.M[img], X)
+            e.append(r.f * np.linalg.norm(proj - r.x[img][m[sel, col]], axis=1))
+        errs.append(float(np.sqrt(np.mean(np.concatenate(e) ** 2))))
+    return PathStructure(
+        poses=poses,
+        depths=depths,
+        reprojection_rms_px=errs,
+        status=status,
+        point_ids=ids,
+        points_frame0=X0,
+        reconstructed=[M is not None for M in r.M],
+        edge_notes=notes,
+    )
+
+
+__all__ = [
+    "STATUS_OK",
+    "PathStructure",
+    "ReconstructionSettings",
+    "reconstruct_path_structure",
+]

@@ -1,0 +1,433 @@
+"""Two-view geometry beyond a homography: the fundamental and essential matrices, model selection.
+
+A pair of images of a planar scene is related by a homography; a pair of a scene in depth only by
+the epipolar constraint p_a^T aFb p_b = 0. The memory verifies a pair with both and keeps the
+model that fits by Torr's Geometric Robust Information Criterion (GRIC, "An assessment of
+information criteria for motion model selection", CVPR 1997):
+
+    GRIC = sum_i rho(e_i^2 / sigma^2) + lambda1 d n + lambda2 k,
+    rho(x) = min(x, lambda3 (r - d)),  r = 4, lambda1 = log r, lambda2 = log(r n), lambda3 = 2,
+
+with e_i the distance of correspondence i to the model's variety in the 4D space of (p_a, p_b)
+(d = 2, k = 8 for a homography; d = 3, k = 7 for a fundamental matrix). A fundamental matrix
+fits a planar pair as well as a homography does (the planar pair is its degenerate case), so
+GRIC's penalty on the model's dimension chooses the homography there; it chooses the
+fundamental matrix only when points off the dominant plane leave residuals the homography
+cannot explain. The degenerate cases of the epipolar geometry, a pure rotation and a baseline
+too short for the points' depths, are those where one homography explains every match: they
+select the homography too. GRIC is evaluated on the matches at least one of the two models
+explains (the union of the two inlier sets): on the others, both models' costs saturate and
+the criterion would reward the larger model for outliers.
+
+The noise sigma is measured on the pair itself, from the fundamental matrix's inlier residuals
+(``noise_sigma``): a fixed sigma larger than the real noise would hide the parallax of points off
+the plane (their homography residuals would look like noise).
+
+Calibrated two-view poses (``relative_pose``) come from the essential matrix (OpenCV's
+five-point ``findEssentialMat`` in RANSAC, then ``recoverPose`` with its cheirality check), with
+a parallax check that reports a pure rotation or a too-short baseline instead of a meaningless
+translation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+#: Inlier threshold over sigma: sqrt of the 95 % quantile of a 2-dof chi-square.
+THRESHOLD_OVER_SIGMA = float(np.sqrt(5.991))
+
+HOMOGRAPHY = "homography"
+FUNDAMENTAL = "fundamental"
+
+
+def _homogeneous(p: np.ndarray) -> np.ndarray:
+    return np.column_stack([p, np.ones(len(p))])
+
+
+def _check_points(pa: np.ndarray, pb: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray]:
+    pa = np.asarray(pa, dtype=np.float64)
+    pb = np.asarray(pb, dtype=np.float64)
+    if pa.ndim != 2 or pa.shape[1] != 2 or pb.shape != pa.shape:
+        raise ValueError(
+            f"{what}: points_a and points_b must both be (n, 2) arrays, got {pa.shape} and "
+            f"{pb.shape}"
+        )
+    if not (np.all(np.isfinite(pa)) and np.all(np.isfinite(pb))):
+        raise ValueError(f"{what}: non-finite point coordinates")
+    return pa, pb
+
+
+def homography_errors(G: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
+    """(n,) squared 4D distances of correspondences to a homography p_a ~ G p_b, pixels^2.
+
+    The symmetric transfer error halved: for a correspondence (p_a, p_b) with noise in both
+    images, (|p_a - G p_b|^2 + |p_b - G^-1 p_a|^2) / 4 approximates the squared distance to
+    the homography's 2D variety in (p_a, p_b) space. Points mapped to infinity get +inf.
+    """
+    G = np.asarray(G, np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        qa = _homogeneous(pb) @ G.T
+        da = np.sum((qa[:, :2] / qa[:, 2:] - pa) ** 2, axis=1)
+        qb = _homogeneous(pa) @ np.linalg.inv(G).T
+        db = np.sum((qb[:, :2] / qb[:, 2:] - pb) ** 2, axis=1)
+    e2 = (da + db) / 4.0
+    e2[~np.isfinite(e2)] = np.inf
+    return e2
+
+
+def sampson_errors(F: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
+    """(n,) Sampson distances squared (pixels^2) of correspondences to p_a^T F p_b = 0: the
+    first-order squared distance to the epipolar variety in (p_a, p_b) space."""
+    ha, hb = _homogeneous(pa), _homogeneous(pb)
+    Fb = hb @ F.T  # epipolar lines in a
+    Fa = ha @ F  # epipolar lines in b
+    num = np.sum(ha * Fb, axis=1) ** 2
+    den = Fb[:, 0] ** 2 + Fb[:, 1] ** 2 + Fa[:, 0] ** 2 + Fa[:, 1] ** 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        e2 = num / den
+    e2[~np.isfinite(e2)] = np.inf
+    return e2
+
+
+def epipolar_distances(F: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
+    """(n,) larger of the two point-to-epipolar-line distances (pixels) of p_a^T F p_b = 0."""
+    ha, hb = _homogeneous(pa), _homogeneous(pb)
+    Fb = hb @ F.T
+    Fa = ha @ F
+    alg = np.abs(np.sum(ha * Fb, axis=1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        da = alg / np.hypot(Fb[:, 0], Fb[:, 1])
+        db = alg / np.hypot(Fa[:, 0], Fa[:, 1])
+    d = np.maximum(da, db)
+    d[~np.isfinite(d)] = np.inf
+    return d
+
+
+def gric(e2: np.ndarray, sigma: float, model: str) -> float:
+    """Torr's GRIC of a model over correspondences with squared 4D errors ``e2`` (pixels^2).
+
+    Parameters
+    ----------
+    e2 : ndarray
+        (n,) squared distances to the model's variety (``homography_errors`` or
+        ``sampson_errors``).
+    sigma : float
+        Noise standard deviation of an image coordinate, pixels.
+    model : str
+        "homography" (d = 2, k = 8) or "fundamental" (d = 3, k = 7).
+    """
+    if model == HOMOGRAPHY:
+        d, k = 2, 8
+    elif model == FUNDAMENTAL:
+        d, k = 3, 7
+    else:
+        raise ValueError(f"gric: model must be 'homography' or 'fundamental', got {model!r}")
+    if not (np.isfinite(sigma) and sigma > 0):
+        raise ValueError(f"gric: sigma must be a positive number, got {sigma}")
+    e2 = np.asarray(e2, np.float64).ravel()
+    n = len(e2)
+    r = 4.0
+    rho = np.minimum(e2 / sigma**2, 2.0 * (r - d))
+    return float(np.sum(rho) + np.log(r) * d * n + np.log(r * max(n, 1)) * k)
+
+
+@dataclass
+class FundamentalFit:
+    """A robustly fitted fundamental matrix.
+
+    Attributes
+    ----------
+    F : ndarray
+        (3, 3) aFb, p_a^T aFb p_b = 0 (pixels), unit Frobenius norm.
+    inliers : ndarray
+        (n,) bool, epipolar distance (both images) within the threshold.
+    rms_error_px : float
+        RMS epipolar distance of the inliers, pixels.
+    """
+
+    F: np.ndarray
+    inliers: np.ndarray
+    rms_error_px: float
+
+
+def fit_fundamental(
+    pa: np.ndarray,
+    pb: np.ndarray,
+    threshold_px: float,
+    *,
+    max_iterations: int = 2000,
+    seed: int = 0,
+) -> FundamentalFit | None:
+    """RANSAC fundamental matrix (OpenCV's 7-point ``FM_RANSAC``) refined by the normalized
+    8-point algorithm over its inliers (kept only if it loses none); None when no model with
+    at least 8 inliers is found. Repeatable for a given seed (``cv2.setRNGSeed``)."""
+    pa, pb = _check_points(pa, pb, "fit_fundamental")
+    if len(pa) < 8:
+        return None
+    cv2.setRNGSeed(int(seed) & 0x7FFFFFFF)
+    try:
+        F, _ = cv2.findFundamentalMat(
+            pb, pa, cv2.FM_RANSAC, float(threshold_px), 0.999, int(max_iterations)
+        )
+    except cv2.error:
+        return None
+    if F is None or F.shape != (3, 3) or not np.all(np.isfinite(F)):
+        return None
+    F = F / np.linalg.norm(F)
+    inl = epipolar_distances(F, pa, pb) <= threshold_px
+    if inl.sum() >= 8:
+        try:
+            F8, _ = cv2.findFundamentalMat(pb[inl], pa[inl], cv2.FM_8POINT)
+        except cv2.error:
+            F8 = None
+        if F8 is not None and F8.shape == (3, 3) and np.all(np.isfinite(F8)):
+            F8 = F8 / np.linalg.norm(F8)
+            inl8 = epipolar_distances(F8, pa, pb) <= threshold_px
+            if inl8.sum() >= inl.sum():
+                F, inl = F8, inl8
+    if inl.sum() < 8:
+        return None
+    d = epipolar_distances(F, pa, pb)[inl]
+    return FundamentalFit(F, inl, float(np.sqrt(np.mean(d**2))))
+
+
+#: Median of a 1-dof chi-square: the median squared Sampson error of inliers over sigma^2.
+_CHI2_1_MEDIAN = 0.4549364
+
+#: The smallest noise sigma the selection assumes, pixels (exact synthetic data has none).
+MIN_SIGMA_PX = 0.1
+
+
+def noise_sigma(sampson_e2_inliers: np.ndarray, threshold_px: float) -> float:
+    """The image noise sigma (pixels) of a pair, from its fundamental matrix's inliers.
+
+    The squared Sampson distance of an inlier is sigma^2 times a 1-dof chi-square, so sigma is
+    sqrt(median / 0.455), robust to the few outliers the threshold lets in; it is kept within
+    [MIN_SIGMA_PX, threshold_px / sqrt(5.99)] (the threshold reads as 2.45 sigma).
+    """
+    e2 = np.asarray(sampson_e2_inliers, np.float64)
+    e2 = e2[np.isfinite(e2)]
+    top = threshold_px / THRESHOLD_OVER_SIGMA
+    if len(e2) == 0:
+        return top
+    return float(np.clip(np.sqrt(np.median(e2) / _CHI2_1_MEDIAN), MIN_SIGMA_PX, top))
+
+
+@dataclass
+class ModelChoice:
+    """The model chosen for a pair, and the scores that chose it.
+
+    Attributes
+    ----------
+    model : str
+        "homography" or "fundamental".
+    gric_homography, gric_fundamental : float
+        The two GRIC scores over the matches either model explains (inf for a missing model).
+    num_scored : int
+        How many matches were scored.
+    """
+
+    model: str
+    gric_homography: float
+    gric_fundamental: float
+    num_scored: int
+
+
+def select_model(
+    pa: np.ndarray,
+    pb: np.ndarray,
+    G: np.ndarray | None,
+    homography_inliers: np.ndarray | None,
+    fit: FundamentalFit | None,
+    threshold_px: float,
+) -> ModelChoice:
+    """Choose between a homography p_a ~ G p_b and a fundamental matrix by GRIC.
+
+    Parameters
+    ----------
+    pa, pb : ndarray
+        (n, 2) pixel coordinates of the putative matches in a and b.
+    G : ndarray or None
+        The verified homography aGb, or None when the homography verification failed.
+    homography_inliers : ndarray or None
+        (n,) bool inliers of G.
+    fit : FundamentalFit or None
+        The fundamental matrix fitted to the same matches.
+    threshold_px : float
+        The inlier threshold (it bounds the noise sigma, see ``noise_sigma``).
+    """
+    pa, pb = _check_points(pa, pb, "select_model")
+    if fit is None:
+        return ModelChoice(HOMOGRAPHY, float("nan"), float("inf"), 0)
+    if G is None:
+        return ModelChoice(FUNDAMENTAL, float("inf"), float("nan"), int(fit.inliers.sum()))
+    scored = fit.inliers | np.asarray(homography_inliers, bool)
+    sigma = noise_sigma(sampson_errors(fit.F, pa[fit.inliers], pb[fit.inliers]), threshold_px)
+    g_h = gric(homography_errors(G, pa[scored], pb[scored]), sigma, HOMOGRAPHY)
+    g_f = gric(sampson_errors(fit.F, pa[scored], pb[scored]), sigma, FUNDAMENTAL)
+    model = FUNDAMENTAL if g_f < g_h else HOMOGRAPHY
+    return ModelChoice(model, g_h, g_f, int(scored.sum()))
+
+
+def camera_matrix(camera: dict) -> np.ndarray:
+    """(3, 3) K of an intrinsics mapping ``{"px", "py", "u0", "v0", ...}``."""
+    for key in ("px", "py", "u0", "v0"):
+        if key not in camera:
+            raise ValueError(f"camera intrinsics lack '{key}'")
+    return np.array(
+        [
+            [float(camera["px"]), 0.0, float(camera["u0"])],
+            [0.0, float(camera["py"]), float(camera["v0"])],
+            [0.0, 0.0, 1.0],
+        ]
+    )
+
+
+def essential_from_fundamental(F: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """aEb = K^T aFb K, projected on the essential manifold (two equal singular values, one
+    zero), unit Frobenius norm: m_a^T aEb m_b = 0 for normalized coordinates m."""
+    E = K.T @ np.asarray(F, np.float64) @ K
+    U, _, Vt = np.linalg.svd(E)
+    E = U @ np.diag([1.0, 1.0, 0.0]) @ Vt
+    return E / np.linalg.norm(E)
+
+
+@dataclass
+class RelativePose:
+    """The calibrated relative pose of two views from their essential matrix.
+
+    Attributes
+    ----------
+    bMa : ndarray
+        (4, 4) pose of view a's camera frame in view b's camera frame; its translation is a
+        unit vector (the scale is unknown). Meaningless translation when ``degenerate``.
+    inliers : ndarray
+        (n,) bool: RANSAC inliers of E that pass the cheirality check (in front of both).
+    median_parallax_deg : float
+        Median over the inliers of the angle between the two rays of a point once the
+        rotation is compensated (zero for a pure rotation).
+    degenerate : bool
+        Too few inliers or too little parallax for a translation direction.
+    status : str
+        "ok" or a sentence saying why the pose is degenerate.
+    """
+
+    bMa: np.ndarray
+    inliers: np.ndarray
+    median_parallax_deg: float
+    degenerate: bool
+    status: str
+
+
+def normalized(points_px: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """(n, 2) normalized coordinates (x, y) of (n, 2) pixel coordinates (u, v)."""
+    p = np.asarray(points_px, np.float64).reshape(-1, 2)
+    return np.column_stack([(p[:, 0] - K[0, 2]) / K[0, 0], (p[:, 1] - K[1, 2]) / K[1, 1]])
+
+
+def rotation_compensated_parallax(R: np.ndarray, xa: np.ndarray, xb: np.ndarray) -> np.ndarray:
+    """(n,) angles (radians) between the ray of b and the rotated ray of a (bRa m_a): the
+    parallax a translation creates, zero for a pure rotation."""
+    ra = _homogeneous(xa) @ R.T
+    rb = _homogeneous(xb)
+    ra /= np.linalg.norm(ra, axis=1, keepdims=True)
+    rb /= np.linalg.norm(rb, axis=1, keepdims=True)
+    return np.arccos(np.clip(np.sum(ra * rb, axis=1), -1.0, 1.0))
+
+
+def relative_pose(
+    pa: np.ndarray,
+    pb: np.ndarray,
+    camera: dict,
+    *,
+    threshold_px: float = 1.0,
+    min_inliers: int = 12,
+    min_parallax_deg: float = 1.0,
+    seed: int = 0,
+) -> RelativePose:
+    """bMa of two calibrated views from matched pixels (OpenCV's five-point RANSAC essential
+    matrix, then ``recoverPose``'s cheirality check), with the degeneracy checks.
+
+    Parameters
+    ----------
+    pa, pb : ndarray
+        (n, 2) pixel coordinates of the matches in views a and b.
+    camera : dict
+        The intrinsics (``px``, ``py``, ``u0``, ``v0``) of both views.
+    threshold_px : float
+        RANSAC threshold (pixels, on the epipolar distance).
+    min_inliers : int
+        Fewer inliers in front of both cameras: degenerate.
+    min_parallax_deg : float
+        A median rotation-compensated parallax below it: degenerate (pure rotation or too
+        short a baseline).
+    seed : int
+        RANSAC seed (``cv2.setRNGSeed``).
+    """
+    pa, pb = _check_points(pa, pb, "relative_pose")
+    K = camera_matrix(camera)
+    n = len(pa)
+    nan_pose = np.full((4, 4), np.nan)
+    none = np.zeros(n, bool)
+    if n < max(5, min_inliers):
+        return RelativePose(
+            nan_pose, none, float("nan"), True, f"too few matches ({n} < {max(5, min_inliers)})"
+        )
+    cv2.setRNGSeed(int(seed) & 0x7FFFFFFF)
+    try:
+        E, mask = cv2.findEssentialMat(pa, pb, K, cv2.RANSAC, 0.999, float(threshold_px))
+    except cv2.error as exc:
+        return RelativePose(nan_pose, none, float("nan"), True, f"no essential matrix ({exc})")
+    if E is None or E.shape[0] < 3:
+        return RelativePose(nan_pose, none, float("nan"), True, "no essential matrix found")
+    E = E[:3]  # several solutions may be stacked: RANSAC's best comes first
+    mask = mask.ravel().astype(np.uint8)
+    try:
+        _, R, t, mask_pose = cv2.recoverPose(E, pa, pb, K, mask=mask.copy())
+    except cv2.error as exc:
+        return RelativePose(nan_pose, none, float("nan"), True, f"no pose from E ({exc})")
+    inl = mask_pose.ravel() > 0
+    bMa = np.eye(4)
+    bMa[:3, :3] = R
+    bMa[:3, 3] = t.ravel() / np.linalg.norm(t)
+    if inl.sum() < min_inliers:
+        return RelativePose(
+            bMa, inl, float("nan"), True,
+            f"too few matches in front of both cameras ({int(inl.sum())} < {min_inliers})",
+        )  # fmt: skip
+    par = np.degrees(
+        rotation_compensated_parallax(R, normalized(pa[inl], K), normalized(pb[inl], K))
+    )
+    med = float(np.median(par))
+    if med < min_parallax_deg:
+        return RelativePose(
+            bMa, inl, med, True,
+            f"too little parallax (median {med:.2f} deg < {min_parallax_deg:g} deg): a pure "
+            "rotation or too short a baseline for a translation direction",
+        )  # fmt: skip
+    return RelativePose(bMa, inl, med, False, "ok")
+
+
+__all__ = [
+    "FUNDAMENTAL",
+    "HOMOGRAPHY",
+    "THRESHOLD_OVER_SIGMA",
+    "FundamentalFit",
+    "ModelChoice",
+    "RelativePose",
+    "camera_matrix",
+    "epipolar_distances",
+    "essential_from_fundamental",
+    "fit_fundamental",
+    "gric",
+    "homography_errors",
+    "noise_sigma",
+    "normalized",
+    "relative_pose",
+    "rotation_compensated_parallax",
+    "sampson_errors",
+    "select_model",
+]
