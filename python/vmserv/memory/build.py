@@ -292,7 +292,10 @@ def build_memory(
             nonlocal pairs_done
             with store.transaction():
                 for ids, pm in batch:
-                    store.put_pair(ids, pm.num_putative, pm.pairs, pm.G, pm.rms_error_px)
+                    store.put_pair(
+                        ids, pm.num_putative, pm.pairs, pm.G, pm.rms_error_px,
+                        pm.model, pm.fundamental,
+                    )  # fmt: skip
                 store.set_build_state(pairs_done=pairs_done + len(batch), **state)
             pairs_done += len(batch)
             batch.clear()

@@ -14,8 +14,10 @@ matched with neither neighbour has an id of its own.
 Each edge of the path keeps the model that verified it (``ImagePath.edge_models``: homography or
 fundamental matrix, chosen by GRIC, see ``two_view_geometry``). When any edge is not a
 homography, the path's local 3D structure is reconstructed (``path_structure``: poses from the
-essential matrices, scale chained along the path, depths of the points); an all-homography
-path has none, and is exactly the planar path.
+essential matrices, scale chained along the path, depths of the points); the matches of each
+edge are then those consistent with its epipolar geometry (a homography edge of a non-planar
+path verified the points of one plane only), and the ids are chained by them. An
+all-homography path has no structure, and is exactly the planar path.
 """
 
 from __future__ import annotations
@@ -26,8 +28,16 @@ from networkx.utils import UnionFind
 
 from vmserv.memory.features import Features, as_grey
 from vmserv.memory.image_path import ImagePath
-from vmserv.memory.matching import PairMatch, match_features, pair_seed, verify_matches
+from vmserv.memory.matching import (
+    MatchSettings,
+    PairMatch,
+    match_descriptors,
+    match_features,
+    pair_seed,
+    verify_matches,
+)
 from vmserv.memory.path_structure import reconstruct_path_structure
+from vmserv.memory.two_view_geometry import fit_fundamental
 from vmserv.memory.visual_memory import NotLocatedError, VisualMemory
 
 
@@ -83,6 +93,24 @@ def _flip(pm: PairMatch) -> PairMatch:
         G = G / np.linalg.norm(G)
     F = None if pm.fundamental is None else pm.fundamental.T.copy()
     return PairMatch(pm.pairs[:, ::-1].copy(), G, pm.num_putative, pm.rms_error_px, pm.model, F)
+
+
+def _epipolar_matches(
+    a: Features, b: Features, verified: np.ndarray, settings: MatchSettings, seed: int
+) -> np.ndarray:
+    """The matches of a path edge for its 3D structure: the descriptor matches consistent with
+    the edge's fundamental matrix, when they outnumber the verified ones (a homography edge of
+    a non-planar path verified only the points of one plane); else the verified matches."""
+    putative = match_descriptors(a.descriptors, b.descriptors, settings.ratio, settings.mutual)
+    if len(putative) <= len(verified):
+        return verified
+    fit = fit_fundamental(
+        a.points[putative[:, 0]], b.points[putative[:, 1]], settings.threshold_px,
+        max_iterations=settings.max_iterations, seed=seed,
+    )  # fmt: skip
+    if fit is None or fit.inliers.sum() <= len(verified):
+        return verified
+    return putative[fit.inliers]
 
 
 def plan_path(
@@ -208,9 +236,17 @@ def plan_path(
                 "model": re.model,
             }
         )
+    nonplanar = any(m != "homography" for m in edge_models)
+    if nonplanar:  # the 3D structure wants every match off the plane too
+        for i in range(len(route) - 1):
+            matches[i] = _epipolar_matches(
+                features_of(route[i]), features_of(route[i + 1]), matches[i], ms,
+                seed=pair_seed(route[i], route[i + 1], 2),
+            )  # fmt: skip
+            per_pair[i]["structure_matches"] = len(matches[i])
     ids = chain_point_ids([len(p) for p in points], matches)
     structure = None
-    if any(m != "homography" for m in edge_models):
+    if nonplanar:
         structure = reconstruct_path_structure(points, ids, matches, memory.camera, names=route)
     images = []
     if include_images:

@@ -1,6 +1,6 @@
 """The memory store: one SQLite database in the memory folder (``MEM/memory.sqlite``).
 
-Tables (schema version 1, see docs/memory.md):
+Tables (schema version 2, see docs/memory.md):
 
 - ``schema_version(version)``: one row; a store of a newer version is refused.
 - ``meta(key, value)``: JSON values: ``camera``, ``feature_settings``, ``match_settings``, and
@@ -11,6 +11,9 @@ Tables (schema version 1, see docs/memory.md):
 - ``pairs(image_a, image_b, num_putative, num_matches, matches, G, rms_error_px)``: every pair
   that was matched (an edge or not, so that a resumed build skips it), with a's name before b's;
   matches (m, 2) int32 point indices (in a, in b), G (3, 3) float64 aGb (p_a ~ aGb p_b) or NULL.
+  Since version 2: ``model`` ('homography' or 'fundamental', the model that verified the pair)
+  and ``fundamental`` (3, 3) float64 aFb (p_a^T aFb p_b = 0), NULL for a homography edge; a
+  version-1 store reads as all homographies (read-only: a build does not resume it).
 - ``failures(source_path, reason)``: images that could not be read, as last reported.
 
 A build writes in WAL mode with ``synchronous=NORMAL`` and foreign keys on, holding the
@@ -33,7 +36,9 @@ from typing import IO, Any, TypeVar
 
 import numpy as np
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+#: Older versions a reader still opens (read-only).
+READABLE_SCHEMA_VERSIONS = (1, 2)
 DB_NAME = "memory.sqlite"
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -60,6 +65,8 @@ CREATE TABLE IF NOT EXISTS pairs (
     matches BLOB NOT NULL,
     G BLOB,
     rms_error_px REAL,
+    model TEXT NOT NULL DEFAULT 'homography',
+    fundamental BLOB,
     PRIMARY KEY (image_a, image_b)
 );
 CREATE INDEX IF NOT EXISTS pairs_b ON pairs(image_b);
@@ -155,6 +162,7 @@ class MemoryStore:
         self.writable = bool(create)
         self._lock: IO[bytes] | None = None
         self.conn: sqlite3.Connection | None = None
+        self.schema_version = SCHEMA_VERSION
         try:
             if self.writable:
                 self._open_for_writing()
@@ -257,10 +265,17 @@ class MemoryStore:
                 f"memory store {self.folder} has schema version {version}, newer than the "
                 f"version {SCHEMA_VERSION} this vmserv reads: upgrade vmserv or rebuild the memory"
             )
-        if version < SCHEMA_VERSION:  # no older versions exist yet
+        if version not in READABLE_SCHEMA_VERSIONS:
             raise StoreVersionError(
                 f"memory store {self.folder} has unknown schema version {version}"
             )
+        if version < SCHEMA_VERSION and self.writable:
+            raise StoreVersionError(
+                f"memory store {self.folder} has schema version {version}: this vmserv reads it "
+                f"but writes version {SCHEMA_VERSION} only; build the memory again into a new "
+                "folder"
+            )
+        self.schema_version = version
         return tables
 
     @property
@@ -475,11 +490,17 @@ class MemoryStore:
         matches: np.ndarray,
         G: np.ndarray | None,
         rms_error_px: float,
+        model: str = "homography",
+        fundamental: np.ndarray | None = None,
     ) -> None:
-        """Insert a matched pair (ids of a and b, a's name first; inside a transaction)."""
+        """Insert a matched pair (ids of a and b, a's name first; inside a transaction), with
+        the model that verified it and, for a fundamental edge, aFb."""
+        if model not in ("homography", "fundamental"):
+            raise ValueError(f"memory store: a pair's model must be homography or fundamental, "
+                             f"got {model!r}")  # fmt: skip
         self.conn.execute(
             "INSERT OR REPLACE INTO pairs(image_a, image_b, num_putative, num_matches, matches, "
-            "G, rms_error_px) VALUES (?, ?, ?, ?, ?, ?, ?)",
+            "G, rms_error_px, model, fundamental) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
             (
                 int(ids[0]),
                 int(ids[1]),
@@ -488,6 +509,8 @@ class MemoryStore:
                 _blob(matches, "int32"),
                 None if G is None else _blob(G, "float64"),
                 None if not np.isfinite(rms_error_px) else float(rms_error_px),
+                model,
+                None if fundamental is None else _blob(fundamental, "float64"),
             ),
         )
 
@@ -512,6 +535,24 @@ class MemoryStore:
             G = None if G is None else np.linalg.inv(G)
             G = None if G is None else G / np.linalg.norm(G)
         return int(row[0]), matches, G
+
+    @_sqlite_errors
+    def pair_model(self, name_a: str, name_b: str) -> tuple[str, np.ndarray | None] | None:
+        """(model, aFb or None) of a matched pair, oriented a to b (a version-1 store:
+        ("homography", None)); None when the pair was not matched."""
+        flip = name_a > name_b
+        a, b = (name_b, name_a) if flip else (name_a, name_b)
+        cols = "p.model, p.fundamental" if self.schema_version >= 2 else "'homography', NULL"
+        row = self.conn.execute(
+            f"SELECT {cols} FROM pairs p "
+            "JOIN images a ON a.image_id = p.image_a JOIN images b ON b.image_id = p.image_b "
+            "WHERE a.name = ? AND b.name = ?",
+            (a, b),
+        ).fetchone()
+        if row is None:
+            return None
+        F = None if row[1] is None else _array(row[1], "float64", 3)
+        return str(row[0]), (None if F is None else (F.T.copy() if flip else F))
 
     @_sqlite_errors
     def edges(self, min_matches: int) -> dict[tuple[str, str], int]:

@@ -15,11 +15,14 @@ GRIC's penalty on the model's dimension chooses the homography there; it chooses
 fundamental matrix only when points off the dominant plane leave residuals the homography
 cannot explain. The degenerate cases of the epipolar geometry, a pure rotation and a baseline
 too short for the points' depths, are those where one homography explains every match: they
-select the homography too. GRIC is evaluated on the matches at least one of the two models
-explains (the union of the two inlier sets): on the others, both models' costs saturate and
-the criterion would reward the larger model for outliers.
+select the homography too. A fundamental matrix must also explain enough matches the homography
+does not (``MIN_OFF_PLANE``, ``OFF_PLANE_FRACTION``): on a planar pair it is degenerate, a family
+of them fits the plane and one of them passes through a few wrong matches. GRIC is evaluated
+on the matches at least one of the two models explains (the union of the two inlier sets): on
+the others, both models' costs saturate and the criterion would reward the larger model for
+outliers.
 
-The noise sigma is measured on the pair itself, from the fundamental matrix's inlier residuals
+The noise sigma is measured on the pair itself, from the homography's inlier residuals
 (``noise_sigma``): a fixed sigma larger than the real noise would hide the parallax of points off
 the plane (their homography residuals would look like noise).
 
@@ -194,26 +197,31 @@ def fit_fundamental(
     return FundamentalFit(F, inl, float(np.sqrt(np.mean(d**2))))
 
 
-#: Median of a 1-dof chi-square: the median squared Sampson error of inliers over sigma^2.
-_CHI2_1_MEDIAN = 0.4549364
+#: Fewest matches off the homography's plane for a fundamental matrix (3 x its 8 points).
+MIN_OFF_PLANE = 24
+
+#: ... and at least this fraction of the fundamental matrix's inliers.
+OFF_PLANE_FRACTION = 0.1
 
 #: The smallest noise sigma the selection assumes, pixels (exact synthetic data has none).
 MIN_SIGMA_PX = 0.1
 
 
-def noise_sigma(sampson_e2_inliers: np.ndarray, threshold_px: float) -> float:
-    """The image noise sigma (pixels) of a pair, from its fundamental matrix's inliers.
+def noise_sigma(homography_e2_inliers: np.ndarray, threshold_px: float) -> float:
+    """The image noise sigma (pixels) of a pair, from its homography's inliers.
 
-    The squared Sampson distance of an inlier is sigma^2 times a 1-dof chi-square, so sigma is
-    sqrt(median / 0.455), robust to the few outliers the threshold lets in; it is kept within
-    [MIN_SIGMA_PX, threshold_px / sqrt(5.99)] (the threshold reads as 2.45 sigma).
+    The squared 4D distance of a correspondence to a homography has two degrees of freedom, so
+    its mean is 2 sigma^2. The homography's inliers are the points of its plane on any scene
+    (points off it are outliers), so this holds for planar and non-planar pairs alike; the mean
+    (not a median) keeps the heavy tail of real detectors' localization errors, which would
+    otherwise pass for parallax. Kept within [MIN_SIGMA_PX, threshold_px / sqrt(5.99)].
     """
-    e2 = np.asarray(sampson_e2_inliers, np.float64)
+    e2 = np.asarray(homography_e2_inliers, np.float64)
     e2 = e2[np.isfinite(e2)]
     top = threshold_px / THRESHOLD_OVER_SIGMA
     if len(e2) == 0:
         return top
-    return float(np.clip(np.sqrt(np.median(e2) / _CHI2_1_MEDIAN), MIN_SIGMA_PX, top))
+    return float(np.clip(np.sqrt(np.mean(e2) / 2.0), MIN_SIGMA_PX, top))
 
 
 @dataclass
@@ -228,12 +236,15 @@ class ModelChoice:
         The two GRIC scores over the matches either model explains (inf for a missing model).
     num_scored : int
         How many matches were scored.
+    num_off_plane : int
+        Inliers of the fundamental matrix that are outliers of the homography.
     """
 
     model: str
     gric_homography: float
     gric_fundamental: float
     num_scored: int
+    num_off_plane: int
 
 
 def select_model(
@@ -243,8 +254,15 @@ def select_model(
     homography_inliers: np.ndarray | None,
     fit: FundamentalFit | None,
     threshold_px: float,
+    min_off_plane: int = MIN_OFF_PLANE,
 ) -> ModelChoice:
     """Choose between a homography p_a ~ G p_b and a fundamental matrix by GRIC.
+
+    The fundamental matrix is chosen when its GRIC is lower and the matches it explains that
+    the homography does not (the points off the homography's plane) number at least
+    ``min_off_plane`` and 10 % of its inliers. On a planar pair the fundamental matrix is
+    degenerate (a family of them fits the plane), so that one of the family also passes
+    through a few wrong matches: this guard keeps such a pair a homography.
 
     Parameters
     ----------
@@ -258,18 +276,25 @@ def select_model(
         The fundamental matrix fitted to the same matches.
     threshold_px : float
         The inlier threshold (it bounds the noise sigma, see ``noise_sigma``).
+    min_off_plane : int
+        Fewest off-plane matches for a fundamental matrix (three times the eight points of its
+        linear estimate, as 12 is three times the homography's four).
     """
     pa, pb = _check_points(pa, pb, "select_model")
     if fit is None:
-        return ModelChoice(HOMOGRAPHY, float("nan"), float("inf"), 0)
+        return ModelChoice(HOMOGRAPHY, float("nan"), float("inf"), 0, 0)
+    h_inl = np.zeros(len(pa), bool) if G is None else np.asarray(homography_inliers, bool)
+    off_plane = int(np.count_nonzero(fit.inliers & ~h_inl))
+    enough = off_plane >= max(min_off_plane, OFF_PLANE_FRACTION * fit.inliers.sum())
     if G is None:
-        return ModelChoice(FUNDAMENTAL, float("inf"), float("nan"), int(fit.inliers.sum()))
-    scored = fit.inliers | np.asarray(homography_inliers, bool)
-    sigma = noise_sigma(sampson_errors(fit.F, pa[fit.inliers], pb[fit.inliers]), threshold_px)
+        model = FUNDAMENTAL if enough else HOMOGRAPHY
+        return ModelChoice(model, float("inf"), float("nan"), int(fit.inliers.sum()), off_plane)
+    scored = fit.inliers | h_inl
+    sigma = noise_sigma(homography_errors(G, pa[h_inl], pb[h_inl]), threshold_px)
     g_h = gric(homography_errors(G, pa[scored], pb[scored]), sigma, HOMOGRAPHY)
     g_f = gric(sampson_errors(fit.F, pa[scored], pb[scored]), sigma, FUNDAMENTAL)
-    model = FUNDAMENTAL if g_f < g_h else HOMOGRAPHY
-    return ModelChoice(model, g_h, g_f, int(scored.sum()))
+    model = FUNDAMENTAL if g_f < g_h and enough else HOMOGRAPHY
+    return ModelChoice(model, g_h, g_f, int(scored.sum()), off_plane)
 
 
 def camera_matrix(camera: dict) -> np.ndarray:
@@ -338,6 +363,54 @@ def rotation_compensated_parallax(R: np.ndarray, xa: np.ndarray, xb: np.ndarray)
     return np.arccos(np.clip(np.sum(ra * rb, axis=1), -1.0, 1.0))
 
 
+def sampson_residuals_essential(
+    R: np.ndarray, t: np.ndarray, xa: np.ndarray, xb: np.ndarray
+) -> np.ndarray:
+    """(n,) signed Sampson residuals (normalized units) of m_b^T [t]x R m_a = 0."""
+    tx = np.array([[0, -t[2], t[1]], [t[2], 0, -t[0]], [-t[1], t[0], 0]])
+    E = tx @ R
+    ha, hb = _homogeneous(xa), _homogeneous(xb)
+    Ea = ha @ E.T
+    Eb = hb @ E
+    num = np.sum(hb * Ea, axis=1)
+    den = np.sqrt(Ea[:, 0] ** 2 + Ea[:, 1] ** 2 + Eb[:, 0] ** 2 + Eb[:, 1] ** 2)
+    return num / np.maximum(den, 1e-15)
+
+
+def refine_relative_pose(
+    R: np.ndarray, t: np.ndarray, xa: np.ndarray, xb: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """bRa, unit bta minimizing the Sampson errors of inlier matches (normalized coordinates
+    m_a, m_b), from an initial pose: scipy's least squares (a robust Cauchy loss whose scale is
+    the residuals' robust standard deviation, 1.4826 MAD, estimated twice) on a
+    rotation increment and two tangent directions of the unit translation. The five-point
+    RANSAC's model is fitted to five points only; this uses them all."""
+    from scipy.optimize import least_squares
+    from scipy.spatial.transform import Rotation
+
+    t0 = np.ravel(t) / np.linalg.norm(t)
+    e1 = np.cross(t0, [1.0, 0.0, 0.0] if abs(t0[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(t0, e1)
+
+    def unpack(q):
+        Rq = R @ Rotation.from_rotvec(q[:3]).as_matrix()
+        tq = t0 + q[3] * e1 + q[4] * e2
+        return Rq, tq / np.linalg.norm(tq)
+
+    def residuals(q):
+        return sampson_residuals_essential(*unpack(q), xa, xb)
+
+    q = np.zeros(5)
+    for _ in range(2):  # the noise scale from the residuals, then again from the refined ones
+        scale = 1.4826 * float(np.median(np.abs(residuals(q)))) + 1e-9
+        sol = least_squares(residuals, q, loss="cauchy", f_scale=scale, method="trf")
+        if not (sol.success and np.all(np.isfinite(sol.x))):
+            break
+        q = sol.x
+    return unpack(q)
+
+
 def relative_pose(
     pa: np.ndarray,
     pb: np.ndarray,
@@ -390,9 +463,12 @@ def relative_pose(
     except cv2.error as exc:
         return RelativePose(nan_pose, none, float("nan"), True, f"no pose from E ({exc})")
     inl = mask_pose.ravel() > 0
+    xa, xb = normalized(pa, K), normalized(pb, K)
+    if inl.sum() >= 5:
+        R, t = refine_relative_pose(R, t.ravel(), xa[inl], xb[inl])
     bMa = np.eye(4)
     bMa[:3, :3] = R
-    bMa[:3, 3] = t.ravel() / np.linalg.norm(t)
+    bMa[:3, 3] = np.ravel(t) / np.linalg.norm(t)
     if inl.sum() < min_inliers:
         return RelativePose(
             bMa, inl, float("nan"), True,
@@ -414,6 +490,9 @@ def relative_pose(
 __all__ = [
     "FUNDAMENTAL",
     "HOMOGRAPHY",
+    "MIN_OFF_PLANE",
+    "MIN_SIGMA_PX",
+    "OFF_PLANE_FRACTION",
     "THRESHOLD_OVER_SIGMA",
     "FundamentalFit",
     "ModelChoice",
@@ -426,6 +505,7 @@ __all__ = [
     "homography_errors",
     "noise_sigma",
     "normalized",
+    "refine_relative_pose",
     "relative_pose",
     "rotation_compensated_parallax",
     "sampson_errors",

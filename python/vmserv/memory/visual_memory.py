@@ -156,7 +156,8 @@ class VisualMemory:
         r = self.store.pair(name_a, name_b)
         if r is None or r[2] is None or len(r[1]) < self.match_settings.min_matches:
             return None
-        return PairMatch(r[1], r[2], r[0])
+        model, F = self.store.pair_model(name_a, name_b)
+        return PairMatch(r[1], r[2], r[0], model=model, fundamental=F)
 
     def check_locate_options(self, k: int, candidates: int) -> None:
         """``ValueError`` naming ``k`` or ``candidates`` when out of range (``k`` at most
