@@ -328,7 +328,8 @@ class RelativePose:
     ----------
     bMa : ndarray
         (4, 4) pose of view a's camera frame in view b's camera frame; its translation is a
-        unit vector (the scale is unknown). Meaningless translation when ``degenerate``.
+        unit vector (the scale is unknown). When ``degenerate`` by too little parallax, the
+        rotation alone (translation zero: no direction can be told).
     inliers : ndarray
         (n,) bool: RANSAC inliers of E that pass the cheirality check (in front of both).
     median_parallax_deg : float
@@ -411,6 +412,29 @@ def refine_relative_pose(
     return unpack(q)
 
 
+def _rotation_only(
+    xa: np.ndarray, xb: np.ndarray, threshold: float, min_parallax_deg: float
+) -> tuple[np.ndarray, float, np.ndarray] | None:
+    """(bRa, median parallax, inliers) when a rotation alone explains the matches (normalized
+    coordinates) within ``min_parallax_deg``; else None. The rotation is the one nearest to a
+    RANSAC homography m_b ~ H m_a (for a pure rotation, H = bRa up to scale): E is undefined
+    there, and its RANSAC would return an arbitrary translation."""
+    try:
+        H, mask = cv2.findHomography(xa, xb, cv2.RANSAC, threshold)
+    except cv2.error:
+        return None
+    if H is None or not np.all(np.isfinite(H)):
+        return None
+    U, _, Vt = np.linalg.svd(H)
+    R = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+    inl = mask.ravel() > 0
+    if inl.sum() < 0.5 * len(xa):
+        return None
+    par = np.degrees(rotation_compensated_parallax(R, xa[inl], xb[inl]))
+    med = float(np.median(par))
+    return (R, med, inl) if med < min_parallax_deg else None
+
+
 def relative_pose(
     pa: np.ndarray,
     pb: np.ndarray,
@@ -450,6 +474,18 @@ def relative_pose(
             nan_pose, none, float("nan"), True, f"too few matches ({n} < {max(5, min_inliers)})"
         )
     cv2.setRNGSeed(int(seed) & 0x7FFFFFFF)
+    xa, xb = normalized(pa, K), normalized(pb, K)
+    rotation = _rotation_only(xa, xb, threshold_px / K[0, 0], min_parallax_deg)
+    if rotation is not None:
+        R_h, med, inl_h = rotation
+        bMa = np.eye(4)
+        bMa[:3, :3] = R_h
+        return RelativePose(
+            bMa, inl_h, med, True,
+            f"too little parallax (median {med:.2f} deg < {min_parallax_deg:g} deg once the "
+            "rotation is compensated): a pure rotation or too short a baseline for a "
+            "translation direction",
+        )  # fmt: skip
     try:
         E, mask = cv2.findEssentialMat(pa, pb, K, cv2.RANSAC, 0.999, float(threshold_px))
     except cv2.error as exc:
@@ -463,7 +499,6 @@ def relative_pose(
     except cv2.error as exc:
         return RelativePose(nan_pose, none, float("nan"), True, f"no pose from E ({exc})")
     inl = mask_pose.ravel() > 0
-    xa, xb = normalized(pa, K), normalized(pb, K)
     if inl.sum() >= 5:
         R, t = refine_relative_pose(R, t.ravel(), xa[inl], xb[inl])
     bMa = np.eye(4)
