@@ -98,6 +98,7 @@ def true_depths(wMc: np.ndarray, pixels: np.ndarray, margin_px: float = 2.0) -> 
     z = _ray_depths(wMc, p)
     for du, dv in ((margin_px, 0), (-margin_px, 0), (0, margin_px), (0, -margin_px)):
         zn = _ray_depths(wMc, p + [du, dv])
-        jump = ~np.isfinite(zn) | (np.abs(zn - z) > 0.05 * z)
+        with np.errstate(invalid="ignore"):
+            jump = ~np.isfinite(zn) | (np.abs(zn - z) > 0.05 * z)
         z = np.where(jump, np.nan, z)
     return np.where(np.isfinite(z), z, np.nan)

@@ -107,3 +107,176 @@ def test_inconsistent_models_and_structure_are_refused():
             reprojection_rms_px=[0.0, 0.0],
             reconstructed=[True, True, True],
         )
+
+
+# --- the reconstruction against the simulator's truth (the room) -----------------------------
+
+import room_views as rv  # noqa: E402
+
+from vmserv.geometry.poses import invert_pose, se3_exp  # noqa: E402
+from vmserv.memory.path_structure import (  # noqa: E402
+    ReconstructionSettings,
+    reconstruct_path_structure,
+)
+from vmserv.memory.planning import chain_point_ids  # noqa: E402
+
+
+def _chain(poses: list[np.ndarray]):
+    """points, ids, epipolar matches of a path through the given views."""
+    feats = [rv.features(M) for M in poses]
+    matches = [rv.epipolar_matches(a, b) for a, b in zip(feats[:-1], feats[1:])]
+    points = [f.points for f in feats]
+    return points, chain_point_ids([len(p) for p in points], matches), matches
+
+
+def _check_against_truth(S: PathStructure, points, wMc: list[np.ndarray], skip=()):
+    """Relative poses within 1 / 2 degrees, depths within 2 % after one scale alignment."""
+    n = len(wMc)
+    true_iM0 = [invert_pose(M) @ wMc[0] for M in wMc]
+    for i in range(n - 1):
+        if i in skip:
+            continue
+        est = S.poses[i + 1] @ invert_pose(S.poses[i])
+        dr, dt = rv.pose_errors_deg(est, true_iM0[i + 1] @ invert_pose(true_iM0[i]))
+        assert dr <= 1.0 and dt <= 2.0, (i, dr, dt)
+    est, true = [], []
+    for i in range(n):
+        z = S.depths[i]
+        zt = rv.true_depths(wMc[i], points[i])
+        ok = np.isfinite(z) & np.isfinite(zt)
+        assert ok.sum() >= 30, i
+        est.append(z[ok])
+        true.append(zt[ok])
+    scale = np.median(np.concatenate(true) / np.concatenate(est))  # the path's global scale
+    for i, (z, zt) in enumerate(zip(est, true)):
+        err = np.abs(scale * z / zt - 1.0)
+        assert np.median(err) < 0.005, i
+        assert np.mean(err <= 0.02) >= 0.95, (i, np.mean(err <= 0.02))
+    # the camera centres, scaled, against the truth (frame 0)
+    for i in range(1, n):
+        c_est = -S.poses[i][:3, :3].T @ S.poses[i][:3, 3] * scale
+        c_true = -true_iM0[i][:3, :3].T @ true_iM0[i][:3, 3]
+        assert np.linalg.norm(c_est - c_true) <= 0.03 * np.linalg.norm(c_true) + 0.01, i
+    return scale
+
+
+def test_structure_along_the_rooms_base_views_matches_the_truth():
+    wMc = list(rv.base_poses())
+    points, ids, matches = _chain(wMc)
+    S = reconstruct_path_structure(points, ids, matches, rv.camera())
+    assert S.status == "ok" and all(S.reconstructed)
+    assert all("essential matrix" in note for note in S.edge_notes)
+    np.testing.assert_allclose(S.poses[0], np.eye(4), atol=1e-12)
+    # the first edge's baseline is the unit of the path
+    assert abs(np.linalg.norm((S.poses[1] @ invert_pose(S.poses[0]))[:3, 3]) - 1.0) < 1e-9
+    assert max(S.reprojection_rms_px) < 1.0
+    _check_against_truth(S, points, wMc)
+    # depths and 3D points agree: Z of iM0 X0 is the point's depth in image i
+    for i in (0, 5, 11):
+        j = int(np.flatnonzero(np.isfinite(S.depths[i]))[0])
+        X0 = S.point_in_frame0(ids[i][j])
+        assert abs((S.poses[i] @ np.append(X0, 1.0))[2] - S.depths[i][j]) < 1e-9
+
+
+def test_an_edge_with_too_little_parallax_is_bridged_by_pnp_and_reported():
+    """A 3 mm step in the middle of a path: its translation direction is undefined, so its far
+    image is placed from the points already reconstructed; the chain goes on."""
+    b = rv.base_poses()
+    wMc = [b[0], b[1], b[1] @ se3_exp(np.array([0.003, 0.0, 0.0, 0.0, 0.0, 0.0])), b[2]]
+    points, ids, matches = _chain(wMc)
+    S = reconstruct_path_structure(points, ids, matches, rv.camera())
+    assert S.status == "ok" and all(S.reconstructed)
+    assert "too little parallax" in S.edge_notes[1] and "PnP" in S.edge_notes[1]
+    assert all(np.all(np.isfinite(M)) for M in S.poses)
+    assert all(np.isfinite(r) for r in S.reprojection_rms_px)
+    _check_against_truth(S, points, wMc, skip=(1,))
+    c1 = -S.poses[1][:3, :3].T @ S.poses[1][:3, 3]
+    c2 = -S.poses[2][:3, :3].T @ S.poses[2][:3, 3]
+    assert np.linalg.norm(c2 - c1) < 0.05  # 3 mm in a path whose unit is 0.28 m
+
+
+def test_a_path_with_no_usable_edge_and_a_broken_chain_give_clear_statuses():
+    b = rv.base_poses()
+    wMc = [b[0], b[0] @ se3_exp(np.array([0.002, 0.001, 0.0, 0.0, 0.0, 0.0]))]
+    S = reconstruct_path_structure(*_chain(wMc), rv.camera(), names=["start", "near"])
+    assert S.status.startswith("no edge of the path gives a relative pose")
+    assert "edge 0 (start - near): too little parallax" in S.status
+    assert not any(S.reconstructed) and not S.ok
+    assert all(np.isnan(d).all() for d in S.depths)
+    # a chain whose second edge keeps 8 matches only: images 0 and 1 stand, image 2 does not
+    points, ids, matches = _chain([b[0], b[1], b[2]])
+    matches[1] = matches[1][:8]
+    ids = chain_point_ids([len(p) for p in points], matches)
+    S = reconstruct_path_structure(points, ids, matches, rv.camera(), names=["a", "b", "c"])
+    assert S.status.startswith("the chain breaks at edge 1 (b - c): no pose from its essential")
+    assert "images 2 to 2 are not reconstructed" in S.status
+    assert S.reconstructed == [True, True, False]
+    assert np.isnan(S.poses[2]).all() and np.isnan(S.depths[2]).all()
+    assert np.isfinite(S.reprojection_rms_px[0]) and np.isnan(S.reprojection_rms_px[1])
+
+
+def test_reconstruction_inputs_are_checked():
+    with pytest.raises(ValueError, match="need N \\+ 1, N \\+ 1 and N"):
+        reconstruct_path_structure([np.zeros((3, 2))] * 2, [np.arange(3)] * 2, [], rv.camera())
+    with pytest.raises(ValueError, match="edge 0's matches index no point"):
+        reconstruct_path_structure(
+            [np.zeros((3, 2))] * 2, [np.arange(3)] * 2, [np.array([[0, 5]])], rv.camera()
+        )
+    with pytest.raises(ValueError, match="min_points must be at least 6"):
+        ReconstructionSettings(min_points=3)
+    with pytest.raises(ValueError, match="threshold_px must be positive"):
+        ReconstructionSettings(threshold_px=float("nan"))
+
+
+@pytest.fixture(scope="module")
+def room_memory(tmp_path_factory):
+    """The memory of the room's twelve base views (every pair matched)."""
+    from vmserv.memory.build import build_memory
+    from vmserv.memory.visual_memory import VisualMemory
+    from vmserv.sim.acquisition import acquire
+
+    root = tmp_path_factory.mktemp("room")
+    acquire(rv.room(), root / "base", progress=False)
+    build_memory(root / "base", root / "mem", pairs="all")
+    return VisualMemory.open(root / "mem")
+
+
+def test_the_planner_records_the_edge_models_and_reconstructs_a_non_planar_path(
+    room_memory, tmp_path
+):
+    """From near base view 11 to near base view 7 through the room: the store's edges carry
+    their model, every edge of the path is a fundamental matrix, the structure matches the
+    truth, and it survives the path's file."""
+    from vmserv.memory.planning import plan_path
+    from vmserv.sim.acquisition import load_poses
+
+    models = {room_memory.store.pair_model(a, b)[0] for a, b in room_memory.store.edges(12)}
+    assert models == {"homography", "fundamental"}
+    b = rv.base_poses()
+    off = np.array([0.03, 0.02, 0.04, 0.01, 0.03, 0.0])
+    start, goal = b[11] @ se3_exp(off), b[7] @ se3_exp(-off)
+    path = plan_path(room_memory, rv.room().render(start), rv.room().render(goal))
+    assert path.num_images >= 4 and not path.is_planar
+    assert path.edge_models == ["fundamental"] * (path.num_images - 1)
+    for i, G in enumerate(path.collineations):  # the planar approximation is a real warp
+        assert abs(np.linalg.det(G)) > 1e-12, i
+    S = path.structure
+    assert S is not None and S.ok, S.status
+    truth = load_poses(room_memory.folder.parent / "base" / "poses.json")
+    wMc = [start] + [truth[n] for n in path.names[1:-1]] + [goal]
+    _check_against_truth(S, path.points, wMc)
+    back = ImagePath.load(path.save(tmp_path / "room_path.npz")).structure
+    for a, c in zip(S.depths, back.depths):
+        np.testing.assert_array_equal(a, c)
+    assert back.status == "ok" and back.edge_notes == S.edge_notes
+
+
+def test_a_planar_path_has_no_structure(small_memory, scene):
+    from vmserv.memory.planning import plan_path
+    from vmserv.memory.visual_memory import VisualMemory
+
+    mem = VisualMemory.open(small_memory)
+    names = mem.names
+    path = plan_path(mem, mem.image(names[0]), mem.image(names[-1]), initial_name="i",
+                     desired_name="d")  # fmt: skip
+    assert path.is_planar and path.structure is None

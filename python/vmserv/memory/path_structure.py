@@ -375,6 +375,83 @@ class _Reconstruction:
             elif not self._good(self.X[k][None], list(zip(Ms, xs)))[0]:
                 del self.X[k]
 
+    def bundle_adjust(self, fixed: int) -> None:
+        """Refine every posed image (but ``fixed``, the gauge) and every point with two views or
+        more by robust least squares on the reprojection errors (scipy's ``least_squares``,
+        Huber loss at 1 px, sparse Jacobian); then drop the points that still reproject beyond
+        ``max_reprojection_px`` in a view."""
+        from scipy.optimize import least_squares
+        from scipy.sparse import lil_matrix
+        from scipy.spatial.transform import Rotation
+
+        posed = [i for i, M in enumerate(self.M) if M is not None]
+        free = [i for i in posed if i != fixed]
+        slot = {i: k for k, i in enumerate(free)}
+        obs_img, obs_pt, obs_x = [], [], []
+        pids = sorted(self.X)
+        pslot = {k: j for j, k in enumerate(pids)}
+        for i in posed:
+            for j, k in enumerate(self.ids[i]):
+                if int(k) in pslot:
+                    obs_img.append(i)
+                    obs_pt.append(pslot[int(k)])
+                    obs_x.append(self.x[i][j])
+        if not free or len(obs_img) < 2 * (6 * len(free) + 3 * len(pids)) // 3:
+            return
+        obs_img, obs_pt, obs_x = np.array(obs_img), np.array(obs_pt), np.array(obs_x)
+        n_cam, n_pt = len(free), len(pids)
+        x0 = np.concatenate(
+            [np.concatenate([Rotation.from_matrix(self.M[i][:3, :3]).as_rotvec(), self.M[i][:3, 3]])
+             for i in free]
+            + [np.array([self.X[k] for k in pids]).ravel()]
+        )  # fmt: skip
+        fixed_R, fixed_t = self.M[fixed][:3, :3], self.M[fixed][:3, 3]
+        cam_of_obs = np.array([slot.get(int(i), -1) for i in obs_img])
+
+        def residuals(q: np.ndarray) -> np.ndarray:
+            cams = q[: 6 * n_cam].reshape(n_cam, 6)
+            X = q[6 * n_cam :].reshape(n_pt, 3)[obs_pt]
+            R = np.empty((len(obs_img), 3, 3))
+            t = np.empty((len(obs_img), 3))
+            own = cam_of_obs >= 0
+            R[own] = Rotation.from_rotvec(cams[cam_of_obs[own], :3]).as_matrix()
+            t[own] = cams[cam_of_obs[own], 3:]
+            R[~own], t[~own] = fixed_R, fixed_t
+            Xc = np.einsum("nij,nj->ni", R, X) + t
+            z = np.where(np.abs(Xc[:, 2]) < 1e-9, 1e-9, Xc[:, 2])
+            return (self.f * (Xc[:, :2] / z[:, None] - obs_x)).ravel()
+
+        J = lil_matrix((2 * len(obs_img), len(x0)), dtype=np.int8)
+        rows = np.arange(len(obs_img))
+        for c in range(6):
+            own = cam_of_obs >= 0
+            J[2 * rows[own], 6 * cam_of_obs[own] + c] = 1
+            J[2 * rows[own] + 1, 6 * cam_of_obs[own] + c] = 1
+        for c in range(3):
+            J[2 * rows, 6 * n_cam + 3 * obs_pt + c] = 1
+            J[2 * rows + 1, 6 * n_cam + 3 * obs_pt + c] = 1
+        sol = least_squares(
+            residuals, x0, jac_sparsity=J, loss="huber", f_scale=1.0, method="trf",
+            x_scale="jac", max_nfev=50,
+        )  # fmt: skip
+        if not np.all(np.isfinite(sol.x)):
+            return
+        cams = sol.x[: 6 * n_cam].reshape(n_cam, 6)
+        for i in free:
+            M = np.eye(4)
+            M[:3, :3] = Rotation.from_rotvec(cams[slot[i], :3]).as_matrix()
+            M[:3, 3] = cams[slot[i], 3:]
+            self.M[i] = M
+        X = sol.x[6 * n_cam :].reshape(n_pt, 3)
+        err = np.linalg.norm(residuals(sol.x).reshape(-1, 2), axis=1)
+        worst = np.zeros(n_pt)
+        np.maximum.at(worst, obs_pt, err)
+        for k, Xk, w in zip(pids, X, worst):
+            if w <= self.s.max_reprojection_px:
+                self.X[k] = Xk
+            else:
+                del self.X[k]
+
 
 def reconstruct_path_structure(
     points: list[np.ndarray],
@@ -395,7 +472,10 @@ def reconstruct_path_structure(
     a baseline) has no usable translation direction: its far image is placed by PnP on the
     points already reconstructed instead; so are the images before the first usable edge.
     Every point is finally triangulated again from all the posed views that see it and kept
-    only if it lies in front of them and reprojects within ``max_reprojection_px``.
+    only if it lies in front of them and reprojects within ``max_reprojection_px``; a bundle
+    adjustment (robust least squares on all the reprojection errors, the seed image fixed)
+    then refines the poses and the points together, and the seed edge's baseline is set back
+    to 1.
 
     Parameters
     ----------
@@ -500,6 +580,14 @@ def reconstruct_path_structure(
         r.M[i] = placed
         notes[i] = f"{rel[i].status}: the pose of image {i} from its reconstructed points (PnP)"
     r.refine_points()
+    r.bundle_adjust(fixed=k)
+    base = np.linalg.norm((r.M[k + 1] @ invert_pose(r.M[k]))[:3, 3])
+    if np.isfinite(base) and base > 0:  # the seed edge's baseline stays the unit
+        for i, M in enumerate(r.M):
+            if M is not None:
+                r.M[i] = M.copy()
+                r.M[i][:3, 3] /= base
+        r.X = {key: X / base for key, X in r.X.items()}
     return _structure_in_frame0(r, status, notes)
 
 
