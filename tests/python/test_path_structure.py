@@ -209,7 +209,7 @@ def test_a_path_with_no_usable_edge_and_a_broken_chain_give_clear_statuses():
     ids = chain_point_ids([len(p) for p in points], matches)
     S = reconstruct_path_structure(points, ids, matches, rv.camera(), names=["a", "b", "c"])
     assert S.status.startswith("the chain breaks at edge 1 (b - c): no pose from its essential")
-    assert "images 2 to 2 are not reconstructed" in S.status
+    assert S.status.endswith("image 2 is not reconstructed")
     assert S.reconstructed == [True, True, False]
     assert np.isnan(S.poses[2]).all() and np.isnan(S.depths[2]).all()
     assert np.isfinite(S.reprojection_rms_px[0]) and np.isnan(S.reprojection_rms_px[1])

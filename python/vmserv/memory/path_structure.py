@@ -559,7 +559,11 @@ def reconstruct_path_structure(
                 status = (
                     f"the chain breaks at {r.edge(i)}: no pose from its essential matrix "
                     f"({why}) and none from the points reconstructed so far ({why_pnp}); "
-                    f"images {i + 1} to {n - 1} are not reconstructed"
+                    + (
+                        f"image {i + 1} is not reconstructed"
+                        if i + 1 == n - 1
+                        else f"images {i + 1} to {n - 1} are not reconstructed"
+                    )
                 )
                 notes[i] = "chain broken"
                 break
