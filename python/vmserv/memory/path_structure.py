@@ -271,7 +271,6 @@ class _Reconstruction:
         n = len(points)
         self.M: list[np.ndarray | None] = [None] * n
         self.X: dict[int, np.ndarray] = {}  # point id -> position in the seed frame
-        self.where = [{int(k): j for j, k in enumerate(ids)} for ids in point_ids]
 
     def edge(self, i: int) -> str:
         return f"edge {i} ({self.names[i]} - {self.names[i + 1]})"
@@ -396,8 +395,8 @@ class _Reconstruction:
                     obs_img.append(i)
                     obs_pt.append(pslot[int(k)])
                     obs_x.append(self.x[i][j])
-        if not free or len(obs_img) < 2 * (6 * len(free) + 3 * len(pids)) // 3:
-            return
+        if not free or 2 * len(obs_img) <= 6 * len(free) + 3 * len(pids):
+            return  # fewer residuals than unknowns
         obs_img, obs_pt, obs_x = np.array(obs_img), np.array(obs_pt), np.array(obs_x)
         n_cam, n_pt = len(free), len(pids)
         x0 = np.concatenate(

@@ -499,6 +499,10 @@ def relative_pose(
     except cv2.error as exc:
         return RelativePose(nan_pose, none, float("nan"), True, f"no pose from E ({exc})")
     inl = mask_pose.ravel() > 0
+    if not (np.all(np.isfinite(R)) and np.isfinite(np.linalg.norm(t)) and np.linalg.norm(t) > 0):
+        return RelativePose(
+            nan_pose, none, float("nan"), True, "no pose from E (a zero translation)"
+        )
     if inl.sum() >= 5:
         R, t = refine_relative_pose(R, t.ravel(), xa[inl], xb[inl])
     bMa = np.eye(4)
