@@ -27,9 +27,9 @@ The noise sigma is measured on the pair itself, from the homography's inlier res
 the plane (their homography residuals would look like noise).
 
 Calibrated two-view poses (``relative_pose``) come from the essential matrix (OpenCV's
-five-point ``findEssentialMat`` in RANSAC, then ``recoverPose`` with its cheirality check), with
-a parallax check that reports a pure rotation or a too-short baseline instead of a meaningless
-translation.
+five-point ``findEssentialMat`` in RANSAC, then ``recoverPose`` with its cheirality check,
+refined on all its inliers by ``refine_relative_pose``), with a parallax check that reports a
+pure rotation or a too-short baseline instead of a meaningless translation.
 """
 
 from __future__ import annotations
