@@ -5,7 +5,7 @@ the simulator's truth.
     python examples/make_nonplanar_figures.py [--out docs/nonplanar]
 
 The truth (the base views' poses, the depth of the surface seen at a pixel by ray casting) comes
-from the tests' helpers (tests/python/room_views.py); the method never reads it.
+from the tests' truth module (tests/python/room_views.py); the method never reads it.
 """
 
 from __future__ import annotations

@@ -174,7 +174,7 @@ def test_the_store_records_each_pairs_model_and_reads_a_version_1_store(tmp_path
         MemoryStore(tmp_path / "m", create=True)
 
 
-def test_pose_truth_helpers_agree_with_the_scene_file():
+def test_the_truth_poses_are_the_scene_files_own():
     """The base poses used as truth are the scene file's own 6-vectors."""
     first = rv.room().acquisition["poses"][0]
     np.testing.assert_allclose(rv.base_poses()[0], pose_from_vector(first), atol=1e-12)
