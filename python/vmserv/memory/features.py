@@ -1,8 +1,16 @@
 """Interest points and their descriptors (Section II.A-B).
 
-Points are Harris corners (the paper's detector: high curvatures of the grey-level surface),
-refined to sub-pixel, in pixel coordinates (u, v) of the image (u along columns, v along rows).
-Each point gets a descriptor, one of:
+Points come from a detector kind (``FeatureSettings.detector``):
+
+- ``"harris"`` (default): Harris corners (the paper's detector: high curvatures of the
+  grey-level surface) at one scale, refined to sub-pixel;
+- ``"dog"``: OpenCV's SIFT detector (extrema of the difference of Gaussians over a scale
+  pyramid), each point with its own scale and orientation, described by SIFT at that scale:
+  matches survive a change of the camera's altitude by 2x either way, where one-scale Harris
+  points do not (:mod:`vmserv.memory.scale_invariant_features`, docs/perception.md).
+
+All points are in pixel coordinates (u, v) of the image (u along columns, v along rows).
+Each Harris point gets a descriptor, one of:
 
 - ``"invariants"``: the local grey-value invariants of Schmid and Mohr (1997), the paper's
   descriptor: rotation-invariant combinations of Gaussian derivatives up to order 3 (the local
@@ -12,7 +20,9 @@ Each point gets a descriptor, one of:
 
 ``docs/memory.md`` gives the measured comparison; SIFT is the default. The descriptor kinds are
 a registry (:func:`register_descriptor`, :func:`descriptor_kinds`): a new kind plugs in there and
-becomes a choice of ``vmserv memory build --descriptor``.
+becomes a choice of ``vmserv memory build --descriptor``; so are the detector kinds
+(:func:`register_detector`, :func:`detector_kinds`, ``vmserv memory build --detector``). Whatever
+the kinds, an image's features are (n, 2) float64 pixels and (n, d) float32 descriptors.
 """
 
 from __future__ import annotations
@@ -23,6 +33,8 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
+from vmserv.memory.scale_invariant_features import dog_sift_features
 
 #: ``describer(grey (H, W) uint8, points (n, 2) pixels (u, v), settings) -> (n, d) float32``
 Describer = Callable[[np.ndarray, np.ndarray, "FeatureSettings"], np.ndarray]
@@ -46,6 +58,40 @@ def descriptor_kinds() -> list[str]:
     return list(_DESCRIBERS)
 
 
+#: ``extractor(grey (H, W) uint8, settings) -> Features``
+Extractor = Callable[[np.ndarray, "FeatureSettings"], "Features"]
+_DETECTORS: dict[str, tuple[Extractor, tuple[str, ...] | None]] = {}
+
+
+def register_detector(
+    kind: str, extractor: Extractor, descriptors: tuple[str, ...] | None = None
+) -> None:
+    """Make ``FeatureSettings(detector=kind)`` extract features with ``extractor``.
+
+    Parameters
+    ----------
+    kind : str
+        The detector's name.
+    extractor : callable
+        ``extractor(grey, settings) -> Features``: points (n, 2) float64 pixels (u, v) and
+        descriptors (n, d) float32.
+    descriptors : tuple of str, optional
+        The descriptor kinds the detector works with (``FeatureSettings.descriptor`` must be
+        one of them); None: any registered descriptor (the extractor then describes its points
+        with :func:`describe`).
+    """
+    if not isinstance(kind, str) or not kind or kind.strip() != kind:
+        raise ValueError(f"detector kind: expected a non-empty name without spaces, got {kind!r}")
+    if not callable(extractor):
+        raise ValueError(f"detector kind {kind!r}: the extractor must be callable")
+    _DETECTORS[kind] = (extractor, None if descriptors is None else tuple(descriptors))
+
+
+def detector_kinds() -> list[str]:
+    """The registered detector kinds, in registration order (the default first)."""
+    return list(_DETECTORS)
+
+
 @dataclass(frozen=True)
 class FeatureSettings:
     """How interest points are detected and described.
@@ -55,7 +101,7 @@ class FeatureSettings:
     descriptor : str
         ``"sift"`` or ``"invariants"``.
     max_points : int
-        Cap on the number of Harris points an image.
+        Cap on the number of points an image (the strongest are kept).
     min_distance_px : float
         Minimum distance between two points, pixels.
     quality : float
@@ -71,6 +117,16 @@ class FeatureSettings:
         Keypoint diameter handed to SIFT.
     invariant_scales : tuple of float
         Gaussian scales sigma (pixels) of the local jet for the invariants.
+    detector : str
+        ``"harris"`` (one scale, the default) or ``"dog"`` (the SIFT detector's scale pyramid,
+        described by ``"sift"`` only).
+    dog_contrast_threshold : float
+        The DoG detector's contrast threshold (OpenCV's ``contrastThreshold``, divided by the
+        number of layers an octave).
+    dog_edge_threshold : float
+        The DoG detector's edge threshold (ratio of principal curvatures).
+    dog_octave_layers : int
+        Scale layers an octave of the DoG pyramid.
     """
 
     descriptor: str = "sift"
@@ -82,6 +138,10 @@ class FeatureSettings:
     border_px: int = 12
     sift_size_px: float = 12.0
     invariant_scales: tuple[float, ...] = (1.5, 2.25, 3.4, 5.1, 7.6)
+    detector: str = "harris"
+    dog_contrast_threshold: float = 0.04
+    dog_edge_threshold: float = 10.0
+    dog_octave_layers: int = 3
 
     def __post_init__(self) -> None:
         if self.descriptor not in _DESCRIBERS:
@@ -89,12 +149,35 @@ class FeatureSettings:
                 f"feature settings: descriptor must be one of {tuple(descriptor_kinds())}, "
                 f"got {self.descriptor!r}"
             )
+        if self.detector not in _DETECTORS:
+            raise ValueError(
+                f"feature settings: detector must be one of {tuple(detector_kinds())}, "
+                f"got {self.detector!r}"
+            )
+        allowed = _DETECTORS[self.detector][1]
+        if allowed is not None and self.descriptor not in allowed:
+            raise ValueError(
+                f"feature settings: the {self.detector!r} detector describes its points with "
+                f"{' or '.join(repr(a) for a in allowed)}, not {self.descriptor!r}"
+            )
         if self.max_points < 1:
             raise ValueError("feature settings: max_points must be at least 1")
+        if not (np.isfinite(self.dog_contrast_threshold) and self.dog_contrast_threshold > 0):
+            raise ValueError("feature settings: dog_contrast_threshold must be positive")
+        if not (np.isfinite(self.dog_edge_threshold) and self.dog_edge_threshold > 1):
+            raise ValueError("feature settings: dog_edge_threshold must be above 1")
+        if not 1 <= int(self.dog_octave_layers) <= 10:
+            raise ValueError("feature settings: dog_octave_layers must lie in 1..10")
 
     def to_dict(self) -> dict:
+        """The settings as stored in a memory; the fields added after the store's first version
+        are left out while at their defaults, so that a store built before them still resumes
+        and reads the same."""
         d = dataclasses.asdict(self)
         d["invariant_scales"] = list(self.invariant_scales)
+        for name in _LATER_FIELDS:
+            if d[name] == _DEFAULTS[name]:
+                del d[name]
         return d
 
     @classmethod
@@ -103,6 +186,10 @@ class FeatureSettings:
         if "invariant_scales" in d:
             d["invariant_scales"] = tuple(float(s) for s in d["invariant_scales"])
         return cls(**d)
+
+
+_LATER_FIELDS = ("detector", "dog_contrast_threshold", "dog_edge_threshold", "dog_octave_layers")
+_DEFAULTS = {f.name: f.default for f in dataclasses.fields(FeatureSettings)}
 
 
 @dataclass
@@ -441,7 +528,7 @@ def describe(image: np.ndarray, points: np.ndarray, settings: FeatureSettings) -
 
 
 def extract_features(image: np.ndarray, settings: FeatureSettings | None = None) -> Features:
-    """Harris points of an image and their descriptors.
+    """Interest points of an image (``settings.detector``) and their descriptors.
 
     Parameters
     ----------
@@ -456,11 +543,34 @@ def extract_features(image: np.ndarray, settings: FeatureSettings | None = None)
     """
     s = settings or FeatureSettings()
     grey = as_grey(image)
+    feats = _DETECTORS[s.detector][0](grey, s)
+    points = np.ascontiguousarray(feats.points, np.float64).reshape(-1, 2)
+    desc = np.ascontiguousarray(feats.descriptors, np.float32)
+    if desc.ndim != 2 or len(desc) != len(points):
+        raise ValueError(
+            f"detector {s.detector!r}: expected one descriptor row a point, got "
+            f"{desc.shape} descriptors for {len(points)} points"
+        )
+    return Features(points=points, descriptors=desc)
+
+
+def _harris_features(grey: np.ndarray, s: FeatureSettings) -> Features:
     pts = detect_harris(grey, s)
     return Features(points=pts, descriptors=describe(grey, pts, s))
 
 
+register_detector("harris", _harris_features)
 register_descriptor("sift", lambda img, pts, s: sift_descriptors(img, pts, s.sift_size_px))
 register_descriptor(
     "invariants", lambda img, pts, s: schmid_mohr_descriptors(img, pts, s.invariant_scales)
 )
+
+
+def _dog_features(grey: np.ndarray, s: FeatureSettings) -> Features:
+    pts, desc = dog_sift_features(
+        grey, s.max_points, s.dog_octave_layers, s.dog_contrast_threshold, s.dog_edge_threshold
+    )
+    return Features(points=pts, descriptors=desc)
+
+
+register_detector("dog", _dog_features, descriptors=("sift",))

@@ -1,8 +1,8 @@
 """Robust pairwise matching and the base graph (Section II.A).
 
 Two images are matched in two stages: descriptor matching (mutual nearest neighbours that also
-pass Lowe's ratio test), then a seeded RANSAC homography (the scene is planar) through the bound
-``vmserv.estimate_homography``, so that only geometrically consistent matches remain.
+pass Lowe's ratio test), then a seeded robust homography (the scene is planar), by
+:mod:`vmserv.memory.homography_estimation`, so that only geometrically consistent matches remain.
 
 The graph has a node per image and an edge where at least ``min_matches`` points match,
 weighted by 1 / #matches. The paper's threshold is 4, the algebraic minimum of a homography;
@@ -20,8 +20,12 @@ import cv2
 import networkx as nx
 import numpy as np
 
-from vmserv._core import estimate_homography, homography_dlt, transfer_errors
 from vmserv.memory.features import Features
+from vmserv.memory.homography_estimation import (
+    ESTIMATORS,
+    HomographySettings,
+    estimate_homography,
+)
 
 
 @dataclass(frozen=True)
@@ -43,6 +47,13 @@ class MatchSettings:
     seed : int
         Base seed; each pair's RANSAC seed is derived from it and the two image names, so that a
         pair's result does not depend on the order or the set of the other images.
+    estimator : str
+        The robust homography estimator: ``"msac"`` (the core's seeded MSAC) or ``"magsac"``
+        (OpenCV's USAC MAGSAC++); see :mod:`vmserv.memory.homography_estimation`.
+    refine : bool
+        Refine the homography to the exact fit (refit on all inliers, Levenberg-Marquardt on the
+        transfer error, inliers re-selected until stable). Off by default: the memories built
+        before it existed, and their paths, stay exactly as they were (docs/perception.md).
     """
 
     ratio: float = 0.8
@@ -51,19 +62,48 @@ class MatchSettings:
     max_iterations: int = 2000
     min_matches: int = 12
     seed: int = 0
+    estimator: str = "msac"
+    refine: bool = False
 
     def __post_init__(self) -> None:
         if self.min_matches < 4:
             raise ValueError("match settings: min_matches must be at least 4")
         if not 0.0 < self.ratio <= 1.0:
             raise ValueError("match settings: ratio must lie in (0, 1]")
+        if self.estimator not in ESTIMATORS:
+            raise ValueError(
+                f"match settings: estimator must be one of {ESTIMATORS}, got {self.estimator!r}"
+            )
+        if not isinstance(self.refine, bool):
+            raise ValueError(f"match settings: refine must be true or false, got {self.refine!r}")
+
+    def homography_settings(self) -> HomographySettings:
+        """The settings of the homography these match settings verify with."""
+        return HomographySettings(
+            threshold_px=self.threshold_px,
+            max_iterations=self.max_iterations,
+            min_inliers=self.min_matches,
+            estimator=self.estimator,
+            refine=self.refine,
+        )
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        """The settings as stored in a memory; the fields added after the store's first version
+        are left out while at their defaults, so that a store built before them still resumes
+        and reads the same."""
+        d = dataclasses.asdict(self)
+        for name in _LATER_FIELDS:
+            if d[name] == _DEFAULTS[name]:
+                del d[name]
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> MatchSettings:
         return cls(**d)
+
+
+_LATER_FIELDS = ("estimator", "refine")
+_DEFAULTS = {f.name: f.default for f in dataclasses.fields(MatchSettings)}
 
 
 @dataclass
@@ -162,50 +202,21 @@ def verify_matches(
     Returns
     -------
     PairMatch
-        With G refined by least squares on the inliers; empty when RANSAC finds fewer than
-        ``settings.min_matches`` inliers.
+        With G from :func:`vmserv.memory.homography_estimation.estimate_homography` (refit by
+        least squares on the inliers, or refined to the exact fit with ``settings.refine``);
+        empty when it finds fewer than ``settings.min_matches`` inliers.
     """
     pairs = np.asarray(pairs, np.int64).reshape(-1, 2)
     n = len(pairs)
     empty = PairMatch(np.zeros((0, 2), np.int64), None, n)
     if n < max(4, settings.min_matches):
         return empty
-    pa = points_a[pairs[:, 0]]
-    pb = points_b[pairs[:, 1]]
-    try:
-        fit = estimate_homography(
-            pb,
-            pa,
-            threshold_px=settings.threshold_px,
-            max_iterations=settings.max_iterations,
-            min_inliers=settings.min_matches,
-            seed=seed,
-        )
-    except ValueError:  # no consensus, or a degenerate sample set
+    fit = estimate_homography(
+        points_a[pairs[:, 0]], points_b[pairs[:, 1]], settings.homography_settings(), seed
+    )
+    if fit is None:
         return empty
-    inl = np.asarray(fit.inliers, bool)
-    G = np.asarray(fit.G, np.float64)
-    try:  # least squares through all inliers, kept only if it does not lose inliers
-        G_ls = np.asarray(homography_dlt(pb[inl], pa[inl]), np.float64)
-        err_ls = transfer_errors(G_ls, pb, pa)
-        if np.count_nonzero(err_ls <= settings.threshold_px) >= inl.sum():
-            G = G_ls
-    except ValueError:
-        pass
-    err = transfer_errors(G, pb, pa)
-    inl = err <= settings.threshold_px
-    if inl.sum() < settings.min_matches or not _is_sane(G):
-        return empty
-    G = G / np.linalg.norm(G)
-    return PairMatch(pairs[inl], G, n, float(np.sqrt(np.mean(err[inl] ** 2))))
-
-
-def _is_sane(G: np.ndarray) -> bool:
-    """Reject non-finite or near-singular homographies."""
-    if not np.all(np.isfinite(G)):
-        return False
-    s = np.linalg.svd(G / np.linalg.norm(G), compute_uv=False)
-    return bool(s[2] > 1e-8 * s[0])
+    return PairMatch(pairs[fit.inliers], fit.G, n, fit.rms_error_px)
 
 
 def match_features(

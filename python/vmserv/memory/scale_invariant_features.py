@@ -1,0 +1,69 @@
+"""Scale-invariant interest points: OpenCV's SIFT detector and descriptor (DoG pyramid).
+
+Lowe's detector finds extrema of the difference of Gaussians across a scale pyramid, each
+point with a scale (the keypoint's size) and a dominant orientation; the SIFT descriptor is
+computed on the patch of that size and orientation. A view from twice as high (or half as high)
+then finds the same points at half (or twice) the size with the same descriptors, which Harris
+points described at one fixed size do not (docs/perception.md has the measurements that chose
+this kind over AKAZE and ORB).
+
+This is OpenCV's implementation (``cv2.SIFT_create``), not code of this package: this module
+only sets it up and shapes its output as the memory stores it.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+__all__ = ["dog_sift_features"]
+
+_DETECTORS: dict[tuple, cv2.SIFT] = {}
+
+
+def _sift(max_points: int, layers: int, contrast: float, edge: float) -> cv2.SIFT:
+    key = (int(max_points), int(layers), float(contrast), float(edge))
+    if key not in _DETECTORS:
+        _DETECTORS[key] = cv2.SIFT_create(
+            nfeatures=key[0], nOctaveLayers=key[1], contrastThreshold=key[2], edgeThreshold=key[3]
+        )
+    return _DETECTORS[key]
+
+
+def dog_sift_features(
+    grey: np.ndarray,
+    max_points: int = 500,
+    octave_layers: int = 3,
+    contrast_threshold: float = 0.04,
+    edge_threshold: float = 10.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """SIFT keypoints (DoG extrema) of a grey image and their SIFT descriptors.
+
+    Parameters
+    ----------
+    grey : ndarray
+        (H, W) uint8 grey image.
+    max_points : int
+        The strongest keypoints kept (by DoG response); a point with two dominant orientations
+        counts twice, as OpenCV counts it.
+    octave_layers, contrast_threshold, edge_threshold :
+        OpenCV's ``nOctaveLayers``, ``contrastThreshold``, ``edgeThreshold``.
+
+    Returns
+    -------
+    points : ndarray
+        (n, 2) float64 pixels (u, v), strongest first.
+    descriptors : ndarray
+        (n, 128) float32, each row of unit norm.
+    """
+    sift = _sift(max_points, octave_layers, contrast_threshold, edge_threshold)
+    kps, desc = sift.detectAndCompute(grey, None)
+    if desc is None or not kps:
+        return np.zeros((0, 2)), np.zeros((0, 128), np.float32)
+    response = np.array([k.response for k in kps])
+    # Strongest first; ties keep OpenCV's order, so that the result is repeatable.
+    order = np.argsort(-response, kind="stable")[:max_points]
+    points = np.array([kps[i].pt for i in order], np.float64).reshape(-1, 2)
+    desc = desc[order].astype(np.float32)
+    desc /= np.maximum(np.linalg.norm(desc, axis=1, keepdims=True), 1e-12)
+    return points, desc
