@@ -1,7 +1,7 @@
 """The ``vmserv`` command line: ``vmserv COMMAND --help`` for each command.
 
 The top of the package: the only place that knows argparse. One module an area of commands
-(``scene``, ``memory``, ``plan``, ``servo``, ``demo``, ``reproduce``), each with
+(``scene``, ``memory``, ``match``, ``plan``, ``servo``, ``demo``, ``reproduce``), each with
 ``register(subparsers)``, which adds its sub-parser and sets ``func`` (called with the parsed
 arguments, returns the exit code). Choices that name a kind (``--robot``, ``--descriptor``) come
 from the registries of the areas below, never from lists written here.
@@ -33,6 +33,7 @@ _log = logging.getLogger("vmserv")
 COMMAND_MODULES: list[str] = [
     "vmserv.cli.scene",
     "vmserv.cli.memory",
+    "vmserv.cli.match",
     "vmserv.cli.plan",
     "vmserv.cli.servo",
     "vmserv.cli.demo",

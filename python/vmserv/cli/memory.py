@@ -8,8 +8,9 @@ from pathlib import Path
 
 from vmserv.cli.arguments import integer
 from vmserv.memory.build import AUTO_SHORTLIST_ABOVE, build_memory
-from vmserv.memory.features import FeatureSettings, descriptor_kinds
+from vmserv.memory.features import FeatureSettings, descriptor_kinds, detector_kinds
 from vmserv.memory.graph_drawing import draw_graph
+from vmserv.memory.homography_estimation import ESTIMATORS
 from vmserv.memory.image_path import ImagePath
 from vmserv.memory.matching import MatchSettings
 from vmserv.memory.retrieval import MAX_VOTE_K
@@ -24,8 +25,12 @@ _DESCRIPTION = (
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
-    fs = FeatureSettings(descriptor=args.descriptor, max_points=args.max_points)
-    ms = MatchSettings(min_matches=args.min_matches)
+    fs = FeatureSettings(
+        detector=args.detector, descriptor=args.descriptor, max_points=args.max_points
+    )
+    ms = MatchSettings(
+        min_matches=args.min_matches, estimator=args.estimator, refine=args.refine_homography
+    )
     rep = build_memory(
         args.dir,
         args.out,
@@ -108,6 +113,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     b.add_argument("dir", help="image folder (as `vmserv scene acquire` writes it)")
     b.add_argument("--out", required=True, help="memory folder to write")
+    b.add_argument(
+        "--detector",
+        choices=detector_kinds(),
+        default=FeatureSettings.detector,
+        help="interest points: harris (one scale, default) or dog (scale-invariant, "
+        "docs/perception.md)",
+    )
     b.add_argument("--descriptor", choices=descriptor_kinds(), default=FeatureSettings.descriptor)
     b.add_argument("--max-points", type=integer(1), default=FeatureSettings.max_points)
     b.add_argument(
@@ -115,6 +127,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=integer(4),
         default=MatchSettings.min_matches,
         help="verified matches for an edge (default %(default)s; the paper: 4)",
+    )
+    b.add_argument(
+        "--estimator",
+        choices=ESTIMATORS,
+        default=MatchSettings.estimator,
+        help="robust homography estimator (default %(default)s)",
+    )
+    b.add_argument(
+        "--refine-homography",
+        action="store_true",
+        help="refine each pair's homography to the exact fit (LM, inliers re-selected)",
     )
     b.add_argument(
         "--pairs",

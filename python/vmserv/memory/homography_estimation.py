@@ -237,12 +237,28 @@ def refine_homography(G: np.ndarray, pb: np.ndarray, pa: np.ndarray) -> np.ndarr
         m = qb @ H.T
         return ((m[:, :2] / m[:, 2:3]) - qa).ravel() * scale
 
+    def jacobian(h: np.ndarray) -> np.ndarray:
+        # d(x', y')/dh of x' = (h1 u + h2 v + h3) / w, y' = (h4 u + h5 v + h6) / w,
+        # w = h7 u + h8 v + 1, (u, v) the conditioned pixel of b.
+        H = np.append(h, 1.0).reshape(3, 3)
+        m = qb @ H.T
+        w = m[:, 2:3]
+        xy = m[:, :2] / w
+        J = np.zeros((len(qb), 2, 8))
+        J[:, 0, 0:3] = qb / w
+        J[:, 1, 3:6] = qb / w
+        J[:, 0, 6:8] = -xy[:, 0:1] * qb[:, :2] / w
+        J[:, 1, 6:8] = -xy[:, 1:2] * qb[:, :2] / w
+        return J.reshape(-1, 8) * scale
+
     h0 = Hn.ravel()[:8]
     r0 = residuals(h0)
     if not np.all(np.isfinite(r0)):
         return G
     try:
-        sol = least_squares(residuals, h0, method="lm", xtol=1e-12, ftol=1e-12, max_nfev=200)
+        sol = least_squares(
+            residuals, h0, jac=jacobian, method="lm", xtol=1e-10, ftol=1e-10, max_nfev=100
+        )
     except ValueError:
         return G
     if not (np.all(np.isfinite(sol.x)) and sol.cost <= 0.5 * float(r0 @ r0)):

@@ -1,0 +1,399 @@
+"""Perception beyond the base's viewpoint: retrieval against altitude and tilt, homography
+accuracy on real photographs, build and locate time. Prints figures; asserts nothing.
+
+Run (about 15 minutes on a shared 2-core machine):
+``nice -n 10 python benchmarks/bench_perception.py --json docs/perception/bench_perception.json
+--plot docs/perception/retrieval_altitude_tilt.png``
+
+1. **Retrieval** on the default scene (``vmserv scene acquire default``: 77 views at 0.8 m):
+   a memory with today's features (Harris + SIFT) and one with DoG/SIFT points
+   (``--detector dog``). Queries: random views over the textured area (coverage >= 0.5), yaw in
+   [-pi, pi], at 0.5x to 2x the base's altitude (no tilt), or at the base's altitude tilted by
+   0 to 30 degrees about a random horizontal axis. A top-1 counts when it really overlaps the
+   query, judged from the simulator's poses only: the ground footprints of the two views share
+   at least half of the smaller one (max of the two overlap fractions >= 0.5).
+2. **Build and locate time** of the two memories (per image, per query), and their ratio.
+3. **Homographies of real photographs**: graf1 -> graf3 of OpenCV's sample data (Debian's
+   opencv-doc, with its ground-truth homography H1to3p.xml), and synthetic perspective views of
+   real photographs (graf1 and three photographs of the default scene, warped by known random
+   homographies, noise sigma 2 grey levels). Mean corner transfer error (the four corners of
+   image a mapped into b, estimated against true), verified matches, time; over 5 seeds.
+   Baseline: OpenCV's SIFT + RANSAC (all SIFT points, ratio 0.75, findHomography RANSAC 3 px).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests" / "python"))
+import planar_views as pv  # noqa: E402
+
+from vmserv.geometry.poses import look_down_pose, pose_from_vector  # noqa: E402
+from vmserv.memory.build import build_memory  # noqa: E402
+from vmserv.memory.features import FeatureSettings, extract_features  # noqa: E402
+from vmserv.memory.matching import MatchSettings, match_descriptors, verify_matches  # noqa: E402
+from vmserv.memory.visual_memory import VisualMemory  # noqa: E402
+from vmserv.sim.scene import Scene  # noqa: E402
+
+OPENCV_DATA = Path("/usr/share/doc/opencv-doc/examples/data")
+BASE_HEIGHT = 0.8
+ALTITUDE_RATIOS = (0.5, 0.6, 0.75, 1.0, 1.33, 1.6, 2.0)
+TILTS_DEG = (0.0, 10.0, 20.0, 30.0)
+KINDS = {
+    "harris": FeatureSettings(),  # today's default
+    "dog": FeatureSettings(detector="dog"),
+}
+
+
+def footprint_overlap(wMq: np.ndarray, wMb: np.ndarray) -> float:
+    """Shared ground footprint over the smaller footprint (simulator truth)."""
+    return max(pv.overlap(None, wMq, wMb), pv.overlap(None, wMb, wMq))
+
+
+def random_queries(scene: Scene, rng, n: int, height: float, tilt_deg: float) -> list:
+    x0, y0, x1, y1 = scene.bounds()
+    out = []
+    while len(out) < n:
+        phi = rng.uniform(0, 2 * np.pi)
+        t = np.radians(tilt_deg)
+        wMq = look_down_pose(
+            rng.uniform(x0, x1),
+            rng.uniform(y0, y1),
+            height,
+            rng.uniform(-np.pi, np.pi),
+            (t * np.cos(phi), t * np.sin(phi)),
+        )
+        if scene.coverage(wMq) >= 0.5:
+            out.append(wMq)
+    return out
+
+
+def retrieval(work: Path, n_queries: int) -> dict:
+    data = work / "base"
+    if not (data / "poses.json").exists():
+        subprocess.run([sys.executable, "-m", "vmserv.cli", "scene", "acquire", "default",
+                        "--out", str(data), "--quiet"], check=True)  # fmt: skip
+    poses = {
+        n: pose_from_vector(v) for n, v in json.loads((data / "poses.json").read_text()).items()
+    }
+    names = sorted(poses)
+    scene = Scene.default()
+    rng = np.random.default_rng(13)
+    conditions = [("altitude", r, random_queries(scene, rng, n_queries, r * BASE_HEIGHT, 0.0))
+                  for r in ALTITUDE_RATIOS]  # fmt: skip
+    conditions += [("tilt", t, random_queries(scene, rng, n_queries, BASE_HEIGHT, t))
+                   for t in TILTS_DEG]  # fmt: skip
+    images = {(c, v): [scene.render(q) for q in qs] for c, v, qs in conditions}
+    result: dict = {"queries_per_condition": n_queries, "kinds": {}}
+    for kind, fs in KINDS.items():
+        mem_dir = work / f"mem_{kind}"
+        t = time.perf_counter()
+        rep = build_memory(data, mem_dir, feature_settings=fs)
+        build_s = time.perf_counter() - t
+        t = time.perf_counter()
+        for name in names[:20]:
+            extract_features(cv2.imread(str(data / "images" / name), cv2.IMREAD_GRAYSCALE), fs)
+        feat_ms = (time.perf_counter() - t) / 20 * 1e3
+        rows = []
+        locate_times = []
+        with VisualMemory.open(mem_dir) as mem:
+            for c, v, qs in conditions:
+                hits = located = 0
+                for wMq, img in zip(qs, images[(c, v)]):
+                    t = time.perf_counter()
+                    loc = mem.locate(img)
+                    locate_times.append(time.perf_counter() - t)
+                    located += loc.located
+                    if loc.located:
+                        hits += footprint_overlap(wMq, poses[loc.best()]) >= 0.5
+                rows.append({"condition": c, "value": v, "located": located / len(qs),
+                             "top1": hits / len(qs)})  # fmt: skip
+                print(f"  {kind:6s} {c:8s} {v:5.2f}: located {100 * located / len(qs):5.1f}%, "
+                      f"top-1 overlapping {100 * hits / len(qs):5.1f}%", flush=True)  # fmt: skip
+        result["kinds"][kind] = {
+            "rows": rows,
+            "images": rep.num_images,
+            "pairs": rep.candidate_pairs,
+            "edges": rep.num_edges,
+            "build_s": build_s,
+            "build_ms_per_image": build_s / rep.num_images * 1e3,
+            "features_ms_per_image": feat_ms,
+            "locate_ms_median": float(np.median(locate_times) * 1e3),
+        }
+    return result
+
+
+# --------------------------------------------------------------------------- real photographs
+
+
+def _transform(H: np.ndarray, p: np.ndarray) -> np.ndarray:
+    q = np.c_[p, np.ones(len(p))] @ H.T
+    return q[:, :2] / q[:, 2:]
+
+
+def corner_error(aGb: np.ndarray | None, bHa_true: np.ndarray, shape_a) -> float:
+    """Mean distance in b between a's four corners mapped by inv(aGb) and by the truth."""
+    if aGb is None:
+        return float("nan")
+    h, w = shape_a
+    c = np.array([[0, 0], [w, 0], [w, h], [0, h]], np.float64)
+    return float(
+        np.mean(np.linalg.norm(_transform(np.linalg.inv(aGb), c) - _transform(bHa_true, c), axis=1))
+    )
+
+
+def real_pairs(rng) -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
+    """(name, image a, image b, bHa with p_b ~ bHa p_a)."""
+    pairs = []
+    graf1 = cv2.imread(str(OPENCV_DATA / "graf1.png"), cv2.IMREAD_GRAYSCALE)
+    if graf1 is not None:
+        graf3 = cv2.imread(str(OPENCV_DATA / "graf3.png"), cv2.IMREAD_GRAYSCALE)
+        fs = cv2.FileStorage(str(OPENCV_DATA / "H1to3p.xml"), cv2.FILE_STORAGE_READ)
+        pairs.append(("graf1->graf3 (real)", graf1, graf3, fs.getNode("H13").mat()))
+        fs.release()
+    else:
+        print(f"  (graf pair skipped: {OPENCV_DATA} absent; apt-get install opencv-doc)")
+    photos = ROOT / "python" / "vmserv" / "data" / "scenes" / "default" / "photos"
+    sources = ([("graf1", graf1)] if graf1 is not None else []) + [
+        (n, cv2.imread(str(photos / f"{n}.png"), cv2.IMREAD_GRAYSCALE))
+        for n in ("astronaut", "brick", "coins")
+    ]
+    for name, img in sources:
+        h, w = img.shape
+        c = np.array([[0, 0], [w, 0], [w, h], [0, h]], np.float32)
+        # A perspective view: corners moved by up to 22% of the size, then a scale of 0.7-1.3.
+        d = rng.uniform(-0.22, 0.22, (4, 2)) * [w, h]
+        s = rng.uniform(0.7, 1.3)
+        H = np.diag([s, s, 1.0]) @ cv2.getPerspectiveTransform(c, (c + d).astype(np.float32))
+        out_w, out_h = int(w * s), int(h * s)
+        b = cv2.warpPerspective(img, H, (out_w, out_h), flags=cv2.INTER_LINEAR, borderValue=128)
+        b = np.clip(b + rng.normal(0, 2.0, b.shape), 0, 255).astype(np.uint8)
+        pairs.append((f"{name} warped (synthetic)", img, b, H))
+    return pairs
+
+
+def opencv_baseline(a, b, seed):
+    cv2.setRNGSeed(seed)
+    sift = cv2.SIFT_create()
+    t = time.perf_counter()
+    ka, da = sift.detectAndCompute(a, None)
+    kb, db = sift.detectAndCompute(b, None)
+    knn = cv2.BFMatcher(cv2.NORM_L2).knnMatch(da, db, k=2)
+    good = [m[0] for m in knn if len(m) == 2 and m[0].distance < 0.75 * m[1].distance]
+    pa = np.float32([ka[g.queryIdx].pt for g in good])
+    pb = np.float32([kb[g.trainIdx].pt for g in good])
+    H, mask = cv2.findHomography(pb, pa, cv2.RANSAC, 3.0)  # aGb
+    return H, int(mask.sum()) if mask is not None else 0, time.perf_counter() - t
+
+
+def pair_methods() -> dict:
+    dog = FeatureSettings(detector="dog", max_points=4000)
+    return {
+        "memory today: Harris 500 + SIFT, MSAC": (FeatureSettings(), MatchSettings()),
+        "Harris 2000 + SIFT, MSAC refined": (
+            FeatureSettings(max_points=2000),
+            MatchSettings(refine=True),
+        ),
+        "DoG 4000, MSAC": (dog, MatchSettings()),
+        "DoG 4000, MSAC refined": (dog, MatchSettings(refine=True)),
+        "DoG 4000, MAGSAC++": (dog, MatchSettings(estimator="magsac")),
+        "DoG 4000, MAGSAC++ refined": (dog, MatchSettings(estimator="magsac", refine=True)),
+        "DoG 500, MSAC refined": (FeatureSettings(detector="dog"), MatchSettings(refine=True)),
+    }
+
+
+def _cv_features(det, binary: bool):
+    def f(img):
+        k, d = det.detectAndCompute(img, None)
+        p = np.array([kk.pt for kk in k], np.float64).reshape(-1, 2)
+        d = np.unpackbits(d, axis=1).astype(np.float32) if binary else d.astype(np.float32)
+        return p, d
+
+    return f
+
+
+def homographies(seeds: int) -> dict:
+    rng = np.random.default_rng(5)
+    pairs = real_pairs(rng)
+    out: dict = {"pairs": [p[0] for p in pairs], "methods": {}}
+    methods = pair_methods()
+    others = {"AKAZE, MSAC refined": _cv_features(cv2.AKAZE_create(), True),
+              "ORB 4000, MSAC refined": _cv_features(cv2.ORB_create(nfeatures=4000), True)}  # fmt: skip
+    for pname, a, b, bHa in pairs:
+        print(f"  {pname}: {a.shape[1]}x{a.shape[0]} -> {b.shape[1]}x{b.shape[0]}", flush=True)
+        res = {}
+        errs, inl, tm = [], [], []
+        for seed in range(seeds):
+            H, n, dt = opencv_baseline(a, b, seed)
+            errs.append(corner_error(H, bHa, a.shape))
+            inl.append(n)
+            tm.append(dt)
+        res["OpenCV SIFT + RANSAC (baseline)"] = (errs, inl, tm)
+        feats = {}
+        for mname, (fs, ms) in methods.items():
+            key = repr(fs)
+            t = time.perf_counter()
+            if key not in feats:
+                feats[key] = (extract_features(a, fs), extract_features(b, fs))
+            fa, fb = feats[key]
+            putative = match_descriptors(fa.descriptors, fb.descriptors, ms.ratio, ms.mutual)
+            t_feat = time.perf_counter() - t
+            errs, inl, tm = [], [], []
+            for seed in range(seeds):
+                t = time.perf_counter()
+                pm = verify_matches(fa.points, fb.points, putative, ms, seed)
+                tm.append(time.perf_counter() - t + t_feat)
+                errs.append(corner_error(pm.G, bHa, a.shape))
+                inl.append(pm.num_matches)
+            res[mname] = (errs, inl, tm)
+        for mname, f in others.items():
+            t = time.perf_counter()
+            (pa, da), (pb, db) = f(a), f(b)
+            putative = match_descriptors(da, db, 0.8, True)
+            t_feat = time.perf_counter() - t
+            errs, inl, tm = [], [], []
+            for seed in range(seeds):
+                t = time.perf_counter()
+                pm = verify_matches(pa, pb, putative, MatchSettings(refine=True), seed)
+                tm.append(time.perf_counter() - t + t_feat)
+                errs.append(corner_error(pm.G, bHa, a.shape))
+                inl.append(pm.num_matches)
+            res[mname] = (errs, inl, tm)
+        for mname, (errs, inl, tm) in res.items():
+            e = np.array(errs)
+            row = out["methods"].setdefault(mname, {})
+            row[pname] = {
+                "corner_error_px_mean": float(np.nanmean(e)) if np.any(np.isfinite(e)) else None,
+                "corner_error_px_max": float(np.nanmax(e)) if np.any(np.isfinite(e)) else None,
+                "failures": int(np.sum(~np.isfinite(e))),
+                "inliers_median": float(np.median(inl)),
+                "time_ms_median": float(np.median(tm) * 1e3),
+            }
+            print(f"    {mname:40s} corner {row[pname]['corner_error_px_mean'] or float('nan'):7.2f} px "
+                  f"(max {row[pname]['corner_error_px_max'] or float('nan'):6.2f}, "
+                  f"{row[pname]['failures']} failed) | {np.median(inl):5.0f} inliers | "
+                  f"{np.median(tm) * 1e3:6.0f} ms", flush=True)  # fmt: skip
+    return out
+
+
+def estimator_time(seeds: int) -> dict:
+    """Verification alone (no features): the two estimators, plain and refined, on matched
+    points with known truth: 400 matches of a random plane homography, 0.5 px noise, 40%
+    outliers."""
+    rng = np.random.default_rng(3)
+    out = {}
+    for est in ("msac", "magsac"):
+        for refine in (False, True):
+            errs, times, inl = [], [], []
+            for seed in range(seeds * 4):
+                pb = rng.uniform(0, [640, 480], (400, 2))
+                c = np.array([[0, 0], [640, 0], [640, 480], [0, 480]], np.float32)
+                G = cv2.getPerspectiveTransform(
+                    c, (c + rng.uniform(-90, 90, (4, 2))).astype(np.float32)
+                )
+                pa = _transform(G, pb) + rng.normal(0, 0.5, (400, 2))
+                bad = rng.random(400) < 0.4
+                pa[bad] = rng.uniform(0, [640, 480], (bad.sum(), 2))
+                idx = np.arange(400)
+                ms = MatchSettings(estimator=est, refine=refine)
+                t = time.perf_counter()
+                pm = verify_matches(pa, pb, np.c_[idx, idx], ms, seed)
+                times.append(time.perf_counter() - t)
+                errs.append(corner_error(pm.G, np.linalg.inv(G), (480, 640)))
+                found = np.zeros(400, bool)
+                found[pm.pairs[:, 0]] = True
+                inl.append((np.sum(found & ~bad), np.sum(found & bad)))
+            name = f"{est}{' refined' if refine else ''}"
+            out[name] = {
+                "corner_error_px_mean": float(np.nanmean(errs)),
+                "true_inliers_kept_median": float(np.median([i[0] for i in inl])),
+                "outliers_kept_median": float(np.median([i[1] for i in inl])),
+                "time_ms_median": float(np.median(times) * 1e3),
+            }
+            print(f"  {name:16s} corner {out[name]['corner_error_px_mean']:.3f} px | "
+                  f"true inliers kept {out[name]['true_inliers_kept_median']:.0f} of ~240, "
+                  f"outliers kept {out[name]['outliers_kept_median']:.0f} | "
+                  f"{out[name]['time_ms_median']:.2f} ms", flush=True)  # fmt: skip
+    return out
+
+
+def plot(result: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
+    labels = {"harris": "Harris + SIFT (today's default)", "dog": "DoG/SIFT (--detector dog)"}
+    for kind, r in result["kinds"].items():
+        for ax, cond in zip(axes, ("altitude", "tilt")):
+            rows = [x for x in r["rows"] if x["condition"] == cond]
+            ax.plot([x["value"] for x in rows], [100 * x["top1"] for x in rows], "o-",
+                    label=labels.get(kind, kind))  # fmt: skip
+    axes[0].set_xscale("log", base=2)
+    axes[0].set_xticks(ALTITUDE_RATIOS, [f"{r:g}x" for r in ALTITUDE_RATIOS])
+    axes[0].set_xlabel("query altitude / base altitude (0.8 m)")
+    axes[1].set_xlabel("camera tilt (degrees), at the base's altitude")
+    axes[0].set_ylabel("top-1 overlapping the query (%)")
+    for ax in axes:
+        ax.axhline(95, color="grey", lw=0.8, ls="--")
+        ax.set_ylim(0, 102)
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="lower center")
+    n = result["queries_per_condition"]
+    fig.suptitle(f"Retrieval on the default scene ({n} random queries a point)")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    print(f"wrote {path}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--queries", type=int, default=30, help="queries a condition")
+    ap.add_argument("--seeds", type=int, default=5, help="seeds a homography pair")
+    ap.add_argument("--sections", default="retrieval,homographies,estimators")
+    ap.add_argument("--work", default=None, help="work folder (base and memories)")
+    ap.add_argument("--json", default=None, help="write the figures as JSON")
+    ap.add_argument("--plot", default=None, help="write the retrieval plot (PNG)")
+    args = ap.parse_args()
+    work = Path(args.work or tempfile.mkdtemp(prefix="vmserv-bench-perception-"))
+    sections = args.sections.split(",")
+    out: dict = {}
+    if "estimators" in sections:
+        print("estimators (verification only, synthetic matches):")
+        out["estimators"] = estimator_time(args.seeds)
+    if "homographies" in sections:
+        print("homographies of real photographs:")
+        out["homographies"] = homographies(args.seeds)
+    if "retrieval" in sections:
+        print("retrieval on the default scene:")
+        out["retrieval"] = retrieval(work, args.queries)
+        r = out["retrieval"]["kinds"]
+        for kind, k in r.items():
+            print(f"  {kind}: build {k['build_s']:.1f} s ({k['build_ms_per_image']:.0f} ms an image, "
+                  f"features {k['features_ms_per_image']:.0f} ms), {k['edges']} edges, "
+                  f"locate {k['locate_ms_median']:.0f} ms (median)")  # fmt: skip
+        if "harris" in r and "dog" in r:
+            print(f"  ratios dog / harris: build {r['dog']['build_s'] / r['harris']['build_s']:.2f}x, "
+                  f"locate {r['dog']['locate_ms_median'] / r['harris']['locate_ms_median']:.2f}x")  # fmt: skip
+        if args.plot:
+            plot(out["retrieval"], Path(args.plot))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(out, indent=1))
+        print(f"wrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()
