@@ -1,0 +1,87 @@
+"""The DoG/SIFT detector kind: matches survive a 2x change of altitude either way (checked
+against the simulator's true homography), plugs into the registry, and leaves today's default
+settings, hence the stores built with them, as they were."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from planar_views import default_scene, down_pose, image_from_plane
+
+from vmserv.memory.features import (
+    FeatureSettings,
+    descriptor_kinds,
+    detector_kinds,
+    extract_features,
+    register_detector,
+)
+from vmserv.memory.matching import MatchSettings, match_features
+
+DOG = FeatureSettings(detector="dog")
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return default_scene()
+
+
+def _corner_error(aGb: np.ndarray, wMa: np.ndarray, wMb: np.ndarray) -> float:
+    """Mean distance in a between b's four corners mapped by aGb and by the true homography."""
+    true = image_from_plane(wMa) @ np.linalg.inv(image_from_plane(wMb))
+    c = np.array([[0, 0, 1], [640, 0, 1], [640, 480, 1], [0, 480, 1]], np.float64).T
+    p, q = aGb @ c, true @ c
+    return float(np.mean(np.linalg.norm(p[:2] / p[2] - q[:2] / q[2], axis=0)))
+
+
+@pytest.mark.parametrize("height", [0.4, 1.6])
+def test_dog_matches_views_at_half_and_twice_the_altitude(scene, height):
+    wMa = down_pose(0.1, 0.05, 0.8, 0.3)
+    wMb = down_pose(0.12, 0.0, height, -0.4)
+    a, b = scene.render(wMa, seed=1), scene.render(wMb, seed=2)
+    new = match_features(extract_features(a, DOG), extract_features(b, DOG), MatchSettings(), 3)
+    assert new.G is not None and new.num_matches >= 25  # twice the edge minimum
+    assert _corner_error(new.G, wMa, wMb) < 3.0
+    # Harris points described at one size (today's default) do not survive the change.
+    old = match_features(extract_features(a), extract_features(b), MatchSettings(), 3)
+    assert old.num_matches < new.num_matches / 3
+
+
+def test_dog_features_have_the_store_layout_and_honour_the_cap(scene):
+    img = scene.render(down_pose(0.0, 0.0), seed=4)
+    f = extract_features(img, FeatureSettings(detector="dog", max_points=150))
+    assert 100 <= len(f) <= 150
+    assert f.points.dtype == np.float64 and f.points.shape == (len(f), 2)
+    assert f.descriptors.dtype == np.float32 and f.descriptors.shape == (len(f), 128)
+    assert np.allclose(np.linalg.norm(f.descriptors, axis=1), 1.0, atol=1e-5)
+    again = extract_features(img, FeatureSettings(detector="dog", max_points=150))
+    assert np.array_equal(f.points, again.points)  # repeatable
+
+
+def test_registry_and_settings_checks():
+    assert detector_kinds()[:2] == ["harris", "dog"]
+    assert "sift" in descriptor_kinds()
+    with pytest.raises(ValueError, match="detector must be one of"):
+        FeatureSettings(detector="fast")
+    with pytest.raises(ValueError, match="'dog' detector describes its points with 'sift'"):
+        FeatureSettings(detector="dog", descriptor="invariants")
+    with pytest.raises(ValueError, match="dog_contrast_threshold"):
+        FeatureSettings(detector="dog", dog_contrast_threshold=-1.0)
+    with pytest.raises(ValueError, match="detector kind"):
+        register_detector("", lambda g, s: None)
+
+
+def test_default_settings_are_stored_as_before_and_read_back():
+    # A store written before the detector existed holds exactly these keys: it still resumes.
+    d = FeatureSettings().to_dict()
+    assert sorted(d) == sorted(
+        ["descriptor", "max_points", "min_distance_px", "quality", "harris_k", "block_size",
+         "border_px", "sift_size_px", "invariant_scales"]
+    )  # fmt: skip
+    assert FeatureSettings.from_dict(d) == FeatureSettings()
+    dog = FeatureSettings(detector="dog", max_points=800)
+    assert FeatureSettings.from_dict(dog.to_dict()) == dog
+    assert sorted(MatchSettings().to_dict()) == sorted(
+        ["ratio", "mutual", "threshold_px", "max_iterations", "min_matches", "seed"]
+    )
+    refined = MatchSettings(refine=True, estimator="magsac")
+    assert MatchSettings.from_dict(refined.to_dict()) == refined
