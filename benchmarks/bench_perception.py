@@ -227,8 +227,10 @@ def homographies(seeds: int) -> dict:
     pairs = real_pairs(rng)
     out: dict = {"pairs": [p[0] for p in pairs], "methods": {}}
     methods = pair_methods()
-    others = {"AKAZE, MSAC refined": _cv_features(cv2.AKAZE_create(), True),
-              "ORB 4000, MSAC refined": _cv_features(cv2.ORB_create(nfeatures=4000), True)}  # fmt: skip
+    others = {
+        "AKAZE, MSAC refined": _cv_features(cv2.AKAZE_create(), True),
+        "ORB 4000, MSAC refined": _cv_features(cv2.ORB_create(nfeatures=4000), True),
+    }
     for pname, a, b, bHa in pairs:
         print(f"  {pname}: {a.shape[1]}x{a.shape[0]} -> {b.shape[1]}x{b.shape[0]}", flush=True)
         res = {}
@@ -242,12 +244,14 @@ def homographies(seeds: int) -> dict:
         feats = {}
         for mname, (fs, ms) in methods.items():
             key = repr(fs)
-            t = time.perf_counter()
-            if key not in feats:
+            if key not in feats:  # each method is charged its features' time, computed once
+                t = time.perf_counter()
                 feats[key] = (extract_features(a, fs), extract_features(b, fs))
-            fa, fb = feats[key]
+                feats[key] += (time.perf_counter() - t,)
+            fa, fb, t_extract = feats[key]
+            t = time.perf_counter()
             putative = match_descriptors(fa.descriptors, fb.descriptors, ms.ratio, ms.mutual)
-            t_feat = time.perf_counter() - t
+            t_feat = time.perf_counter() - t + t_extract
             errs, inl, tm = [], [], []
             for seed in range(seeds):
                 t = time.perf_counter()
@@ -279,8 +283,9 @@ def homographies(seeds: int) -> dict:
                 "inliers_median": float(np.median(inl)),
                 "time_ms_median": float(np.median(tm) * 1e3),
             }
-            print(f"    {mname:40s} corner {row[pname]['corner_error_px_mean'] or float('nan'):7.2f} px "
-                  f"(max {row[pname]['corner_error_px_max'] or float('nan'):6.2f}, "
+            mean = row[pname]["corner_error_px_mean"] or float("nan")
+            worst = row[pname]["corner_error_px_max"] or float("nan")
+            print(f"    {mname:40s} corner {mean:7.2f} px (max {worst:6.2f}, "
                   f"{row[pname]['failures']} failed) | {np.median(inl):5.0f} inliers | "
                   f"{np.median(tm) * 1e3:6.0f} ms", flush=True)  # fmt: skip
     return out
@@ -381,12 +386,13 @@ def main() -> None:
         out["retrieval"] = retrieval(work, args.queries)
         r = out["retrieval"]["kinds"]
         for kind, k in r.items():
-            print(f"  {kind}: build {k['build_s']:.1f} s ({k['build_ms_per_image']:.0f} ms an image, "
-                  f"features {k['features_ms_per_image']:.0f} ms), {k['edges']} edges, "
+            print(f"  {kind}: build {k['build_s']:.1f} s ({k['build_ms_per_image']:.0f} ms an "
+                  f"image, features {k['features_ms_per_image']:.0f} ms), {k['edges']} edges, "
                   f"locate {k['locate_ms_median']:.0f} ms (median)")  # fmt: skip
         if "harris" in r and "dog" in r:
-            print(f"  ratios dog / harris: build {r['dog']['build_s'] / r['harris']['build_s']:.2f}x, "
-                  f"locate {r['dog']['locate_ms_median'] / r['harris']['locate_ms_median']:.2f}x")  # fmt: skip
+            build = r["dog"]["build_s"] / r["harris"]["build_s"]
+            locate = r["dog"]["locate_ms_median"] / r["harris"]["locate_ms_median"]
+            print(f"  ratios dog / harris: build {build:.2f}x, locate {locate:.2f}x")
         if args.plot:
             plot(out["retrieval"], Path(args.plot))
     if args.json:

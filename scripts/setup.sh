@@ -9,8 +9,10 @@ py=${VMSERV_PYTHON:-python3}
 "$py" -c 'import sys; sys.exit(sys.version_info < (3, 11))' || {
   echo "[setup] error: $py is older than Python 3.11 (set VMSERV_PYTHON to a newer interpreter)" >&2; exit 1; }
 
-# 1. System packages: ViSP 3.5/3.6 (pulls OpenCV and Eigen), GoogleTest, clang-format.
-apt_pkgs=(libvisp-dev libgtest-dev clang-format)
+# 1. System packages: ViSP 3.5/3.6 (pulls OpenCV and Eigen), GoogleTest, clang-format, and
+#    OpenCV's sample data (opencv-doc: a real image pair with its ground-truth homography, for
+#    the tests and benchmarks of docs/perception.md).
+apt_pkgs=(libvisp-dev libgtest-dev clang-format opencv-doc)
 missing=()
 for p in "${apt_pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
