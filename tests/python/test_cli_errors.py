@@ -86,6 +86,15 @@ CASES: list[tuple[str, ...]] = [
     ("memory locate {mem} {file}", "image: cannot read {file} as an image"),
     ("memory locate {none} {img}", "memory store not found: {none}"),
     ("memory locate {tmp} {img}", "not a memory store (no memory.sqlite): {tmp}"),
+    # match
+    ("match {img}", "the following arguments are required: b"),
+    ("match {img} {none}.png", "image B: file not found: {none}.png"),
+    ("match {file} {img}", "image A: cannot read {file} as an image"),
+    ("match {img} {img} --threshold 0", "argument --threshold: "),
+    ("match {img} {img} --max-points 0", "argument --max-points: "),
+    ("match {img} {img} --detector fast", "argument --detector: invalid choice: 'fast'"),
+    ("match {img} {img} --draw {tmp}/m.xyz", "--draw: {tmp}/m.xyz: .xyz is not"),
+    ("match {img} {img} --camera {none}.json", "camera intrinsics file not found: {none}.json"),
     # memory show
     ("memory show {mem}", "the following arguments are required: --out"),
     ("memory show {mem} --out {tmp}/g.png --path {none}.npz", "{none}.npz"),
