@@ -85,3 +85,31 @@ def test_default_settings_are_stored_as_before_and_read_back():
     )
     refined = MatchSettings(refine=True, estimator="magsac")
     assert MatchSettings.from_dict(refined.to_dict()) == refined
+
+
+def test_a_dog_memory_builds_stores_and_locates_a_view_from_half_the_altitude(small_base, tmp_path):
+    from planar_views import overlap
+
+    from vmserv.geometry.poses import pose_from_vector
+    from vmserv.memory.build import build_memory
+    from vmserv.memory.visual_memory import VisualMemory
+
+    fs = FeatureSettings(detector="dog", max_points=300)
+    rep = build_memory(small_base, tmp_path / "mem", feature_settings=fs)
+    assert rep.num_images == 8 and rep.num_edges >= 7
+    wMq = down_pose(0.05, -0.1, 0.4, 1.0)
+    poses = {n: pose_from_vector(v) for n, v in _poses(small_base).items()}
+    with VisualMemory.open(tmp_path / "mem") as mem:
+        assert mem.feature_settings == fs  # read back from the store
+        pts, desc = mem.store.features(mem.names[0])
+        assert pts.dtype == np.float64 and desc.dtype == np.float32 and desc.shape[1] == 128
+        loc = mem.locate(default_scene().render(wMq, seed=9))
+    assert loc.located
+    # The best view really overlaps the query (simulator truth: it sees most of its footprint).
+    assert overlap(None, wMq, poses[loc.best()]) >= 0.5
+
+
+def _poses(base) -> dict:
+    import json
+
+    return json.loads((base / "poses.json").read_text())
