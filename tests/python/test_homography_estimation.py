@@ -143,7 +143,7 @@ def test_real_pair_corner_error_against_ground_truth_and_opencv():
 
     feats = FeatureSettings(detector="dog", max_points=4000)
     fa, fb = extract_features(a, feats), extract_features(b, feats)
-    ours = match_features(fa, fb, MatchSettings(refine=True), seed=0)
+    ours = [match_features(fa, fb, MatchSettings(refine=True), seed=seed) for seed in range(4)]
     # OpenCV's own pipeline: SIFT, ratio 0.75, RANSAC 3 px.
     cv2.setRNGSeed(0)
     sift = cv2.SIFT_create()
@@ -154,6 +154,7 @@ def test_real_pair_corner_error_against_ground_truth_and_opencv():
     pa = np.float32([ka[m.queryIdx].pt for m in good])
     pb = np.float32([kb[m.trainIdx].pt for m in good])
     G_cv, _ = cv2.findHomography(pb, pa, cv2.RANSAC, 3.0)
-    assert ours.num_matches >= 200
-    assert error(ours.G) <= 1.5
-    assert error(ours.G) <= error(G_cv)
+    mean = np.mean([error(m.G) for m in ours])
+    assert min(m.num_matches for m in ours) >= 200
+    assert mean <= 1.5
+    assert mean <= error(G_cv)

@@ -51,6 +51,8 @@ __all__ = [
 
 #: The robust estimators, the first the default.
 ESTIMATORS: tuple[str, ...] = ("msac", "magsac")
+#: With ``refine``: the robust runs of lowest MSAC cost that are refined.
+_REFINED_RUNS = 2
 
 
 @dataclass(frozen=True)
@@ -75,9 +77,9 @@ class HomographySettings:
     confidence : float
         The robust estimator's confidence, in (0, 1).
     hypotheses : int
-        With ``refine``: robust runs (seeds derived from the seed), each refined; the one of
-        lowest MSAC cost is kept (one run can stop in a model that leaves out a band of true
-        matches; docs/perception.md).
+        With ``refine``: robust runs (seeds derived from the seed); the two of lowest MSAC cost
+        are refined and the refined model of lowest cost is kept (one run can stop in a model
+        that fits only part of the true matches; docs/perception.md).
     """
 
     threshold_px: float = 2.5
@@ -87,7 +89,7 @@ class HomographySettings:
     refine: bool = False
     max_refinements: int = 10
     confidence: float = 0.999
-    hypotheses: int = 3
+    hypotheses: int = 8
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.threshold_px) and self.threshold_px > 0):
@@ -362,17 +364,20 @@ def estimate_homography(
     robust = _robust_msac if s.estimator == "msac" else _robust_magsac
     rounds = 0
     if s.refine:
-        best = None
+        # Robust runs from derived seeds, ranked by their MSAC cost; the cheapest few refined.
+        runs = []
         for k in range(s.hypotheses):
             found = robust(pb, pa, s, (seed + k * 0x9E3779B1) & 0xFFFFFFFF)
-            if found is None or not _is_sane(found[0]):
-                continue
-            G_k, rounds_k = _exact_fit(found[0], pb, pa, s)
+            if found is not None and _is_sane(found[0]):
+                runs.append((_msac_cost(found[0], pb, pa, s.threshold_px), k, found[0]))
+        if not runs:
+            return None
+        best = None
+        for _, _, G_k in sorted(runs, key=lambda r: (r[0], r[1]))[:_REFINED_RUNS]:
+            G_k, rounds_k = _exact_fit(G_k, pb, pa, s)
             cost = _msac_cost(G_k, pb, pa, s.threshold_px)
             if best is None or cost < best[0]:
                 best = (cost, G_k, rounds_k)
-        if best is None:
-            return None
         G, rounds = best[1], best[2]
     else:  # least squares through all inliers, kept only if it does not lose inliers
         found = robust(pb, pa, s, seed)
