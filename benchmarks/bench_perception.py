@@ -1,7 +1,7 @@
 """Perception beyond the base's viewpoint: retrieval against altitude and tilt, homography
 accuracy on real photographs, build and locate time. Prints figures; asserts nothing.
 
-Run (about 15 minutes on a shared 2-core machine):
+Run (about 30 minutes on a shared 2-core machine; ``--sections`` picks some):
 ``nice -n 10 python benchmarks/bench_perception.py --json docs/perception/bench_perception.json
 --plot docs/perception/retrieval_altitude_tilt.png``
 
@@ -12,7 +12,9 @@ Run (about 15 minutes on a shared 2-core machine):
    0 to 30 degrees about a random horizontal axis. A top-1 counts when it really overlaps the
    query, judged from the simulator's poses only: the ground footprints of the two views share
    at least half of the smaller one (max of the two overlap fractions >= 0.5).
-2. **Build and locate time** of the two memories (per image, per query), and their ratio.
+2. **Build and locate time** of the two kinds, interleaved on the same 40 base images (CPU
+   time of the process; the minimum of two builds each; locate: each query in both memories in
+   turn, medians), and their ratio.
 3. **Homographies of real photographs**: graf1 -> graf3 of OpenCV's sample data (Debian's
    opencv-doc, with its ground-truth homography H1to3p.xml), and synthetic perspective views of
    real photographs (graf1 and three photographs of the default scene, warped by known random
@@ -131,6 +133,70 @@ def retrieval(work: Path, n_queries: int) -> dict:
             "locate_ms_median": float(np.median(locate_times) * 1e3),
         }
     return result
+
+
+def timing(work: Path, n_images: int, repeats: int, n_queries: int) -> dict:
+    """Build and locate time of the two kinds, interleaved (harris, dog, harris, dog, ...) on
+    the same images. CPU time of this process (``time.process_time``, all its threads) is the
+    figure compared: on a machine shared with other jobs the wall time of one run varies by 2x
+    from minute to minute, its CPU time by a few percent. Builds: the minimum of the repeats;
+    locate: each query located in both memories in turn, medians."""
+    import shutil
+
+    data = work / "base"
+    sub = work / f"timing_base_{n_images}"
+    if not sub.exists():
+        (sub / "images").mkdir(parents=True)
+        shutil.copy(data / "camera.json", sub / "camera.json")
+        for name in sorted(p.name for p in (data / "images").iterdir())[:n_images]:
+            shutil.copy(data / "images" / name, sub / "images" / name)
+    builds: dict = {k: [] for k in KINDS}
+    walls: dict = {k: [] for k in KINDS}
+    for r in range(repeats):
+        for kind, fs in KINDS.items():
+            out = work / f"timing_mem_{kind}_{r}"
+            shutil.rmtree(out, ignore_errors=True)
+            t, w = time.process_time(), time.perf_counter()
+            rep = build_memory(sub, out, feature_settings=fs)
+            builds[kind].append(time.process_time() - t)
+            walls[kind].append(time.perf_counter() - w)
+    scene = Scene.default()
+    poses = random_queries(scene, np.random.default_rng(17), n_queries, BASE_HEIGHT, 0.0)
+    queries = [scene.render(q) for q in poses]
+    mems = {k: VisualMemory.open(work / f"timing_mem_{k}_0") for k in KINDS}
+    locate: dict = {k: [] for k in KINDS}
+    try:
+        for mem in mems.values():
+            mem.index  # noqa: B018 - the index is built on first use, outside the timing
+        for img in queries:
+            for kind, mem in mems.items():
+                t = time.process_time()
+                mem.locate(img)
+                locate[kind].append(time.process_time() - t)
+    finally:
+        for mem in mems.values():
+            mem.close()
+    out: dict = {"images": n_images, "pairs": rep.candidate_pairs, "clock": "process CPU time",
+                 "kinds": {}}  # fmt: skip
+    for kind in KINDS:
+        out["kinds"][kind] = {
+            "build_cpu_s_min": min(builds[kind]),
+            "build_wall_s_min": min(walls[kind]),
+            "build_cpu_ms_per_image": min(builds[kind]) / n_images * 1e3,
+            "locate_cpu_ms_median": float(np.median(locate[kind]) * 1e3),
+        }
+    k = out["kinds"]
+    out["build_ratio"] = k["dog"]["build_cpu_s_min"] / k["harris"]["build_cpu_s_min"]
+    out["locate_ratio"] = k["dog"]["locate_cpu_ms_median"] / k["harris"]["locate_cpu_ms_median"]
+    for kind, v in k.items():
+        print(f"  {kind:6s}: build {v['build_cpu_s_min']:.1f} s CPU ({v['build_wall_s_min']:.1f} s "
+              f"wall) for {n_images} images and {rep.candidate_pairs} pairs "
+              f"({v['build_cpu_ms_per_image']:.0f} ms an image), locate "
+              f"{v['locate_cpu_ms_median']:.0f} ms CPU (median of {n_queries})")  # fmt: skip
+    print(
+        f"  dog / harris (CPU): build {out['build_ratio']:.2f}x, locate {out['locate_ratio']:.2f}x"
+    )
+    return out
 
 
 # --------------------------------------------------------------------------- real photographs
@@ -367,7 +433,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--queries", type=int, default=30, help="queries a condition")
     ap.add_argument("--seeds", type=int, default=5, help="seeds a homography pair")
-    ap.add_argument("--sections", default="retrieval,homographies,estimators")
+    ap.add_argument("--sections", default="retrieval,timing,homographies,estimators")
+    ap.add_argument("--timing-images", type=int, default=40, help="base images of the timing")
+    ap.add_argument("--timing-repeats", type=int, default=2, help="builds of each kind")
     ap.add_argument("--work", default=None, help="work folder (base and memories)")
     ap.add_argument("--json", default=None, help="write the figures as JSON")
     ap.add_argument("--plot", default=None, help="write the retrieval plot (PNG)")
@@ -395,6 +463,12 @@ def main() -> None:
             print(f"  ratios dog / harris: build {build:.2f}x, locate {locate:.2f}x")
         if args.plot:
             plot(out["retrieval"], Path(args.plot))
+    if "timing" in sections:
+        print("build and locate time (interleaved):")
+        if not (work / "base" / "poses.json").exists():
+            subprocess.run([sys.executable, "-m", "vmserv.cli", "scene", "acquire", "default",
+                            "--out", str(work / "base"), "--quiet"], check=True)  # fmt: skip
+        out["timing"] = timing(work, args.timing_images, args.timing_repeats, args.queries)
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(out, indent=1))

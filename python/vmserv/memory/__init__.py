@@ -4,9 +4,13 @@ Above ``geometry`` and ``sim`` (it reads the image folders the acquisition write
 scene), below ``control`` (whose controller reads the :class:`ImagePath` made here). Data flows
 one way through its modules:
 
-- :mod:`~vmserv.memory.features`: Harris points and their descriptors; the registry of
-  descriptor kinds (:func:`register_descriptor`).
+- :mod:`~vmserv.memory.features`: Harris (or DoG, :mod:`~vmserv.memory.scale_invariant_features`)
+  points and their descriptors; the registries of detector and descriptor kinds
+  (:func:`register_detector`, :func:`register_descriptor`).
+- :mod:`~vmserv.memory.homography_estimation`: the robust (and optionally exact) homography.
 - :mod:`~vmserv.memory.matching`: robust pairwise matching (a homography) and the graph.
+- :mod:`~vmserv.memory.image_pair`, :mod:`~vmserv.memory.match_drawing`: two images matched
+  (``vmserv match``) and their picture.
 - :mod:`~vmserv.memory.retrieval`: the k-NN voting index.
 - :mod:`~vmserv.memory.store`: the memory folder (SQLite and grey image copies).
 - :mod:`~vmserv.memory.build`: :func:`build_memory`, the resumable offline construction.
@@ -24,8 +28,10 @@ from vmserv.memory.features import (
     Features,
     FeatureSettings,
     descriptor_kinds,
+    detector_kinds,
     extract_features,
     register_descriptor,
+    register_detector,
 )
 from vmserv.memory.graph_drawing import draw_graph
 from vmserv.memory.image_path import ImagePath
@@ -51,10 +57,12 @@ __all__ = [
     "build_memory",
     "chain_point_ids",
     "descriptor_kinds",
+    "detector_kinds",
     "draw_graph",
     "extract_features",
     "match_features",
     "plan_path",
     "register_descriptor",
+    "register_detector",
     "summary",
 ]
