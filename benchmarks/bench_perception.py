@@ -21,6 +21,8 @@ Run (about 30 minutes on a shared 2-core machine; ``--sections`` picks some):
    homographies, noise sigma 2 grey levels). Mean corner transfer error (the four corners of
    image a mapped into b, estimated against true), verified matches, time; over 5 seeds.
    Baseline: OpenCV's SIFT + RANSAC (all SIFT points, ratio 0.75, findHomography RANSAC 3 px).
+4. **Estimators** on synthetic matches with a known truth (``estimators``), and on the real pair
+   over 30 seeds (``seeds``): how often each lands near the truth.
 """
 
 from __future__ import annotations
@@ -398,6 +400,61 @@ def estimator_time(seeds: int) -> dict:
     return out
 
 
+def real_pair_seeds(seeds: int) -> dict:
+    """graf1 -> graf3 (DoG, 4000 points) over many seeds: how often each estimator, plain and
+    refined, lands near the truth; MAGSAC++ alone at several thresholds; the MSAC cost of the
+    refined models that land near the truth and of those that do not."""
+    from vmserv.memory.homography_estimation import HomographySettings, _msac_cost
+    from vmserv.memory.homography_estimation import estimate_homography as estimate
+
+    a = cv2.imread(str(OPENCV_DATA / "graf1.png"), cv2.IMREAD_GRAYSCALE)
+    b = cv2.imread(str(OPENCV_DATA / "graf3.png"), cv2.IMREAD_GRAYSCALE)
+    if a is None:
+        print(f"  skipped: {OPENCV_DATA} absent (apt-get install opencv-doc)")
+        return {}
+    fs = cv2.FileStorage(str(OPENCV_DATA / "H1to3p.xml"), cv2.FILE_STORAGE_READ)
+    bHa = fs.getNode("H13").mat()
+    feats = FeatureSettings(detector="dog", max_points=4000)
+    fa, fb = extract_features(a, feats), extract_features(b, feats)
+    putative = match_descriptors(fa.descriptors, fb.descriptors, 0.8, True)
+    pa, pb = fa.points[putative[:, 0]], fb.points[putative[:, 1]]
+    out: dict = {"seeds": seeds, "putative": len(putative), "runs": {}}
+    costs: dict = {"near": [], "off": []}
+
+    def record(name, fits):
+        e = np.array([corner_error(f.G if f is not None else None, bHa, a.shape) for f in fits])
+        out["runs"][name] = {"near_truth": int(np.sum(e <= 2.0)), "off": int(np.sum(e > 2.0)),
+                             "failed": int(np.sum(~np.isfinite(e))),
+                             "corner_error_px_mean": float(np.nanmean(e))}  # fmt: skip
+        r = out["runs"][name]
+        print(f"  {name:34s} within 2 px of the truth {r['near_truth']:3d}, further "
+              f"{r['off']:3d}, failed {r['failed']:3d} of {seeds}; mean corner error "
+              f"{r['corner_error_px_mean']:.2f} px", flush=True)  # fmt: skip
+
+    for est in ("msac", "magsac"):
+        for refine in (False, True):
+            s = HomographySettings(estimator=est, refine=refine)
+            fits = [estimate(pa, pb, s, seed) for seed in range(seeds)]
+            record(f"{est}{' refined' if refine else ''}", fits)
+            if not refine:
+                for f in fits:
+                    if f is not None:
+                        c = _msac_cost(f.G, pb, pa, 2.5)
+                        near = corner_error(f.G, bHa, a.shape) <= 2.0
+                        costs["near" if near else "off"].append(c)
+    for k in (1.5, 2.0, 3.0):
+        s = HomographySettings(estimator="magsac", threshold_px=2.5 * k)
+        record(
+            f"magsac, threshold {2.5 * k:g} px",
+            [estimate(pa, pb, s, seed) for seed in range(seeds)],
+        )
+    out["msac_cost_near_truth_median"] = float(np.median(costs["near"])) if costs["near"] else None
+    out["msac_cost_off_median"] = float(np.median(costs["off"])) if costs["off"] else None
+    near, off = out["msac_cost_near_truth_median"], out["msac_cost_off_median"]
+    print(f"  MSAC cost (t = 2.5 px) of the plain models: near the truth {near}, off {off}")
+    return out
+
+
 def plot(result: dict, path: Path) -> None:
     import matplotlib
 
@@ -433,7 +490,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--queries", type=int, default=30, help="queries a condition")
     ap.add_argument("--seeds", type=int, default=5, help="seeds a homography pair")
-    ap.add_argument("--sections", default="retrieval,timing,homographies,estimators")
+    ap.add_argument("--sections", default="retrieval,timing,homographies,estimators,seeds")
     ap.add_argument("--timing-images", type=int, default=40, help="base images of the timing")
     ap.add_argument("--timing-repeats", type=int, default=2, help="builds of each kind")
     ap.add_argument("--work", default=None, help="work folder (base and memories)")
@@ -449,6 +506,9 @@ def main() -> None:
     if "homographies" in sections:
         print("homographies of real photographs:")
         out["homographies"] = homographies(args.seeds)
+    if "seeds" in sections:
+        print("graf1 -> graf3 over many seeds:")
+        out["seeds"] = real_pair_seeds(30)
     if "retrieval" in sections:
         print("retrieval on the default scene:")
         out["retrieval"] = retrieval(work, args.queries)
