@@ -117,6 +117,8 @@ def test_bad_input_is_refused_with_its_name():
             HomographySettings(**{field: value})
     with pytest.raises(ValueError, match="match settings: estimator"):
         MatchSettings(estimator="ransac")
+    with pytest.raises(ValueError, match="match settings: threshold_px must be a positive"):
+        MatchSettings(threshold_px=0.0)
 
 
 # --- a real pair with a published ground truth -------------------------------------------------

@@ -12,14 +12,16 @@ p_a ~ aGb p_b, the inlier mask and the RMS transfer error. Two stages:
      generator seeded from ``seed`` (``cv2.UsacParams.randomGeneratorState``), so that it is
      repeatable.
 
-2. **Exact** (``HomographySettings.refine``): the matches of the robust model are refit by the
-   normalized DLT, then the 8 parameters (h33 = 1 in conditioned coordinates) are refined by
-   Levenberg-Marquardt (``scipy.optimize.least_squares(method="lm")``) on their transfer errors
-   p_a - aGb p_b. First with the matches within 2 and 1.5 times ``threshold_px`` (a refit kept
-   only if it lowers the MSAC cost at the threshold: this pulls a model that left out a band of
-   true matches back to the whole consensus), then with the inliers at the threshold, selected
-   again with each refined model until their set no longer changes (at most
-   ``max_refinements`` rounds).
+2. **Exact** (``HomographySettings.refine``): the robust stage is run ``hypotheses`` times
+   from seeds derived from ``seed`` and its models ranked by their MSAC cost (one run can stop
+   in a partial consensus, another set of matches than the right one's); the two cheapest are
+   refined: the normalized DLT through their matches, then Levenberg-Marquardt on the 8
+   parameters (h33 = 1 in conditioned coordinates; ``scipy.optimize.least_squares(method="lm")``
+   with the analytic Jacobian) on the transfer errors p_a - aGb p_b. First with the matches
+   within 2 and 1.5 times ``threshold_px`` (each refit kept only if it lowers the MSAC cost at
+   the threshold), then with the inliers at the threshold, selected again with each refined
+   model until their set no longer changes (at most ``max_refinements`` rounds). The refined
+   model of lowest MSAC cost is returned.
 
 Without ``refine`` the result is the robust stage's model after one least-squares refit kept
 only if it does not lose inliers: the behaviour the memory had before the refinement existed,
@@ -288,13 +290,11 @@ def _refit(G: np.ndarray, pb: np.ndarray, pa: np.ndarray) -> np.ndarray:
 
 
 def _exact_fit(G: np.ndarray, pb: np.ndarray, pa: np.ndarray, s: HomographySettings):
-    """The refinement stage: (G, rounds).
+    """The refinement of one robust model: (G, rounds).
 
     The matches within a widened threshold (2 then 1.5 times ``threshold_px``) are refit first,
-    each refit kept only if it lowers the MSAC cost at the threshold, so that a model which
-    excludes a band of true matches at the far side of the image (a local optimum the robust
-    stage can stop in) is pulled back to the whole consensus. Then the inliers at the threshold
-    are refit until their set no longer changes.
+    each refit kept only if it lowers the MSAC cost at the threshold; then the inliers at the
+    threshold are refit until their set no longer changes.
     """
     t = s.threshold_px
     need = max(4, s.min_inliers)

@@ -76,6 +76,10 @@ class MatchSettings:
             )
         if not isinstance(self.refine, bool):
             raise ValueError(f"match settings: refine must be true or false, got {self.refine!r}")
+        try:
+            self.homography_settings()
+        except ValueError as exc:
+            raise ValueError(str(exc).replace("homography settings", "match settings")) from None
 
     def homography_settings(self) -> HomographySettings:
         """The settings of the homography these match settings verify with."""
