@@ -10,8 +10,9 @@ from vmserv.cli.arguments import integer, number
 from vmserv.geometry.calibration import Calibration
 from vmserv.geometry.camera import Camera
 from vmserv.memory.build import AUTO_SHORTLIST_ABOVE, build_memory
-from vmserv.memory.features import FeatureSettings, descriptor_kinds
+from vmserv.memory.features import FeatureSettings, descriptor_kinds, detector_kinds
 from vmserv.memory.graph_drawing import draw_graph
+from vmserv.memory.homography_estimation import ESTIMATORS
 from vmserv.memory.image_path import ImagePath
 from vmserv.memory.image_sources import DEFAULT_KEYFRAME_OVERLAP
 from vmserv.memory.matching import MatchSettings
@@ -27,8 +28,12 @@ _DESCRIPTION = (
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
-    fs = FeatureSettings(descriptor=args.descriptor, max_points=args.max_points)
-    ms = MatchSettings(min_matches=args.min_matches)
+    fs = FeatureSettings(
+        detector=args.detector, descriptor=args.descriptor, max_points=args.max_points
+    )
+    ms = MatchSettings(
+        min_matches=args.min_matches, estimator=args.estimator, refine=args.refine_homography
+    )
     rep = build_memory(
         args.dir,
         args.out,
@@ -136,6 +141,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="keep key frames: a new one when the overlap with the last drops below this "
         f"fraction (a video's default: {DEFAULT_KEYFRAME_OVERLAP})",
     )
+    b.add_argument(
+        "--detector",
+        choices=detector_kinds(),
+        default=FeatureSettings.detector,
+        help="interest points: harris (one scale, default) or dog (scale-invariant, "
+        "docs/perception.md)",
+    )
     b.add_argument("--descriptor", choices=descriptor_kinds(), default=FeatureSettings.descriptor)
     b.add_argument("--max-points", type=integer(1), default=FeatureSettings.max_points)
     b.add_argument(
@@ -143,6 +155,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=integer(4),
         default=MatchSettings.min_matches,
         help="verified matches for an edge (default %(default)s; the paper: 4)",
+    )
+    b.add_argument(
+        "--estimator",
+        choices=ESTIMATORS,
+        default=MatchSettings.estimator,
+        help="robust homography estimator (default %(default)s)",
+    )
+    b.add_argument(
+        "--refine-homography",
+        action="store_true",
+        help="refine each pair's homography to the exact fit (LM, inliers re-selected)",
     )
     b.add_argument(
         "--pairs",
