@@ -145,7 +145,9 @@ def test_real_pair_corner_error_against_ground_truth_and_opencv():
 
     feats = FeatureSettings(detector="dog", max_points=4000)
     fa, fb = extract_features(a, feats), extract_features(b, feats)
-    ours = [match_features(fa, fb, MatchSettings(refine=True), seed=seed) for seed in range(4)]
+    # a planar scene (a painted wall): the homography verification alone
+    settings = MatchSettings(refine=True)
+    ours = [match_features(fa, fb, settings, seed, fundamental=False) for seed in range(4)]
     # OpenCV's own pipeline: SIFT, ratio 0.75, RANSAC 3 px.
     cv2.setRNGSeed(0)
     sift = cv2.SIFT_create()

@@ -88,3 +88,36 @@ def test_camera_size_mismatch_and_bad_drawing_name(views, capsys):
     assert code == 2 and "--draw" in err
     code, _, err = _run(capsys, "match", d / "a.png", d / "b.png", "--threshold", "0")
     assert code == 2 and "--threshold" in err
+
+
+def test_model_auto_gives_the_fundamental_matrix_of_a_non_planar_pair(tmp_path, capsys):
+    """Two base views of the room (walls, floor, a box): with --model auto the JSON holds a
+    fundamental matrix whose epipolar lines pass through the true correspondences."""
+    import room_views as rv
+
+    from vmserv.memory.two_view_geometry import camera_matrix
+
+    poses = rv.base_poses()
+    wMa, wMb = poses[0], poses[1]
+    for name, wMc in (("a", wMa), ("b", wMb)):
+        cv2.imwrite(str(tmp_path / f"{name}.png"), rv.room().render(wMc))
+    code, out, err = _run(capsys, "match", tmp_path / "a.png", tmp_path / "b.png", "--json",
+                          "--model", "auto")  # fmt: skip
+    assert code == 0, err
+    r = json.loads(out)
+    assert r["model"] == "fundamental" and len(r["fundamental"]) == 3
+    # truth: aFb = K^-T [t]x R K^-1 of the true motion bMa, for pixels p_a^T aFb p_b = 0
+    T = np.linalg.inv(rv.true_relative(wMa, wMb))  # aMb
+    R, t = T[:3, :3], T[:3, 3]
+    tx = np.array([[0, -t[2], t[1]], [t[2], 0, -t[0]], [-t[1], t[0], 0]])
+    K = camera_matrix(rv.camera())
+    F_true = np.linalg.inv(K).T @ tx @ R @ np.linalg.inv(K)
+    F = np.array(r["fundamental"])
+    # the two agree up to scale and sign: compare on the epipoles of b
+    _, _, Vt = np.linalg.svd(F)
+    _, _, Vt_true = np.linalg.svd(F_true)
+    e, e_true = Vt[-1], Vt_true[-1]
+    angle = np.degrees(
+        np.arccos(min(1.0, abs(e @ e_true) / np.linalg.norm(e) / np.linalg.norm(e_true)))
+    )
+    assert angle < 5.0, angle

@@ -52,7 +52,7 @@ def _cmd_match(args: argparse.Namespace) -> int:
         estimator=args.estimator,
         refine=not args.no_refine,
     )
-    result = match_images(a, b, fs, ms, seed=args.seed)
+    result = match_images(a, b, fs, ms, seed=args.seed, fundamental=args.model == "auto")
     out = result.to_json_dict()
     if args.draw:
         out["drawing"] = str(draw_matches(a, b, result, args.draw))
@@ -126,6 +126,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=integer(4),
         default=PAIR_MATCH_SETTINGS.min_matches,
         help="verified matches for a model (default %(default)s)",
+    )
+    p.add_argument(
+        "--model",
+        choices=("homography", "auto"),
+        default="homography",
+        help="homography (a planar scene, default) or auto: a fundamental matrix where GRIC "
+        "prefers it (a non-planar scene, docs/nonplanar.md)",
     )
     p.add_argument("--seed", type=integer(0), default=0, help="seed of the robust estimator")
     p.set_defaults(func=_cmd_match)

@@ -48,16 +48,18 @@ class ImagePairMatch:
         return self.match.G is not None
 
     def to_json_dict(self) -> dict[str, Any]:
-        """``model`` ("homography" or None), ``homography`` (3x3 row-major nested lists, aGb
-        scaled to G[2][2] = 1 when possible, else to unit norm; None without a model),
-        ``num_matches``, ``num_putative``, ``rms_error_px`` (None without a model),
-        ``num_points_a``, ``num_points_b``."""
+        """``model`` ("homography", "fundamental" or None), ``homography`` (3x3 row-major nested
+        lists, aGb scaled to G[2][2] = 1 when possible, else to unit norm; for a fundamental
+        model the homography fitted to its inliers; None without a model), ``fundamental``
+        (3x3 aFb, p_a^T aFb p_b = 0, unit norm; only for a fundamental model), ``num_matches``,
+        ``num_putative``, ``rms_error_px`` (None without a model), ``num_points_a``,
+        ``num_points_b``."""
         G = self.match.G
         if G is not None:
             G = G / G[2, 2] if abs(G[2, 2]) > 1e-12 else G / np.linalg.norm(G)
         rms = self.match.rms_error_px
-        return {
-            "model": "homography" if G is not None else None,
+        out: dict[str, Any] = {
+            "model": self.match.model if G is not None else None,
             "homography": G.tolist() if G is not None else None,
             "num_matches": int(self.match.num_matches),
             "num_putative": int(self.match.num_putative),
@@ -65,6 +67,10 @@ class ImagePairMatch:
             "num_points_a": len(self.features_a),
             "num_points_b": len(self.features_b),
         }
+        if G is not None and self.match.fundamental is not None:
+            F = np.asarray(self.match.fundamental, np.float64)
+            out["fundamental"] = (F / np.linalg.norm(F)).tolist()
+        return out
 
 
 def match_images(
@@ -73,8 +79,11 @@ def match_images(
     feature_settings: FeatureSettings | None = None,
     match_settings: MatchSettings | None = None,
     seed: int = 0,
+    *,
+    fundamental: bool = False,
 ) -> ImagePairMatch:
-    """Features of two images and their matches verified by a homography p_a ~ aGb p_b.
+    """Features of two images and their matches verified by a homography p_a ~ aGb p_b, or
+    with ``fundamental`` by the model GRIC selects (homography or fundamental matrix).
 
     Parameters
     ----------
@@ -84,6 +93,8 @@ def match_images(
         Default :data:`PAIR_FEATURE_SETTINGS` and :data:`PAIR_MATCH_SETTINGS`.
     seed : int
         Seed of the robust estimator.
+    fundamental : bool
+        Let a fundamental matrix verify the pair where GRIC prefers it (a non-planar scene).
 
     Returns
     -------
@@ -93,4 +104,4 @@ def match_images(
     ms = match_settings or PAIR_MATCH_SETTINGS
     fa = extract_features(as_grey(image_a), fs)
     fb = extract_features(as_grey(image_b), fs)
-    return ImagePairMatch(fa, fb, match_features(fa, fb, ms, seed))
+    return ImagePairMatch(fa, fb, match_features(fa, fb, ms, seed, fundamental=fundamental))

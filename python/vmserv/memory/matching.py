@@ -316,12 +316,18 @@ def _verify_homography(
 
 
 def match_features(
-    a: Features, b: Features, settings: MatchSettings | None = None, seed: int = 0
+    a: Features,
+    b: Features,
+    settings: MatchSettings | None = None,
+    seed: int = 0,
+    *,
+    fundamental: bool = True,
 ) -> PairMatch:
-    """Descriptor matching then geometric verification of two images' features (a to b)."""
+    """Descriptor matching then geometric verification of two images' features (a to b); with
+    ``fundamental`` False, by a homography alone (see :func:`verify_matches`)."""
     s = settings or MatchSettings()
     putative = match_descriptors(a.descriptors, b.descriptors, s.ratio, s.mutual)
-    return verify_matches(a.points, b.points, putative, s, seed)
+    return verify_matches(a.points, b.points, putative, s, seed, fundamental=fundamental)
 
 
 def homography_overlap(G: np.ndarray, width: int, height: int, step: int = 16) -> float:
