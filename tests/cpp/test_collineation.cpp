@@ -249,6 +249,33 @@ TEST(Collineation, BadInputIsRefusedWithAReason) {
   expectMessage([&] { normalizeCollineation(Eigen::Matrix3d::Zero()); }, "singular");
 }
 
+TEST(Collineation, ManyOutliersDoNotEndTheSearchAfterOneSample) {
+  // 120 correspondences of a plane among 600: the first samples hold outliers and only their own
+  // 4 points agree, for which the adaptive number of samples (about 2.3e9) exceeds an int; the
+  // search must still run to its bound and find the plane.
+  std::mt19937 rng(5);
+  const TwoViews v = makeViews(rng);
+  const PlanarScene scene = PlanarScene::random(600, 0.25, 21);
+  Points2 pa = test::project(scene.cam, v.wMa, scene.points);
+  const Points2 pb = test::project(scene.cam, v.wMb, scene.points);
+  std::uniform_real_distribution<double> anywhere(0.0, 640.0);
+  const int nOut = 480;
+  for (int i = 0; i < nOut; ++i) {
+    pa(i, 0) = anywhere(rng);
+    pa(i, 1) = 0.75 * anywhere(rng);
+  }
+  RansacOptions opt;
+  opt.maxIterations = 20000;
+  opt.minInliers = 12;
+  const HomographyFit fit = estimateHomography(pb, pa, opt);
+  EXPECT_GE(fit.numInliers, 115);
+  EXPECT_GT(fit.iterations, 1);
+  int wrong = 0;
+  for (int i = 0; i < nOut; ++i)
+    wrong += fit.inliers[i] ? 1 : 0;
+  EXPECT_LE(wrong, 3);
+}
+
 TEST(Collineation, SeededEstimationIsRepeatable) {
   std::mt19937 rng(9);
   const TwoViews v = makeViews(rng);

@@ -182,8 +182,11 @@ HomographyFit estimateHomography(const Points2 &pb, const Points2 &pa, const Ran
       const double pOk = std::pow(w, 4);
       if (pOk >= 1.0 - 1e-12)
         needed = iterations + 1;
-      else if (pOk > 0.0)
-        needed = static_cast<int>(std::ceil(std::log(1.0 - opt.confidence) / std::log(1.0 - pOk)));
+      else if (pOk > 0.0) {
+        // in double, bounded before the cast: with 4 inliers of 600 it is about 2.3e9 samples
+        const double k = std::ceil(std::log(1.0 - opt.confidence) / std::log(1.0 - pOk));
+        needed = k < opt.maxIterations ? static_cast<int>(k) : opt.maxIterations;
+      }
     }
   }
   if (static_cast<int>(best.size()) < std::max(4, opt.minInliers)) {
