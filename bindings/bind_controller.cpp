@@ -8,14 +8,30 @@
 #include <pybind11/stl.h>
 #include <pybind11/typing.h>
 
+#include <cmath>
 #include <tuple>
 
 namespace vmserv::bind {
 
 namespace {
 
+/** Per-image depths: a (N_i,) float array, NaN allowed (a point without depth), inf not. */
+Eigen::VectorXd toDepths(const py::handle &obj, const std::string &name) {
+  const py::array a = asNumericArray(obj, name);
+  if (a.ndim() != 1)
+    throw InvalidInput(name + ": expected shape (N,), got " + shapeString(a));
+  const auto d = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(a);
+  Eigen::VectorXd out = Eigen::Map<const Eigen::VectorXd>(d.data(), d.shape(0));
+  for (Eigen::Index k = 0; k < out.size(); ++k)
+    if (std::isinf(out(k)))
+      throw InvalidInput(name + ": depth " + std::to_string(k) +
+                         " is infinite (NaN marks a point without depth)");
+  return out;
+}
+
 ImagePathData pathFrom(const py::sequence &points, const py::sequence &ids, const py::sequence &Gs,
-                       const CameraIntrinsics &cam, const py::object &greys) {
+                       const CameraIntrinsics &cam, const py::object &greys, const py::object &depths,
+                       const py::object &poses) {
   if (points.size() != ids.size())
     throw InvalidInput("image path: points and point_ids differ in length (" + std::to_string(points.size()) +
                        " and " + std::to_string(ids.size()) + ")");
@@ -31,7 +47,20 @@ ImagePathData pathFrom(const py::sequence &points, const py::sequence &ids, cons
     for (std::size_t i = 0; i < gs.size(); ++i)
       images[i].grey = toGreyMat(gs[i], itemName("image path: images", i));
   }
-  return ImagePathData(std::move(images), toFixedList<3, 3>(Gs, "image path: collineations"), cam);
+  if (depths.is_none() != poses.is_none())
+    throw InvalidInput(std::string("image path: structure: ") + (depths.is_none() ? "poses" : "depths") +
+                       " given without " + (depths.is_none() ? "depths" : "poses") +
+                       " (a structure needs both)");
+  if (depths.is_none())
+    return ImagePathData(std::move(images), toFixedList<3, 3>(Gs, "image path: collineations"), cam);
+  const auto ds = depths.cast<py::sequence>();
+  if (ds.size() != images.size())
+    throw InvalidInput("image path: structure: depths: " + std::to_string(images.size()) + " images need " +
+                       std::to_string(images.size()) + " depth arrays, got " + std::to_string(ds.size()));
+  for (std::size_t i = 0; i < ds.size(); ++i)
+    images[i].depths = toDepths(ds[i], itemName("image path: structure: depths", i));
+  return ImagePathData(std::move(images), toFixedList<3, 3>(Gs, "image path: collineations"), cam,
+                       toFixedList<4, 4>(poses.cast<py::sequence>(), "image path: structure: poses"));
 }
 
 /** The checked index of a path image. */
@@ -111,6 +140,13 @@ params : ControllerParams
     Validated on construction.
 images : sequence of (H, W) uint8 arrays, optional
     The path images, for the guided refinement of reprojected points.
+depths : sequence of (N_i,) float arrays, optional
+    The local 3D structure (with poses): each point's depth Z in its own image's frame, in the
+    path's global scale, NaN where it was not reconstructed. With it the controller runs the
+    non-planar geometry (PnP on the points' 3D positions) and the 2.5D final servo.
+poses : sequence of (4, 4) float arrays, optional
+    The structure's poses iM0 (path image 0's camera frame in image i's, the path's scale), the
+    first the identity.
 
 Raises
 ------
@@ -125,13 +161,15 @@ void bindController(py::module_ &m) {
                          "The online controller of Section III.B: feed it every camera frame with step() and "
                          "apply the returned twist. Thread-safe: calls from several threads are serialized "
                          "(each step runs whole, one after the other); one controller follows one camera.")
-      .def(
-          py::init([](const py::sequence &points, const py::sequence &ids, const py::sequence &Gs,
-                      const CameraIntrinsics &cam, const ControllerParams &params, const py::object &images) {
-            return std::make_unique<Controller>(pathFrom(points, ids, Gs, cam, images), params);
-          }),
-          py::arg("points"), py::arg("point_ids"), py::arg("collineations"), py::arg("camera"),
-          py::arg("params"), py::arg("images") = py::none(), kInitDoc)
+      .def(py::init([](const py::sequence &points, const py::sequence &ids, const py::sequence &Gs,
+                       const CameraIntrinsics &cam, const ControllerParams &params, const py::object &images,
+                       const py::object &depths, const py::object &poses) {
+             return std::make_unique<Controller>(pathFrom(points, ids, Gs, cam, images, depths, poses),
+                                                 params);
+           }),
+           py::arg("points"), py::arg("point_ids"), py::arg("collineations"), py::arg("camera"),
+           py::arg("params"), py::arg("images") = py::none(), py::kw_only(), py::arg("depths") = py::none(),
+           py::arg("poses") = py::none(), kInitDoc)
       .def(
           "step",
           [](Controller &c, ArrayLike image) {
@@ -201,6 +239,15 @@ void bindController(py::module_ &m) {
           [](const Controller &c, int i) { return c.currentHomography(pathImage(c, i)); }, py::arg("i"),
           "tG_i of the last step, (3, 3) pixel homography from path image i to the current image, or None "
           "if unknown. Raises ValueError for an index out of range.")
+      .def(
+          "current_pose", [](const Controller &c, int i) { return c.currentPose(pathImage(c, i)); },
+          py::arg("i"),
+          "On a path with structure: cMi (4, 4), path image i's camera in the current one (translation in "
+          "the path's scale), of the last step; None on a planar path or when unknown. Raises ValueError "
+          "for an index out of range.")
+      .def_property_readonly(
+          "has_structure", [](const Controller &c) { return c.path().hasStructure(); },
+          "Whether the path carries its local 3D structure (the non-planar geometry runs).")
       .def_property_readonly(
           "num_images", [](const Controller &c) { return c.path().numImages(); },
           "Number of path images, initial and desired included.")

@@ -9,6 +9,8 @@
 #include "vmserv/control/matching_set_selection.hpp"
 #include "vmserv/control/progress_monitor.hpp"
 #include "vmserv/control/step_outcome.hpp"
+#include "vmserv/control/structure_final_servo.hpp"
+#include "vmserv/control/structure_view_geometry.hpp"
 #include "vmserv/control/switching_law.hpp"
 #include "vmserv/control/unicycle_final_law.hpp"
 #include "vmserv/control/visibility.hpp"
@@ -71,6 +73,14 @@ HomographyGeometryParams geometryParams(const ControllerParams &p) {
   return {p.nH, p.minTracked, p.ransacThresholdPx, p.seed};
 }
 
+// The view geometry of the path: its local 3D structure when it has one, else the collineations.
+std::unique_ptr<ViewGeometry> makeGeometry(const ImagePathData &path, const ControllerParams &p) {
+  if (path.hasStructure())
+    return std::make_unique<StructureViewGeometry>(
+        path, StructureGeometryParams{p.nH, p.minTracked, p.ransacThresholdPx});
+  return std::make_unique<HomographyViewGeometry>(path, geometryParams(p));
+}
+
 VisibilityParams visibilityParams(const ControllerParams &p) {
   return {p.freeMarginPx, p.maxTracked, p.refineRadius, p.refineMinScore};
 }
@@ -105,11 +115,13 @@ struct Controller::Impl {
   const ImagePathData &path;
   const ControllerParams &params;
   FeatureTracker tracker;
-  HomographyViewGeometry geometry;
+  std::unique_ptr<ViewGeometry> geometryOwner;
+  ViewGeometry &geometry;
   Visibility visibility;
   MatchingSetSelection selection;
   VisibilityPotentialLaw potentialLaw;
   FinalServo finalServo;
+  StructureFinalServo structureFinal;        // the final stage's law on a path with structure
   const std::optional<RobotJacobian> &robot; // the laws solve on qdot when set
   UnicycleFinalLaw unicycleFinal;
   InterpolationLaw interpolation;
@@ -129,11 +141,13 @@ struct Controller::Impl {
       : path(p)
       , params(cp)
       , tracker(trackerParams(cp))
-      , geometry(p, geometryParams(cp))
+      , geometryOwner(makeGeometry(p, cp))
+      , geometry(*geometryOwner)
       , visibility(p, freeArea, visibilityParams(cp))
       , selection(p, {cp.mode, cp.nM, cp.breakSteps})
       , potentialLaw(freeArea, p.camera(), potentialLawParams(cp))
       , finalServo(finalServoParams(cp))
+      , structureFinal({cp.finalGain, cp.planeDistance})
       , robot(rj)
       , unicycleFinal(unicycleFinalParams(cp))
       , interpolation(p, cp)
@@ -281,7 +295,16 @@ struct Controller::Impl {
     focus = {N, N - 1, true};
     if (finalServo.converges(X))
       return stopStep(res, ControllerStatus::Converged, "", numTracks());
-    res.twist = finalServo.twist(X);
+    if (view->centroid) { // local 3D structure: 2.5D visual servoing
+      try {
+        res.twist = structureFinal.twist(X, *view->centroid);
+      } catch (const InvalidInput &e) {
+        return stopStep(res, ControllerStatus::NonPositiveDepth, std::string("final stage: ") + e.what(),
+                        numTracks());
+      }
+    } else {
+      res.twist = finalServo.twist(X);
+    }
     if (robot) { // the robot's k DOF: a unicycle drives then turns; others take J^+ T
       res.robotVelocity = robot->isUnicycle() ? unicycleFinal.velocity(X, *robot) : robot->project(res.twist);
       res.saturation = robot->saturate(res.robotVelocity);
@@ -378,7 +401,16 @@ bool Controller::isDirect(int i) const {
 
 std::optional<Eigen::Matrix3d> Controller::currentHomography(int i) const {
   std::lock_guard<std::mutex> lock(m_mutex);
-  return m_impl->geometry.collineation(i);
+  if (const auto *h = dynamic_cast<const HomographyViewGeometry *>(&m_impl->geometry))
+    return h->collineation(i);
+  return static_cast<const StructureViewGeometry &>(m_impl->geometry).collineation(i);
+}
+
+std::optional<Eigen::Matrix4d> Controller::currentPose(int i) const {
+  std::lock_guard<std::mutex> lock(m_mutex);
+  if (const auto *s = dynamic_cast<const StructureViewGeometry *>(&m_impl->geometry))
+    return s->pose(i);
+  return std::nullopt;
 }
 
 StepResult Controller::step(const unsigned char *data, int width, int height, std::size_t rowStride) {

@@ -85,8 +85,12 @@ public:
   Points2 reprojected(int i) const;
   /** \brief Whether tG_i was estimated directly (true) or composed (false) at the last step. */
   bool isDirect(int i) const;
-  /** \brief tG_i (pixels) of the last step, if known. */
+  /** \brief tG_i (pixels) of the last step, if known; on a path with structure, the homography of
+   *  image i's fronto-parallel plane at its median depth. */
   std::optional<Eigen::Matrix3d> currentHomography(int i) const;
+  /** \brief On a path with structure: cMi, path image i's camera in the current one (the path's
+   *  scale), of the last step; empty otherwise or when unknown. */
+  std::optional<Eigen::Matrix4d> currentPose(int i) const;
   /** \brief Solve the laws on the robot's k velocities qdot (twist = J qdot, J = cVe eJe, ViSP's
    *  L cVe eJe form), |qdot_i| <= qdotMax_i; see RobotJacobian. Without it (the default) the laws
    *  give a 6-DOF camera twist. Takes effect at the next step. */

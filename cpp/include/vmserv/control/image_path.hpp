@@ -2,7 +2,10 @@
 /** \file image_path.hpp
  *  \brief The image path as the controller sees it: N + 1 images psi_0 (initial) ... psi_N
  *  (desired), each with its interest points (pixels) and global point ids that chain along the
- *  path, and the N consecutive pixel homographies iG_{i+1} (p_i ~ iG_{i+1} p_{i+1}).
+ *  path, and the N consecutive pixel homographies iG_{i+1} (p_i ~ iG_{i+1} p_{i+1}). A path
+ *  through a non-planar scene may also carry its local 3D structure: the pose iM0 of every image
+ *  (image 0's camera frame in image i's, translations in the path's global scale) and the depth of
+ *  every point in its own image's frame (same scale, NaN where it was not reconstructed).
  */
 #include "vmserv/types.hpp"
 
@@ -18,6 +21,9 @@ struct PathImage {
   Points2 pixels;        ///< N_i x 2, pixels
   std::vector<long> ids; ///< N_i global point ids, unique within the image
   cv::Mat grey;          ///< the image itself (CV_8UC1), optional: used to refine reprojected points
+  /// N_i depths Z of the points in this image's frame (the path's scale; NaN: not reconstructed),
+  /// empty when the path has no structure
+  Eigen::VectorXd depths;
 };
 
 /** \brief The image path with lookup tables built once. */
@@ -27,6 +33,11 @@ public:
   /** \brief Validates and indexes the path; throws InvalidInput naming the fault. */
   ImagePathData(std::vector<PathImage> images, std::vector<Eigen::Matrix3d> consecutiveG,
                 CameraIntrinsics cam);
+  /** \brief A path with its local 3D structure: \p poses holds iM0 for every image (poses[0] the
+   *  identity), and every image its depths (PathImage::depths, at least 4 of them finite and
+   *  positive). Throws InvalidInput naming the fault. */
+  ImagePathData(std::vector<PathImage> images, std::vector<Eigen::Matrix3d> consecutiveG,
+                CameraIntrinsics cam, std::vector<Eigen::Matrix4d> poses);
 
   int numImages() const { return static_cast<int>(m_images.size()); }
   /** \brief Index of the desired image, N. */
@@ -47,6 +58,17 @@ public:
   /** \brief Ids of M_i, the points matched between psi_i and psi_{i+1}. */
   const std::vector<long> &matchingSet(int i) const { return m_matching.at(i); }
 
+  /** \brief Whether the path carries its local 3D structure (poses and depths). */
+  bool hasStructure() const { return !m_poses.empty(); }
+  /** \brief iM0: image 0's camera frame in image i's (the path's scale); needs hasStructure(). */
+  const Eigen::Matrix4d &pose(int i) const { return m_poses.at(i); }
+  /** \brief Point \p row of image \p i in image 0's frame (the path's scale), from its depth;
+   *  false when it has none (no structure, or NaN depth). */
+  bool pointInFirstFrame(int i, int row, Eigen::Vector3d &X) const;
+  /** \brief The median depth of image \p i's reconstructed points in its own frame: its distance
+   *  to the scene, the d_i of the depth ratios (the path's scale); needs hasStructure(). */
+  double medianDepth(int i) const { return m_medianDepth.at(i); }
+
 private:
   std::vector<PathImage> m_images;
   std::vector<Eigen::Matrix3d> m_G;
@@ -54,6 +76,12 @@ private:
   std::vector<std::unordered_map<long, int>> m_rows;
   std::vector<std::vector<long>> m_matching;
   std::unordered_map<long, int> m_last;
+  std::vector<Eigen::Matrix4d> m_poses;   // iM0, empty without structure
+  std::vector<Eigen::MatrixXd> m_points0; // per image, N_i x 3 points in frame 0 (NaN rows: none)
+  std::vector<double> m_medianDepth;      // per image
+
+  void index();
+  void indexStructure();
 };
 
 } // namespace vmserv

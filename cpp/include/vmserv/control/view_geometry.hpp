@@ -20,6 +20,9 @@ struct ViewToImage {
   Eigen::Vector3d planeNormal = Eigen::Vector3d(0.0, 0.0, 1.0); ///< n_t: the plane's unit normal in
                                                                 ///< the current frame
   double distanceRatio = 1.0; ///< d_t / d_i: the current camera's distance to the plane over image i's
+  /// a geometry that knows the points' depths: the centroid of image i's points in image i's frame
+  /// over d_i (the reference point of the 2.5D final servo); empty on a planar path
+  std::optional<Eigen::Vector3d> centroid;
 };
 
 /** \brief What an update of the geometry found. */
