@@ -130,14 +130,31 @@ GeometryUpdate StructureViewGeometry::update(const TrackSet &tracks, int first, 
   std::vector<cv::Point3d> X;
   std::vector<cv::Point2d> p;
   std::vector<int> member;
-  for (std::size_t k = 0; k < tracks.size(); ++k) {
-    Eigen::Vector3d P;
-    if (!positionFor(tracks.ids[k], last, P))
-      continue;
-    X.emplace_back(P.x(), P.y(), P.z());
-    p.emplace_back(tracks.points[k].x, tracks.points[k].y);
-    member.push_back(static_cast<int>(k));
-  }
+  auto collect = [&](int image) { // image's own points (image -1: every track, nearest image first)
+    X.clear();
+    p.clear();
+    member.clear();
+    for (std::size_t k = 0; k < tracks.size(); ++k) {
+      Eigen::Vector3d P;
+      const bool has = image < 0 ? positionFor(tracks.ids[k], last, P)
+                                 : m_path.pointInFirstFrame(image, m_path.rowOf(image, tracks.ids[k]), P);
+      if (!has)
+        continue;
+      X.emplace_back(P.x(), P.y(), P.z());
+      p.emplace_back(tracks.points[k].x, tracks.points[k].y);
+      member.push_back(static_cast<int>(k));
+    }
+    return static_cast<int>(member.size());
+  };
+  // The local structure first: the pose from the points of one image the law works on (the one it
+  // works toward first), each from that image's own depth, so that the pose to that image does
+  // not carry the drift of the chain; every tracked point only when no such image has N_h.
+  int source = -1;
+  for (int i = last; i >= first && source < 0; --i)
+    if (collect(i) >= std::max(m_params.nH, m_params.minTracked))
+      source = i;
+  if (source < 0)
+    collect(-1);
   Eigen::Matrix4d cM0;
   std::vector<int> inliers;
   if (!robustPose(X, p, m_path.camera(), m_params.ransacThresholdPx, m_params.minTracked, cM0, inliers))
@@ -148,15 +165,20 @@ GeometryUpdate StructureViewGeometry::update(const TrackSet &tracks, int first, 
   for (std::size_t k = 0; k < member.size(); ++k)
     if (!in[k])
       out.outlier[member[k]] = 1;
-  // direct: the images with N_h of their own points among the inliers (at least the one with most)
-  std::vector<int> count(N + 1, 0);
-  for (int k : inliers)
-    for (int i = 0; i <= N; ++i)
-      count[i] += m_path.rowOf(i, tracks.ids[member[k]]) >= 0 ? 1 : 0;
+  // direct: the image whose points gave the pose, or, from every track, the images with N_h of
+  // their own points among the inliers (at least the one with most)
   m_direct.assign(N + 1, 0);
-  const int most = static_cast<int>(std::max_element(count.begin(), count.end()) - count.begin());
-  for (int i = 0; i <= N; ++i)
-    m_direct[i] = (count[i] >= m_params.nH || i == most) ? 1 : 0;
+  if (source >= 0) {
+    m_direct[source] = 1;
+  } else {
+    std::vector<int> count(N + 1, 0);
+    for (int k : inliers)
+      for (int i = 0; i <= N; ++i)
+        count[i] += m_path.rowOf(i, tracks.ids[member[k]]) >= 0 ? 1 : 0;
+    const int most = static_cast<int>(std::max_element(count.begin(), count.end()) - count.begin());
+    for (int i = 0; i <= N; ++i)
+      m_direct[i] = (count[i] >= m_params.nH || i == most) ? 1 : 0;
+  }
   out.numDirect = static_cast<int>(std::count(m_direct.begin(), m_direct.end(), 1));
   m_cM0 = cM0;
   m_inliers = static_cast<int>(inliers.size());
