@@ -148,16 +148,22 @@ GeometryUpdate StructureViewGeometry::update(const TrackSet &tracks, int first, 
   };
   // The local structure first: the pose from the points of one image the law works on (the one it
   // works toward first), each from that image's own depth, so that the pose to that image does
-  // not carry the drift of the chain; every tracked point only when no such image has N_h.
-  int source = -1;
-  for (int i = last; i >= first && source < 0; --i)
-    if (collect(i) >= std::max(m_params.nH, m_params.minTracked))
-      source = i;
-  if (source < 0)
-    collect(-1);
+  // not carry the drift of the chain; from every tracked point when no such image has N_h points
+  // with a consensus of at least half of them.
   Eigen::Matrix4d cM0;
   std::vector<int> inliers;
-  if (!robustPose(X, p, m_path.camera(), m_params.ransacThresholdPx, m_params.minTracked, cM0, inliers))
+  int source = -1;
+  bool found = false;
+  for (int i = last; i >= first - 1 && !found; --i) {
+    const int image = i >= first ? i : -1;
+    const int n = collect(image);
+    if (image >= 0 && n < std::max(m_params.nH, m_params.minTracked))
+      continue;
+    const int need = image >= 0 ? std::max(m_params.minTracked, n / 2) : m_params.minTracked;
+    found = robustPose(X, p, m_path.camera(), m_params.ransacThresholdPx, need, cM0, inliers);
+    source = image;
+  }
+  if (!found)
     return out; // numDirect = 0: the previous pose is kept
   std::vector<char> in(member.size(), 0);
   for (int k : inliers)

@@ -5,10 +5,10 @@
  *  of every path image. The pose comes from the points of one image the law works on, from that
  *  image's own depths, whenever N_h of them are tracked (the local structure: the drift of the
  *  chain along the path does not enter the pose to that image, nor, at the end, to the desired
- *  one); from every tracked point otherwise. A path image's points are predicted by projecting their 3D positions (no
- *  homography); the depth ratios are each point's own depth over the image's median depth d_i;
- *  the view to image i is X = [-c t_i / d_i, -theta u(cR_i)], with the fronto-parallel plane of
- *  image i at depth d_i as the "plane" of the laws that hold a view.
+ *  one); from every tracked point otherwise. A path image's points are predicted by projecting
+ *  their 3D positions (no homography); the depth ratios are each point's own depth over the
+ *  image's median depth d_i; the view to image i is X = [-c t_i / d_i, -theta u(cR_i)], with the
+ *  fronto-parallel plane of image i at depth d_i as the "plane" of the laws that hold a view.
  *
  *  Translations and depths are in the path's global scale (its first baseline is 1): every
  *  quantity the laws read is a ratio to a d_i in that same scale, so the scale cancels, and the
