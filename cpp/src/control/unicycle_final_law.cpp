@@ -50,4 +50,13 @@ Eigen::VectorXd UnicycleFinalLaw::velocity(const Vector6 &X, const RobotJacobian
   return qdot;
 }
 
+Eigen::VectorXd UnicycleFinalLaw::followVelocity(const Vector6 &X, const RobotJacobian &robot) const {
+  const BaseGoal g = goal(X, robot.cMe());
+  const double k = m_params.gain, d = m_params.planeDistance;
+  const double v = k * g.x;
+  Eigen::VectorXd qdot(2);
+  qdot << v, k * g.heading + k * v * g.y / (d * d);
+  return qdot;
+}
+
 } // namespace vmserv

@@ -2,6 +2,7 @@
 
 #include "vmserv/control/interaction.hpp"
 #include "vmserv/control/step_outcome.hpp"
+#include "vmserv/control/unicycle_final_law.hpp"
 
 namespace vmserv {
 
@@ -99,6 +100,17 @@ bool VisibilityPotentialLaw::compute(int a, LawContext &ctx, StepResult &res) co
     return stop(ControllerStatus::NonPositiveDepth, e.what());
   }
   const Eigen::MatrixXd L = interactionMatrix(metric, rho, m_params.planeDistance);
+  if (ctx.robot && ctx.robot->isUnicycle() && view->centroid) {
+    // a unicycle on a path with structure (a forward-looking camera): the potential's gradient on
+    // (v, omega) would back it up or turn it away; it follows the reference image's view instead,
+    // each next image's points entering its view as it goes
+    const UnicycleFinalLaw follow({m_params.holdGain, m_params.planeDistance});
+    res.robotVelocity = follow.followVelocity(view->partialPose, *ctx.robot);
+    res.saturation = ctx.robot->saturate(res.robotVelocity);
+    res.twist = ctx.robot->twist(res.robotVelocity);
+    res.conditionNumber = 1.0;
+    return true;
+  }
   if (ctx.robot) { // only the robot's k DOF: qdot = -eps (L J)^+ grad, saturated, twist = J qdot
     res.robotVelocity = ctx.robot->descend(L, gradient, m_params.eps, res.conditionNumber);
     res.saturation = ctx.robot->saturate(res.robotVelocity);

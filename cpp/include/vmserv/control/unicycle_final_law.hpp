@@ -35,6 +35,11 @@ public:
   BaseGoal goal(const Vector6 &X, const Eigen::Matrix4d &cMe) const;
   /** \brief qdot = (v, omega) toward the goal (unsaturated). */
   Eigen::VectorXd velocity(const Vector6 &X, const RobotJacobian &robot);
+  /** \brief qdot = (v, omega) that follows a view along a path: the heading error first, the
+   *  distance along the base's axis by v, the lateral error while moving (Samson's tracking form:
+   *  v = lambda x, omega = lambda heading + lambda v y / d^2). Stateless; for a forward-looking
+   *  camera, whose view must stay on the scene ahead. */
+  Eigen::VectorXd followVelocity(const Vector6 &X, const RobotJacobian &robot) const;
   /** \brief Whether the position is reached and the base turns in place. */
   bool turningInPlace() const { return m_reached; }
 
