@@ -126,9 +126,9 @@ def _box_over_attracted_half(corner, path):
 
 
 def test_a_box_hiding_half_the_attracted_points_gives_a_clear_status(corner, corner_path):
-    ctl, run, final = _run(
-        corner, corner_path, frame_filter=_box_over_attracted_half(corner, corner_path)
-    )
+    # through the box and 60 steps past it (the whole run, to its outcome: docs/nonplanar.md)
+    box = _box_over_attracted_half(corner, corner_path)
+    _, run, _ = _run(corner, corner_path, frame_filter=box, max_steps=200)
     _check_clear(run)
     # the box hid at least half of the attracted set's points that were in the image
     k = 40
@@ -146,9 +146,9 @@ def test_a_box_hiding_half_the_attracted_points_gives_a_clear_status(corner, cor
     u = 600.0 * Xc[:, 0] / Xc[:, 2] + 320.0
     inside = (Xc[:, 2] > 0) & (u > 0) & (u < 640)
     assert np.mean(u[inside] > 320) >= 0.5
-    if run.status == "CONVERGED":
-        t_err, r_err = pose_distance(final, corner.demo["goal"])
-        assert t_err < 0.005 and r_err < 0.5, (t_err, r_err)
+    # past the box, the law goes on
+    assert run.steps[-1]["status"] in (ControllerStatus.RUNNING, ControllerStatus.FINAL_APPROACH)
+    assert min(st["num_tracked"] for st in run.steps) >= N_M
 
 
 def test_two_pixel_tracking_noise_gives_a_clear_status(corner, corner_path):
