@@ -1,10 +1,11 @@
-"""The figures and figures of docs/nonplanar.md's sections on the controller, the 3D demo and the
+"""The figures and numbers of docs/nonplanar.md's sections on the controller, the 3D demo and the
 comparison: runs ``vmserv demo --robot camera --scene corner`` into out/corner (video, figures,
-summary.json) and the comparison of the two laws with the faults
+summary.json), ``vmserv demo --robot mobile --scene corner_drive`` into out/corner_drive, and the
+comparison of the two laws with the faults
 (``vmserv.experiments.nonplanar.compare_laws``) into out/nonplanar, then copies the figures the
 page shows into docs/nonplanar/ and prints the table of the runs.
 
-    python examples/make_nonplanar_controller_figures.py     # about 2 minutes on 2 cores
+    python examples/make_nonplanar_controller_figures.py     # about 3 minutes on 2 cores
 """
 
 from __future__ import annotations
@@ -38,6 +39,21 @@ def main() -> None:
         f"{1e3 * demo['final_translation_error_m']:.2f} mm, "
         f"{demo['final_rotation_error_deg']:.3f} deg, at least {demo['min_visible_points']} "
         "points tracked"
+    )
+    mobile = run_demo(
+        ROOT / "out" / "corner_drive", robot="mobile", scene="corner_drive", progress=False
+    )
+    frame = cv2.imread(str(ROOT / "out" / "corner_drive" / "frame_0150.png"))
+    cv2.imwrite(str(DOCS / "corner_drive_frame.png"), frame)
+    shutil.copy(
+        ROOT / "out" / "corner_drive" / "trajectory_2d.png", DOCS / "corner_drive_trajectory.png"
+    )
+    print(
+        f"mobile: {mobile['status']} after {mobile['iterations']} steps, "
+        f"{mobile['path_length_m']:.2f} m, {1e3 * mobile['final_translation_error_m']:.1f} mm, "
+        f"{mobile['final_rotation_error_deg']:.2f} deg, wheels at most "
+        f"{mobile['max_wheel_speed_rad_s']:.2f} of {mobile['wheel_speed_limit_rad_s']:.1f} rad/s, "
+        f"sideways at most {mobile['max_lateral_speed_m_s']:.1e} m/s"
     )
     report = compare_laws("corner", ROOT / "out" / "nonplanar")
     shutil.copy(
