@@ -17,15 +17,15 @@ from matplotlib.patches import FancyArrowPatch, FancyBboxPatch  # noqa: E402
 # (x, y, width, height, title, module, colour)
 OFFLINE, TASK, ONLINE, WORLD = "#dbe9f6", "#e3f1dc", "#fdebd3", "#eeeeee"
 BOXES = {
-    "images": (0.2, 5.2, 2.6, 1.0, "image folder\n+ camera.json", "sim.acquisition", WORLD),
-    "build": (3.4, 5.2, 3.0, 1.0, "memory build", "memory.build, features, matching", OFFLINE),
+    "images": (0.2, 5.2, 2.6, 1.0, "images + calibration", "sim.acquisition,\nmemory.image_sources", WORLD),
+    "build": (3.4, 5.2, 3.0, 1.0, "memory build", "memory.build, features,\nmatching (H or F)", OFFLINE),
     "store": (7.0, 5.2, 2.6, 1.0, "visual memory", "memory.store (SQLite)", OFFLINE),
     "locate": (10.2, 5.2, 3.2, 1.0, "locate + plan", "memory.visual_memory, planning", TASK),
-    "path": (10.2, 3.5, 3.2, 1.0, "image path", "memory.image_path", TASK),
-    "geometry": (0.2, 1.6, 2.5, 1.1, "view geometry", "KLT, control/view_geometry", ONLINE),
+    "path": (10.2, 3.5, 3.2, 1.0, "image path", "memory.image_path\n(+ path_structure: local 3D)", TASK),
+    "geometry": (0.2, 1.6, 2.5, 1.1, "view geometry", "KLT; homography |\nstructure (PnP)", ONLINE),
     "visibility": (3.0, 1.6, 2.5, 1.1, "visibility", "control/visibility", ONLINE),
     "selection": (5.8, 1.6, 2.5, 1.1, "set selection", "control/matching_set_selection", ONLINE),
-    "law": (8.6, 1.6, 2.6, 1.1, "law", "potential | final servo\n| comparison laws", ONLINE),
+    "law": (8.6, 1.6, 2.6, 1.1, "law", "potential | final servo\n(hybrid | 2.5D) | comparison", ONLINE),
     "robot": (11.6, 1.6, 1.8, 1.1, "robot", "robots.registry", WORLD),
     "camera": (5.0, 0.0, 3.4, 0.9, "camera image", "sim.scene renderer / camera", WORLD),
 }
