@@ -135,7 +135,8 @@ def test_a_store_of_a_newer_schema_is_refused(clean, tmp_path, capsys):
     mem = copy_dataset(clean[0], tmp_path / "mem")
     with sqlite3.connect(mem / "memory.sqlite") as c:
         c.execute("UPDATE schema_version SET version = ?", (SCHEMA_VERSION + 1,))
-    with pytest.raises(StoreVersionError, match=r"schema version 2, newer than the version 1"):
+    newer = rf"schema version {SCHEMA_VERSION + 1}, newer than the version {SCHEMA_VERSION}"
+    with pytest.raises(StoreVersionError, match=newer):
         MemoryStore(mem)
     with pytest.raises(StoreVersionError):
         VisualMemory.open(mem)

@@ -4,13 +4,20 @@
 robustly and stores the verified matches and the homography of each pair (see
 ``vmserv.memory.store`` for the folder). It is resumable: each image is committed with its
 features, pairs in small batches, and a re-run skips what is done.
+
+The pipeline has three stages: the features of each image (a task an image), the retrieval index
+of a large memory (``vmserv.memory.image_index``, saved in the store), the verification of the
+candidate pairs (a task a batch of pairs). The tasks are pure functions of their inputs
+(:func:`describe_image_task`, :func:`match_pairs_task`) run by a runner: here in this process, in
+order (:class:`SerialRunner`), or on a Dask cluster (``vmserv.memory.distributed_build``); this
+process alone writes the store, committing each result as it arrives.
 """
 
 from __future__ import annotations
 
 import hashlib
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,18 +28,25 @@ import numpy as np
 from vmserv.geometry.camera import Camera, as_camera
 from vmserv.image_files import write_image
 from vmserv.memory.features import Features, FeatureSettings, extract_features
+from vmserv.memory.image_index import INDEX_NAME, VocabularyTreeIndex, sample_descriptors
 from vmserv.memory.matching import MatchSettings, PairMatch, match_features, pair_seed
 from vmserv.memory.retrieval import RetrievalIndex
-from vmserv.memory.store import MemoryStore, copy_path
+from vmserv.memory.store import CODECS, MemoryStore, copy_path
 from vmserv.progress import track
 from vmserv.schema import check_int
 
 __all__ = [
+    "AUTO_COMPACT_ABOVE",
+    "AUTO_INDEX_ABOVE",
     "AUTO_SHORTLIST_ABOVE",
     "IMAGE_SUFFIXES",
+    "INDEX_KINDS",
     "BuildReport",
+    "SerialRunner",
     "build_memory",
+    "describe_image_task",
     "list_images",
+    "match_pairs_task",
     "read_grey",
 ]
 
@@ -41,6 +55,16 @@ _log = logging.getLogger(__name__)
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm")
 # Above this many images, "auto" pairs switches from all pairs to the retrieval shortlist.
 AUTO_SHORTLIST_ABOVE = 150
+# Above this many images, "auto" stores descriptors as uint8 (store.CODECS) and saves a
+# vocabulary-tree index; at or below it, float32 descriptors and FLANN votes built on demand, as
+# before (docs/memory.md: the measured choice).
+AUTO_COMPACT_ABOVE = 500
+AUTO_INDEX_ABOVE = 500
+#: Retrieval indexes a build can save: ``vocabulary`` (a vocabulary tree saved in the store) or
+#: ``flann`` (none saved: FLANN votes over all descriptors, built when a memory is opened).
+INDEX_KINDS = ("auto", "vocabulary", "flann")
+#: Descriptors sampled to train the vocabulary tree.
+VOCABULARY_SAMPLE = 400_000
 
 
 @dataclass
@@ -117,6 +141,51 @@ def read_grey(data: bytes, path: Path, camera: dict) -> np.ndarray:
     return img
 
 
+class SerialRunner:
+    """Runs tasks in this process, one after the other, in order."""
+
+    def map_unordered(self, fn: Callable[..., Any], items: Iterable[tuple]) -> Iterator[Any]:
+        """``fn(*item)`` of each item, lazily, in order."""
+        for item in items:
+            yield fn(*item)
+
+
+def describe_image_task(data: bytes, path: str, camera: dict, settings: dict) -> tuple:
+    """The features of one image file's bytes (a task: a pure function of its arguments).
+
+    Returns
+    -------
+    tuple
+        ``(path, grey (H, W) uint8, points (n, 2) float64, descriptors (n, d) float32, None)``,
+        or ``(path, None, None, None, reason)`` when the bytes are not an image of the camera.
+    """
+    try:
+        grey = read_grey(data, Path(path), camera)
+    except ValueError as exc:
+        return path, None, None, None, str(exc)
+    feats = extract_features(grey, FeatureSettings.from_dict(settings))
+    return path, grey, feats.points, feats.descriptors, None
+
+
+def match_pairs_task(
+    items: list[tuple[str, str, Features, Features]],
+    settings: dict,
+    match: Callable[..., PairMatch] = match_features,
+) -> list[tuple[str, str, PairMatch]]:
+    """Verify a batch of pairs (a task): ``(a, b, PairMatch)`` of each ``(a, b, features of a,
+    features of b)``, each seeded by its names alone."""
+    ms = MatchSettings.from_dict(settings)
+    return [(a, b, match(fa, fb, ms, seed=pair_seed(a, b, ms.seed))) for a, b, fa, fb in items]
+
+
+def _choose(option: str, what: str, stored: Any, auto: Any, choices: tuple) -> Any:
+    if option not in ("auto", *choices):
+        raise ValueError(f"memory build: {what} must be auto or one of {choices}, got {option!r}")
+    if option == "auto":
+        return stored if stored is not None else auto
+    return option
+
+
 def build_memory(
     source: str | Path,
     out: str | Path,
@@ -127,8 +196,11 @@ def build_memory(
     pairs: str = "auto",
     shortlist_k: int = 10,
     batch_size: int = 32,
+    descriptor_codec: str = "auto",
+    index: str = "auto",
     progress: bool = False,
     report: Callable[[str], None] | None = None,
+    runner: Any | None = None,
     _match: Callable[..., PairMatch] = match_features,
 ) -> BuildReport:
     """Build (or resume building) a memory from a folder of images.
@@ -146,16 +218,27 @@ def build_memory(
         Defaults of ``FeatureSettings`` and ``MatchSettings``. A resumed store must have been
         built with the same settings.
     pairs : str
-        ``"all"`` (every pair), ``"shortlist"`` (each image with its ``shortlist_k`` most voted
-        images) or ``"auto"`` (all up to ``AUTO_SHORTLIST_ABOVE`` images, else the shortlist).
+        ``"all"`` (every pair), ``"shortlist"`` (each image with its ``shortlist_k`` best
+        retrieved images) or ``"auto"`` (all up to ``AUTO_SHORTLIST_ABOVE`` images, else the
+        shortlist).
     shortlist_k : int
         Candidates an image for the shortlist.
     batch_size : int
-        Pairs a transaction.
+        Pairs a transaction (and a task).
+    descriptor_codec : str
+        ``"float32"``, ``"uint8"`` (see ``vmserv.memory.store``) or ``"auto"`` (uint8 above
+        ``AUTO_COMPACT_ABOVE`` images; a resumed store keeps its codec).
+    index : str
+        ``"vocabulary"`` (save a vocabulary-tree index, also used for the shortlist),
+        ``"flann"`` (save none) or ``"auto"`` (vocabulary above ``AUTO_INDEX_ABOVE`` images).
     progress : bool
         Report progress (a bar on a terminal, a few log lines otherwise; see vmserv.progress).
     report : callable, optional
         Called with a line for each image that cannot be read (default: a logged warning).
+    runner : optional
+        Where the tasks run: an object with ``map_unordered(fn, items)`` yielding ``fn(*item)``
+        of every item in any order (default :class:`SerialRunner`; see
+        ``vmserv.memory.distributed_build``).
 
     Returns
     -------
@@ -165,8 +248,11 @@ def build_memory(
     ms = match_settings or MatchSettings()
     if pairs not in ("auto", "all", "shortlist"):
         raise ValueError(f"memory build: pairs must be auto, all or shortlist, got {pairs!r}")
+    _choose(descriptor_codec, "descriptor_codec", None, None, CODECS)
+    _choose(index, "index", None, None, INDEX_KINDS[1:])
     check_int(shortlist_k, "shortlist_k", 1)
     check_int(batch_size, "batch_size", 1)
+    runner = runner or SerialRunner()
     source = Path(source)
     folder, files, rejected = list_images(source)
     if camera is None:
@@ -191,13 +277,23 @@ def build_memory(
 
     store = MemoryStore(out, create=True)
     try:
+        existing = store.get_meta("descriptor_codec")
+        if existing is None and store.codecs():  # a store from before the codecs: its images'
+            existing = max(store.codecs().items(), key=lambda kv: kv[1])[0]
+        codec = _choose(
+            descriptor_codec,
+            "descriptor_codec",
+            existing,
+            "uint8" if len(files) > AUTO_COMPACT_ABOVE else "float32",
+            CODECS,
+        )
         with store.transaction():
-            for key, value in (
-                ("camera", camera),
-                ("feature_settings", fs.to_dict()),
-                ("match_settings", ms.to_dict()),
+            for key, value, old in (
+                ("camera", camera, store.get_meta("camera")),
+                ("feature_settings", fs.to_dict(), store.get_meta("feature_settings")),
+                ("match_settings", ms.to_dict(), store.get_meta("match_settings")),
+                ("descriptor_codec", codec, existing),
             ):
-                old = store.get_meta(key)
                 if old is None:
                     store.set_meta(key, value)
                 elif old != value:
@@ -205,49 +301,10 @@ def build_memory(
                         f"memory build: the store {out} was built with another {key} "
                         f"({old}); build into a new folder"
                     )
+                elif key == "descriptor_codec":
+                    store.set_meta(key, value)
             store.set_build_state(images_done=0, pairs_total=None, pairs_done=0, **state)
-        # 1. Features, one transaction an image.
-        stored = store.image_rows()
-        present = {p.name for p in files}
-        with store.transaction():
-            for name in sorted(set(stored) - present):
-                store.delete_image(name)
-                copy_path(store.image_dir, name).unlink(missing_ok=True)
-        for path in track(files, desc="features", unit="images", enabled=progress, logger=_log):
-            try:
-                data = path.read_bytes()
-            except OSError as exc:
-                data, unreadable = b"", f"cannot read the file ({exc.strerror or exc})"
-            else:
-                unreadable = None
-            sha = hashlib.sha256(data).hexdigest()
-            name = path.name
-            if unreadable is None and name in stored and stored[name][1] == sha:
-                rep.skipped_images += 1
-                continue
-            try:
-                if unreadable is not None:
-                    raise ValueError(unreadable)
-                grey = read_grey(data, path, camera)
-            except ValueError as exc:
-                rep.failures.append((str(path), str(exc)))
-                say(f"memory build: skipped {path}: {exc}")
-                if name in stored:
-                    with store.transaction():
-                        store.delete_image(name)
-                continue
-            feats = extract_features(grey, fs)
-            write_image(copy_path(store.image_dir, name), grey, "memory image copy")
-            with store.transaction():
-                if name in stored:
-                    store.delete_image(name)
-                store.put_image(
-                    name, str(path), (grey.shape[1], grey.shape[0]), sha, feats.points,
-                    feats.descriptors,
-                )  # fmt: skip
-                state["images_done"] = rep.skipped_images + rep.new_images + 1 + len(rep.failures)
-                store.set_build_state(pairs_total=None, pairs_done=0, **state)
-            rep.new_images += 1
+        _feature_stage(store, files, camera, fs, codec, state, rep, say, runner, progress)
         rows = store.image_rows()
         names = sorted(rows)
         rep.num_images = len(names)
@@ -262,12 +319,23 @@ def build_memory(
                 f"could be read{first}"
             )
 
-        # 2. Pairs, in small transactions.
+        # 2. The retrieval index of a large memory.
+        use_index = _choose(
+            index, "index", None, "vocabulary" if len(names) > AUTO_INDEX_ABOVE else "flann",
+            INDEX_KINDS[1:],
+        )  # fmt: skip
+        vocabulary = _index_stage(store, use_index == "vocabulary", len(names), progress)
+
+        # 3. Pairs, in small transactions.
         use_shortlist = pairs == "shortlist" or (
             pairs == "auto" and len(names) > AUTO_SHORTLIST_ABOVE
         )
         if use_shortlist:
-            candidates = _shortlist(store, shortlist_k)
+            candidates = (
+                _shortlist(store, shortlist_k)
+                if vocabulary is None
+                else _index_shortlist(vocabulary, shortlist_k)
+            )
         else:
             candidates = [(a, b) for i, a in enumerate(names) for b in names[i + 1 :]]
         rep.candidate_pairs = len(candidates)
@@ -286,25 +354,25 @@ def build_memory(
                 cache[n] = Features(*store.features(n))
             return cache[n]
 
-        batch: list[tuple[tuple[int, int], PairMatch]] = []
+        def batches() -> Iterator[tuple]:
+            for s in range(0, len(todo), batch_size):
+                part = todo[s : s + batch_size]
+                yield ([(a, b, feats_of(a), feats_of(b)) for a, b in part], ms.to_dict(), _match)
 
-        def flush() -> None:
-            nonlocal pairs_done
+        bar = track(range(len(todo)), desc="pairs", unit="pairs", enabled=progress, logger=_log)
+        ticks = iter(bar)
+        for results in runner.map_unordered(match_pairs_task, batches()):
             with store.transaction():
-                for ids, pm in batch:
+                for a, b, pm in results:
+                    ids = (rows[a][0], rows[b][0])
                     store.put_pair(ids, pm.num_putative, pm.pairs, pm.G, pm.rms_error_px)
-                store.set_build_state(pairs_done=pairs_done + len(batch), **state)
-            pairs_done += len(batch)
-            batch.clear()
-
-        for a, b in track(todo, desc="pairs", unit="pairs", enabled=progress, logger=_log):
-            pm = _match(feats_of(a), feats_of(b), ms, seed=pair_seed(a, b, ms.seed))
-            batch.append(((rows[a][0], rows[b][0]), pm))
-            rep.new_pairs += 1
-            if len(batch) >= batch_size:
-                flush()
-        if batch:
-            flush()
+                store.set_build_state(pairs_done=pairs_done + len(results), **state)
+            pairs_done += len(results)
+            rep.new_pairs += len(results)
+            for _ in results:
+                next(ticks, None)
+        for _ in ticks:  # close the progress bar
+            pass
         with store.transaction():
             state["complete"] = True
             store.set_build_state(pairs_done=pairs_done, **state)
@@ -312,6 +380,110 @@ def build_memory(
     finally:
         store.close()
     return rep
+
+
+def _feature_stage(
+    store: MemoryStore,
+    files: list[Path],
+    camera: dict,
+    fs: FeatureSettings,
+    codec: str,
+    state: dict,
+    rep: BuildReport,
+    say: Callable[[str], None],
+    runner: Any,
+    progress: bool,
+) -> None:
+    """1. Features: a task an image not stored yet (or changed), one transaction a result."""
+    stored = store.image_rows()
+    present = {p.name for p in files}
+    with store.transaction():
+        for name in sorted(set(stored) - present):
+            store.delete_image(name)
+            copy_path(store.image_dir, name).unlink(missing_ok=True)
+    by_path: dict[str, tuple[Path, str]] = {}
+
+    def tasks() -> Iterator[tuple]:
+        for path in files:
+            try:
+                data = path.read_bytes()
+            except OSError as exc:
+                data, unreadable = b"", f"cannot read the file ({exc.strerror or exc})"
+            else:
+                unreadable = None
+            sha = hashlib.sha256(data).hexdigest()
+            name = path.name
+            if unreadable is None and name in stored and stored[name][1] == sha:
+                rep.skipped_images += 1
+                continue
+            if unreadable is not None:
+                _failed(str(path), unreadable)
+                continue
+            by_path[str(path)] = (path, sha)
+            yield data, str(path), camera, fs.to_dict()
+
+    def _failed(path: str, reason: str) -> None:
+        rep.failures.append((path, reason))
+        say(f"memory build: skipped {path}: {reason}")
+        name = Path(path).name
+        if name in stored:
+            with store.transaction():
+                store.delete_image(name)
+
+    bar = iter(track(files, desc="features", unit="images", enabled=progress, logger=_log))
+    for result in runner.map_unordered(describe_image_task, tasks()):
+        spath, grey, points, descriptors, reason = result
+        next(bar, None)
+        if reason is not None:
+            _failed(spath, reason)
+            continue
+        path, sha = by_path.pop(spath)
+        name = path.name
+        write_image(copy_path(store.image_dir, name), grey, "memory image copy")
+        with store.transaction():
+            if name in stored:
+                store.delete_image(name)
+            store.put_image(
+                name, spath, (grey.shape[1], grey.shape[0]), sha, points, descriptors, codec
+            )
+            state["images_done"] = rep.skipped_images + rep.new_images + 1 + len(rep.failures)
+            store.set_build_state(pairs_total=None, pairs_done=0, **state)
+        rep.new_images += 1
+    for _ in bar:
+        pass
+
+
+def _index_stage(
+    store: MemoryStore, wanted: bool, num_images: int, progress: bool
+) -> VocabularyTreeIndex | None:
+    """2. The vocabulary-tree index (trained on a seeded sample, saved with the fingerprint of
+    the images); a stale one is replaced, an unwanted one dropped."""
+    if not wanted:
+        if store.get_index(INDEX_NAME) is not None:
+            with store.transaction():
+                store.delete_index(INDEX_NAME)
+        return None
+    fingerprint = store.images_fingerprint()
+    saved = store.get_index(INDEX_NAME)
+    if saved is not None and saved[0] == fingerprint:
+        return VocabularyTreeIndex.from_bytes(saved[1])
+    _log.info("memory build: training the vocabulary tree on %d images", num_images)
+    sample = sample_descriptors(store.iter_descriptors(), num_images, VOCABULARY_SAMPLE)
+    vocabulary = VocabularyTreeIndex.build(store.iter_descriptors(), sample=sample)
+    with store.transaction():
+        store.put_index(INDEX_NAME, fingerprint, vocabulary.to_bytes())
+    return vocabulary
+
+
+def _index_shortlist(index: VocabularyTreeIndex, k: int) -> list[tuple[str, str]]:
+    """Pairs (a < b by name) of each image with its k best-scored other images in the saved
+    index: n queries of the inverted file, O(n k) pairs."""
+    out: set[tuple[str, str]] = set()
+    for i, n in enumerate(index.names):
+        ranked = [v for v in index.rank_image(i, top=k + 1) if v.index != i][:k]
+        for v in ranked:
+            out.add((min(n, v.name), max(n, v.name)))
+    return sorted(out)
 
 
 def _shortlist(store: MemoryStore, k: int) -> list[tuple[str, str]]:

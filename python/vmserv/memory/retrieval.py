@@ -24,11 +24,13 @@ MAX_VOTE_K = 64
 
 @dataclass
 class Vote:
-    """One ranked base image: its index in the index's image list, its name and votes."""
+    """One ranked base image: its index in the index's image list, its name and votes (and the
+    score it was ranked by: the votes here, the L1 score of a vocabulary-tree index)."""
 
     index: int
     name: str
     votes: int
+    score: float = 0.0
 
 
 class RetrievalIndex:
@@ -124,4 +126,4 @@ class RetrievalIndex:
         order = sorted(np.nonzero(v)[0], key=lambda i: (-v[i], self.names[i]))
         if top is not None:
             order = order[:top]
-        return [Vote(int(i), self.names[i], int(v[i])) for i in order]
+        return [Vote(int(i), self.names[i], int(v[i]), float(v[i])) for i in order]

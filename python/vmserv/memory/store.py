@@ -1,17 +1,27 @@
 """The memory store: one SQLite database in the memory folder (``MEM/memory.sqlite``).
 
-Tables (schema version 1, see docs/memory.md):
+Tables (schema version 2, see docs/memory.md):
 
-- ``schema_version(version)``: one row; a store of a newer version is refused.
+- ``schema_version(version)``: one row; a store of a newer version is refused. A store of
+  version 1 is read as it is (its descriptors are float32, its edges homographies) and migrated
+  in place to version 2 when a build opens it for writing.
 - ``meta(key, value)``: JSON values: ``camera``, ``feature_settings``, ``match_settings``, and
   ``build_state`` (``complete``, ``source``, images listed and done, pairs to match and done),
   written in the same transactions as the rows it counts.
-- ``images(image_id, name, source_path, width, height, sha256, num_points, points, descriptors)``:
-  points (n, 2) float64 pixels (u, v) and descriptors (n, d) float32 as little-endian blobs.
-- ``pairs(image_a, image_b, num_putative, num_matches, matches, G, rms_error_px)``: every pair
-  that was matched (an edge or not, so that a resumed build skips it), with a's name before b's;
-  matches (m, 2) int32 point indices (in a, in b), G (3, 3) float64 aGb (p_a ~ aGb p_b) or NULL.
+- ``images(image_id, name, source_path, width, height, sha256, num_points, descriptor_dim,
+  points, descriptors, descriptor_codec, descriptor_params)``: points (n, 2) pixels (u, v) and
+  descriptors (n, d) as little-endian blobs, in one of the codecs of :data:`CODECS`:
+  ``float32`` (points float64, descriptors float32, as version 1) or ``uint8`` (points float32,
+  each descriptor row quantized to 256 levels between its own minimum and maximum, the (n, 2)
+  float32 (offset, step) of the rows in ``descriptor_params``).
+- ``pairs(image_a, image_b, num_putative, num_matches, matches, G, rms_error_px, model,
+  fundamental)``: every pair that was matched (an edge or not, so that a resumed build skips
+  it), with a's name before b's; matches (m, 2) int32 point indices (in a, in b), G (3, 3)
+  float64 aGb (p_a ~ aGb p_b) or NULL; ``model`` the pair's two-view model (``homography``, the
+  default) and ``fundamental`` its (3, 3) float64 fundamental matrix (NULL for a homography).
 - ``failures(source_path, reason)``: images that could not be read, as last reported.
+- ``retrieval_index(name, fingerprint, data)``: a saved retrieval index (``data``, bytes of
+  ``vmserv.memory.image_index``) and the fingerprint of the images it was made from.
 
 A build writes in WAL mode with ``synchronous=NORMAL`` and foreign keys on, holding the
 folder's lock file; its writes happen in explicit transactions that roll back on any error, so
@@ -24,6 +34,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import functools
+import hashlib
 import json
 import sqlite3
 import urllib.parse
@@ -33,7 +44,9 @@ from typing import IO, Any, TypeVar
 
 import numpy as np
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+#: Descriptor codecs of the images table (see the module description).
+CODECS = ("float32", "uint8")
 DB_NAME = "memory.sqlite"
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -50,7 +63,9 @@ CREATE TABLE IF NOT EXISTS images (
     num_points INTEGER NOT NULL,
     descriptor_dim INTEGER NOT NULL,
     points BLOB NOT NULL,
-    descriptors BLOB NOT NULL
+    descriptors BLOB NOT NULL,
+    descriptor_codec TEXT NOT NULL DEFAULT 'float32',
+    descriptor_params BLOB
 );
 CREATE TABLE IF NOT EXISTS pairs (
     image_a INTEGER NOT NULL REFERENCES images(image_id) ON DELETE CASCADE,
@@ -60,11 +75,30 @@ CREATE TABLE IF NOT EXISTS pairs (
     matches BLOB NOT NULL,
     G BLOB,
     rms_error_px REAL,
+    model TEXT NOT NULL DEFAULT 'homography',
+    fundamental BLOB,
     PRIMARY KEY (image_a, image_b)
 );
 CREATE INDEX IF NOT EXISTS pairs_b ON pairs(image_b);
 CREATE TABLE IF NOT EXISTS failures (source_path TEXT PRIMARY KEY, reason TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS retrieval_index (
+    name TEXT PRIMARY KEY,
+    fingerprint TEXT NOT NULL,
+    data BLOB NOT NULL
+);
 """
+
+#: Version 1 to 2, in one transaction: the codec columns (v1 descriptors are float32), the
+#: pair's model (v1 edges are homographies), the saved retrieval index.
+_MIGRATE_1_TO_2 = (
+    "ALTER TABLE images ADD COLUMN descriptor_codec TEXT NOT NULL DEFAULT 'float32'",
+    "ALTER TABLE images ADD COLUMN descriptor_params BLOB",
+    "ALTER TABLE pairs ADD COLUMN model TEXT NOT NULL DEFAULT 'homography'",
+    "ALTER TABLE pairs ADD COLUMN fundamental BLOB",
+    "CREATE TABLE IF NOT EXISTS retrieval_index (name TEXT PRIMARY KEY, "
+    "fingerprint TEXT NOT NULL, data BLOB NOT NULL)",
+    "UPDATE schema_version SET version = 2",
+)
 
 
 class StoreVersionError(ValueError):
@@ -90,6 +124,49 @@ def _blob(a: np.ndarray, dtype: str) -> bytes:
 def _array(b: bytes, dtype: str, cols: int) -> np.ndarray:
     a = np.frombuffer(b, dtype=np.dtype(dtype).newbyteorder("<")).astype(dtype)
     return a.reshape(-1, cols) if cols else a
+
+
+def encode_descriptors(descriptors: np.ndarray, codec: str) -> tuple[bytes, bytes | None]:
+    """The ``descriptors`` and ``descriptor_params`` blobs of (n, d) descriptors in ``codec``.
+
+    ``uint8``: each row r is stored as q = round((r - min r) / step), step = (max r - min r) /
+    255 (1 for a constant row), with (min r, step) as float32; :func:`decode_descriptors` gives
+    back min r + q step, within step / 2 of every component (any descriptor kind, signed or not).
+    """
+    d = np.asarray(descriptors, np.float32)
+    if d.ndim != 2:
+        raise ValueError(f"descriptors: expected an (n, d) array, got shape {d.shape}")
+    if not np.all(np.isfinite(d)):
+        raise ValueError("descriptors: not all finite")
+    if codec == "float32":
+        return _blob(d, "float32"), None
+    if codec != "uint8":
+        raise ValueError(f"descriptor codec: expected one of {CODECS}, got {codec!r}")
+    lo = d.min(axis=1, initial=0.0) if d.shape[1] == 0 else d.min(axis=1)
+    hi = d.max(axis=1, initial=0.0) if d.shape[1] == 0 else d.max(axis=1)
+    step = (hi - lo) / np.float32(255.0)
+    step = np.where(step > 0, step, np.float32(1.0)).astype(np.float32)
+    q = np.rint((d - lo[:, None]) / step[:, None])
+    q = np.clip(q, 0, 255).astype(np.uint8)
+    return q.tobytes(), _blob(np.column_stack([lo, step]), "float32")
+
+
+def decode_descriptors(blob: bytes, params: bytes | None, codec: str, dim: int) -> np.ndarray:
+    """(n, dim) float32 descriptors from their blobs (see :func:`encode_descriptors`)."""
+    if codec == "float32":
+        return _array(blob, "float32", dim)
+    if codec != "uint8":
+        raise ValueError(f"descriptor codec {codec!r} is not one of {CODECS}")
+    q = np.frombuffer(blob, np.uint8).reshape(-1, dim)
+    p = _array(params, "float32", 2)
+    if len(p) != len(q):
+        raise ValueError("descriptor parameters do not match the descriptors")
+    return (p[:, :1] + q.astype(np.float32) * p[:, 1:]).astype(np.float32)
+
+
+def points_dtype(codec: str) -> str:
+    """The dtype points are stored in beside descriptors of ``codec``."""
+    return "float32" if codec == "uint8" else "float64"
 
 
 def describe_sqlite_error(folder: Path, exc: sqlite3.Error) -> StoreError:
@@ -146,7 +223,8 @@ class MemoryStore:
         The store is damaged, empty, or cannot be created; ``StoreBusyError`` when another
         build holds the lock.
     StoreVersionError
-        The store's schema version is not the one this vmserv reads.
+        The store's schema version is newer than this vmserv's, or unknown. A version-1 store is
+        read as it is, and migrated to version 2 when opened for writing.
     """
 
     def __init__(self, folder: str | Path, create: bool = False) -> None:
@@ -155,6 +233,8 @@ class MemoryStore:
         self.writable = bool(create)
         self._lock: IO[bytes] | None = None
         self.conn: sqlite3.Connection | None = None
+        #: The schema version of the open store (1 when an old store is read as it is).
+        self.version = SCHEMA_VERSION
         try:
             if self.writable:
                 self._open_for_writing()
@@ -214,6 +294,16 @@ class MemoryStore:
                     if stmt.strip():
                         c.execute(stmt)
                 c.execute("INSERT INTO schema_version(version) VALUES (?)", (SCHEMA_VERSION,))
+            self.version = SCHEMA_VERSION
+        elif self.version == 1:
+            self._migrate_from_1()
+
+    def _migrate_from_1(self) -> None:
+        """Version 1 to 2 in place, in one transaction (a failure leaves version 1 intact)."""
+        with self.transaction() as c:
+            for stmt in _MIGRATE_1_TO_2:
+                c.execute(stmt)
+        self.version = 2
 
     def _check(self, full: bool) -> set[str]:
         """Check the open database: SQLite's own check (quick or full), the tables, the schema
@@ -257,10 +347,11 @@ class MemoryStore:
                 f"memory store {self.folder} has schema version {version}, newer than the "
                 f"version {SCHEMA_VERSION} this vmserv reads: upgrade vmserv or rebuild the memory"
             )
-        if version < SCHEMA_VERSION:  # no older versions exist yet
+        if version < 1:
             raise StoreVersionError(
                 f"memory store {self.folder} has unknown schema version {version}"
             )
+        self.version = version
         return tables
 
     @property
@@ -395,11 +486,15 @@ class MemoryStore:
         sha256: str,
         points: np.ndarray,
         descriptors: np.ndarray,
+        codec: str = "float32",
     ) -> int:
-        """Insert an image's row (call inside a transaction). size = (width, height)."""
+        """Insert an image's row (call inside a transaction). size = (width, height); codec
+        one of :data:`CODECS`."""
+        blob, params = encode_descriptors(descriptors, codec)
         cur = self.conn.execute(
             "INSERT INTO images(name, source_path, width, height, sha256, num_points, "
-            "descriptor_dim, points, descriptors) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            "descriptor_dim, points, descriptors, descriptor_codec, descriptor_params) "
+            "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
             (
                 name,
                 source_path,
@@ -408,11 +503,29 @@ class MemoryStore:
                 sha256,
                 len(points),
                 int(descriptors.shape[1]),
-                _blob(points, "float64"),
-                _blob(descriptors, "float32"),
+                _blob(points, points_dtype(codec)),
+                blob,
+                codec,
+                params,
             ),
         )
         return int(cur.lastrowid)
+
+    @property
+    def _codec_columns(self) -> str:
+        """The codec columns of the images table (constants for a version-1 store)."""
+        if self.version >= 2:
+            return "descriptor_codec, descriptor_params"
+        return "'float32', NULL"
+
+    def _decode(self, name: str, dim: int, blob: bytes, codec: str, params: bytes | None):
+        try:
+            return decode_descriptors(blob, params, codec, dim)
+        except (TypeError, ValueError):
+            raise StoreError(
+                f"memory store {self.folder} is damaged: the descriptors of {name!r} do not "
+                "have the stored size or codec"
+            ) from None
 
     @_sqlite_errors
     def delete_image(self, name: str) -> None:
@@ -423,33 +536,47 @@ class MemoryStore:
     def features(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """(points (n, 2) float64 pixels (u, v), descriptors (n, d) float32) of an image."""
         row = self.conn.execute(
-            "SELECT points, descriptors, descriptor_dim FROM images WHERE name = ?", (name,)
+            f"SELECT points, descriptors, descriptor_dim, {self._codec_columns} FROM images "
+            "WHERE name = ?",
+            (name,),
         ).fetchone()
         if row is None:
             raise KeyError(f"memory: no image named {name!r}")
         try:
-            return _array(row[0], "float64", 2), _array(row[1], "float32", row[2])
+            points = _array(row[0], points_dtype(row[3]), 2).astype(np.float64)
+            desc = decode_descriptors(row[1], row[4], row[3], row[2])
         except (TypeError, ValueError):
+            points = desc = None
+        if points is None or len(points) != len(desc):
             raise StoreError(
                 f"memory store {self.folder} is damaged: the features of {name!r} do not "
                 "have the stored size"
-            ) from None
+            )
+        return points, desc
+
+    @_sqlite_errors
+    def iter_descriptors(self) -> Iterator[tuple[str, np.ndarray]]:
+        """``(name, descriptors (n, d) float32)`` of every image, by name, one at a time (so
+        that a large memory is never held in memory whole)."""
+        rows = self.conn.execute(
+            f"SELECT name, descriptors, descriptor_dim, {self._codec_columns} FROM images "
+            "ORDER BY name"
+        )
+        for name, blob, dim, codec, params in rows:
+            yield name, self._decode(name, dim, blob, codec, params)
+
+    @_sqlite_errors
+    def codecs(self) -> dict[str, int]:
+        """``{codec: number of images}`` of the stored images."""
+        col = self._codec_columns.split(",")[0]
+        rows = self.conn.execute(f"SELECT {col}, COUNT(*) FROM images GROUP BY 1")
+        return {c: int(n) for c, n in rows}
 
     @_sqlite_errors
     def all_descriptors(self) -> tuple[list[str], np.ndarray, np.ndarray]:
         """(names, descriptors (N, d) float32, owner (N,) int32 index into names)."""
         names, blocks, owners = [], [], []
-        rows = self.conn.execute(
-            "SELECT name, descriptors, descriptor_dim FROM images ORDER BY name"
-        )
-        for k, (name, blob, dim) in enumerate(rows):
-            try:
-                d = _array(blob, "float32", dim)
-            except (TypeError, ValueError):
-                raise StoreError(
-                    f"memory store {self.folder} is damaged: the descriptors of {name!r} do "
-                    "not have the stored size"
-                ) from None
+        for k, (name, d) in enumerate(self.iter_descriptors()):
             names.append(name)
             blocks.append(d)
             owners.append(np.full(len(d), k, np.int32))
@@ -527,6 +654,67 @@ class MemoryStore:
     @_sqlite_errors
     def num_pairs(self) -> int:
         return int(self.conn.execute("SELECT COUNT(*) FROM pairs").fetchone()[0])
+
+    # --- the saved retrieval index ----------------------------------------------------------
+
+    @_sqlite_errors
+    def images_fingerprint(self) -> str:
+        """A digest of the stored images (names and content hashes): a saved index made from
+        other images is stale."""
+        h = hashlib.sha256()
+        for name, sha in self.conn.execute("SELECT name, sha256 FROM images ORDER BY name"):
+            h.update(f"{name}\0{sha}\n".encode())
+        return h.hexdigest()
+
+    @_sqlite_errors
+    def put_index(self, name: str, fingerprint: str, data: bytes) -> None:
+        """Save a retrieval index (inside a transaction)."""
+        self.conn.execute(
+            "INSERT OR REPLACE INTO retrieval_index(name, fingerprint, data) VALUES (?, ?, ?)",
+            (name, fingerprint, sqlite3.Binary(data)),
+        )
+
+    @_sqlite_errors
+    def delete_index(self, name: str) -> None:
+        """Drop a saved retrieval index (inside a transaction)."""
+        self.conn.execute("DELETE FROM retrieval_index WHERE name = ?", (name,))
+
+    @_sqlite_errors
+    def get_index(self, name: str) -> tuple[str, bytes] | None:
+        """(fingerprint, data) of a saved retrieval index, or None (none saved, or a version-1
+        store)."""
+        if self.version < 2:
+            return None
+        row = self.conn.execute(
+            "SELECT fingerprint, data FROM retrieval_index WHERE name = ?", (name,)
+        ).fetchone()
+        return None if row is None else (str(row[0]), bytes(row[1]))
+
+    @_sqlite_errors
+    def size_bytes(self) -> dict[str, int]:
+        """Bytes of the store's parts: ``descriptors``, ``points``, ``matches`` (blobs),
+        ``index`` (saved retrieval indexes) and ``file`` (memory.sqlite on disk)."""
+        c = self.conn
+        out = {
+            "descriptors": c.execute(
+                "SELECT COALESCE(SUM(LENGTH(descriptors)), 0) + "
+                f"COALESCE(SUM(LENGTH({self._codec_columns.split(',')[1].strip()})), 0) "
+                "FROM images"
+            ).fetchone()[0],
+            "points": c.execute("SELECT COALESCE(SUM(LENGTH(points)), 0) FROM images").fetchone()[
+                0
+            ],
+            "matches": c.execute("SELECT COALESCE(SUM(LENGTH(matches)), 0) FROM pairs").fetchone()[
+                0
+            ],
+            "index": 0
+            if self.version < 2
+            else c.execute("SELECT COALESCE(SUM(LENGTH(data)), 0) FROM retrieval_index").fetchone()[
+                0
+            ],
+            "file": self.db_path.stat().st_size if self.db_path.exists() else 0,
+        }
+        return {k: int(v) for k, v in out.items()}
 
     # --- failures --------------------------------------------------------------------------
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from vmserv.geometry.camera import Camera
 from vmserv.memory.features import Features, FeatureSettings, as_grey, extract_features
+from vmserv.memory.image_index import INDEX_NAME, VocabularyTreeIndex
 from vmserv.memory.matching import (
     MatchSettings,
     PairMatch,
@@ -33,6 +34,9 @@ from vmserv.schema import check_int
 __all__ = ["Location", "NotLocatedError", "VisualMemory"]
 
 _log = logging.getLogger(__name__)
+
+#: Base images a vocabulary-tree index ranks for a query (at least the candidates verified).
+RANKED_KEPT = 64
 
 
 class NotLocatedError(ValueError):
@@ -130,11 +134,26 @@ class VisualMemory:
         return self._graph
 
     @property
-    def index(self) -> RetrievalIndex:
-        """The k-NN retrieval index over all base descriptors (built on first use)."""
+    def index(self) -> RetrievalIndex | VocabularyTreeIndex:
+        """The retrieval index: the vocabulary tree saved in the store when it holds one made
+        from its current images, else the k-NN voting index over all base descriptors (FLANN,
+        built on first use)."""
         if self._index is None:
-            names, desc, owners = self.store.all_descriptors()
-            self._index = RetrievalIndex(names, desc, owners)
+            saved = self.store.get_index(INDEX_NAME)
+            if saved is not None and saved[0] == self.store.images_fingerprint():
+                try:
+                    self._index = VocabularyTreeIndex.from_bytes(saved[1])
+                except ValueError as exc:
+                    raise StoreError(f"memory store {self.folder} is damaged: {exc}") from None
+            else:
+                if saved is not None:
+                    _log.warning(
+                        "memory %s: its saved retrieval index is stale (made from other images):"
+                        " using FLANN votes; resume the build to index it again",
+                        self.folder,
+                    )
+                names, desc, owners = self.store.all_descriptors()
+                self._index = RetrievalIndex(names, desc, owners)
         return self._index
 
     def features(self, name: str) -> Features:
@@ -208,7 +227,11 @@ class VisualMemory:
         if not isinstance(image, Features):
             self.check_image_size(image, "query image")
         feats = image if isinstance(image, Features) else self.query_features(image)
-        ranked = self.index.rank(feats.descriptors, k=k)
+        index = self.index
+        # FLANN votes rank every voted image (as always); the inverted file ranks thousands, of
+        # which the best few are kept.
+        top = None if isinstance(index, RetrievalIndex) else max(candidates, RANKED_KEPT)
+        ranked = index.rank(feats.descriptors, k=k, top=top)
         verified: dict[str, PairMatch] = {}
         for v in ranked[:candidates]:
             base = self.features(v.name)

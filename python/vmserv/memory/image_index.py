@@ -1,0 +1,311 @@
+"""A retrieval index that scales: a vocabulary tree and an inverted file (bag of visual words).
+
+The descriptors of a sample of the base are clustered by hierarchical k-means (OpenCV's
+``cv2.kmeans``, k-means++ seeding, seeded): ``branching`` clusters at the root, each split
+again into ``branching``, ``depth`` levels deep; the leaves are the visual words. A descriptor's
+word is found by descending the tree (``branching`` distances a level, not one a word). Each
+base image is a histogram of its words weighted by tf-idf (term frequency times
+log(N / images holding the word)), scaled to unit L1 norm; a query is scored against every image
+sharing a word with it by the L1 score of DBoW2 (Galvez-Lopez and Tardos 2012):
+``s(q, v) = 1 - |q - v|_1 / 2``, which for unit-L1 vectors is the sum over the shared words of
+``min(q_w, v_w)``. The scores come from the inverted file (a word -> images sparse matrix,
+scipy's CSR), so that a query touches only the images that share its words.
+
+The index is saved as bytes (``numpy.savez``) in the memory store (``retrieval_index``) and
+loaded in a fraction of a second. ``docs/memory.md`` gives why this index and its measured cost.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from collections.abc import Iterable, Iterator
+
+import cv2
+import numpy as np
+import scipy.sparse as sp
+
+from vmserv.memory.retrieval import Vote
+
+__all__ = ["INDEX_NAME", "VocabularyTreeIndex", "train_vocabulary"]
+
+#: The name the index is saved under in the store.
+INDEX_NAME = "vocabulary_tree"
+_FORMAT = 1
+#: Coordinate of the padding centres of a node with fewer points than ``branching``: never the
+#: nearest child of a real descriptor.
+_FAR = 1e4
+
+
+def _kmeans(data: np.ndarray, k: int, seed: int, iterations: int) -> np.ndarray:
+    """(k, d) centres of ``data`` (float32); fewer points than k: the points, padded far."""
+    d = data.shape[1]
+    if len(data) <= k:
+        out = np.full((k, d), _FAR, np.float32)
+        out[: len(data)] = data
+        return out
+    cv2.setRNGSeed(int(seed))
+    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, int(iterations), 1e-4)
+    _, _, centres = cv2.kmeans(
+        np.ascontiguousarray(data, np.float32), k, None, criteria, 1, cv2.KMEANS_PP_CENTERS
+    )
+    return np.asarray(centres, np.float32)
+
+
+def train_vocabulary(
+    sample: np.ndarray, branching: int = 16, depth: int = 4, seed: int = 0, iterations: int = 8
+) -> list[np.ndarray]:
+    """Hierarchical k-means of a descriptor sample.
+
+    Parameters
+    ----------
+    sample : ndarray
+        (S, d) float32 descriptors.
+    branching, depth : int
+        Children of each node, levels; the tree has ``branching ** depth`` leaves (words). The
+        depth is reduced until there are at least 4 sample descriptors a word.
+    seed : int
+        Seed of the k-means++ initializations (node n of a level uses seed + n).
+    iterations : int
+        k-means iterations at each node.
+
+    Returns
+    -------
+    list of ndarray
+        Level l (0 = root) as an array (branching ** l, branching, d) float32: the children's
+        centres of every node of that level.
+    """
+    sample = np.ascontiguousarray(sample, np.float32)
+    if sample.ndim != 2 or len(sample) < branching:
+        raise ValueError(
+            f"vocabulary: need at least {branching} sample descriptors (rows of an (S, d) "
+            f"array), got shape {sample.shape}"
+        )
+    if not np.all(np.isfinite(sample)):
+        raise ValueError("vocabulary: the sample descriptors are not all finite")
+    if branching < 2 or depth < 1:
+        raise ValueError(f"vocabulary: branching >= 2 and depth >= 1, got {branching}, {depth}")
+    while depth > 1 and branching**depth * 4 > len(sample):
+        depth -= 1
+    levels = []
+    members = [np.arange(len(sample))]  # sample rows of each node of the current level
+    for level in range(depth):
+        centres = np.empty((len(members), branching, sample.shape[1]), np.float32)
+        next_members = []
+        for n, rows in enumerate(members):
+            pts = sample[rows]
+            c = _kmeans(pts, branching, seed + level * 1_000_003 + n, iterations)
+            centres[n] = c
+            if level + 1 < depth:
+                child = _nearest_child(pts, c[None].repeat(len(pts), 0)) if len(pts) else rows
+                next_members.extend(rows[child == j] for j in range(branching))
+        levels.append(centres)
+        members = next_members
+    return levels
+
+
+def _nearest_child(x: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """Index of the nearest of each row's ``branching`` centres: x (n, d), centres (n, b, d)."""
+    d2 = np.einsum("nbd,nbd->nb", centres, centres) - 2.0 * np.einsum("nd,nbd->nb", x, centres)
+    return d2.argmin(axis=1)
+
+
+class VocabularyTreeIndex:
+    """Visual words of a vocabulary tree, and the inverted file of a set of images.
+
+    Build with :meth:`build`; save with :meth:`to_bytes`, load with :meth:`from_bytes`.
+
+    Attributes
+    ----------
+    names : list of str
+        The images, in index order.
+    levels : list of ndarray
+        The tree (see :func:`train_vocabulary`).
+    """
+
+    def __init__(
+        self, levels: list[np.ndarray], names: list[str], image_words: sp.csr_matrix
+    ) -> None:
+        self.levels = [np.ascontiguousarray(c, np.float32) for c in levels]
+        self.branching = int(self.levels[0].shape[1])
+        self.dim = int(self.levels[0].shape[2])
+        self.num_words = self.branching ** len(self.levels)
+        self.names = list(names)
+        counts = sp.csr_matrix(image_words, dtype=np.float64)  # (images, words) word counts
+        if counts.shape != (len(self.names), self.num_words):
+            raise ValueError(
+                f"vocabulary index: the word counts are {counts.shape}, expected "
+                f"({len(self.names)}, {self.num_words})"
+            )
+        self._counts = counts
+        holders = np.bincount(counts.indices, minlength=self.num_words)
+        n = max(len(self.names), 1)
+        self.idf = np.where(holders > 0, np.log(n / np.maximum(holders, 1)), 0.0)
+        weighted = counts.multiply(self.idf[None, :]).tocsr()
+        norms = np.asarray(abs(weighted).sum(axis=1)).ravel()
+        weighted = sp.diags(1.0 / np.where(norms > 0, norms, 1.0)) @ weighted
+        #: word -> images: rows are words, the inverted file.
+        self._inverted = sp.csr_matrix(weighted.T)
+        self._inverted.sort_indices()
+
+    @property
+    def num_images(self) -> int:
+        return len(self.names)
+
+    # ----------------------------------------------------------------- words
+
+    def words(self, descriptors: np.ndarray) -> np.ndarray:
+        """(n,) int64 word of each of (n, d) descriptors (descent of the tree)."""
+        x = np.ascontiguousarray(descriptors, np.float32)
+        if x.ndim != 2 or (len(x) and x.shape[1] != self.dim):
+            raise ValueError(
+                f"vocabulary index: expected (n, {self.dim}) descriptors, got shape {x.shape}"
+            )
+        node = np.zeros(len(x), np.int64)
+        for centres in self.levels:
+            child = _nearest_child(x, centres[node]) if len(x) else node
+            node = node * self.branching + child
+        return node
+
+    def histogram(self, descriptors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(words, counts) of a set of descriptors: the distinct words and how often each."""
+        return np.unique(self.words(descriptors), return_counts=True)
+
+    # ----------------------------------------------------------------- queries
+
+    def scores(self, descriptors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(scores (num_images,) float64 in [0, 1], shared (num_images,) int64 distinct words in
+        common) of a query's descriptors against every image."""
+        if len(descriptors) == 0 or self.num_images == 0:
+            return np.zeros(self.num_images), np.zeros(self.num_images, np.int64)
+        return self._scores(*self.histogram(descriptors))
+
+    def _scores(self, w: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        scores = np.zeros(self.num_images)
+        shared = np.zeros(self.num_images, np.int64)
+        if len(w) == 0 or self.num_images == 0:
+            return scores, shared
+        q = c * self.idf[w]
+        total = q.sum()
+        if total <= 0:
+            return scores, shared
+        q = q / total
+        inv = self._inverted
+        starts, ends = inv.indptr[w], inv.indptr[w + 1]
+        lengths = ends - starts
+        if lengths.sum() == 0:
+            return scores, shared
+        rows = np.concatenate([np.arange(s, e) for s, e in zip(starts, ends)])
+        images = inv.indices[rows]
+        scores += np.bincount(
+            images, np.minimum(np.repeat(q, lengths), inv.data[rows]), self.num_images
+        )
+        shared += np.bincount(images, minlength=self.num_images)
+        return scores, shared
+
+    def rank(self, query: np.ndarray, k: int = 5, top: int | None = None) -> list[Vote]:
+        """Images sharing a word with the query, best L1 score first (ties by name).
+
+        ``k`` is accepted for the interface of ``RetrievalIndex.rank`` and not used; ``votes``
+        of a :class:`Vote` is the number of distinct words in common, ``score`` the L1 score.
+        """
+        return self._ranked(*self.scores(query), top)
+
+    def rank_image(self, i: int, top: int | None = None) -> list[Vote]:
+        """The ranking of the indexed image ``i``'s own words (itself first)."""
+        row = self._counts[i]
+        return self._ranked(*self._scores(row.indices.astype(np.int64), row.data), top)
+
+    def _ranked(self, s: np.ndarray, shared: np.ndarray, top: int | None) -> list[Vote]:
+        cand = np.nonzero(shared)[0]
+        if top is not None and len(cand) > top:
+            part = np.argpartition(-s[cand], top - 1)[:top]
+            cutoff = s[cand][part].min()
+            cand = cand[s[cand] >= cutoff]
+        order = sorted(cand, key=lambda i: (-s[i], self.names[i]))
+        if top is not None:
+            order = order[:top]
+        return [Vote(int(i), self.names[i], int(shared[i]), float(s[i])) for i in order]
+
+    # ----------------------------------------------------------------- building, saving
+
+    @classmethod
+    def build(
+        cls,
+        images: Iterable[tuple[str, np.ndarray]] | None = None,
+        *,
+        sample: np.ndarray,
+        branching: int = 16,
+        depth: int = 4,
+        seed: int = 0,
+        levels: list[np.ndarray] | None = None,
+    ) -> VocabularyTreeIndex:
+        """Train the tree on ``sample`` (unless ``levels`` is given) and index ``images``
+        (``(name, descriptors (n, d))`` pairs, any order; kept sorted by name)."""
+        if levels is None:
+            levels = train_vocabulary(sample, branching, depth, seed)
+        probe = cls(levels, [], sp.csr_matrix((0, levels[0].shape[1] ** len(levels))))
+        names, rows, cols, vals = [], [], [], []
+        for name, desc in sorted(images or [], key=lambda t: t[0]):
+            w, c = probe.histogram(desc)
+            rows.append(np.full(len(w), len(names), np.int64))
+            cols.append(w)
+            vals.append(c)
+            names.append(name)
+        shape = (len(names), probe.num_words)
+        if names:
+            counts = sp.csr_matrix(
+                (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=shape
+            )
+        else:
+            counts = sp.csr_matrix(shape)
+        return cls(levels, names, counts)
+
+    def to_bytes(self) -> bytes:
+        """The index as bytes (``numpy.savez``: the tree, the names, the word counts)."""
+        buf = io.BytesIO()
+        c = self._counts.tocsr()
+        arrays = {f"level{i}": lv for i, lv in enumerate(self.levels)}
+        np.savez(
+            buf,
+            format=np.array(_FORMAT),
+            names=np.array(self.names, dtype=str),
+            indptr=c.indptr.astype(np.int64),
+            indices=c.indices.astype(np.int32),
+            counts=c.data.astype(np.uint16),
+            **arrays,
+        )
+        return buf.getvalue()
+
+    @classmethod
+    def from_bytes(cls, data: bytes) -> VocabularyTreeIndex:
+        """The index saved by :meth:`to_bytes`; ValueError when the bytes are not one."""
+        try:
+            z = np.load(io.BytesIO(data), allow_pickle=False)
+            if int(z["format"]) != _FORMAT:
+                raise ValueError(f"format {int(z['format'])}, this vmserv reads {_FORMAT}")
+            levels = [z[f"level{i}"] for i in range(sum(k.startswith("level") for k in z.files))]
+            names = [str(n) for n in z["names"]]
+            words = levels[0].shape[1] ** len(levels)
+            counts = sp.csr_matrix(
+                (z["counts"].astype(np.float64), z["indices"], z["indptr"]),
+                shape=(len(names), words),
+            )
+        except (OSError, KeyError, ValueError, IndexError, EOFError) as exc:
+            raise ValueError(f"vocabulary index: not a saved index ({exc})") from None
+        return cls(levels, names, counts)
+
+
+def sample_descriptors(
+    images: Iterator[tuple[str, np.ndarray]], num_images: int, size: int, seed: int = 0
+) -> np.ndarray:
+    """About ``size`` descriptors drawn evenly from ``num_images`` images (seeded), (S, d)."""
+    rng = np.random.default_rng(seed)
+    per = max(1, math.ceil(size / max(num_images, 1)))
+    blocks = []
+    for _, d in images:
+        take = rng.permutation(len(d))[:per] if len(d) > per else np.arange(len(d))
+        blocks.append(d[np.sort(take)])
+    if not blocks:
+        raise ValueError("vocabulary: no descriptors to sample")
+    return np.concatenate(blocks).astype(np.float32)
