@@ -4,19 +4,31 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
+import time
 from pathlib import Path
 
 from vmserv.cli.arguments import integer
-from vmserv.memory.build import AUTO_SHORTLIST_ABOVE, build_memory
+from vmserv.memory.build import (
+    AUTO_COMPACT_ABOVE,
+    AUTO_INDEX_ABOVE,
+    AUTO_SHORTLIST_ABOVE,
+    INDEX_KINDS,
+    build_memory,
+)
+from vmserv.memory.distributed_build import build_memory_distributed
 from vmserv.memory.features import FeatureSettings, descriptor_kinds
 from vmserv.memory.graph_drawing import draw_graph
 from vmserv.memory.image_path import ImagePath
 from vmserv.memory.matching import MatchSettings
 from vmserv.memory.retrieval import MAX_VOTE_K
+from vmserv.memory.store import CODECS
 from vmserv.memory.visual_memory import VisualMemory
 from vmserv.sim.scene import load_grey_image
 
 __all__ = ["register"]
+
+_log = logging.getLogger(__name__)
 
 _DESCRIPTION = (
     "The visual memory: offline construction of the base graph, and locating a query in it."
@@ -26,15 +38,21 @@ _DESCRIPTION = (
 def _cmd_build(args: argparse.Namespace) -> int:
     fs = FeatureSettings(descriptor=args.descriptor, max_points=args.max_points)
     ms = MatchSettings(min_matches=args.min_matches)
-    rep = build_memory(
-        args.dir,
-        args.out,
+    options = dict(
         feature_settings=fs,
         match_settings=ms,
         pairs=args.pairs,
         shortlist_k=args.shortlist_k,
+        descriptor_codec=args.descriptor_codec,
+        index=args.index,
         progress=not args.quiet,
     )
+    if args.workers is not None or args.scheduler is not None:
+        rep = build_memory_distributed(
+            args.dir, args.out, workers=args.workers, scheduler=args.scheduler, **options
+        )
+    else:
+        rep = build_memory(args.dir, args.out, **options)
     print(
         f"memory {args.out}: {rep.num_images} images ({rep.new_images} new, "
         f"{rep.skipped_images} already done, {len(rep.failures)} unreadable), "
@@ -45,28 +63,48 @@ def _cmd_build(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_locate(args: argparse.Namespace) -> int:
-    img = load_grey_image(Path(args.image), "image")
-    with VisualMemory.open(args.memory) as mem:
-        loc = mem.locate(img, k=args.k, candidates=args.candidates)
-    result = {
-        "image": args.image,
+def _locate_result(image: str, loc, top: int, time_ms: float) -> dict:
+    return {
+        "image": image,
         "status": loc.status,
-        "ranked": [{"name": v.name, "votes": v.votes} for v in loc.ranked[: args.top]],
+        "ranked": [{"name": v.name, "votes": v.votes} for v in loc.ranked[:top]],
         "best": loc.best() if loc.located else None,
         "verified": [
             {"name": n, "matches": loc.verified[n].num_matches, "overlap": loc.overlap[n]}
             for n in loc.ranked_by_overlap()
         ],
+        "time_ms": round(time_ms, 3),
     }
-    if args.json:
-        print(json.dumps(result, indent=1))
-    else:
-        print(f"{args.image}: {loc.status}" + (f", best {loc.best()}" if loc.located else ""))
-        for v in loc.ranked[: args.top]:
-            m = loc.verified.get(v.name)
-            print(f"  {v.name}  {v.votes} votes" + (f", {m.num_matches} matches" if m else ""))
-    return 0 if loc.located else 1
+
+
+def _cmd_locate(args: argparse.Namespace) -> int:
+    images = [load_grey_image(Path(f), "image") for f in args.image]  # all checked first
+    all_located = True
+    with VisualMemory.open(args.memory) as mem:
+        mem.check_locate_options(args.k, args.candidates)
+        t = time.perf_counter()
+        index = mem.index  # loaded (or built) once, before the queries are timed
+        _log.info(
+            "memory %s: %s index of %d images ready in %.0f ms",
+            args.memory,
+            type(index).__name__,
+            index.num_images,
+            1e3 * (time.perf_counter() - t),
+        )
+        for file, img in zip(args.image, images):
+            t = time.perf_counter()
+            loc = mem.locate(img, k=args.k, candidates=args.candidates)
+            ms = 1e3 * (time.perf_counter() - t)
+            all_located &= loc.located
+            if args.json:
+                print(json.dumps(_locate_result(file, loc, args.top, ms)), flush=True)
+                continue
+            best = f", best {loc.best()}" if loc.located else ""
+            print(f"{file}: {loc.status}{best} ({ms:.1f} ms)")
+            for v in loc.ranked[: args.top]:
+                m = loc.verified.get(v.name)
+                print(f"  {v.name}  {v.votes} votes" + (f", {m.num_matches} matches" if m else ""))
+    return 0 if all_located else 1
 
 
 def _cmd_show(args: argparse.Namespace) -> int:
@@ -125,17 +163,42 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument(
         "--shortlist-k", type=integer(1), default=10, help="candidates an image (shortlist)"
     )
+    b.add_argument(
+        "--descriptor-codec",
+        choices=("auto", *CODECS),
+        default="auto",
+        help=f"how descriptors are stored (auto: float32 up to {AUTO_COMPACT_ABOVE} images, "
+        "else uint8)",
+    )
+    b.add_argument(
+        "--index",
+        choices=INDEX_KINDS,
+        default="auto",
+        help=f"retrieval index saved in the memory (auto: vocabulary above {AUTO_INDEX_ABOVE} "
+        "images, else none: FLANN votes built when the memory is opened)",
+    )
+    cluster = b.add_mutually_exclusive_group()
+    cluster.add_argument(
+        "--workers",
+        type=integer(1, 256),
+        help="run the tasks on a local Dask cluster of this many worker processes",
+    )
+    cluster.add_argument(
+        "--scheduler", help="run the tasks on the running Dask cluster at this address"
+    )
     b.add_argument("--quiet", action="store_true", help="no progress bars")
     b.set_defaults(func=_cmd_build)
 
     loc = sub.add_parser(
         "locate",
-        help="rank the base images a query image sees (k-NN voting + robust check)",
-        description="Exit status 0 when located, 1 when not located.",
+        help="rank the base images query images see (retrieval + robust check)",
+        description="Exit status 0 when every query is located, 1 when one is not. With "
+        "--json, one JSON object a line and a query, with its time_ms (the locate, features "
+        "included; the index is loaded once before).",
     )
     loc.add_argument("memory", help="memory folder")
-    loc.add_argument("image", help="query image file")
-    loc.add_argument("--json", action="store_true", help="print JSON")
+    loc.add_argument("image", nargs="+", help="query image file(s)")
+    loc.add_argument("--json", action="store_true", help="print one JSON object a query")
     loc.add_argument(
         "--k", type=integer(1, MAX_VOTE_K), default=5, help="neighbours a descriptor votes for"
     )

@@ -14,6 +14,8 @@ matched with neither neighbour has an id of its own.
 
 from __future__ import annotations
 
+import time
+
 import networkx as nx
 import numpy as np
 from networkx.utils import UnionFind
@@ -128,12 +130,16 @@ def plan_path(
     memory.check_image_size(grey[initial_name], "plan: the initial image")
     memory.check_image_size(grey[desired_name], "plan: the desired image")
     unfinished = f"; {memory.incomplete}" if memory.incomplete else ""
+    start = time.perf_counter()
+    times: dict[str, float] = {}
     feats: dict[str, Features] = {n: memory.query_features(img) for n, img in grey.items()}
-    graph = memory.graph.copy()
+    joins: list[tuple[str, str, int]] = []  # edges joining the queries to the graph, in order
     links: dict[tuple[str, str], PairMatch] = {}  # oriented (query, base)
     locations = {}
     for role, n in (("initial", initial_name), ("desired", desired_name)):
+        t = time.perf_counter()
         loc = memory.locate(feats[n], k=k, candidates=candidates, seed_name=n)
+        times[f"locate_{role}"] = 1e3 * (time.perf_counter() - t)
         locations[n] = loc
         if not loc.located:
             top = ", ".join(f"{v.name} ({v.votes} votes)" for v in loc.ranked[:3]) or "none"
@@ -141,20 +147,18 @@ def plan_path(
                 f"plan: the {role} image {n!r} is not located in the memory: none of its "
                 f"{candidates} most voted base images ({top}) matches it robustly{unfinished}"
             )
-        graph.add_node(n)
         for base, pm in loc.verified.items():
-            graph.add_edge(n, base, weight=1.0 / pm.num_matches, matches=pm.num_matches)
+            joins.append((n, base, pm.num_matches))
             links[(n, base)] = pm
     direct = match_features(
         feats[initial_name], feats[desired_name], ms, seed=pair_seed(initial_name, desired_name)
     )
     if direct.is_edge(ms.min_matches):
-        graph.add_edge(
-            initial_name, desired_name, weight=1.0 / direct.num_matches, matches=direct.num_matches
-        )
+        joins.append((initial_name, desired_name, direct.num_matches))
         links[(initial_name, desired_name)] = direct
+    t = time.perf_counter()
     try:
-        route = nx.dijkstra_path(graph, initial_name, desired_name, weight="weight")
+        route, route_weight = memory.shortest_route(initial_name, desired_name, joins)
     except nx.NetworkXNoPath:
         if memory.incomplete:
             raise NoPathError(
@@ -166,6 +170,7 @@ def plan_path(
             f"image {desired_name!r}: they are joined to parts of the memory's graph that no "
             "chain of matched images connects"
         ) from None
+    times["route"] = 1e3 * (time.perf_counter() - t)
 
     def features_of(n: str) -> Features:
         return feats[n] if n in feats else memory.features(n)
@@ -199,12 +204,14 @@ def plan_path(
         images = [grey[n] if n in grey else memory.image(n) for n in route]
     meta = {
         "memory": str(memory.folder),
-        "route_weight": float(nx.path_weight(graph, route, weight="weight")),
+        "route_weight": route_weight,
         "pairs": per_pair,
         "votes": {
             n: [[v.name, v.votes] for v in locations[n].ranked[:candidates]] for n in locations
         },
         "links": {n: sorted(locations[n].verified) for n in locations},
+        # Milliseconds: each query's locate, the route (Dijkstra), the whole plan.
+        "time_ms": {**times, "total": 1e3 * (time.perf_counter() - start)},
     }
     return ImagePath(
         names=list(route),
@@ -218,8 +225,14 @@ def plan_path(
 
 
 def summary(path: ImagePath) -> str:
-    """A readable summary: images, points, |M_i| per consecutive pair."""
+    """A readable summary: images, points, |M_i| per consecutive pair, the planning time."""
     lines = [f"image path: {path.num_images} images, {path.num_images - 1} steps"]
+    t = path.meta.get("time_ms") if isinstance(path.meta, dict) else None
+    if isinstance(t, dict) and "total" in t:
+        lines.append(
+            f"  planned in {t['total']:.0f} ms (locate {t.get('locate_initial', 0):.0f} + "
+            f"{t.get('locate_desired', 0):.0f} ms, route {t.get('route', 0):.1f} ms)"
+        )
     for i, n in enumerate(path.names):
         role = "initial" if i == 0 else "desired" if i == path.num_images - 1 else "base"
         lines.append(f"  psi_{i}: {n} ({role}), {len(path.points[i])} points")

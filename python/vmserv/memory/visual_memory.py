@@ -35,6 +35,8 @@ __all__ = ["Location", "NotLocatedError", "VisualMemory"]
 
 _log = logging.getLogger(__name__)
 
+#: The largest memory routed by networkx's Dijkstra (above: SciPy's compiled one).
+ROUTE_NETWORKX_UP_TO = 1000
 #: Base images a vocabulary-tree index ranks for a query (at least the candidates verified).
 RANKED_KEPT = 64
 
@@ -112,6 +114,7 @@ class VisualMemory:
         self._graph: nx.Graph | None = None
         self._index: RetrievalIndex | None = None
         self._features: dict[str, Features] = {}
+        self._csr: tuple[dict[str, int], np.ndarray] | None = None
 
     @classmethod
     def open(cls, folder: str | Path) -> VisualMemory:
@@ -155,6 +158,73 @@ class VisualMemory:
                 names, desc, owners = self.store.all_descriptors()
                 self._index = RetrievalIndex(names, desc, owners)
         return self._index
+
+    def shortest_route(
+        self, source: str, target: str, joins: list[tuple[str, str, int]]
+    ) -> tuple[list[str], float]:
+        """The lightest route from ``source`` to ``target`` through the base graph completed by
+        ``joins`` (``(new node or base image, other, matches)`` edges, weight 1 / matches,
+        added in their order), and its weight.
+
+        Up to ``ROUTE_NETWORKX_UP_TO`` base images: networkx's Dijkstra on a copy of the graph
+        (as it always was, ties included). Above: SciPy's Dijkstra (``scipy.sparse.csgraph``,
+        compiled) on the graph's sparse matrix, kept between calls, with the few new nodes
+        appended: the same shortest routes, without copying a graph of thousands of nodes.
+
+        Raises
+        ------
+        networkx.NetworkXNoPath
+            No route joins them.
+        """
+        if len(self.names) <= ROUTE_NETWORKX_UP_TO:
+            graph = self.graph.copy()
+            for a, b, m in joins:
+                graph.add_edge(a, b, weight=1.0 / m, matches=m)
+            graph.add_nodes_from((source, target))
+            route = nx.dijkstra_path(graph, source, target, weight="weight")
+            return route, float(nx.path_weight(graph, route, weight="weight"))
+        return self._csgraph_route(source, target, joins)
+
+    def _csgraph_route(
+        self, source: str, target: str, joins: list[tuple[str, str, int]]
+    ) -> tuple[list[str], float]:
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import dijkstra
+
+        if self._csr is None:
+            order = {n: i for i, n in enumerate(self.names)}
+            e = [
+                (order[a], order[b], 1.0 / d["matches"]) for a, b, d in self.graph.edges(data=True)
+            ]
+            self._csr = (order, np.array(e, np.float64).reshape(-1, 3))
+        order, base = self._csr
+        nodes = dict(order)
+        for a, b, _ in joins:
+            for n in (a, b):
+                nodes.setdefault(n, len(nodes))
+        for n in (source, target):
+            nodes.setdefault(n, len(nodes))
+        extra = np.array([(nodes[a], nodes[b], 1.0 / m) for a, b, m in joins], np.float64)
+        e = np.vstack([base, extra.reshape(-1, 3)])
+        n = len(nodes)
+        # Both directions; a repeated pair keeps its lightest weight.
+        rows = np.concatenate([e[:, 0], e[:, 1]]).astype(np.int64)
+        cols = np.concatenate([e[:, 1], e[:, 0]]).astype(np.int64)
+        w = np.concatenate([e[:, 2], e[:, 2]])
+        keep = np.lexsort((w, cols, rows))
+        rows, cols, w = rows[keep], cols[keep], w[keep]
+        first = np.ones(len(rows), bool)
+        first[1:] = (rows[1:] != rows[:-1]) | (cols[1:] != cols[:-1])
+        m = coo_matrix((w[first], (rows[first], cols[first])), shape=(n, n)).tocsr()
+        s, t = nodes[source], nodes[target]
+        dist, pred = dijkstra(m, directed=True, indices=s, return_predecessors=True)
+        if not np.isfinite(dist[t]):
+            raise nx.NetworkXNoPath(f"no route from {source} to {target}")
+        names = {i: k for k, i in nodes.items()}
+        route = [t]
+        while route[-1] != s:
+            route.append(int(pred[route[-1]]))
+        return [names[i] for i in reversed(route)], float(dist[t])
 
     def features(self, name: str) -> Features:
         if name not in self._features:
