@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -83,6 +84,8 @@ class BuildReport:
         Pairs to match, and pairs matched now (the rest were done).
     num_edges : int
         Edges of the graph.
+    seconds : dict
+        Wall-clock seconds of the stages run now: ``features``, ``index``, ``pairs``.
     """
 
     num_images: int = 0
@@ -92,6 +95,7 @@ class BuildReport:
     candidate_pairs: int = 0
     new_pairs: int = 0
     num_edges: int = 0
+    seconds: dict[str, float] = field(default_factory=dict)
 
 
 def list_images(source: str | Path) -> tuple[Path, list[Path], list[tuple[str, str]]]:
@@ -304,7 +308,9 @@ def build_memory(
                 elif key == "descriptor_codec":
                     store.set_meta(key, value)
             store.set_build_state(images_done=0, pairs_total=None, pairs_done=0, **state)
+        clock = time.perf_counter()
         _feature_stage(store, files, camera, fs, codec, state, rep, say, runner, progress)
+        rep.seconds["features"] = time.perf_counter() - clock
         rows = store.image_rows()
         names = sorted(rows)
         rep.num_images = len(names)
@@ -324,7 +330,10 @@ def build_memory(
             index, "index", None, "vocabulary" if len(names) > AUTO_INDEX_ABOVE else "flann",
             INDEX_KINDS[1:],
         )  # fmt: skip
+        clock = time.perf_counter()
         vocabulary = _index_stage(store, use_index == "vocabulary", len(names), progress)
+        rep.seconds["index"] = time.perf_counter() - clock
+        clock = time.perf_counter()
 
         # 3. Pairs, in small transactions.
         use_shortlist = pairs == "shortlist" or (
@@ -373,6 +382,7 @@ def build_memory(
                 next(ticks, None)
         for _ in ticks:  # close the progress bar
             pass
+        rep.seconds["pairs"] = time.perf_counter() - clock
         with store.transaction():
             state["complete"] = True
             store.set_build_state(pairs_done=pairs_done, **state)

@@ -1,0 +1,371 @@
+"""Memories at scale: 100, 1 000 and 10 000 images of the large generated floor.
+
+Prints figures (and writes them as JSON beside the cache); asserts nothing about time.
+
+    python benchmarks/bench_memory_scale.py acquire          # the 10 201-view floor, once
+    python benchmarks/bench_memory_scale.py build  --size 10k  # a memory of a block of it, once
+    python benchmarks/bench_memory_scale.py measure --size 10k # index query, locate, top-1
+    python benchmarks/bench_memory_scale.py speedup          # the build on 1 and 2 workers
+    python benchmarks/bench_memory_scale.py plot             # docs/memory/scale_locate.png
+
+``--cache`` (default ``~/.cache/vmserv/scale``) holds the base (``floor10k/``), the blocks of it
+(``base100``, ``base1k``: the 10 x 10 and 32 x 32 views at the floor's corner, as symbolic links)
+and the memories (``mem100``, ``mem1k``, ``mem10k``). The floor is
+``vmserv.sim.large_floor.large_floor_scene(15.9)`` acquired with ``large_floor_acquisition()``:
+101 x 101 views 0.15 m apart, 0.8 m high, any yaw. Queries are views not in the base: a
+position inside the block's grid, any yaw, height 0.7-0.9 m, tilt up to 0.1 rad; the correct
+base image is the one that sees the largest fraction of the query (ground-truth poses, for
+evaluation only).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from vmserv.geometry.poses import look_down_pose, pose_from_vector
+
+ROOT = Path(__file__).resolve().parents[1]
+SIDE_M = 15.9
+GRID = 101
+SIZES = {"100": 10, "1k": 32, "10k": GRID}  # block side, in views
+K = np.array([[600.0, 0.0, 320.0], [0.0, 600.0, 240.0], [0.0, 0.0, 1.0]])
+
+
+def _image_from_plane(wMc: np.ndarray) -> np.ndarray:
+    cMw = np.linalg.inv(wMc)
+    return K @ np.column_stack([cMw[:3, 0], cMw[:3, 1], cMw[:3, 3]])
+
+
+def overlaps(wMq: np.ndarray, bases: list[np.ndarray], step: int = 32) -> np.ndarray:
+    """Fraction of the query's pixels (a grid) whose floor point each base view also sees."""
+    u, v = np.meshgrid(np.arange(step // 2, 640, step), np.arange(step // 2, 480, step))
+    pq = np.stack([u.ravel(), v.ravel(), np.ones(u.size)])
+    plane = np.linalg.inv(_image_from_plane(wMq)) @ pq
+    out = np.zeros(len(bases))
+    for i, wMb in enumerate(bases):
+        pb = _image_from_plane(wMb) @ plane
+        ub, vb = pb[0] / pb[2], pb[1] / pb[2]
+        out[i] = np.mean((pb[2] > 0) & (ub >= 0) & (ub < 640) & (vb >= 0) & (vb < 480))
+    return out
+
+
+def cmd_acquire(cache: Path) -> None:
+    from vmserv.sim.acquisition import acquire
+    from vmserv.sim.large_floor import large_floor_acquisition, large_floor_scene
+
+    out = cache / "floor10k"
+    if (out / "acquisition.json").exists():
+        print(f"{out}: already acquired")
+        return
+    t = time.perf_counter()
+    scene = large_floor_scene(SIDE_M)
+    res = acquire(scene, out, large_floor_acquisition(), overwrite=True, progress=True)
+    print(
+        f"acquired {len(res.names)} views ({res.skipped} skipped) "
+        f"in {time.perf_counter() - t:.0f} s"
+    )
+
+
+def block(cache: Path, size: str) -> Path:
+    """The folder of a block of the floor (symbolic links to the 10k base's images)."""
+    full = cache / "floor10k"
+    if size == "10k":
+        return full
+    side = SIZES[size]
+    out = cache / f"base{size}"
+    if (out / "poses.json").exists():
+        return out
+    acq = json.loads((full / "acquisition.json").read_text())
+    poses = json.loads((full / "poses.json").read_text())
+    (out / "images").mkdir(parents=True, exist_ok=True)
+    sub = {}
+    for rec in acq["views"]:
+        if rec["row"] < side and rec["col"] < side:
+            name = rec["image"]
+            link = out / "images" / name
+            if not link.exists():
+                link.symlink_to(full / "images" / name)
+            sub[name] = poses[name]
+    shutil.copy(full / "camera.json", out / "camera.json")
+    (out / "poses.json").write_text(json.dumps(sub))
+    return out
+
+
+def cmd_build(cache: Path, size: str, workers: int | None) -> dict:
+    from vmserv.memory.build import build_memory
+    from vmserv.memory.distributed_build import build_memory_distributed
+    from vmserv.memory.store import MemoryStore
+
+    base = block(cache, size)
+    mem = cache / f"mem{size}"
+    t = time.perf_counter()
+    if workers:
+        rep = build_memory_distributed(base, mem, workers=workers, progress=True)
+    else:
+        rep = build_memory(base, mem, progress=True)
+    wall = time.perf_counter() - t
+    with MemoryStore(mem) as s:
+        sizes = s.size_bytes()
+        n_pairs = s.num_pairs()
+    copies = sum(f.stat().st_size for f in (mem / "images").iterdir())
+    out = {
+        "size": size,
+        "images": rep.num_images,
+        "pairs": n_pairs,
+        "edges": rep.num_edges,
+        "new_images": rep.new_images,
+        "new_pairs": rep.new_pairs,
+        "seconds": rep.seconds,
+        "wall_s": wall,
+        "store_bytes": sizes,
+        "png_copies_bytes": copies,
+    }
+    _save(cache, f"build_{size}", out)
+    f, p = rep.seconds.get("features", 0), rep.seconds.get("pairs", 0)
+    print(
+        f"build {size}: {rep.num_images} images, {n_pairs} pairs, {rep.num_edges} edges; "
+        f"features {1e3 * f / max(rep.new_images, 1):.0f} ms an image, pairs "
+        f"{1e3 * p / max(rep.new_pairs, 1):.1f} ms a pair (this run: {rep.new_images} images, "
+        f"{rep.new_pairs} pairs, {wall:.0f} s); store {sizes['file'] / rep.num_images / 1e3:.1f}"
+        f" KB an image (descriptors {sizes['descriptors'] / rep.num_images / 1e3:.1f}, points "
+        f"{sizes['points'] / rep.num_images / 1e3:.1f}, matches "
+        f"{sizes['matches'] / rep.num_images / 1e3:.1f}, index "
+        f"{sizes['index'] / rep.num_images / 1e3:.1f}), PNG copies "
+        f"{copies / rep.num_images / 1e3:.0f} KB an image"
+    )
+    return out
+
+
+def queries_for(cache: Path, size: str, n: int, seed: int = 5) -> list[np.ndarray]:
+    """Held-out query poses over the block (inside its grid of views)."""
+    base = block(cache, size)
+    poses = json.loads((base / "poses.json").read_text())
+    xy = np.array([v[:2] for v in poses.values()])
+    (x0, y0), (x1, y1) = xy.min(0), xy.max(0)
+    rng = np.random.default_rng(seed)
+    return [
+        look_down_pose(
+            rng.uniform(x0, x1),
+            rng.uniform(y0, y1),
+            rng.uniform(0.7, 0.9),
+            rng.uniform(-np.pi, np.pi),
+            tuple(rng.uniform(-0.1, 0.1, 2)),
+        )  # fmt: skip
+        for _ in range(n)
+    ]
+
+
+def cmd_measure(cache: Path, size: str, n: int, flann: bool) -> dict:
+    from vmserv.memory.image_index import INDEX_NAME, VocabularyTreeIndex
+    from vmserv.memory.retrieval import RetrievalIndex
+    from vmserv.memory.visual_memory import VisualMemory
+    from vmserv.sim.large_floor import large_floor_scene
+
+    base = block(cache, size)
+    mem_dir = cache / f"mem{size}"
+    poses = {
+        k: pose_from_vector(v) for k, v in json.loads((base / "poses.json").read_text()).items()
+    }
+    names = sorted(poses)
+    centres = np.array([poses[k][:2, 3] for k in names])
+    scene = large_floor_scene(SIDE_M)
+    qs = queries_for(cache, size, n)
+    results = {}
+    with VisualMemory.open(mem_dir) as mem:
+        t = time.perf_counter()
+        saved = mem.store.get_index(INDEX_NAME)
+        fp_ok = saved is not None and saved[0] == mem.store.images_fingerprint()
+        load_s = time.perf_counter() - t
+        kinds = []
+        if saved is not None and fp_ok:
+            t = time.perf_counter()
+            vocab = VocabularyTreeIndex.from_bytes(saved[1])
+            load_s += time.perf_counter() - t
+            kinds.append(("vocabulary", vocab, load_s))
+        if flann or not kinds:
+            t = time.perf_counter()
+            nm, desc, own = mem.store.all_descriptors()
+            fl = RetrievalIndex(nm, desc, own)
+            kinds.append(("flann", fl, time.perf_counter() - t))
+            del desc
+        for kind, index, load in kinds:
+            mem._index = index
+            qtimes, ltimes, hits, in_short, located = [], [], 0, 0, 0
+            for wMq in qs:
+                img = scene.render(wMq)
+                near = np.nonzero(np.linalg.norm(centres - wMq[:2, 3], axis=1) < 1.2)[0]
+                ov = overlaps(wMq, [poses[names[i]] for i in near])
+                best = names[near[int(ov.argmax())]]
+                feats = mem.query_features(img)
+                t = time.perf_counter()
+                top = None if kind == "flann" else 64
+                ranked = index.rank(feats.descriptors, k=5, top=top)
+                qtimes.append(time.perf_counter() - t)
+                in_short += best in [v.name for v in ranked[:16]]
+                t = time.perf_counter()
+                loc = mem.locate(img)
+                ltimes.append(time.perf_counter() - t)
+                located += loc.located
+                hits += loc.located and loc.best() == best
+            r = {
+                "index": kind,
+                "images": len(names),
+                "queries": len(qs),
+                "index_load_s": load,
+                "index_query_ms_median": 1e3 * float(np.median(qtimes)),
+                "locate_ms_median": 1e3 * float(np.median(ltimes)),
+                "top1": hits / len(qs),
+                "best_in_shortlist": in_short / len(qs),
+                "located": located / len(qs),
+            }
+            results[kind] = r
+            print(
+                f"{size} images ({len(names)}), {kind}: index ready in {load:.2f} s, query "
+                f"{r['index_query_ms_median']:.1f} ms, locate {r['locate_ms_median']:.0f} ms "
+                f"(medians, features included), top-1 {100 * r['top1']:.0f}%, best image among "
+                f"the 16 candidates {100 * r['best_in_shortlist']:.0f}%, located "
+                f"{100 * r['located']:.0f}% ({len(qs)} queries)"
+            )
+        if size == "10k":
+            results["route"] = _route(mem, names, centres)
+    _save(cache, f"measure_{size}", results)
+    return results
+
+
+def _route(mem, names: list[str], centres: np.ndarray) -> dict:
+    """Dijkstra over the whole graph between the two base images farthest apart."""
+    i, j = int(np.argmin(centres.sum(1))), int(np.argmax(centres.sum(1)))
+    g = mem.graph
+    t = time.perf_counter()
+    mem.shortest_route(names[i], names[j], [])  # the first builds the sparse matrix
+    first = time.perf_counter() - t
+    times = []
+    for _ in range(5):
+        t = time.perf_counter()
+        route, _ = mem.shortest_route(names[i], names[j], [])
+        times.append(time.perf_counter() - t)
+    out = {
+        "nodes": g.number_of_nodes(),
+        "edges": g.number_of_edges(),
+        "route_images": len(route),
+        "first_ms": 1e3 * first,
+        "median_ms": 1e3 * float(np.median(times)),
+    }
+    print(
+        f"route over {out['nodes']} nodes, {out['edges']} edges: {out['route_images']} images, "
+        f"{out['median_ms']:.1f} ms (median of 5; the first, with the sparse matrix, "
+        f"{out['first_ms']:.0f} ms)"
+    )
+    return out
+
+
+def cmd_speedup(cache: Path, side: int) -> dict:
+    """The build of a side x side block on 1 and 2 local workers, and serially (same run)."""
+    from vmserv.memory.build import build_memory
+    from vmserv.memory.distributed_build import build_memory_distributed
+
+    full = cache / "floor10k"
+    acq = json.loads((full / "acquisition.json").read_text())
+    work = Path(tempfile.mkdtemp(prefix="vmserv-speedup-"))
+    base = work / "base" / "images"
+    base.mkdir(parents=True)
+    for rec in acq["views"]:
+        if rec["row"] < side and rec["col"] < side:
+            (base / rec["image"]).symlink_to(full / "images" / rec["image"])
+    shutil.copy(full / "camera.json", work / "base" / "camera.json")
+    out = {"images": len(list(base.iterdir()))}
+    for label, run in (
+        ("serial", lambda m: build_memory(work / "base", m)),
+        ("1 worker", lambda m: build_memory_distributed(work / "base", m, workers=1)),
+        ("2 workers", lambda m: build_memory_distributed(work / "base", m, workers=2)),
+    ):
+        t = time.perf_counter()
+        rep = run(work / label.replace(" ", "_"))
+        out[label] = time.perf_counter() - t
+        out["pairs"] = rep.candidate_pairs
+        print(f"speed-up block: {out['images']} images, {rep.candidate_pairs} pairs, {label}: "
+              f"{out[label]:.1f} s")  # fmt: skip
+    out["speedup_1_to_2"] = out["1 worker"] / out["2 workers"]
+    print(f"build speed-up from 1 to 2 workers: {out['speedup_1_to_2']:.2f}x (shared machine)")
+    shutil.rmtree(work)
+    _save(cache, "speedup", out)
+    return out
+
+
+def cmd_plot(cache: Path, out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for kind, style in (("vocabulary", "o-"), ("flann", "s--")):
+        xs, loc, query = [], [], []
+        for size in SIZES:
+            f = cache / f"measure_{size}.json"
+            if not f.exists():
+                continue
+            r = json.loads(f.read_text()).get(kind)
+            if r:
+                xs.append(r["images"])
+                loc.append(r["locate_ms_median"])
+                query.append(r["index_query_ms_median"])
+        if xs:
+            ax.plot(xs, loc, style, label=f"locate, {kind} (features + query + verification)")
+            ax.plot(xs, query, style, alpha=0.5, label=f"index query, {kind}")
+    ax.axhline(50, color="grey", lw=0.8, ls=":")
+    ax.axhline(5, color="grey", lw=0.8, ls=":")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("base images")
+    ax.set_ylabel("median time (ms)")
+    ax.set_title("Locating a query in the large floor's memories")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    print(f"wrote {out}")
+
+
+def _save(cache: Path, name: str, data: dict) -> None:
+    (cache / f"{name}.json").write_text(json.dumps(data, indent=1, default=float))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("command", choices=("acquire", "build", "measure", "speedup", "plot"))
+    ap.add_argument("--cache", default=os.path.expanduser("~/.cache/vmserv/scale"))
+    ap.add_argument("--size", choices=tuple(SIZES), default="1k")
+    ap.add_argument("--queries", type=int, default=100)
+    ap.add_argument("--flann", action="store_true", help="also measure FLANN votes")
+    ap.add_argument("--workers", type=int, default=None, help="build on a local Dask cluster")
+    ap.add_argument("--side", type=int, default=18, help="speed-up block side (views)")
+    ap.add_argument("--out", default=str(ROOT / "docs" / "memory" / "scale_locate.png"))
+    args = ap.parse_args()
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
+    cache = Path(args.cache)
+    cache.mkdir(parents=True, exist_ok=True)
+    if args.command == "acquire":
+        cmd_acquire(cache)
+    elif args.command == "build":
+        cmd_build(cache, args.size, args.workers)
+    elif args.command == "measure":
+        cmd_measure(cache, args.size, args.queries, args.flann)
+    elif args.command == "speedup":
+        cmd_speedup(cache, args.side)
+    else:
+        cmd_plot(cache, Path(args.out))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
