@@ -1,0 +1,200 @@
+"""Memories at scale, on small bases: compact descriptors, the vocabulary-tree index saved in the
+store, locating several queries, routing a large graph, the large generated floor."""
+
+from __future__ import annotations
+
+import json
+
+import networkx as nx
+import numpy as np
+import pytest
+from planar_views import overlap
+
+from vmserv import cli
+from vmserv.geometry.poses import look_down_pose, pose_from_vector
+from vmserv.memory.build import build_memory
+from vmserv.memory.features import FeatureSettings, descriptor_kinds, extract_features
+from vmserv.memory.image_index import INDEX_NAME, VocabularyTreeIndex, train_vocabulary
+from vmserv.memory.matching import match_features
+from vmserv.memory.retrieval import RetrievalIndex
+from vmserv.memory.store import MemoryStore, decode_descriptors, encode_descriptors
+from vmserv.memory.visual_memory import VisualMemory
+from vmserv.sim.acquisition import acquire
+
+
+@pytest.fixture(scope="module")
+def default_base(scene, tmp_path_factory):
+    """``vmserv scene acquire default``: 77 views."""
+    out = tmp_path_factory.mktemp("default") / "base"
+    acquire(scene, out, progress=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def compact(default_base, tmp_path_factory):
+    """The default scene's memory with uint8 descriptors and a saved vocabulary tree (pairs: a
+    short shortlist, the graph is not what is tested here)."""
+    mem = tmp_path_factory.mktemp("compact") / "mem"
+    build_memory(default_base, mem, descriptor_codec="uint8", index="vocabulary",
+                 pairs="shortlist", shortlist_k=2)  # fmt: skip
+    return mem
+
+
+@pytest.fixture(scope="module")
+def queries(scene, default_base):
+    """20 random views of the default scene not in the base, and their best base image (the
+    one that sees most of the query, from the ground-truth poses)."""
+    poses = {k: pose_from_vector(v) for k, v in
+             json.loads((default_base / "poses.json").read_text()).items()}  # fmt: skip
+    names = sorted(poses)
+    x0, y0, x1, y1 = scene.bounds()
+    rng = np.random.default_rng(3)
+    out = []
+    while len(out) < 20:
+        xy, h, yaw = rng.uniform((x0, y0), (x1, y1)), rng.uniform(0.7, 0.9), rng.uniform(-3, 3)
+        wMq = look_down_pose(xy[0], xy[1], h, yaw, tuple(rng.uniform(-0.1, 0.1, 2)))
+        if scene.coverage(wMq) >= 0.5:
+            ov = [overlap(None, wMq, poses[n]) for n in names]
+            out.append((scene.render(wMq), names[int(np.argmax(ov))]))
+    return out
+
+
+def test_uint8_descriptors_of_every_kind_decode_within_half_a_step(default_base):
+    img = (default_base / "images" / "0010.png").read_bytes()
+    import cv2
+
+    grey = cv2.imdecode(np.frombuffer(img, np.uint8), cv2.IMREAD_GRAYSCALE)
+    for kind in descriptor_kinds():
+        d = extract_features(grey, FeatureSettings(descriptor=kind, max_points=200)).descriptors
+        blob, params = encode_descriptors(d, "uint8")
+        back = decode_descriptors(blob, params, "uint8", d.shape[1])
+        step = (d.max(1) - d.min(1)) / 255.0
+        assert back.dtype == np.float32 and back.shape == d.shape, kind
+        assert np.all(np.abs(back - d) <= step[:, None] / 2 + 1e-6), kind
+        # the nearest neighbour of each descriptor among the others is kept for nearly all
+        nn = lambda x: np.argsort(((x[:, None] - x[None]) ** 2).sum(-1), 1)[:, 1]  # noqa: E731
+        assert np.mean(nn(back) == nn(d)) >= 0.97, kind
+
+
+def test_compact_descriptors_keep_top1_and_match_counts(compact, queries):
+    """Against float32 features of the same base images (recomputed from the memory's copies,
+    which is what the build described): top-1 after re-ranking, and verified match counts."""
+    hits, ratios = 0, []
+    with VisualMemory.open(compact) as mem:
+        assert mem.store.codecs() == {"uint8": 77}
+        assert isinstance(mem.index, VocabularyTreeIndex)
+        for img, best in queries:
+            loc = mem.locate(img)
+            hits += loc.located and loc.best() == best
+            q = mem.query_features(img)
+            full = extract_features(mem.image(best), mem.feature_settings)
+            stored = mem.features(best)
+            np.testing.assert_allclose(stored.points, full.points, atol=1e-4)  # float32 points
+            a = match_features(q, full, mem.match_settings, seed=1).num_matches
+            b = match_features(q, stored, mem.match_settings, seed=1).num_matches
+            ratios.append(b / max(a, 1))
+    assert hits >= 19  # float32 descriptors and FLANN votes: 99% on 100 such queries
+    assert np.median(ratios) >= 0.98 and min(ratios) >= 0.9
+
+
+def test_the_saved_index_loads_and_ranks_the_base_images_themselves(compact):
+    with MemoryStore(compact) as s:
+        fp, data = s.get_index(INDEX_NAME)
+        assert fp == s.images_fingerprint()
+        sizes = s.size_bytes()
+    index = VocabularyTreeIndex.from_bytes(data)
+    again = VocabularyTreeIndex.from_bytes(index.to_bytes())
+    assert index.names == again.names and index.num_words == again.num_words
+    with VisualMemory.open(compact) as mem:
+        for n in mem.names[::10]:  # a base image's own descriptors rank it first
+            assert index.rank(mem.features(n).descriptors, top=3)[0].name == n
+            assert index.rank_image(index.names.index(n), top=1)[0].name == n
+    per_image = (sizes["descriptors"] + sizes["points"]) / 77
+    assert per_image <= 80_000
+    with pytest.raises(ValueError, match="not a saved index"):
+        VocabularyTreeIndex.from_bytes(b"nonsense")
+
+
+def test_a_stale_index_falls_back_to_flann(compact, tmp_path, caplog):
+    import shutil
+
+    mem = tmp_path / "mem"
+    shutil.copytree(compact, mem)
+    with MemoryStore(mem, create=True) as s, s.transaction() as c:
+        c.execute("UPDATE retrieval_index SET fingerprint = 'other'")
+    with VisualMemory.open(mem) as m:
+        assert isinstance(m.index, RetrievalIndex)
+    assert "stale" in caplog.text
+
+
+def test_vocabulary_training_is_seeded_and_checks_its_input():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(3000, 16)).astype(np.float32)
+    a = train_vocabulary(x, branching=4, depth=3, seed=1)
+    b = train_vocabulary(x, branching=4, depth=3, seed=1)
+    assert [lv.shape for lv in a] == [(1, 4, 16), (4, 4, 16), (16, 4, 16)]
+    for p, q in zip(a, b):
+        np.testing.assert_array_equal(p, q)
+    assert len(train_vocabulary(x[:64], branching=4, depth=5)) == 2  # >= 4 samples a word
+    with pytest.raises(ValueError, match="at least 4 sample descriptors"):
+        train_vocabulary(x[:3], branching=4)
+    with pytest.raises(ValueError, match="not all finite"):
+        train_vocabulary(np.full((10, 2), np.nan, np.float32), branching=2)
+    index = VocabularyTreeIndex.build([("a", x[:100]), ("b", x[100:200])], sample=x)
+    with pytest.raises(ValueError, match=r"expected \(n, 16\) descriptors"):
+        index.rank(np.zeros((3, 8), np.float32))
+    assert index.rank(np.zeros((0, 16), np.float32)) == []
+
+
+def test_locate_several_queries_prints_one_json_object_each(compact, default_base, capsys):
+    files = [str(default_base / "images" / f"00{i}.png") for i in (10, 33, 60)]
+    assert cli.main(["memory", "locate", str(compact), *files, "--json"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert len(lines) == 3
+    for f, line in zip(files, lines):
+        r = json.loads(line)
+        assert r["image"] == f and r["status"] == "located"
+        assert r["best"] == f.rsplit("/", 1)[1]  # a base image finds itself
+        assert isinstance(r["time_ms"], float) and 0 < r["time_ms"] < 60_000
+
+
+def test_the_large_graph_route_is_networkx_route(compact):
+    """SciPy's Dijkstra (above 1000 images) and networkx's give routes of the same weight."""
+    rng = np.random.default_rng(4)
+    with VisualMemory.open(compact) as mem:
+        g = nx.Graph()
+        g.add_nodes_from(mem.names)
+        for a in mem.names:  # a random sparse graph over the names
+            for b in rng.choice(mem.names, 3, replace=False):
+                if a != b:
+                    g.add_edge(a, b, weight=1.0 / int(rng.integers(12, 400)), matches=0)
+        for a, b in g.edges:
+            g.edges[a, b]["matches"] = round(1.0 / g.edges[a, b]["weight"])
+        mem._graph = g
+        joins = [("q0", mem.names[5], 40), ("q1", mem.names[70], 30), ("q1", mem.names[2], 20)]
+        r1, w1 = mem.shortest_route("q0", "q1", joins)
+        r2, w2 = mem._csgraph_route("q0", "q1", joins)
+        assert r1[0] == r2[0] == "q0" and r1[-1] == r2[-1] == "q1"
+        assert w1 == pytest.approx(w2, rel=1e-12)
+        h = g.copy()
+        for a, b, m in joins:
+            h.add_edge(a, b, weight=1.0 / m)
+        assert nx.path_weight(h, r2, weight="weight") == pytest.approx(w1, rel=1e-12)
+        with pytest.raises(nx.NetworkXNoPath):
+            mem._csgraph_route("q0", "lonely", joins)
+
+
+def test_the_large_floor_has_no_repeated_tile():
+    from vmserv.sim.large_floor import large_floor_scene, large_floor_views, tile_texture
+
+    assert large_floor_views(15.9) == 101 * 101
+    scene = large_floor_scene(2.5, tile_m=1.0)
+    assert len(scene.textures) == 9
+    assert scene.bounds() == pytest.approx((0.0, 0.0, 2.5, 2.5))
+    a, b = tile_texture(200, 1), tile_texture(200, 2)
+    assert a.shape == (200, 200) and not np.array_equal(a, b)
+    np.testing.assert_array_equal(a, tile_texture(200, 1))
+    with pytest.raises(ValueError, match="side_m must be a positive number"):
+        large_floor_scene(-1.0)
+    with pytest.raises(ValueError, match="size_px must be an integer >= 16"):
+        tile_texture(4, 0)
