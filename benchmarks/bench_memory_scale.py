@@ -71,7 +71,7 @@ def cmd_acquire(cache: Path) -> None:
     scene = large_floor_scene(SIDE_M)
     res = acquire(scene, out, large_floor_acquisition(), overwrite=True, progress=True)
     print(
-        f"acquired {len(res.names)} views ({res.skipped} skipped) "
+        f"acquired {len(res.images)} views ({res.skipped} skipped) "
         f"in {time.perf_counter() - t:.0f} s"
     )
 
