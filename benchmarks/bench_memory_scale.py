@@ -101,7 +101,39 @@ def block(cache: Path, size: str) -> Path:
     return out
 
 
-def cmd_build(cache: Path, size: str, workers: int | None) -> dict:
+def cmd_derive(cache: Path, size: str) -> None:
+    """Start the memory of a block with the features the 10k build stored for its images (the
+    same images, settings and code: what a build of the block would compute), so that the block's
+    build (``build --size``) resumes at its index and pairs. The PNG copies are linked."""
+    from vmserv.memory.store import MemoryStore
+
+    base = block(cache, size)
+    names = sorted(json.loads((base / "poses.json").read_text()))
+    src, dst = cache / "mem10k", cache / f"mem{size}"
+    with MemoryStore(src) as a, MemoryStore(dst, create=True) as b:
+        stored = set(b.image_names())
+        with b.transaction() as c:
+            for key in ("camera", "feature_settings", "match_settings", "descriptor_codec"):
+                b.set_meta(key, a.get_meta(key))
+            cols = (
+                "name, source_path, width, height, sha256, num_points, descriptor_dim, points, "
+                "descriptors, descriptor_codec, descriptor_params"
+            )
+            n = 0
+            for name in names:
+                row = a.conn.execute(f"SELECT {cols} FROM images WHERE name = ?", (name,))
+                row = row.fetchone()
+                if row is None or name in stored:
+                    continue
+                c.execute(f"INSERT INTO images({cols}) VALUES ({', '.join('?' * 11)})", row)
+                copy = dst / "images" / name
+                if not copy.exists():
+                    copy.symlink_to(src / "images" / name)
+                n += 1
+    print(f"mem{size}: {n} images' features taken from mem10k ({len(names)} in the block)")
+
+
+def cmd_build(cache: Path, size: str, workers: int | None, index: str) -> dict:
     from vmserv.memory.build import build_memory
     from vmserv.memory.distributed_build import build_memory_distributed
     from vmserv.memory.store import MemoryStore
@@ -110,9 +142,9 @@ def cmd_build(cache: Path, size: str, workers: int | None) -> dict:
     mem = cache / f"mem{size}"
     t = time.perf_counter()
     if workers:
-        rep = build_memory_distributed(base, mem, workers=workers, progress=True)
+        rep = build_memory_distributed(base, mem, workers=workers, progress=True, index=index)
     else:
-        rep = build_memory(base, mem, progress=True)
+        rep = build_memory(base, mem, progress=True, index=index)
     wall = time.perf_counter() - t
     with MemoryStore(mem) as s:
         sizes = s.size_bytes()
@@ -200,13 +232,15 @@ def cmd_measure(cache: Path, size: str, n: int, flann: bool) -> dict:
             del desc
         for kind, index, load in kinds:
             mem._index = index
-            qtimes, ltimes, hits, in_short, located = [], [], 0, 0, 0
+            qtimes, ltimes, ftimes, hits, in_short, located = [], [], [], 0, 0, 0
             for wMq in qs:
                 img = scene.render(wMq)
                 near = np.nonzero(np.linalg.norm(centres - wMq[:2, 3], axis=1) < 1.2)[0]
                 ov = overlaps(wMq, [poses[names[i]] for i in near])
                 best = names[near[int(ov.argmax())]]
+                t = time.perf_counter()
                 feats = mem.query_features(img)
+                ftimes.append(time.perf_counter() - t)
                 t = time.perf_counter()
                 top = None if kind == "flann" else 64
                 ranked = index.rank(feats.descriptors, k=5, top=top)
@@ -224,6 +258,8 @@ def cmd_measure(cache: Path, size: str, n: int, flann: bool) -> dict:
                 "index_load_s": load,
                 "index_query_ms_median": 1e3 * float(np.median(qtimes)),
                 "locate_ms_median": 1e3 * float(np.median(ltimes)),
+                "features_ms_median": 1e3 * float(np.median(ftimes)),
+                "load_average": os.getloadavg()[0],
                 "top1": hits / len(qs),
                 "best_in_shortlist": in_short / len(qs),
                 "located": located / len(qs),
@@ -232,9 +268,11 @@ def cmd_measure(cache: Path, size: str, n: int, flann: bool) -> dict:
             print(
                 f"{size} images ({len(names)}), {kind}: index ready in {load:.2f} s, query "
                 f"{r['index_query_ms_median']:.1f} ms, locate {r['locate_ms_median']:.0f} ms "
-                f"(medians, features included), top-1 {100 * r['top1']:.0f}%, best image among "
+                f"(medians; query features alone {r['features_ms_median']:.0f} ms), top-1 "
+                f"{100 * r['top1']:.0f}%, best image among "
                 f"the 16 candidates {100 * r['best_in_shortlist']:.0f}%, located "
-                f"{100 * r['located']:.0f}% ({len(qs)} queries)"
+                f"{100 * r['located']:.0f}% ({len(qs)} queries, load average "
+                f"{r['load_average']:.1f})"
             )
         if size == "10k":
             results["route"] = _route(mem, names, centres)
@@ -343,12 +381,13 @@ def _save(cache: Path, name: str, data: dict) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("command", choices=("acquire", "build", "measure", "speedup", "plot"))
+    ap.add_argument("command", choices=("acquire", "derive", "build", "measure", "speedup", "plot"))
     ap.add_argument("--cache", default=os.path.expanduser("~/.cache/vmserv/scale"))
     ap.add_argument("--size", choices=tuple(SIZES), default="1k")
     ap.add_argument("--queries", type=int, default=100)
     ap.add_argument("--flann", action="store_true", help="also measure FLANN votes")
     ap.add_argument("--workers", type=int, default=None, help="build on a local Dask cluster")
+    ap.add_argument("--index", default="vocabulary", help="build: the index (auto, flann...)")
     ap.add_argument("--side", type=int, default=18, help="speed-up block side (views)")
     ap.add_argument("--out", default=str(ROOT / "docs" / "memory" / "scale_locate.png"))
     args = ap.parse_args()
@@ -357,8 +396,10 @@ def main() -> None:
     cache.mkdir(parents=True, exist_ok=True)
     if args.command == "acquire":
         cmd_acquire(cache)
+    elif args.command == "derive":
+        cmd_derive(cache, args.size)
     elif args.command == "build":
-        cmd_build(cache, args.size, args.workers)
+        cmd_build(cache, args.size, args.workers, args.index)
     elif args.command == "measure":
         cmd_measure(cache, args.size, args.queries, args.flann)
     elif args.command == "speedup":

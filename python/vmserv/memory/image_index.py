@@ -104,9 +104,12 @@ def train_vocabulary(
     return levels
 
 
-def _nearest_child(x: np.ndarray, centres: np.ndarray) -> np.ndarray:
-    """Index of the nearest of each row's ``branching`` centres: x (n, d), centres (n, b, d)."""
-    d2 = np.einsum("nbd,nbd->nb", centres, centres) - 2.0 * np.einsum("nd,nbd->nb", x, centres)
+def _nearest_child(x: np.ndarray, centres: np.ndarray, sq: np.ndarray | None = None) -> np.ndarray:
+    """Index of the nearest of each row's ``branching`` centres: x (n, d), centres (n, b, d),
+    sq (n, b) their squared norms (computed when not given)."""
+    if sq is None:
+        sq = np.einsum("nbd,nbd->nb", centres, centres)
+    d2 = sq - 2.0 * np.matmul(centres, x[:, :, None])[:, :, 0]
     return d2.argmin(axis=1)
 
 
@@ -127,6 +130,7 @@ class VocabularyTreeIndex:
         self, levels: list[np.ndarray], names: list[str], image_words: sp.csr_matrix
     ) -> None:
         self.levels = [np.ascontiguousarray(c, np.float32) for c in levels]
+        self._sq = [np.einsum("nbd,nbd->nb", c, c) for c in self.levels]
         self.branching = int(self.levels[0].shape[1])
         self.dim = int(self.levels[0].shape[2])
         self.num_words = self.branching ** len(self.levels)
@@ -162,8 +166,8 @@ class VocabularyTreeIndex:
                 f"vocabulary index: expected (n, {self.dim}) descriptors, got shape {x.shape}"
             )
         node = np.zeros(len(x), np.int64)
-        for centres in self.levels:
-            child = _nearest_child(x, centres[node]) if len(x) else node
+        for centres, sq in zip(self.levels, self._sq):
+            child = _nearest_child(x, centres[node], sq[node]) if len(x) else node
             node = node * self.branching + child
         return node
 
@@ -195,7 +199,9 @@ class VocabularyTreeIndex:
         lengths = ends - starts
         if lengths.sum() == 0:
             return scores, shared
-        rows = np.concatenate([np.arange(s, e) for s, e in zip(starts, ends)])
+        # the entries of every query word's posting list, in one gather
+        first = np.repeat(starts - (np.cumsum(lengths) - lengths), lengths)
+        rows = first + np.arange(int(lengths.sum()))
         images = inv.indices[rows]
         scores += np.bincount(
             images, np.minimum(np.repeat(q, lengths), inv.data[rows]), self.num_images
