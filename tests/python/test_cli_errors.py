@@ -70,6 +70,23 @@ CASES: list[tuple[str, ...]] = [
     ("memory build {base} --out {tmp}/m --shortlist-k 0", "argument --shortlist-k: "),
     ("memory build {base} --out {tmp}/m --pairs some", "argument --pairs: invalid choice"),
     ("memory build {base} --out {file}/m", "cannot create the memory store {file}/m"),
+    (
+        "memory build {base} --out {tmp}/m --workers 0",
+        "argument --workers: expected an integer >= 1 and <= 256, got 0",
+    ),
+    (
+        "memory build {base} --out {tmp}/m --scheduler tcp://127.0.0.1:9",
+        "--scheduler: no Dask scheduler answers at tcp://127.0.0.1:9",
+    ),
+    (
+        "memory build {base} --out {tmp}/m --workers 2 --scheduler tcp://127.0.0.1:9",
+        "argument --scheduler: not allowed with argument --workers",
+    ),
+    ("memory build {base} --out {tmp}/m --index faiss", "argument --index: invalid choice"),
+    (
+        "memory build {base} --out {tmp}/m --descriptor-codec float16",
+        "argument --descriptor-codec: invalid choice",
+    ),
     # memory locate
     ("memory locate {mem}", "the following arguments are required: image"),
     (
