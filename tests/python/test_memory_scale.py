@@ -198,3 +198,16 @@ def test_the_large_floor_has_no_repeated_tile():
         large_floor_scene(-1.0)
     with pytest.raises(ValueError, match="size_px must be an integer >= 16"):
         tile_texture(4, 0)
+
+
+def test_plan_reports_its_time(compact, default_base, tmp_path, capsys):
+    from vmserv.memory.image_path import ImagePath
+
+    a, b = (str(default_base / "images" / f"00{i}.png") for i in (12, 40))
+    argv = ["plan", str(compact), "--initial", a, "--desired", b, "--out", str(tmp_path / "p")]
+    assert cli.main(argv) == 0
+    out = capsys.readouterr().out
+    assert "planned in " in out and " ms (locate " in out and "route " in out
+    t = ImagePath.load(next(tmp_path.glob("p*"))).meta["time_ms"]
+    assert set(t) == {"locate_initial", "locate_desired", "route", "total"}
+    assert 0 < t["route"] < t["total"] and t["locate_initial"] < t["total"]

@@ -8,8 +8,11 @@ one way through its modules:
   descriptor kinds (:func:`register_descriptor`).
 - :mod:`~vmserv.memory.matching`: robust pairwise matching (a homography) and the graph.
 - :mod:`~vmserv.memory.retrieval`: the k-NN voting index.
+- :mod:`~vmserv.memory.image_index`: the vocabulary-tree index of large memories, saved in the
+  store.
 - :mod:`~vmserv.memory.store`: the memory folder (SQLite and grey image copies).
 - :mod:`~vmserv.memory.build`: :func:`build_memory`, the resumable offline construction.
+- :mod:`~vmserv.memory.distributed_build`: the same build with its tasks on a Dask cluster.
 - :mod:`~vmserv.memory.visual_memory`: :class:`VisualMemory` opened for reading and
   :meth:`VisualMemory.locate`.
 - :mod:`~vmserv.memory.planning`: :func:`plan_path`, Dijkstra in the graph and the chained ids.
@@ -28,6 +31,7 @@ from vmserv.memory.features import (
     register_descriptor,
 )
 from vmserv.memory.graph_drawing import draw_graph
+from vmserv.memory.image_index import VocabularyTreeIndex
 from vmserv.memory.image_path import ImagePath
 from vmserv.memory.matching import MatchSettings, PairMatch, match_features
 from vmserv.memory.planning import NoPathError, chain_point_ids, plan_path, summary
@@ -48,6 +52,7 @@ __all__ = [
     "PairMatch",
     "RetrievalIndex",
     "VisualMemory",
+    "VocabularyTreeIndex",
     "build_memory",
     "chain_point_ids",
     "descriptor_kinds",
