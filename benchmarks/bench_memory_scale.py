@@ -233,22 +233,26 @@ def cmd_measure(cache: Path, size: str, n: int, flann: bool) -> dict:
         for kind, index, load in kinds:
             mem._index = index
             qtimes, ltimes, ftimes, hits, in_short, located = [], [], [], 0, 0, 0
+            qcpu, lcpu, fcpu = [], [], []  # CPU time of this process: less load-dependent
             for wMq in qs:
                 img = scene.render(wMq)
                 near = np.nonzero(np.linalg.norm(centres - wMq[:2, 3], axis=1) < 1.2)[0]
                 ov = overlaps(wMq, [poses[names[i]] for i in near])
                 best = names[near[int(ov.argmax())]]
-                t = time.perf_counter()
+                t, c = time.perf_counter(), time.process_time()
                 feats = mem.query_features(img)
                 ftimes.append(time.perf_counter() - t)
-                t = time.perf_counter()
+                fcpu.append(time.process_time() - c)
+                t, c = time.perf_counter(), time.process_time()
                 top = None if kind == "flann" else 64
                 ranked = index.rank(feats.descriptors, k=5, top=top)
                 qtimes.append(time.perf_counter() - t)
+                qcpu.append(time.process_time() - c)
                 in_short += best in [v.name for v in ranked[:16]]
-                t = time.perf_counter()
+                t, c = time.perf_counter(), time.process_time()
                 loc = mem.locate(img)
                 ltimes.append(time.perf_counter() - t)
+                lcpu.append(time.process_time() - c)
                 located += loc.located
                 hits += loc.located and loc.best() == best
             r = {
@@ -259,6 +263,9 @@ def cmd_measure(cache: Path, size: str, n: int, flann: bool) -> dict:
                 "index_query_ms_median": 1e3 * float(np.median(qtimes)),
                 "locate_ms_median": 1e3 * float(np.median(ltimes)),
                 "features_ms_median": 1e3 * float(np.median(ftimes)),
+                "cpu_index_query_ms_median": 1e3 * float(np.median(qcpu)),
+                "cpu_locate_ms_median": 1e3 * float(np.median(lcpu)),
+                "cpu_features_ms_median": 1e3 * float(np.median(fcpu)),
                 "load_average": os.getloadavg()[0],
                 "top1": hits / len(qs),
                 "best_in_shortlist": in_short / len(qs),
@@ -272,7 +279,9 @@ def cmd_measure(cache: Path, size: str, n: int, flann: bool) -> dict:
                 f"{100 * r['top1']:.0f}%, best image among "
                 f"the 16 candidates {100 * r['best_in_shortlist']:.0f}%, located "
                 f"{100 * r['located']:.0f}% ({len(qs)} queries, load average "
-                f"{r['load_average']:.1f})"
+                f"{r['load_average']:.1f}); CPU time: query {r['cpu_index_query_ms_median']:.1f}"
+                f" ms, locate {r['cpu_locate_ms_median']:.0f} ms, features "
+                f"{r['cpu_features_ms_median']:.0f} ms"
             )
         if size == "10k":
             results["route"] = _route(mem, names, centres)
