@@ -290,29 +290,56 @@ def cmd_measure(cache: Path, size: str, n: int, flann: bool) -> dict:
 
 
 def _route(mem, names: list[str], centres: np.ndarray) -> dict:
-    """Dijkstra over the whole graph between the two base images farthest apart."""
+    """Dijkstra between the two base images farthest apart: over the memory's graph, and over a
+    graph of the same nodes joining each image to its 10 nearest (by ground-truth position, as
+    the shortlist does), weighted 1 / matches with matches from 300 x the views' overlap (a
+    stand-in when the memory's pairs are not all verified)."""
+    import networkx as nx
+    from scipy.spatial import cKDTree
+
     i, j = int(np.argmin(centres.sum(1))), int(np.argmax(centres.sum(1)))
-    g = mem.graph
-    t = time.perf_counter()
-    mem.shortest_route(names[i], names[j], [])  # the first builds the sparse matrix
-    first = time.perf_counter() - t
-    times = []
-    for _ in range(5):
+    out = {}
+    real = mem.graph
+    _, nn = cKDTree(centres).query(centres, k=11)
+    g = nx.Graph()
+    g.add_nodes_from(names)
+    for a, row in enumerate(nn):
+        for b in row[1:]:
+            d = np.linalg.norm(centres[a] - centres[b])
+            g.add_edge(names[a], names[b], matches=max(12, round(300 * max(0.0, 1 - d / 0.64))))
+    for e in g.edges.values():
+        e["weight"] = 1.0 / e["matches"]
+    for label, graph in (("memory graph", real), ("10-NN graph", g)):
+        mem._graph, mem._csr = graph, None
         t = time.perf_counter()
-        route, _ = mem.shortest_route(names[i], names[j], [])
-        times.append(time.perf_counter() - t)
-    out = {
-        "nodes": g.number_of_nodes(),
-        "edges": g.number_of_edges(),
-        "route_images": len(route),
-        "first_ms": 1e3 * first,
-        "median_ms": 1e3 * float(np.median(times)),
-    }
-    print(
-        f"route over {out['nodes']} nodes, {out['edges']} edges: {out['route_images']} images, "
-        f"{out['median_ms']:.1f} ms (median of 5; the first, with the sparse matrix, "
-        f"{out['first_ms']:.0f} ms)"
-    )
+        try:
+            mem.shortest_route(names[i], names[j], [])  # the first builds the sparse matrix
+        except nx.NetworkXNoPath:
+            print(f"route over the {label}: no route (pairs not all verified)")
+            continue
+        first = time.perf_counter() - t
+        times = []
+        for _ in range(5):
+            t = time.perf_counter()
+            route, _ = mem.shortest_route(names[i], names[j], [])
+            times.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        nx.dijkstra_path(graph, names[i], names[j], weight="weight")
+        nx_ms = 1e3 * (time.perf_counter() - t)
+        r = {
+            "nodes": graph.number_of_nodes(),
+            "edges": graph.number_of_edges(),
+            "route_images": len(route),
+            "first_ms": 1e3 * first,
+            "median_ms": 1e3 * float(np.median(times)),
+            "networkx_ms": nx_ms,
+        }
+        out[label] = r
+        print(
+            f"route over the {label} ({r['nodes']} nodes, {r['edges']} edges): "
+            f"{r['route_images']} images, {r['median_ms']:.1f} ms (median of 5; the first, "
+            f"with the sparse matrix, {r['first_ms']:.0f} ms; networkx {nx_ms:.0f} ms)"
+        )
     return out
 
 
