@@ -343,8 +343,9 @@ def _route(mem, names: list[str], centres: np.ndarray) -> dict:
     return out
 
 
-def cmd_speedup(cache: Path, side: int) -> dict:
-    """The build of a side x side block on 1 and 2 local workers, and serially (same run)."""
+def cmd_speedup(cache: Path, side: int, serial: bool) -> dict:
+    """The build of a side x side block (shortlisted pairs through the vocabulary tree) on 1 and
+    2 local workers, and serially with ``--serial`` (same run)."""
     from vmserv.memory.build import build_memory
     from vmserv.memory.distributed_build import build_memory_distributed
 
@@ -358,11 +359,14 @@ def cmd_speedup(cache: Path, side: int) -> dict:
             (base / rec["image"]).symlink_to(full / "images" / rec["image"])
     shutil.copy(full / "camera.json", work / "base" / "camera.json")
     out = {"images": len(list(base.iterdir()))}
-    for label, run in (
-        ("serial", lambda m: build_memory(work / "base", m)),
-        ("1 worker", lambda m: build_memory_distributed(work / "base", m, workers=1)),
-        ("2 workers", lambda m: build_memory_distributed(work / "base", m, workers=2)),
-    ):
+    opts = {"pairs": "shortlist", "index": "vocabulary"}
+    runs = [
+        ("1 worker", lambda m: build_memory_distributed(work / "base", m, workers=1, **opts)),
+        ("2 workers", lambda m: build_memory_distributed(work / "base", m, workers=2, **opts)),
+    ]
+    if serial:
+        runs.insert(0, ("serial", lambda m: build_memory(work / "base", m, **opts)))
+    for label, run in runs:
         t = time.perf_counter()
         rep = run(work / label.replace(" ", "_"))
         out[label] = time.perf_counter() - t
@@ -424,7 +428,8 @@ def main() -> None:
     ap.add_argument("--flann", action="store_true", help="also measure FLANN votes")
     ap.add_argument("--workers", type=int, default=None, help="build on a local Dask cluster")
     ap.add_argument("--index", default="vocabulary", help="build: the index (auto, flann...)")
-    ap.add_argument("--side", type=int, default=18, help="speed-up block side (views)")
+    ap.add_argument("--side", type=int, default=12, help="speed-up block side (views)")
+    ap.add_argument("--serial", action="store_true", help="speedup: also the serial build")
     ap.add_argument("--out", default=str(ROOT / "docs" / "memory" / "scale_locate.png"))
     args = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
@@ -439,7 +444,7 @@ def main() -> None:
     elif args.command == "measure":
         cmd_measure(cache, args.size, args.queries, args.flann)
     elif args.command == "speedup":
-        cmd_speedup(cache, args.side)
+        cmd_speedup(cache, args.side, args.serial)
     else:
         cmd_plot(cache, Path(args.out))
 
