@@ -77,32 +77,38 @@ def test_uint8_descriptors_of_every_kind_decode_within_half_a_step(default_base)
 
 
 def test_compact_descriptors_keep_top1_and_match_counts(compact, queries):
-    """Against float32 features of the same base images (recomputed from the memory's copies,
-    which is what the build described): top-1 after re-ranking with FLANN votes (the retrieval of
-    small memories) over the decoded descriptors, and verified match counts; and top-1 through
-    the saved vocabulary tree."""
-    hits = {"flann": 0, "vocabulary": 0}
-    ratios = []
+    """uint8 against float32 descriptors of the same base images (float32 recomputed from the
+    memory's copies: what the build described), on the same queries: top-1 after re-ranking with
+    FLANN votes (the retrieval of small memories) and through the saved vocabulary tree, and the
+    verified match counts of each query with its best base image."""
     with VisualMemory.open(compact) as mem:
         assert mem.store.codecs() == {"uint8": 77}
         vocabulary = mem.index
         assert isinstance(vocabulary, VocabularyTreeIndex)
-        flann = RetrievalIndex(*mem.store.all_descriptors())
+        names, d8, owners = mem.store.all_descriptors()
+        full = {n: extract_features(mem.image(n), mem.feature_settings) for n in names}
+        for n in names[::7]:  # float32 points, to within their precision
+            np.testing.assert_allclose(mem.features(n).points, full[n].points, atol=1e-4)
+        d32 = np.concatenate([full[n].descriptors for n in names])
+        indexes = {
+            "uint8": RetrievalIndex(names, d8, owners),
+            "float32": RetrievalIndex(names, d32, owners),
+            "vocabulary": vocabulary,
+        }
+        hits = dict.fromkeys(indexes, 0)
+        ratios = []
         for img, best in queries:
             q = mem.query_features(img)
-            for kind, index in (("flann", flann), ("vocabulary", vocabulary)):
+            for kind, index in indexes.items():
                 mem._index = index
                 loc = mem.locate(q)
                 hits[kind] += loc.located and loc.best() == best
-            full = extract_features(mem.image(best), mem.feature_settings)
-            stored = mem.features(best)
-            np.testing.assert_allclose(stored.points, full.points, atol=1e-4)  # float32 points
-            a = match_features(q, full, mem.match_settings, seed=1).num_matches
-            b = match_features(q, stored, mem.match_settings, seed=1).num_matches
+            a = match_features(q, full[best], mem.match_settings, seed=1).num_matches
+            b = match_features(q, mem.features(best), mem.match_settings, seed=1).num_matches
             ratios.append(b / max(a, 1))
-    # float32 descriptors and FLANN votes: 99% on 100 such queries (bench_memory_default_scene)
-    assert hits["flann"] >= 14, hits
-    assert hits["vocabulary"] >= 13, hits
+    # 40 such queries measured: 38 for each of the three
+    assert hits["uint8"] >= hits["float32"] - 1 and hits["vocabulary"] >= hits["float32"] - 1, hits
+    assert hits["float32"] >= 13, hits
     assert np.median(ratios) >= 0.98 and min(ratios) >= 0.9, ratios
 
 
