@@ -234,6 +234,7 @@ def cmd_measure(cache: Path, size: str, n: int, flann: bool) -> dict:
             mem._index = index
             qtimes, ltimes, ftimes, hits, in_short, located = [], [], [], 0, 0, 0
             qcpu, lcpu, fcpu = [], [], []  # CPU time of this process: less load-dependent
+            rank_of_best, l8times, l8cpu, hits8 = [], [], [], 0
             for wMq in qs:
                 img = scene.render(wMq)
                 near = np.nonzero(np.linalg.norm(centres - wMq[:2, 3], axis=1) < 1.2)[0]
@@ -249,12 +250,20 @@ def cmd_measure(cache: Path, size: str, n: int, flann: bool) -> dict:
                 qtimes.append(time.perf_counter() - t)
                 qcpu.append(time.process_time() - c)
                 in_short += best in [v.name for v in ranked[:16]]
+                order = [v.name for v in ranked]
+                rank_of_best.append(order.index(best) if best in order else len(order))
                 t, c = time.perf_counter(), time.process_time()
                 loc = mem.locate(img)
                 ltimes.append(time.perf_counter() - t)
                 lcpu.append(time.process_time() - c)
                 located += loc.located
                 hits += loc.located and loc.best() == best
+                if kind == "vocabulary":  # fewer candidates verified: cheaper, top-1 measured
+                    t, c = time.perf_counter(), time.process_time()
+                    loc8 = mem.locate(feats, candidates=8)
+                    l8times.append(time.perf_counter() - t + ftimes[-1])
+                    l8cpu.append(time.process_time() - c + fcpu[-1])
+                    hits8 += loc8.located and loc8.best() == best
             r = {
                 "index": kind,
                 "images": len(names),
@@ -270,6 +279,14 @@ def cmd_measure(cache: Path, size: str, n: int, flann: bool) -> dict:
                 "top1": hits / len(qs),
                 "best_in_shortlist": in_short / len(qs),
                 "located": located / len(qs),
+                "candidates_8": {
+                    "locate_ms_median": 1e3 * float(np.median(l8times)) if l8times else None,
+                    "cpu_locate_ms_median": 1e3 * float(np.median(l8cpu)) if l8cpu else None,
+                    "top1": hits8 / len(qs),
+                },
+                "best_in_top": {
+                    str(c): float(np.mean(np.array(rank_of_best) < c)) for c in (1, 4, 8, 16, 32)
+                },
             }
             results[kind] = r
             print(
