@@ -293,8 +293,8 @@ def cmd_measure(cache: Path, size: str, n: int, flann: bool) -> dict:
                 c8 = r["candidates_8"]
                 print(
                     f"  with 8 candidates: locate {c8['locate_ms_median']:.0f} ms (CPU "
-                    f"{c8['cpu_locate_ms_median']:.0f} ms), top-1 {100 * c8['top1']:.0f}%; the best "
-                    f"image ranked in the top 1/4/8/16/32: "
+                    f"{c8['cpu_locate_ms_median']:.0f} ms), top-1 {100 * c8['top1']:.0f}%; "
+                    f"the best image ranked in the top 1/4/8/16/32: "
                     + "/".join(f"{100 * v:.0f}" for v in r["best_in_top"].values())
                     + " %"
                 )
