@@ -111,3 +111,14 @@ def test_bad_cluster_options_are_named(dataset, tmp_path):
     with pytest.raises(ValueError, match="no Dask scheduler answers at tcp://127.0.0.1:9"):
         build_memory_distributed(dataset, tmp_path / "m", scheduler="tcp://127.0.0.1:9")
     assert not (tmp_path / "m").exists()
+
+
+def test_the_command_line_builds_on_a_running_scheduler(serial, dataset, tmp_path, client, capsys):
+    from vmserv import cli
+
+    mem = tmp_path / "mem"
+    argv = ["memory", "build", str(dataset), "--out", str(mem), "--max-points", "300",
+            "--scheduler", client.scheduler.address, "--quiet"]  # fmt: skip
+    assert cli.main(argv) == 0
+    assert "8 images (8 new" in capsys.readouterr().out
+    assert_same_memory(snapshot(mem), serial["all"])

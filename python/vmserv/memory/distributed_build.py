@@ -99,7 +99,7 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
                 f"--scheduler: expected an address such as tcp://host:8786, got {scheduler!r}"
             )
         try:
-            client = Client(scheduler, timeout="10s")
+            client = Client(scheduler, timeout="5s")
         except (OSError, TimeoutError) as exc:
             raise ValueError(
                 f"--scheduler: no Dask scheduler answers at {scheduler} ({exc})"
