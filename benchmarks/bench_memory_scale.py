@@ -234,7 +234,7 @@ def cmd_measure(cache: Path, size: str, n: int, flann: bool) -> dict:
             mem._index = index
             qtimes, ltimes, ftimes, hits, in_short, located = [], [], [], 0, 0, 0
             qcpu, lcpu, fcpu = [], [], []  # CPU time of this process: less load-dependent
-            rank_of_best, l8times, l8cpu, hits8 = [], [], [], 0
+            rank_of_best, l8times, l8cpu, hits8, near_best = [], [], [], 0, 0
             for wMq in qs:
                 img = scene.render(wMq)
                 near = np.nonzero(np.linalg.norm(centres - wMq[:2, 3], axis=1) < 1.2)[0]
@@ -258,6 +258,12 @@ def cmd_measure(cache: Path, size: str, n: int, flann: bool) -> dict:
                 lcpu.append(time.process_time() - c)
                 located += loc.located
                 hits += loc.located and loc.best() == best
+                if loc.located:  # the chosen image sees >= 95% of what the best one sees
+                    near_names = [names[i] for i in near]
+                    chosen = loc.best()
+                    near_best += chosen in near_names and (
+                        ov[near_names.index(chosen)] >= 0.95 * ov.max()
+                    )
                 if kind == "vocabulary":  # fewer candidates verified: cheaper, top-1 measured
                     t, c = time.perf_counter(), time.process_time()
                     loc8 = mem.locate(feats, candidates=8)
@@ -277,6 +283,7 @@ def cmd_measure(cache: Path, size: str, n: int, flann: bool) -> dict:
                 "cpu_features_ms_median": 1e3 * float(np.median(fcpu)),
                 "load_average": os.getloadavg()[0],
                 "top1": hits / len(qs),
+                "top1_within_95pct_overlap": near_best / len(qs),
                 "best_in_shortlist": in_short / len(qs),
                 "located": located / len(qs),
                 "candidates_8": {
@@ -302,7 +309,8 @@ def cmd_measure(cache: Path, size: str, n: int, flann: bool) -> dict:
                 f"{size} images ({len(names)}), {kind}: index ready in {load:.2f} s, query "
                 f"{r['index_query_ms_median']:.1f} ms, locate {r['locate_ms_median']:.0f} ms "
                 f"(medians; query features alone {r['features_ms_median']:.0f} ms), top-1 "
-                f"{100 * r['top1']:.0f}%, best image among "
+                f"{100 * r['top1']:.0f}% (chosen image within 95% of the best's overlap: "
+                f"{100 * r['top1_within_95pct_overlap']:.0f}%), best image among "
                 f"the 16 candidates {100 * r['best_in_shortlist']:.0f}%, located "
                 f"{100 * r['located']:.0f}% ({len(qs)} queries, load average "
                 f"{r['load_average']:.1f}); CPU time: query {r['cpu_index_query_ms_median']:.1f}"
