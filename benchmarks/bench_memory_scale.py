@@ -449,13 +449,56 @@ def cmd_plot(cache: Path, out: Path) -> None:
     print(f"wrote {out}")
 
 
+def cmd_table(cache: Path) -> None:
+    """The markdown table of docs/memory.md, from the figures saved by the other commands."""
+
+    def load(name: str) -> dict:
+        f = cache / f"{name}.json"
+        return json.loads(f.read_text()) if f.exists() else {}
+
+    print("| images | index | index ready (s) | index query, median (CPU) | locate, median (CPU) "
+          "| features alone (CPU) | top-1 | within 95% of the best overlap | best image among "
+          "16 candidates | load average |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for size in SIZES:
+        for kind, r in load(f"measure_{size}").items():
+            if kind == "route":
+                continue
+            print(
+                f"| {r['images']} | {kind} | {r['index_load_s']:.2f} | "
+                f"{r['index_query_ms_median']:.1f} ms ({r.get('cpu_index_query_ms_median', 0):.1f})"
+                f" | {r['locate_ms_median']:.0f} ms ({r.get('cpu_locate_ms_median', 0):.0f}) | "
+                f"{r['features_ms_median']:.0f} ms ({r.get('cpu_features_ms_median', 0):.0f}) | "
+                f"{100 * r['top1']:.0f}% | {100 * r.get('top1_within_95pct_overlap', 0):.0f}% | "
+                f"{100 * r['best_in_shortlist']:.0f}% | {r['load_average']:.1f} |"
+            )
+    print()
+    print("| images | pairs | edges | features an image | a pair | SQLite an image (descriptors"
+          " + points, matches, index) | PNG copies an image |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|")
+    for size in SIZES:
+        b = load(f"build_{size}")
+        if not b:
+            continue
+        n, sb, sec = b["images"], b["store_bytes"], b["seconds"]
+        f_ms = 1e3 * sec["features"] / b["new_images"] if b["new_images"] else float("nan")
+        p_ms = 1e3 * sec["pairs"] / b["new_pairs"] if b["new_pairs"] else float("nan")
+        print(
+            f"| {n} | {b['pairs']} | {b['edges']} | {f_ms:.0f} ms | {p_ms:.1f} ms | "
+            f"{sb['file'] / n / 1e3:.1f} KB ({(sb['descriptors'] + sb['points']) / n / 1e3:.1f}, "
+            f"{sb['matches'] / n / 1e3:.1f}, {sb['index'] / n / 1e3:.1f}) | "
+            f"{b['png_copies_bytes'] / n / 1e3:.0f} KB |"
+        )
+
+
 def _save(cache: Path, name: str, data: dict) -> None:
     (cache / f"{name}.json").write_text(json.dumps(data, indent=1, default=float))
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("command", choices=("acquire", "derive", "build", "measure", "speedup", "plot"))
+    commands = ("acquire", "derive", "build", "measure", "speedup", "plot", "table")
+    ap.add_argument("command", choices=commands)
     ap.add_argument("--cache", default=os.path.expanduser("~/.cache/vmserv/scale"))
     ap.add_argument("--size", choices=tuple(SIZES), default="1k")
     ap.add_argument("--queries", type=int, default=100)
@@ -479,6 +522,8 @@ def main() -> None:
         cmd_measure(cache, args.size, args.queries, args.flann)
     elif args.command == "speedup":
         cmd_speedup(cache, args.side, args.serial)
+    elif args.command == "table":
+        cmd_table(cache)
     else:
         cmd_plot(cache, Path(args.out))
 
