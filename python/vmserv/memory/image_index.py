@@ -141,15 +141,20 @@ class VocabularyTreeIndex:
                 f"vocabulary index: the word counts are {counts.shape}, expected "
                 f"({len(self.names)}, {self.num_words})"
             )
+        counts.sum_duplicates()
         self._counts = counts
         holders = np.bincount(counts.indices, minlength=self.num_words)
         n = max(len(self.names), 1)
         self.idf = np.where(holders > 0, np.log(n / np.maximum(holders, 1)), 0.0)
-        weighted = counts.multiply(self.idf[None, :]).tocsr()
-        norms = np.asarray(abs(weighted).sum(axis=1)).ravel()
-        weighted = sp.diags(1.0 / np.where(norms > 0, norms, 1.0)) @ weighted
+        # tf-idf weights, each image's row scaled to unit L1 norm (on the CSR arrays directly)
+        w = counts.data * self.idf[counts.indices]
+        per_row = np.diff(counts.indptr)
+        norms = np.add.reduceat(w, counts.indptr[:-1]) if len(w) else np.zeros(0)
+        norms = np.where(per_row > 0, norms, 1.0) if len(w) else np.ones(len(per_row))
+        w = w / np.repeat(np.where(norms > 0, norms, 1.0), per_row)
+        weighted = sp.csr_matrix((w, counts.indices, counts.indptr), shape=counts.shape)
         #: word -> images: rows are words, the inverted file.
-        self._inverted = sp.csr_matrix(weighted.T)
+        self._inverted = weighted.T.tocsr()
         self._inverted.sort_indices()
 
     @property
