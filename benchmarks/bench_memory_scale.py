@@ -420,28 +420,29 @@ def cmd_plot(cache: Path, out: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for kind, style in (("vocabulary", "o-"), ("flann", "s--")):
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for kind, style, colour in (("vocabulary", "o-", "C0"), ("flann", "s--", "C3")):
         xs, loc, query = [], [], []
         for size in SIZES:
             f = cache / f"measure_{size}.json"
             if not f.exists():
                 continue
             r = json.loads(f.read_text()).get(kind)
-            if r:
+            if r and "cpu_locate_ms_median" in r:
                 xs.append(r["images"])
-                loc.append(r["locate_ms_median"])
-                query.append(r["index_query_ms_median"])
+                loc.append(r["cpu_locate_ms_median"])
+                query.append(r["cpu_index_query_ms_median"])
         if xs:
-            ax.plot(xs, loc, style, label=f"locate, {kind} (features + query + verification)")
-            ax.plot(xs, query, style, alpha=0.5, label=f"index query, {kind}")
-    ax.axhline(50, color="grey", lw=0.8, ls=":")
-    ax.axhline(5, color="grey", lw=0.8, ls=":")
+            ax.plot(xs, loc, style, color=colour, label=f"locate, {kind} (features included)")
+            ax.plot(xs, query, style, color=colour, alpha=0.45, label=f"index query, {kind}")
+    for y, what in ((50, "locate target"), (5, "index query target")):
+        ax.axhline(y, color="grey", lw=0.8, ls=":")
+        ax.text(105, y * 1.08, what, fontsize=7, color="grey")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("base images")
-    ax.set_ylabel("median time (ms)")
-    ax.set_title("Locating a query in the large floor's memories")
+    ax.set_ylabel("median CPU time of the locating process (ms)")
+    ax.set_title("Locating a query in memories of the large floor")
     ax.legend(fontsize=7)
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
