@@ -474,18 +474,20 @@ def cmd_table(cache: Path) -> None:
                 f"{100 * r['best_in_shortlist']:.0f}% | {r['load_average']:.1f} |"
             )
     print()
-    print("| images | pairs | edges | features an image | a pair | SQLite an image (descriptors"
-          " + points, matches, index) | PNG copies an image |")  # fmt: skip
+    print(
+        "| images | pairs | edges | features an image (of that run) | a pair "
+        "| SQLite an image (descriptors + points, matches, index) | PNG copies an image |"
+    )
     print("|---|---|---|---|---|---|---|")
     for size in SIZES:
         b = load(f"build_{size}")
         if not b:
             continue
         n, sb, sec = b["images"], b["store_bytes"], b["seconds"]
-        f_ms = 1e3 * sec["features"] / b["new_images"] if b["new_images"] else float("nan")
-        p_ms = 1e3 * sec["pairs"] / b["new_pairs"] if b["new_pairs"] else float("nan")
+        f_ms = f"{1e3 * sec['features'] / b['new_images']:.0f} ms" if b["new_images"] else "-"
+        p_ms = f"{1e3 * sec['pairs'] / b['new_pairs']:.1f} ms" if b["new_pairs"] else "-"
         print(
-            f"| {n} | {b['pairs']} | {b['edges']} | {f_ms:.0f} ms | {p_ms:.1f} ms | "
+            f"| {n} | {b['pairs']} | {b['edges']} | {f_ms} | {p_ms} | "
             f"{sb['file'] / n / 1e3:.1f} KB ({(sb['descriptors'] + sb['points']) / n / 1e3:.1f}, "
             f"{sb['matches'] / n / 1e3:.1f}, {sb['index'] / n / 1e3:.1f}) | "
             f"{b['png_copies_bytes'] / n / 1e3:.0f} KB |"
