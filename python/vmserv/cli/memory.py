@@ -4,12 +4,21 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
+import time
 from pathlib import Path
 
 from vmserv.cli.arguments import integer, number
 from vmserv.geometry.calibration import Calibration
 from vmserv.geometry.camera import Camera
-from vmserv.memory.build import AUTO_SHORTLIST_ABOVE, build_memory
+from vmserv.memory.build import (
+    AUTO_COMPACT_ABOVE,
+    AUTO_INDEX_ABOVE,
+    AUTO_SHORTLIST_ABOVE,
+    INDEX_KINDS,
+    build_memory,
+)
+from vmserv.memory.distributed_build import build_memory_distributed
 from vmserv.memory.features import FeatureSettings, descriptor_kinds, detector_kinds
 from vmserv.memory.graph_drawing import draw_graph
 from vmserv.memory.homography_estimation import ESTIMATORS
@@ -17,10 +26,13 @@ from vmserv.memory.image_path import ImagePath
 from vmserv.memory.image_sources import DEFAULT_KEYFRAME_OVERLAP
 from vmserv.memory.matching import MatchSettings
 from vmserv.memory.retrieval import MAX_VOTE_K
+from vmserv.memory.store import CODECS
 from vmserv.memory.visual_memory import VisualMemory
 from vmserv.sim.scene import load_grey_image
 
 __all__ = ["register"]
+
+_log = logging.getLogger(__name__)
 
 _DESCRIPTION = (
     "The visual memory: offline construction of the base graph, and locating a query in it."
@@ -34,9 +46,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
     ms = MatchSettings(
         min_matches=args.min_matches, estimator=args.estimator, refine=args.refine_homography
     )
-    rep = build_memory(
-        args.dir,
-        args.out,
+    options = dict(
         camera=args.camera,
         every=args.every,
         keyframe_overlap=args.keyframe_overlap,
@@ -44,8 +54,16 @@ def _cmd_build(args: argparse.Namespace) -> int:
         match_settings=ms,
         pairs=args.pairs,
         shortlist_k=args.shortlist_k,
+        descriptor_codec=args.descriptor_codec,
+        index=args.index,
         progress=not args.quiet,
     )
+    if args.workers is not None or args.scheduler is not None:
+        rep = build_memory_distributed(
+            args.dir, args.out, workers=args.workers, scheduler=args.scheduler, **options
+        )
+    else:
+        rep = build_memory(args.dir, args.out, **options)
     print(
         f"memory {args.out}: {rep.num_images} images ({rep.new_images} new, "
         f"{rep.skipped_images} already done, {len(rep.failures)} unreadable), "
@@ -56,31 +74,52 @@ def _cmd_build(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_locate(args: argparse.Namespace) -> int:
-    img = load_grey_image(Path(args.image), "image")
-    with VisualMemory.open(args.memory) as mem:
-        cal = Calibration.of_memory(mem.camera, mem.store.get_meta("calibration"), args.memory)
-        if cal.has_distortion:  # a query from the memory's real camera: undistorted as the base
-            img = cal.undistorter(Camera.from_dict(mem.camera)).image(img, args.image)
-        loc = mem.locate(img, k=args.k, candidates=args.candidates)
-    result = {
-        "image": args.image,
+def _locate_result(image: str, loc, top: int, time_ms: float) -> dict:
+    return {
+        "image": image,
         "status": loc.status,
-        "ranked": [{"name": v.name, "votes": v.votes} for v in loc.ranked[: args.top]],
+        "ranked": [{"name": v.name, "votes": v.votes} for v in loc.ranked[:top]],
         "best": loc.best() if loc.located else None,
         "verified": [
             {"name": n, "matches": loc.verified[n].num_matches, "overlap": loc.overlap[n]}
             for n in loc.ranked_by_overlap()
         ],
+        "time_ms": round(time_ms, 3),
     }
-    if args.json:
-        print(json.dumps(result, indent=1))
-    else:
-        print(f"{args.image}: {loc.status}" + (f", best {loc.best()}" if loc.located else ""))
-        for v in loc.ranked[: args.top]:
-            m = loc.verified.get(v.name)
-            print(f"  {v.name}  {v.votes} votes" + (f", {m.num_matches} matches" if m else ""))
-    return 0 if loc.located else 1
+
+
+def _cmd_locate(args: argparse.Namespace) -> int:
+    images = [load_grey_image(Path(f), "image") for f in args.image]  # all checked first
+    all_located = True
+    with VisualMemory.open(args.memory) as mem:
+        mem.check_locate_options(args.k, args.candidates)
+        cal = Calibration.of_memory(mem.camera, mem.store.get_meta("calibration"), args.memory)
+        if cal.has_distortion:  # queries from the memory's real camera: undistorted as the base
+            undistort = cal.undistorter(Camera.from_dict(mem.camera))
+            images = [undistort.image(img, f) for f, img in zip(args.image, images)]
+        t = time.perf_counter()
+        index = mem.index  # loaded (or built) once, before the queries are timed
+        _log.info(
+            "memory %s: %s index of %d images ready in %.0f ms",
+            args.memory,
+            type(index).__name__,
+            index.num_images,
+            1e3 * (time.perf_counter() - t),
+        )
+        for file, img in zip(args.image, images):
+            t = time.perf_counter()
+            loc = mem.locate(img, k=args.k, candidates=args.candidates)
+            ms = 1e3 * (time.perf_counter() - t)
+            all_located &= loc.located
+            if args.json:
+                print(json.dumps(_locate_result(file, loc, args.top, ms)), flush=True)
+                continue
+            best = f", best {loc.best()}" if loc.located else ""
+            print(f"{file}: {loc.status}{best} ({ms:.1f} ms)")
+            for v in loc.ranked[: args.top]:
+                m = loc.verified.get(v.name)
+                print(f"  {v.name}  {v.votes} votes" + (f", {m.num_matches} matches" if m else ""))
+    return 0 if all_located else 1
 
 
 def _cmd_show(args: argparse.Namespace) -> int:
@@ -176,17 +215,42 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument(
         "--shortlist-k", type=integer(1), default=10, help="candidates an image (shortlist)"
     )
+    b.add_argument(
+        "--descriptor-codec",
+        choices=("auto", *CODECS),
+        default="auto",
+        help=f"how descriptors are stored (auto: float32 up to {AUTO_COMPACT_ABOVE} images, "
+        "else uint8)",
+    )
+    b.add_argument(
+        "--index",
+        choices=INDEX_KINDS,
+        default="auto",
+        help=f"retrieval index saved in the memory (auto: vocabulary above {AUTO_INDEX_ABOVE} "
+        "images, else none: FLANN votes built when the memory is opened)",
+    )
+    cluster = b.add_mutually_exclusive_group()
+    cluster.add_argument(
+        "--workers",
+        type=integer(1, 256),
+        help="run the tasks on a local Dask cluster of this many worker processes",
+    )
+    cluster.add_argument(
+        "--scheduler", help="run the tasks on the running Dask cluster at this address"
+    )
     b.add_argument("--quiet", action="store_true", help="no progress bars")
     b.set_defaults(func=_cmd_build)
 
     loc = sub.add_parser(
         "locate",
-        help="rank the base images a query image sees (k-NN voting + robust check)",
-        description="Exit status 0 when located, 1 when not located.",
+        help="rank the base images query images see (retrieval + robust check)",
+        description="Exit status 0 when every query is located, 1 when one is not. With "
+        "--json, one JSON object a line and a query, with its time_ms (the locate, features "
+        "included; the index is loaded once before).",
     )
     loc.add_argument("memory", help="memory folder")
-    loc.add_argument("image", help="query image file")
-    loc.add_argument("--json", action="store_true", help="print JSON")
+    loc.add_argument("image", nargs="+", help="query image file(s)")
+    loc.add_argument("--json", action="store_true", help="print one JSON object a query")
     loc.add_argument(
         "--k", type=integer(1, MAX_VOTE_K), default=5, help="neighbours a descriptor votes for"
     )
