@@ -14,7 +14,7 @@ import room_views as rv
 from vmserv.geometry.poses import look_down_pose, pose_from_vector, rotation_angle, se3_exp
 from vmserv.memory.features import extract_features
 from vmserv.memory.matching import MatchSettings, match_descriptors, verify_matches
-from vmserv.memory.store import MemoryStore, StoreVersionError
+from vmserv.memory.store import MemoryStore
 from vmserv.memory.two_view_geometry import (
     camera_matrix,
     essential_from_fundamental,
@@ -167,11 +167,9 @@ def test_the_store_records_each_pairs_model_and_reads_a_version_1_store(tmp_path
         c.execute("ALTER TABLE pairs DROP COLUMN fundamental")
         c.execute("ALTER TABLE pairs DROP COLUMN model")
         c.execute("UPDATE schema_version SET version = 1")
-    with MemoryStore(tmp_path / "m") as st:
+    with MemoryStore(tmp_path / "m") as st:  # (a build migrates it: test_store_migration.py)
         assert st.pair_model("a.png", "b.png") == ("homography", None)
         assert len(st.pair("a.png", "b.png")[1]) == 2
-    with pytest.raises(StoreVersionError, match="schema version 1: this vmserv reads it"):
-        MemoryStore(tmp_path / "m", create=True)
 
 
 def test_the_truth_poses_are_the_scene_files_own():
