@@ -62,21 +62,7 @@ def ground_truth_path(
     for img, P in zip(images, poses):
         px = detect_harris(img, harris)
         xy = lift_to_plane(px, P, K)
-        these = []
-        W = np.array(world) if world else np.zeros((0, 2))
-        used: set[int] = set()
-        for p in xy:
-            j = -1
-            if len(W):
-                dist = np.linalg.norm(W - p, axis=1)
-                j = int(np.argmin(dist))
-                if dist[j] > merge_radius_m or j in used:
-                    j = -1
-            if j < 0:
-                world.append(p)
-                j = len(world) - 1
-            used.add(j)
-            these.append(j)
+        these = _assign_ids(world, xy, merge_radius_m)
         points.append(px)
         ids.append(np.array(these, dtype=np.int64))
     Gs = []
@@ -154,21 +140,7 @@ def ground_truth_path_3d(
         Xw = lift_to_scene(scene, P, px)
         keep = np.all(np.isfinite(Xw), axis=1)
         px, Xw = px[keep], Xw[keep]
-        W = np.array(world) if world else np.zeros((0, 3))
-        these: list[int] = []
-        used: set[int] = set()
-        for X in Xw:
-            j = -1
-            if len(W):
-                dist = np.linalg.norm(W - X, axis=1)
-                j = int(np.argmin(dist))
-                if dist[j] > merge_radius_m or j in used:
-                    j = -1
-            if j < 0:
-                world.append(X)
-                j = len(world) - 1
-            used.add(j)
-            these.append(j)
+        these = _assign_ids(world, Xw, merge_radius_m)
         cMw = np.linalg.inv(P)
         depths.append((Xw @ cMw[:3, :3].T + cMw[:3, 3])[:, 2])
         points.append(px)
@@ -219,3 +191,25 @@ def ground_truth_path_3d(
         edge_models=["fundamental"] * (len(poses) - 1),
         structure=structure,
     )
+
+
+def _assign_ids(world: list[np.ndarray], coords: np.ndarray, merge_radius_m: float) -> list[int]:
+    """The id of each of an image's points at world coordinates ``coords`` (n, d): the nearest
+    point of ``world`` (as it was before this image) within ``merge_radius_m`` that no other point
+    of the image took, or a new point appended to ``world``."""
+    W = np.array(world) if world else np.zeros((0, coords.shape[1]))
+    these: list[int] = []
+    used: set[int] = set()
+    for p in coords:
+        j = -1
+        if len(W):
+            dist = np.linalg.norm(W - p, axis=1)
+            j = int(np.argmin(dist))
+            if dist[j] > merge_radius_m or j in used:
+                j = -1
+        if j < 0:
+            world.append(p)
+            j = len(world) - 1
+        used.add(j)
+        these.append(j)
+    return these
