@@ -65,17 +65,7 @@ def ground_truth_path(
         these = _assign_ids(world, xy, merge_radius_m)
         points.append(px)
         ids.append(np.array(these, dtype=np.int64))
-    Gs = []
-    for i in range(len(poses) - 1):
-        common, ia, ib = np.intersect1d(ids[i], ids[i + 1], return_indices=True)
-        if len(common) < 8:
-            raise ValueError(
-                f"ground-truth path: views {i} and {i + 1} share only {len(common)} points"
-            )
-        fit = _core.estimate_homography(
-            points[i + 1][ib], points[i][ia], threshold_px=2.0, seed=seed
-        )
-        Gs.append(fit.G)
+    Gs = _consecutive_homographies(points, ids, 2.0, seed)
     return ImagePath(
         names=[f"view{i}" for i in range(len(poses))],
         points=points,
@@ -145,17 +135,7 @@ def ground_truth_path_3d(
         depths.append((Xw @ cMw[:3, :3].T + cMw[:3, 3])[:, 2])
         points.append(px)
         ids.append(np.array(these, dtype=np.int64))
-    Gs = []
-    for i in range(len(poses) - 1):
-        common, ia, ib = np.intersect1d(ids[i], ids[i + 1], return_indices=True)
-        if len(common) < 8:
-            raise ValueError(
-                f"ground-truth path: views {i} and {i + 1} share only {len(common)} points"
-            )
-        fit = _core.estimate_homography(
-            points[i + 1][ib], points[i][ia], threshold_px=3.0, seed=seed
-        )
-        Gs.append(fit.G)
+    Gs = _consecutive_homographies(points, ids, 3.0, seed)
     scale = 1.0 / float(np.linalg.norm(poses[1][:3, 3] - poses[0][:3, 3]))
     iM0 = []
     for P in poses:
@@ -213,3 +193,22 @@ def _assign_ids(world: list[np.ndarray], coords: np.ndarray, merge_radius_m: flo
         used.add(j)
         these.append(j)
     return these
+
+
+def _consecutive_homographies(
+    points: list[np.ndarray], ids: list[np.ndarray], threshold_px: float, seed: int
+) -> list[np.ndarray]:
+    """iG_{i+1} (p_i ~ iG_{i+1} p_{i+1}) of consecutive views from the points they share
+    (seeded RANSAC); ValueError when two views share fewer than 8 points."""
+    Gs = []
+    for i in range(len(points) - 1):
+        common, ia, ib = np.intersect1d(ids[i], ids[i + 1], return_indices=True)
+        if len(common) < 8:
+            raise ValueError(
+                f"ground-truth path: views {i} and {i + 1} share only {len(common)} points"
+            )
+        fit = _core.estimate_homography(
+            points[i + 1][ib], points[i][ia], threshold_px=threshold_px, seed=seed
+        )
+        Gs.append(fit.G)
+    return Gs

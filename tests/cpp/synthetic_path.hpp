@@ -34,6 +34,19 @@ inline Vector6 truePartialPose(const vpHomogeneousMatrix &wMa, const vpHomogeneo
   return X;
 }
 
+/** Exact tracks of the points of \p now (an image's view of the scene) that path image \p source
+ *  holds, each marked as coming from that image. */
+inline TrackSet tracksOf(const PathImage &now, const ImagePathData &path, int source) {
+  TrackSet t;
+  for (std::size_t k = 0; k < now.ids.size(); ++k)
+    if (path.rowOf(source, now.ids[k]) >= 0)
+      t.add(now.ids[k],
+            cv::Point2f(static_cast<float>(now.pixels(static_cast<Eigen::Index>(k), 0)),
+                        static_cast<float>(now.pixels(static_cast<Eigen::Index>(k), 1))),
+            source);
+  return t;
+}
+
 /** A path through the views \p poses: each image holds the scene points it sees (ids = their index). */
 struct SyntheticPath {
   PlanarScene scene;
@@ -71,15 +84,7 @@ struct SyntheticPath {
 
   /** Exact tracks in camera wMc: the points of path image \p source it sees (source = that image). */
   TrackSet tracksAt(const vpHomogeneousMatrix &wMc, int source, double marginPx = 0.0) const {
-    const PathImage now = imageAt(wMc, marginPx);
-    TrackSet t;
-    for (std::size_t k = 0; k < now.ids.size(); ++k)
-      if (path.rowOf(source, now.ids[k]) >= 0)
-        t.add(now.ids[k],
-              cv::Point2f(static_cast<float>(now.pixels(static_cast<Eigen::Index>(k), 0)),
-                          static_cast<float>(now.pixels(static_cast<Eigen::Index>(k), 1))),
-              source);
-    return t;
+    return tracksOf(imageAt(wMc, marginPx), path, source);
   }
 };
 

@@ -97,15 +97,7 @@ struct StructurePath {
   }
   /** Exact tracks in wMc of the points of path image \p source it sees. */
   TrackSet tracksAt(const vpHomogeneousMatrix &wMc, int source) const {
-    const PathImage now = imageAt(wMc);
-    TrackSet t;
-    for (std::size_t k = 0; k < now.ids.size(); ++k)
-      if (path.rowOf(source, now.ids[k]) >= 0)
-        t.add(now.ids[k],
-              cv::Point2f(static_cast<float>(now.pixels(static_cast<Eigen::Index>(k), 0)),
-                          static_cast<float>(now.pixels(static_cast<Eigen::Index>(k), 1))),
-              source);
-    return t;
+    return test::tracksOf(imageAt(wMc), path, source);
   }
   /** True cMi in the path's scale. */
   Eigen::Matrix4d trueCMi(const vpHomogeneousMatrix &wMc, int i) const {
