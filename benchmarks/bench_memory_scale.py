@@ -46,8 +46,10 @@ def _image_from_plane(wMc: np.ndarray) -> np.ndarray:
     return K @ np.column_stack([cMw[:3, 0], cMw[:3, 1], cMw[:3, 3]])
 
 
-def overlaps(wMq: np.ndarray, bases: list[np.ndarray], step: int = 32) -> np.ndarray:
-    """Fraction of the query's pixels (a grid) whose floor point each base view also sees."""
+def overlaps(wMq: np.ndarray, bases: list[np.ndarray], step: int = 4) -> np.ndarray:
+    """Fraction of the query's pixels (a grid, every ``step`` pixels) whose floor point each
+    base view also sees. Views 0.15 m apart see fractions that differ by under 1%: a 32 px grid
+    (300 pixels) ranks such near ties wrongly, a 4 px one (19 200 pixels) to within 0.1%."""
     u, v = np.meshgrid(np.arange(step // 2, 640, step), np.arange(step // 2, 480, step))
     pq = np.stack([u.ravel(), v.ravel(), np.ones(u.size)])
     plane = np.linalg.inv(_image_from_plane(wMq)) @ pq
@@ -200,7 +202,7 @@ def queries_for(cache: Path, size: str, n: int, seed: int = 5) -> list[np.ndarra
 def cmd_measure(cache: Path, size: str, n: int, flann: bool) -> dict:
     from vmserv.memory.image_index import INDEX_NAME, VocabularyTreeIndex
     from vmserv.memory.retrieval import RetrievalIndex
-    from vmserv.memory.visual_memory import VisualMemory
+    from vmserv.memory.visual_memory import SCALE_QUERY_POINTS, VisualMemory
     from vmserv.sim.large_floor import large_floor_scene
 
     base = block(cache, size)
@@ -232,6 +234,8 @@ def cmd_measure(cache: Path, size: str, n: int, flann: bool) -> dict:
             del desc
         for kind, index, load in kinds:
             mem._index = index
+            # the points a query image is described at by locate (fewer at scale)
+            query_points = SCALE_QUERY_POINTS if mem.locates_at_scale else None
             qtimes, ltimes, ftimes, hits, in_short, located = [], [], [], 0, 0, 0
             qcpu, lcpu, fcpu = [], [], []  # CPU time of this process: less load-dependent
             rank_of_best, l8times, l8cpu, hits8, near_best = [], [], [], 0, 0
@@ -241,7 +245,7 @@ def cmd_measure(cache: Path, size: str, n: int, flann: bool) -> dict:
                 ov = overlaps(wMq, [poses[names[i]] for i in near])
                 best = names[near[int(ov.argmax())]]
                 t, c = time.perf_counter(), time.process_time()
-                feats = mem.query_features(img)
+                feats = mem.query_features(img, query_points)
                 ftimes.append(time.perf_counter() - t)
                 fcpu.append(time.process_time() - c)
                 t, c = time.perf_counter(), time.process_time()

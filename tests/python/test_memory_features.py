@@ -11,8 +11,10 @@ from vmserv.memory.features import (
     FeatureSettings,
     describe,
     detect_harris,
+    dominant_orientations,
     extract_features,
     schmid_mohr_descriptors,
+    sift_descriptors,
 )
 
 
@@ -58,3 +60,33 @@ def test_invariants_ignore_an_affine_change_of_grey_levels(view):
     d0 = schmid_mohr_descriptors(view, pts)
     d1 = schmid_mohr_descriptors(darker, pts)
     assert np.median(np.linalg.norm(d0 - d1, axis=1)) < 0.05
+
+
+def test_sift_descriptors_equal_opencv_default_sift_at_the_oriented_points(view):
+    """The describer's one-layer SIFT skips blurs, not information: OpenCV's default SIFT at the
+    same oriented keypoints gives the same descriptors (unit-normed as the describer does)."""
+    pts = detect_harris(view)
+    theta = np.degrees(dominant_orientations(view, pts))
+    kps = [
+        cv2.KeyPoint(float(u), float(v), 12.0, float(t % 360.0), 1.0, 0, i)
+        for i, ((u, v), t) in enumerate(zip(pts, theta))
+    ]
+    _, ref = cv2.SIFT_create().compute(view, kps)
+    ref = ref / np.linalg.norm(ref, axis=1, keepdims=True)
+    assert len(pts) >= 300
+    np.testing.assert_array_equal(sift_descriptors(view, pts), ref.astype(np.float32))
+
+
+def test_dominant_orientation_follows_a_rotation(view):
+    """Rotating the image by 37 degrees turns each point's dominant gradient direction by 37
+    degrees (image axes, v down: a counter-clockwise rotation on screen lowers the angle)."""
+    pts = detect_harris(view)
+    centre = (320.0, 240.0)
+    A = cv2.getRotationMatrix2D(centre, 37.0, 1.0)
+    rotated = cv2.warpAffine(view, A, (640, 480), flags=cv2.INTER_LINEAR)
+    pts = pts[np.linalg.norm(pts - centre, axis=1) < 190]
+    moved = pts @ A[:, :2].T + A[:, 2]
+    a0 = dominant_orientations(view, pts)
+    a1 = dominant_orientations(rotated, moved)
+    turn = np.degrees(np.angle(np.exp(1j * (a0 - a1))))
+    assert np.median(np.abs(turn - 37.0)) < 3.0

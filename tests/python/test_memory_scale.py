@@ -226,3 +226,134 @@ def test_plan_reports_its_time(compact, default_base, tmp_path, capsys):
     t = ImagePath.load(next(tmp_path.glob("p*"))).meta["time_ms"]
     assert set(t) == {"locate_initial", "locate_desired", "route", "total"}
     assert 0 < t["route"] < t["total"] and t["locate_initial"] < t["total"]
+
+
+def _opencv_matches(da, db, ratio=0.8):
+    """Mutual nearest neighbours passing the ratio test, by OpenCV's brute-force matcher."""
+    import cv2
+
+    if len(da) == 0 or len(db) == 0:
+        return set()
+    bf = cv2.BFMatcher(cv2.NORM_L2)
+    out = set()
+    back = {m.queryIdx: m.trainIdx for m in bf.match(db, da)}
+    for m in bf.knnMatch(da, db, k=2):
+        best = m[0]
+        if len(m) == 2 and not best.distance < ratio * m[1].distance:
+            continue
+        if back.get(best.trainIdx) == best.queryIdx:
+            out.add((best.queryIdx, best.trainIdx))
+    return out
+
+
+def test_node_matching_is_brute_force_matching_within_each_node():
+    """Against OpenCV's brute-force matcher run node by node (a lone candidate passes)."""
+    from vmserv.memory.matching import match_descriptors, match_descriptors_by_node
+
+    rng = np.random.default_rng(5)
+    da = rng.normal(size=(300, 32)).astype(np.float32)
+    db = np.concatenate([da[:200] + 0.05 * rng.normal(size=(200, 32)), rng.normal(size=(150, 32))])
+    db = db.astype(np.float32)
+    # one node: exactly the brute-force matches
+    one = match_descriptors_by_node(da, np.zeros(300), db, np.zeros(350))
+    np.testing.assert_array_equal(one, match_descriptors(da, db))
+    assert len(one) >= 150
+    # five nodes: the union of the matches of each node's descriptors among themselves
+    na, nb = rng.integers(0, 5, 300), rng.integers(0, 5, 350)
+    got = match_descriptors_by_node(da, na, db, nb)
+    want = set()
+    for n in range(5):
+        ia, ib = np.flatnonzero(na == n), np.flatnonzero(nb == n)
+        want |= {(ia[i], ib[j]) for i, j in _opencv_matches(da[ia], db[ib])}
+    assert {tuple(p) for p in got} == want
+    assert np.all(na[got[:, 0]] == nb[got[:, 1]]) and np.all(np.diff(got[:, 0]) > 0)
+    assert match_descriptors_by_node(da, na, db[:0], nb[:0]).shape == (0, 2)
+    with pytest.raises(ValueError, match="one node a descriptor"):
+        match_descriptors_by_node(da, na[:5], db, nb)
+
+
+def test_the_direct_index_holds_each_image_s_words_and_upgrades_a_format_1_index(compact):
+    """The saved index keeps the words of every image's stored descriptors (the tree's descent
+    of them); an index saved without them (format 1) loads, locates by brute-force matching, and
+    is upgraded by a build to the same index with them."""
+    import io
+
+    with MemoryStore(compact) as s:
+        data = s.get_index(INDEX_NAME)[1]
+    index = VocabularyTreeIndex.from_bytes(data)
+    assert index.has_direct_index
+    with VisualMemory.open(compact) as mem:
+        for n in mem.names[::9]:
+            i = index.names.index(n)
+            np.testing.assert_array_equal(
+                index.image_words(i), index.words(mem.features(n).descriptors)
+            )
+        assert np.all(index.nodes(index.image_words(0), 1) < index.branching)
+    # the same index written as format 1 (no direct index)
+    z = np.load(io.BytesIO(data))
+    c = index._counts  # format 1 kept the word counts image by image
+    buf = io.BytesIO()
+    levels = {k: z[k] for k in z.files if k.startswith("level")}
+    np.savez(buf, format=np.array(1), names=z["names"], indptr=c.indptr, indices=c.indices,
+             counts=c.data.astype(np.uint16), **levels)  # fmt: skip
+    old = VocabularyTreeIndex.from_bytes(buf.getvalue())
+    assert not old.has_direct_index
+    with pytest.raises(ValueError, match="no direct index"):
+        old.image_words(0)
+    with MemoryStore(compact) as s:
+        upgraded = old.with_direct_index(s.iter_descriptors())
+    assert upgraded.to_bytes() == index.to_bytes()
+    with pytest.raises(ValueError, match="not those of the index"):
+        with MemoryStore(compact) as s:
+            old.with_direct_index(list(s.iter_descriptors())[1:])
+
+
+def test_locating_at_scale_finds_the_image_that_brute_force_matching_finds(compact, queries):
+    """Locating through the direct index (putative matches within the words' parent nodes, only
+    the candidates with half the best one's putative matches verified, a planar memory verified
+    by homographies) against brute-force matching and verification of all 16 candidates: the
+    same best image, a subset of its verified images, most of their verified matches."""
+    from vmserv.memory.matching import homography_overlap, match_features
+
+    with VisualMemory.open(compact) as mem:
+        assert mem.locates_at_scale and mem.planar
+        kept, same_best, subset = [], 0, 0
+        for img, _ in queries:
+            q = mem.query_features(img)
+            loc = mem.locate(q)
+            brute = {}
+            for v in loc.ranked[:16]:
+                pm = match_features(q, mem.features(v.name), mem.match_settings, seed=1)
+                if pm.is_edge(mem.match_settings.min_matches):
+                    brute[v.name] = pm
+            ov = {n: homography_overlap(pm.G, 640, 480) for n, pm in brute.items()}
+            same_best += loc.located and loc.best() == max(ov, key=lambda n: (ov[n], n))
+            subset += set(loc.verified) <= set(brute)
+            kept += [loc.verified[n].num_matches / brute[n].num_matches for n in loc.verified]
+    assert same_best >= len(queries) - 1 and subset == len(queries)
+    assert np.median(kept) >= 0.6
+
+
+def test_locating_at_scale_describes_a_query_image_at_its_strongest_points(compact, queries):
+    """A query image located at scale is described at the SCALE_QUERY_POINTS strongest of the
+    points the memory's settings give (Harris points come strongest first); a memory with a
+    fundamental-matrix edge is not planar."""
+    from vmserv.memory.visual_memory import SCALE_QUERY_POINTS
+
+    img, _ = queries[0]
+    with VisualMemory.open(compact) as mem:
+        full = mem.query_features(img)
+        assert len(full.points) > SCALE_QUERY_POINTS
+        loc = mem.locate(img)
+        np.testing.assert_array_equal(loc.features.points, full.points[:SCALE_QUERY_POINTS])
+        assert loc.located
+    import shutil
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        other = shutil.copytree(compact, f"{tmp}/mem")
+        with MemoryStore(other, create=True) as s, s.transaction() as c:
+            c.execute("UPDATE pairs SET model = 'fundamental' WHERE rowid = (SELECT MIN(rowid) "
+                      "FROM pairs WHERE G IS NOT NULL AND num_matches >= 12)")  # fmt: skip
+        with VisualMemory.open(other) as mem:
+            assert not mem.planar

@@ -470,7 +470,14 @@ def _index_stage(
     fingerprint = store.images_fingerprint()
     saved = store.get_index(INDEX_NAME)
     if saved is not None and saved[0] == fingerprint:
-        return VocabularyTreeIndex.from_bytes(saved[1])
+        index = VocabularyTreeIndex.from_bytes(saved[1])
+        if index.has_direct_index:
+            return index
+        _log.info("memory build: adding the direct index to the vocabulary tree (format 1)")
+        index = index.with_direct_index(store.iter_descriptors())
+        with store.transaction():
+            store.put_index(INDEX_NAME, fingerprint, index.to_bytes())
+        return index
     _log.info("memory build: training the vocabulary tree on %d images", num_images)
     sample = sample_descriptors(store.iter_descriptors(), num_images, VOCABULARY_SAMPLE)
     vocabulary = VocabularyTreeIndex.build(store.iter_descriptors(), sample=sample)

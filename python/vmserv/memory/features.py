@@ -452,8 +452,6 @@ def dominant_orientations(
     img = cv2.GaussianBlur(as_grey(image).astype(np.float32), (0, 0), sigma)
     gu = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=1)
     gv = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=1)
-    mag = np.hypot(gu, gv)
-    ang = np.arctan2(gv, gu)
     h, w = img.shape
     r = radius_px
     off = np.arange(-r, r + 1)
@@ -461,11 +459,15 @@ def dominant_orientations(
     wgt = np.exp(-(du**2 + dv**2) / (2.0 * (1.5 * sigma * 2.0) ** 2)).ravel()
     uu = np.clip(np.rint(points[:, 0]).astype(int)[:, None] + du.ravel()[None], 0, w - 1)
     vv = np.clip(np.rint(points[:, 1]).astype(int)[:, None] + dv.ravel()[None], 0, h - 1)
-    m = mag[vv, uu] * wgt[None]
+    # Magnitude and angle at the windows' pixels only (not the whole image).
+    pu, pv = gu[vv, uu], gv[vv, uu]
+    m = np.hypot(pu, pv) * wgt[None]
     bins = 36
-    b = np.floor((ang[vv, uu] % (2 * np.pi)) / (2 * np.pi) * bins).astype(int) % bins
-    hist = np.zeros((len(points), bins))
-    np.add.at(hist, (np.repeat(np.arange(len(points)), b.shape[1]), b.ravel()), m.ravel())
+    b = np.floor((np.arctan2(pv, pu) % (2 * np.pi)) / (2 * np.pi) * bins).astype(int) % bins
+    n = len(points)
+    # bincount adds each window's weights in order, in float64, as a loop would.
+    flat = (np.arange(n)[:, None] * bins + b).ravel()
+    hist = np.bincount(flat, m.ravel(), n * bins).reshape(n, bins)
     # Smooth circularly, then refine the peak with a parabola.
     for _ in range(2):
         hist = 0.25 * np.roll(hist, 1, 1) + 0.5 * hist + 0.25 * np.roll(hist, -1, 1)
@@ -503,7 +505,10 @@ def sift_descriptors(image: np.ndarray, points: np.ndarray, size_px: float = 12.
     if len(points) == 0:
         return np.zeros((0, 128), np.float32)
     if _SIFT is None:
-        _SIFT = cv2.SIFT_create()
+        # One layer an octave: descriptors at octave 0, layer 0 read only the first Gaussian
+        # image, which does not depend on the layer count; fewer layers skip blurs never read
+        # (the descriptors equal those of the default SIFT: tested).
+        _SIFT = cv2.SIFT_create(nOctaveLayers=1)
     theta = np.degrees(dominant_orientations(image, points))
     # The keypoint angle is atan2(dv, du) in degrees (OpenCV rotates the patch by it).
     kps = [

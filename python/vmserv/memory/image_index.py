@@ -11,6 +11,10 @@ sharing a word with it by the L1 score of DBoW2 (Galvez-Lopez and Tardos 2012):
 ``min(q_w, v_w)``. The scores come from the inverted file (a word -> images sparse matrix,
 scipy's CSR), so that a query touches only the images that share its words.
 
+The index also keeps each image's words in the order of its descriptors (DBoW2's direct
+index): two images' putative matches are then sought only among descriptors that share a node
+of the tree (:func:`vmserv.memory.matching.match_descriptors_by_node`), not among all pairs.
+
 The index is saved as bytes (``numpy.savez``) in the memory store (``retrieval_index``) and
 loaded in a fraction of a second. ``docs/memory.md`` gives why this index and its measured cost.
 """
@@ -31,7 +35,9 @@ __all__ = ["INDEX_NAME", "VocabularyTreeIndex", "train_vocabulary"]
 
 #: The name the index is saved under in the store.
 INDEX_NAME = "vocabulary_tree"
-_FORMAT = 1
+#: 2 adds the direct index; an index of format 1 is read without it.
+_FORMAT = 2
+_READABLE = (1, 2)
 #: Coordinate of the padding centres of a node with fewer points than ``branching``: never the
 #: nearest child of a real descriptor.
 _FAR = 1e4
@@ -127,35 +133,66 @@ class VocabularyTreeIndex:
     """
 
     def __init__(
-        self, levels: list[np.ndarray], names: list[str], image_words: sp.csr_matrix
+        self,
+        levels: list[np.ndarray],
+        names: list[str],
+        word_images: sp.csr_matrix,
+        direct: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
+        """``word_images``: the (words, images) word counts, word-major (the inverted file's
+        layout, so that loading needs no transposition); ``direct``: (offsets (images + 1,),
+        words) of each image's descriptors, or None."""
         self.levels = [np.ascontiguousarray(c, np.float32) for c in levels]
         self._sq = [np.einsum("nbd,nbd->nb", c, c) for c in self.levels]
         self.branching = int(self.levels[0].shape[1])
         self.dim = int(self.levels[0].shape[2])
         self.num_words = self.branching ** len(self.levels)
         self.names = list(names)
-        counts = sp.csr_matrix(image_words, dtype=np.float64)  # (images, words) word counts
-        if counts.shape != (len(self.names), self.num_words):
+        counts = sp.csr_matrix(word_images)  # word counts (any number type), words x images
+        if counts.shape != (self.num_words, len(self.names)):
             raise ValueError(
                 f"vocabulary index: the word counts are {counts.shape}, expected "
-                f"({len(self.names)}, {self.num_words})"
+                f"({self.num_words}, {len(self.names)})"
             )
         counts.sum_duplicates()
-        self._counts = counts
-        holders = np.bincount(counts.indices, minlength=self.num_words)
+        self._word_counts = counts
+        self._image_counts: sp.csr_matrix | None = None
         n = max(len(self.names), 1)
+        holders = np.diff(counts.indptr)
         self.idf = np.where(holders > 0, np.log(n / np.maximum(holders, 1)), 0.0)
-        # tf-idf weights, each image's row scaled to unit L1 norm (on the CSR arrays directly)
-        w = counts.data * self.idf[counts.indices]
-        per_row = np.diff(counts.indptr)
-        norms = np.add.reduceat(w, counts.indptr[:-1]) if len(w) else np.zeros(0)
-        norms = np.where(per_row > 0, norms, 1.0) if len(w) else np.ones(len(per_row))
-        w = w / np.repeat(np.where(norms > 0, norms, 1.0), per_row)
-        weighted = sp.csr_matrix((w, counts.indices, counts.indptr), shape=counts.shape)
+        # tf-idf weights, each image's histogram scaled to unit L1 norm, in place: a large index
+        # is millions of entries, and every fresh array costs its pages.
+        w = np.repeat(self.idf, holders)
+        w *= counts.data
+        norms = np.bincount(counts.indices, w, len(self.names))
+        w *= (1.0 / np.where(norms > 0, norms, 1.0))[counts.indices]
         #: word -> images: rows are words, the inverted file.
-        self._inverted = weighted.T.tocsr()
+        self._inverted = sp.csr_matrix((w, counts.indices, counts.indptr), shape=counts.shape)
         self._inverted.sort_indices()
+        self._direct: tuple[np.ndarray, np.ndarray] | None = None
+        if direct is not None:
+            offsets, words = (np.asarray(a) for a in direct)
+            total = int(counts.data.sum(dtype=np.int64))
+            if (
+                offsets.shape != (len(self.names) + 1,)
+                or offsets[0] != 0
+                or offsets[-1] != len(words)
+                or len(words) != total
+                or np.any(np.diff(offsets) < 0)
+            ):
+                raise ValueError(
+                    f"vocabulary index: the direct index has {offsets.shape[0]} offsets and "
+                    f"{len(words)} words, expected {len(self.names) + 1} increasing offsets "
+                    f"from 0 to the {total} words counted"
+                )
+            self._direct = (offsets.astype(np.int64), words)
+
+    @property
+    def _counts(self) -> sp.csr_matrix:
+        """(images, words) word counts, image-major (made when first needed)."""
+        if self._image_counts is None:
+            self._image_counts = self._word_counts.T.tocsr()
+        return self._image_counts
 
     @property
     def num_images(self) -> int:
@@ -175,6 +212,25 @@ class VocabularyTreeIndex:
             child = _nearest_child(x, centres[node], sq[node]) if len(x) else node
             node = node * self.branching + child
         return node
+
+    @property
+    def has_direct_index(self) -> bool:
+        """Whether the words of each image's descriptors are kept (an index of format 2)."""
+        return self._direct is not None
+
+    def image_words(self, i: int) -> np.ndarray:
+        """(n,) int64 words of the indexed image ``i``'s descriptors, in their stored order."""
+        if self._direct is None:
+            raise ValueError("vocabulary index: this index keeps no direct index (format 1)")
+        offsets, words = self._direct
+        return words[offsets[i] : offsets[i + 1]].astype(np.int64)
+
+    def nodes(self, words: np.ndarray, level: int) -> np.ndarray:
+        """The ancestors at ``level`` (1 = the root's children ... depth = the words) of words."""
+        depth = len(self.levels)
+        if not 1 <= level <= depth:
+            raise ValueError(f"vocabulary index: level must lie in [1, {depth}], got {level}")
+        return np.asarray(words, np.int64) // self.branching ** (depth - level)
 
     def histogram(self, descriptors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(words, counts) of a set of descriptors: the distinct words and how often each."""
@@ -222,6 +278,12 @@ class VocabularyTreeIndex:
         """
         return self._ranked(*self.scores(query), top)
 
+    def rank_words(self, words: np.ndarray, top: int | None = None) -> list[Vote]:
+        """:meth:`rank` of a query whose descriptors' words (:meth:`words`) are known."""
+        if len(words) == 0 or self.num_images == 0:
+            return []
+        return self._ranked(*self._scores(*np.unique(words, return_counts=True)), top)
+
     def rank_image(self, i: int, top: int | None = None) -> list[Vote]:
         """The ranking of the indexed image ``i``'s own words (itself first)."""
         row = self._counts[i]
@@ -255,56 +317,87 @@ class VocabularyTreeIndex:
         (``(name, descriptors (n, d))`` pairs, any order; kept sorted by name)."""
         if levels is None:
             levels = train_vocabulary(sample, branching, depth, seed)
-        probe = cls(levels, [], sp.csr_matrix((0, levels[0].shape[1] ** len(levels))))
-        names, rows, cols, vals = [], [], [], []
+        probe = cls(levels, [], sp.csr_matrix((levels[0].shape[1] ** len(levels), 0)))
+        names, rows, cols, vals, direct = [], [], [], [], []
         for name, desc in sorted(images or [], key=lambda t: t[0]):
-            w, c = probe.histogram(desc)
+            words = probe.words(desc)
+            w, c = np.unique(words, return_counts=True)
             rows.append(np.full(len(w), len(names), np.int64))
             cols.append(w)
             vals.append(c)
+            direct.append(words)
             names.append(name)
         shape = (len(names), probe.num_words)
         if names:
             counts = sp.csr_matrix(
-                (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=shape
+                (np.concatenate(vals), (np.concatenate(cols), np.concatenate(rows))),
+                shape=shape[::-1],
             )
         else:
-            counts = sp.csr_matrix(shape)
-        return cls(levels, names, counts)
+            counts = sp.csr_matrix(shape[::-1])
+        offsets = np.concatenate([[0], np.cumsum([len(w) for w in direct], dtype=np.int64)])
+        words = np.concatenate(direct) if direct else np.zeros(0, np.int64)
+        return cls(levels, names, counts, (offsets, words.astype(_word_dtype(probe.num_words))))
 
     def to_bytes(self) -> bytes:
-        """The index as bytes (``numpy.savez``: the tree, the names, the word counts)."""
+        """The index as bytes (``numpy.savez``: the tree, the names, the word counts word by
+        word, the direct index)."""
         buf = io.BytesIO()
-        c = self._counts.tocsr()
+        c = self._word_counts
         arrays = {f"level{i}": lv for i, lv in enumerate(self.levels)}
+        if self._direct is not None:
+            arrays["direct_offsets"] = self._direct[0].astype(np.int64)
+            arrays["direct_words"] = self._direct[1].astype(_word_dtype(self.num_words))
         np.savez(
             buf,
             format=np.array(_FORMAT),
             names=np.array(self.names, dtype=str),
-            indptr=c.indptr.astype(np.int64),
-            indices=c.indices.astype(np.int32),
-            counts=c.data.astype(np.uint16),
+            word_indptr=c.indptr.astype(np.int64),
+            word_images=c.indices.astype(np.int32),
+            word_counts=c.data.astype(np.uint16),
             **arrays,
         )
         return buf.getvalue()
 
     @classmethod
     def from_bytes(cls, data: bytes) -> VocabularyTreeIndex:
-        """The index saved by :meth:`to_bytes`; ValueError when the bytes are not one."""
+        """The index saved by :meth:`to_bytes` (or of format 1: the word counts image by image,
+        no direct index); ValueError when the bytes are not one."""
         try:
             z = np.load(io.BytesIO(data), allow_pickle=False)
-            if int(z["format"]) != _FORMAT:
-                raise ValueError(f"format {int(z['format'])}, this vmserv reads {_FORMAT}")
+            version = int(z["format"])
+            if version not in _READABLE:
+                raise ValueError(f"format {version}, this vmserv reads {_READABLE}")
             levels = [z[f"level{i}"] for i in range(sum(k.startswith("level") for k in z.files))]
             names = [str(n) for n in z["names"]]
             words = levels[0].shape[1] ** len(levels)
-            counts = sp.csr_matrix(
-                (z["counts"].astype(np.float64), z["indices"], z["indptr"]),
-                shape=(len(names), words),
-            )
+            direct = None
+            if version == 1:
+                by_image = (z["counts"], z["indices"], z["indptr"])
+                counts = sp.csr_matrix(by_image, shape=(len(names), words)).T.tocsr()
+            else:
+                by_word = (z["word_counts"], z["word_images"], z["word_indptr"])
+                counts = sp.csr_matrix(by_word, shape=(words, len(names)))
+                direct = (z["direct_offsets"], z["direct_words"])
         except (OSError, KeyError, ValueError, IndexError, EOFError) as exc:
             raise ValueError(f"vocabulary index: not a saved index ({exc})") from None
-        return cls(levels, names, counts)
+        return cls(levels, names, counts, direct)
+
+    def with_direct_index(self, images: Iterable[tuple[str, np.ndarray]]) -> VocabularyTreeIndex:
+        """This index's tree with the direct index of ``images`` (the upgrade of a format-1
+        index): the images' words are found again by the same descent, so that the word counts
+        are those of the direct index (a descriptor within rounding of two centres may change
+        word). ValueError when the images are not the indexed ones."""
+        again = VocabularyTreeIndex.build(
+            images, sample=np.zeros((0, self.dim)), levels=self.levels
+        )
+        if again.names != self.names:
+            raise ValueError("vocabulary index: the images are not those of the index")
+        return again
+
+
+def _word_dtype(num_words: int) -> type:
+    return np.uint16 if num_words <= 1 << 16 else np.uint32
 
 
 def sample_descriptors(

@@ -197,6 +197,83 @@ def match_descriptors(
     return np.column_stack([i, j]).astype(np.int64)
 
 
+def match_descriptors_by_node(
+    desc_a: np.ndarray,
+    nodes_a: np.ndarray,
+    desc_b: np.ndarray,
+    nodes_b: np.ndarray,
+    ratio: float = 0.8,
+    mutual: bool = True,
+) -> np.ndarray:
+    """Putative matches among descriptors of the same vocabulary node (DBoW2's direct index).
+
+    The nearest and second nearest neighbours of a descriptor are sought among the other
+    image's descriptors of its node only (a node at some level of a vocabulary tree,
+    :meth:`vmserv.memory.image_index.VocabularyTreeIndex.nodes`), a few instead of all; a lone
+    candidate passes the ratio test. Written with NumPy rather than with OpenCV's matchers,
+    which compute every distance even under a mask.
+
+    Parameters
+    ----------
+    desc_a, desc_b : ndarray
+        (n_a, d) and (n_b, d) descriptors.
+    nodes_a, nodes_b : ndarray
+        (n_a,) and (n_b,) integer node of each descriptor.
+    ratio : float
+        Lowe's ratio test threshold among the node's candidates (1 disables it).
+    mutual : bool
+        Keep only pairs that are each other's nearest neighbour within their node.
+
+    Returns
+    -------
+    ndarray
+        (m, 2) int64 index pairs (i in a, j in b), sorted by i.
+    """
+    da = np.ascontiguousarray(desc_a, np.float32)
+    db = np.ascontiguousarray(desc_b, np.float32)
+    na = np.asarray(nodes_a, np.int64).ravel()
+    nb = np.asarray(nodes_b, np.int64).ravel()
+    if len(na) != len(da) or len(nb) != len(db) or da.ndim != 2 or db.ndim != 2:
+        raise ValueError(
+            f"node matching: one node a descriptor, got {len(na)} nodes for {da.shape} and "
+            f"{len(nb)} for {db.shape} descriptors"
+        )
+    none = np.zeros((0, 2), np.int64)
+    if len(da) == 0 or len(db) == 0:
+        return none
+    if da.shape[1] != db.shape[1]:
+        raise ValueError(f"node matching: descriptors of {da.shape[1]} and {db.shape[1]} columns")
+    # Every (i, j) of a shared node, grouped by i: b's descriptors sorted by node, ranges per i.
+    order = np.argsort(nb, kind="stable")
+    lo = np.searchsorted(nb[order], na, "left")
+    count = np.searchsorted(nb[order], na, "right") - lo
+    total = int(count.sum())
+    if total == 0:
+        return none
+    i = np.repeat(np.arange(len(na)), count)
+    j = order[np.repeat(lo - (np.cumsum(count) - count), count) + np.arange(total)]
+    diff = da[i] - db[j]
+    d2 = np.einsum("ij,ij->i", diff, diff)
+    # Nearest and second nearest of each i: sorted by (i, distance), the first two of a group.
+    by_a = np.lexsort((j, d2, i))
+    i_s, j_s, d_s = i[by_a], j[by_a], d2[by_a]
+    head = np.flatnonzero(np.r_[True, i_s[1:] != i_s[:-1]])
+    second = np.full(len(head), np.inf)
+    has_second = (head + 1 < total) & (i_s[np.minimum(head + 1, total - 1)] == i_s[head])
+    second[has_second] = d_s[head[has_second] + 1]
+    keep = d_s[head] < ratio * ratio * second
+    a, b = i_s[head][keep], j_s[head][keep]
+    if mutual and len(a):
+        by_b = np.lexsort((i, d2, j))
+        j_b = j[by_b]
+        first_b = np.r_[True, j_b[1:] != j_b[:-1]]
+        back = np.full(len(db), -1, np.int64)
+        back[j_b[first_b]] = i[by_b][first_b]
+        ok = back[b] == a
+        a, b = a[ok], b[ok]
+    return np.column_stack([a, b]).astype(np.int64)
+
+
 def verify_matches(
     points_a: np.ndarray,
     points_b: np.ndarray,

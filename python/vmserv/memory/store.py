@@ -678,6 +678,19 @@ class MemoryStore:
         return {(a, b): int(m) for a, b, m in rows}
 
     @_sqlite_errors
+    def num_fundamental_edges(self, min_matches: int) -> int:
+        """Edges (pairs with a model and enough matches) verified by a fundamental matrix (a
+        store of version 1 has none: its edges are homographies)."""
+        if self.version < 2:
+            return 0
+        row = self.conn.execute(
+            "SELECT COUNT(*) FROM pairs WHERE G IS NOT NULL AND num_matches >= ? "
+            "AND model = 'fundamental'",
+            (int(min_matches),),
+        ).fetchone()
+        return int(row[0])
+
+    @_sqlite_errors
     def num_pairs(self) -> int:
         return int(self.conn.execute("SELECT COUNT(*) FROM pairs").fetchone()[0])
 

@@ -8,6 +8,7 @@ A memory is a folder (see ``vmserv.memory.store``) written by ``vmserv.memory.bu
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,8 +25,10 @@ from vmserv.memory.matching import (
     PairMatch,
     build_graph,
     homography_overlap,
-    match_features,
+    match_descriptors,
+    match_descriptors_by_node,
     pair_seed,
+    verify_matches,
 )
 from vmserv.memory.retrieval import MAX_VOTE_K, RetrievalIndex, Vote
 from vmserv.memory.store import MemoryStore, StoreError, copy_path
@@ -39,6 +42,13 @@ _log = logging.getLogger(__name__)
 ROUTE_NETWORKX_UP_TO = 1000
 #: Base images a vocabulary-tree index ranks for a query (at least the candidates verified).
 RANKED_KEPT = 64
+#: Locating at scale (:meth:`VisualMemory.locate`): the strongest points a query image is
+#: described at, and the share of the best candidate's putative matches a candidate needs to be
+#: verified.
+SCALE_QUERY_POINTS = 300
+#: Base images whose features an opened memory keeps (a 10 000-image memory's would fill GBs).
+FEATURES_CACHED = 2048
+SCALE_PUTATIVE_SHARE = 0.5
 
 
 class NotLocatedError(ValueError):
@@ -115,6 +125,7 @@ class VisualMemory:
         self._index: RetrievalIndex | None = None
         self._features: dict[str, Features] = {}
         self._csr: tuple[dict[str, int], np.ndarray] | None = None
+        self._planar: bool | None = None
 
     @classmethod
     def open(cls, folder: str | Path) -> VisualMemory:
@@ -227,7 +238,10 @@ class VisualMemory:
         return [names[i] for i in reversed(route)], float(dist[t])
 
     def features(self, name: str) -> Features:
+        """A base image's stored features (the last ``FEATURES_CACHED`` read are kept)."""
         if name not in self._features:
+            if len(self._features) >= FEATURES_CACHED:  # the oldest read goes first
+                del self._features[next(iter(self._features))]
             self._features[name] = Features(*self.store.features(name))
         return self._features[name]
 
@@ -264,9 +278,28 @@ class VisualMemory:
                 f"{what}: the image is {size}, the memory's camera takes {w}x{h} images"
             )
 
-    def query_features(self, image: np.ndarray) -> Features:
-        """Features of a query image, with the memory's settings."""
-        return extract_features(as_grey(image), self.feature_settings)
+    def query_features(self, image: np.ndarray, max_points: int | None = None) -> Features:
+        """Features of a query image, with the memory's settings (at most ``max_points``
+        points, the strongest, when given)."""
+        settings = self.feature_settings
+        if max_points is not None:
+            settings = dataclasses.replace(settings, max_points=int(max_points))
+        return extract_features(as_grey(image), settings)
+
+    @property
+    def locates_at_scale(self) -> bool:
+        """Whether queries are located through the vocabulary tree's direct index (a memory
+        with a saved index of format 2: above 500 images by default), see :meth:`locate`."""
+        index = self.index
+        return isinstance(index, VocabularyTreeIndex) and index.has_direct_index
+
+    @property
+    def planar(self) -> bool:
+        """Whether every edge of the memory is a homography (no pair chose a fundamental
+        matrix): its scene is a plane, as far as its pairs tell."""
+        if self._planar is None:
+            self._planar = self.store.num_fundamental_edges(self.match_settings.min_matches) == 0
+        return self._planar
 
     def locate(
         self,
@@ -277,6 +310,16 @@ class VisualMemory:
         seed_name: str = "query",
     ) -> Location:
         """Rank the base images by k-NN votes, then verify the best ``candidates`` robustly.
+
+        A memory with a saved vocabulary tree and its direct index (:attr:`locates_at_scale`)
+        locates as DBoW2 does: the query's words rank the images, and its putative matches with
+        a candidate are sought among the descriptors of a shared node (the words' parents), not
+        among all pairs. Three more economies apply there, each measured on 10 000 images
+        (``docs/memory.md``): a query given as an image is described at its
+        ``SCALE_QUERY_POINTS`` strongest points; a candidate with fewer than
+        ``SCALE_PUTATIVE_SHARE`` of the best candidate's putative matches is not verified (it
+        sees too little of the query to be the best); a :attr:`planar` memory verifies by a
+        homography alone. Smaller memories locate exactly as they always did.
 
         Parameters
         ----------
@@ -297,18 +340,55 @@ class VisualMemory:
         self.check_locate_options(k, candidates)
         if not isinstance(image, Features):
             self.check_image_size(image, "query image")
-        feats = image if isinstance(image, Features) else self.query_features(image)
-        index = self.index
-        # FLANN votes rank every voted image (as always); the inverted file ranks thousands, of
-        # which the best few are kept.
-        top = None if isinstance(index, RetrievalIndex) else max(candidates, RANKED_KEPT)
-        ranked = index.rank(feats.descriptors, k=k, top=top)
+        s = self.match_settings
+        if self.locates_at_scale:
+            if not isinstance(image, Features):
+                image = self.query_features(image, SCALE_QUERY_POINTS)
+            feats, ranked, putative = image, *self._rank_by_words(image, candidates)
+            best = max((len(p) for p in putative.values()), default=0)
+            putative = {n: p for n, p in putative.items() if len(p) >= SCALE_PUTATIVE_SHARE * best}
+            fundamental = not self.planar
+        else:
+            feats = image if isinstance(image, Features) else self.query_features(image)
+            # FLANN votes rank every voted image (as always); a vocabulary tree without its
+            # direct index (format 1) ranks thousands, of which the best few are kept.
+            index = self.index
+            top = None if isinstance(index, RetrievalIndex) else max(candidates, RANKED_KEPT)
+            ranked = index.rank(feats.descriptors, k=k, top=top)
+            putative = {
+                v.name: match_descriptors(
+                    feats.descriptors, self.features(v.name).descriptors, s.ratio, s.mutual
+                )
+                for v in ranked[:candidates]
+            }
+            fundamental = True
         verified: dict[str, PairMatch] = {}
-        for v in ranked[:candidates]:
-            base = self.features(v.name)
-            pm = match_features(feats, base, self.match_settings, seed=pair_seed(seed_name, v.name))
-            if pm.is_edge(self.match_settings.min_matches):
-                verified[v.name] = pm
+        for name, pairs in putative.items():
+            base = self.features(name)
+            seed = pair_seed(seed_name, name)
+            pm = verify_matches(feats.points, base.points, pairs, s, seed, fundamental=fundamental)
+            if pm.is_edge(s.min_matches):
+                verified[name] = pm
         w, h = int(self.camera["width"]), int(self.camera["height"])
         overlap = {n: homography_overlap(pm.G, w, h) for n, pm in verified.items()}
         return Location(ranked, verified, feats, overlap)
+
+    def _rank_by_words(
+        self, feats: Features, candidates: int
+    ) -> tuple[list[Vote], dict[str, np.ndarray]]:
+        """The images ranked by the query's words, and the putative matches of the best
+        ``candidates`` within the words' parent nodes (the direct index)."""
+        index = self.index
+        s = self.match_settings
+        level = max(1, len(index.levels) - 1)
+        words = index.words(feats.descriptors)
+        ranked = index.rank_words(words, top=max(candidates, RANKED_KEPT))
+        q_nodes = index.nodes(words, level)
+        putative = {}
+        for v in ranked[:candidates]:
+            b_nodes = index.nodes(index.image_words(v.index), level)
+            base = self.features(v.name).descriptors
+            putative[v.name] = match_descriptors_by_node(
+                feats.descriptors, q_nodes, base, b_nodes, s.ratio, s.mutual
+            )
+        return ranked, putative
