@@ -459,15 +459,21 @@ def dominant_orientations(
     wgt = np.exp(-(du**2 + dv**2) / (2.0 * (1.5 * sigma * 2.0) ** 2)).ravel()
     uu = np.clip(np.rint(points[:, 0]).astype(int)[:, None] + du.ravel()[None], 0, w - 1)
     vv = np.clip(np.rint(points[:, 1]).astype(int)[:, None] + dv.ravel()[None], 0, h - 1)
-    # Magnitude and angle at the windows' pixels only (not the whole image).
+    # Magnitude and angle at the windows' pixels only (not the whole image), in place.
     pu, pv = gu[vv, uu], gv[vv, uu]
     m = np.hypot(pu, pv) * wgt[None]
     bins = 36
-    b = np.floor((np.arctan2(pv, pu) % (2 * np.pi)) / (2 * np.pi) * bins).astype(int) % bins
+    a = np.arctan2(pv, pu)  # float32, binned as floor((a mod 2 pi) / 2 pi * bins) mod bins
+    np.remainder(a, 2 * np.pi, out=a)
+    a /= 2 * np.pi
+    a *= bins
+    np.floor(a, out=a)
     n = len(points)
+    flat = a.astype(np.intp)
+    flat %= bins
+    flat += np.arange(n)[:, None] * bins
     # bincount adds each window's weights in order, in float64, as a loop would.
-    flat = (np.arange(n)[:, None] * bins + b).ravel()
-    hist = np.bincount(flat, m.ravel(), n * bins).reshape(n, bins)
+    hist = np.bincount(flat.ravel(), m.ravel(), n * bins).reshape(n, bins)
     # Smooth circularly, then refine the peak with a parabola.
     for _ in range(2):
         hist = 0.25 * np.roll(hist, 1, 1) + 0.5 * hist + 0.25 * np.roll(hist, -1, 1)
