@@ -323,6 +323,10 @@ def cmd_measure(cache: Path, size: str, n: int, flann: bool) -> dict:
             )
         if size == "10k":
             results["route"] = _route(mem, names, centres)
+    # an index not measured this time keeps its figures of an earlier run
+    earlier = cache / f"measure_{size}.json"
+    if earlier.exists():
+        results = {**json.loads(earlier.read_text()), **results}
     _save(cache, f"measure_{size}", results)
     return results
 

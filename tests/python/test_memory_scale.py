@@ -347,6 +347,10 @@ def test_locating_at_scale_describes_a_query_image_at_its_strongest_points(compa
         loc = mem.locate(img)
         np.testing.assert_array_equal(loc.features.points, full.points[:SCALE_QUERY_POINTS])
         assert loc.located
+        fewer = mem.locate(img, query_points=120)
+        np.testing.assert_array_equal(fewer.features.points, full.points[:120])
+        with pytest.raises(ValueError, match="query_points"):
+            mem.locate(img, query_points=0)
     import shutil
     import tempfile
 

@@ -108,7 +108,9 @@ def _cmd_locate(args: argparse.Namespace) -> int:
         )
         for file, img in zip(args.image, images):
             t = time.perf_counter()
-            loc = mem.locate(img, k=args.k, candidates=args.candidates)
+            loc = mem.locate(
+                img, k=args.k, candidates=args.candidates, query_points=args.query_points
+            )
             ms = 1e3 * (time.perf_counter() - t)
             all_located &= loc.located
             if args.json:
@@ -256,6 +258,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     loc.add_argument(
         "--candidates", type=integer(1), default=16, help="top images verified robustly"
+    )
+    loc.add_argument(
+        "--query-points",
+        type=integer(1),
+        default=None,
+        help="describe each query at its N strongest points (default: the memory's count, "
+        "200 for a memory located at scale)",
     )
     loc.add_argument("--top", type=integer(0), default=10, help="ranked images printed")
     loc.set_defaults(func=_cmd_locate)

@@ -45,7 +45,7 @@ RANKED_KEPT = 64
 #: Locating at scale (:meth:`VisualMemory.locate`): the strongest points a query image is
 #: described at, and the share of the best candidate's putative matches a candidate needs to be
 #: verified.
-SCALE_QUERY_POINTS = 300
+SCALE_QUERY_POINTS = 200
 #: Base images whose features an opened memory keeps (a 10 000-image memory's would fill GBs).
 FEATURES_CACHED = 2048
 SCALE_PUTATIVE_SHARE = 0.5
@@ -308,6 +308,7 @@ class VisualMemory:
         k: int = 5,
         candidates: int = 16,
         seed_name: str = "query",
+        query_points: int | None = None,
     ) -> Location:
         """Rank the base images by k-NN votes, then verify the best ``candidates`` robustly.
 
@@ -316,10 +317,11 @@ class VisualMemory:
         a candidate are sought among the descriptors of a shared node (the words' parents), not
         among all pairs. Three more economies apply there, each measured on 10 000 images
         (``docs/memory.md``): a query given as an image is described at its
-        ``SCALE_QUERY_POINTS`` strongest points; a candidate with fewer than
+        ``SCALE_QUERY_POINTS`` strongest points (``query_points``); a candidate with fewer than
         ``SCALE_PUTATIVE_SHARE`` of the best candidate's putative matches is not verified (it
         sees too little of the query to be the best); a :attr:`planar` memory verifies by a
-        homography alone. Smaller memories locate exactly as they always did.
+        homography alone. Smaller memories locate exactly as they always did (unless
+        ``query_points`` is given).
 
         Parameters
         ----------
@@ -331,6 +333,9 @@ class VisualMemory:
             Top-voted images matched robustly against the query.
         seed_name : str
             Name used to seed RANSAC for the query's pairs.
+        query_points : int, optional
+            A query image is described at its ``query_points`` strongest points (default: the
+            memory's count, ``SCALE_QUERY_POINTS`` at scale); features given are kept whole.
 
         Returns
         -------
@@ -338,18 +343,22 @@ class VisualMemory:
             ``status`` is ``"not_located"`` when no candidate is verified.
         """
         self.check_locate_options(k, candidates)
+        if query_points is not None:
+            check_int(query_points, "query_points", 1)
         if not isinstance(image, Features):
             self.check_image_size(image, "query image")
         s = self.match_settings
         if self.locates_at_scale:
             if not isinstance(image, Features):
-                image = self.query_features(image, SCALE_QUERY_POINTS)
+                image = self.query_features(image, query_points or SCALE_QUERY_POINTS)
             feats, ranked, putative = image, *self._rank_by_words(image, candidates)
             best = max((len(p) for p in putative.values()), default=0)
             putative = {n: p for n, p in putative.items() if len(p) >= SCALE_PUTATIVE_SHARE * best}
             fundamental = not self.planar
         else:
-            feats = image if isinstance(image, Features) else self.query_features(image)
+            if not isinstance(image, Features):
+                image = self.query_features(image, query_points)
+            feats = image
             # FLANN votes rank every voted image (as always); a vocabulary tree without its
             # direct index (format 1) ranks thousands, of which the best few are kept.
             index = self.index
