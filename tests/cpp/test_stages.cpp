@@ -202,6 +202,52 @@ TEST(Visibility, GuidedRefinementAgreesWithOpenCvsWarpAndTemplateMatching) {
   EXPECT_LT(*std::max_element(off.begin(), off.end()), 0.35);
 }
 
+TEST(Visibility, GuidedRefinementSearchesAnyRadiusAndTemplatesAcrossThePathImagesBorder) {
+  // every radius from 0 (one position) past two chunks of offsets scored together, and points whose
+  // template reaches past the path image's border (those texels count as 0): the search agrees
+  // with OpenCV's, and a search gives the same answer whatever radius the one before used
+  cv::RNG rng(5);
+  cv::Mat noise(480, 640, CV_32F), path, frame;
+  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
+  cv::GaussianBlur(noise, noise, cv::Size(0, 0), 2.5);
+  noise.convertTo(path, CV_8U);
+  Eigen::Matrix3d G;
+  G << 1.02, 0.03, 40.3, -0.02, 0.99, 30.6, 1e-5, -2e-5, 1.0;
+  cv::Mat Gcv(3, 3, CV_64F);
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c)
+      Gcv.at<double>(r, c) = G(r, c);
+  cv::warpPerspective(path, frame, Gcv, path.size(), cv::INTER_LINEAR);
+  const std::vector<Eigen::Vector2d> points = {{320.0, 240.0}, {3.0, 200.0}, {300.0, 2.5}, {-2.0, -3.0}};
+  const int radii = 19; // 0 .. 18
+  std::vector<cv::Point2f> first(radii * points.size());
+  std::vector<char> found(radii * points.size(), 0);
+  for (int pass = 0; pass < 2; ++pass)
+    for (int i = 0; i < radii; ++i) {
+      const int radius = pass == 0 ? i : radii - 1 - i; // the second pass in the other order
+      for (std::size_t j = 0; j < points.size(); ++j) {
+        const Eigen::Vector2d &m = points[j];
+        const Eigen::Vector3d t = G * Eigen::Vector3d(m.x(), m.y(), 1.0);
+        const cv::Point2f guess(static_cast<float>(t.x() / t.z() + 0.3),
+                                static_cast<float>(t.y() / t.z() - 0.4));
+        cv::Point2f ours = guess, theirs = guess;
+        const bool ok = refineByGuidedMatching(path, G, m, ours, frame, radius, 0.5);
+        const std::size_t k = radius * points.size() + j;
+        if (pass == 0) {
+          EXPECT_EQ(ok, refineWithOpenCv(path, G, m, theirs, frame, radius, 0.5)) << radius << " " << j;
+          if (ok)
+            EXPECT_LT(cv::norm(ours - theirs), 0.25) << radius << " " << j;
+          first[k] = ours;
+          found[k] = ok;
+        } else {
+          EXPECT_EQ(ok, found[k] != 0) << radius << " " << j;
+          EXPECT_EQ(ours, first[k]) << radius << " " << j;
+        }
+      }
+    }
+  EXPECT_GE(std::count(found.begin(), found.end(), true), 40);
+}
+
 TEST(Visibility, MeasureCountsTheVisiblePointsOfEachPathImage) {
   const test::SyntheticPath sp = makePath();
   const VisibilityPotential free = VisibilityPotential::freeArea(640, 480, 20.0);

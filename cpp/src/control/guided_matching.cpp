@@ -2,58 +2,118 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <vector>
 
 namespace vmserv {
 
 namespace {
 
+constexpr int kHalf = 7, kSide = 2 * kHalf + 1; // the template: kSide x kSide pixels
+constexpr int kPaired = kSide - 1;              // its rows x = 0 .. kSide - 2 go in pairs
+constexpr int kChunk = 8;                       // search offsets scored together
+
 // Bilinear sample of a grey image at (u, v); texels outside the image count as 0.
 double sampleBilinear(const cv::Mat &image, double u, double v) {
   const double fu = std::floor(u), fv = std::floor(v);
   const int u0 = static_cast<int>(fu), v0 = static_cast<int>(fv);
   const double a = u - fu, b = v - fv;
-  auto texel = [&](int x, int y) -> double {
-    return (x < 0 || y < 0 || x >= image.cols || y >= image.rows) ? 0.0 : image.at<unsigned char>(y, x);
+  double t00, t10, t01, t11;
+  if (u0 >= 0 && v0 >= 0 && u0 + 1 < image.cols && v0 + 1 < image.rows) { // the four texels inside
+    const unsigned char *row = image.ptr<unsigned char>(v0) + u0;
+    const unsigned char *next = row + image.step[0];
+    t00 = row[0];
+    t10 = row[1];
+    t01 = next[0];
+    t11 = next[1];
+  } else {
+    auto texel = [&](int x, int y) -> double {
+      return (x < 0 || y < 0 || x >= image.cols || y >= image.rows) ? 0.0 : image.at<unsigned char>(y, x);
+    };
+    t00 = texel(u0, v0);
+    t10 = texel(u0 + 1, v0);
+    t01 = texel(u0, v0 + 1);
+    t11 = texel(u0 + 1, v0 + 1);
+  }
+  return (1.0 - b) * ((1.0 - a) * t00 + a * t10) + b * ((1.0 - a) * t01 + a * t11);
+}
+
+// The cross terms out[k] = sum_{x, y} T(x, y) W(k + x, y), k = 0 .. kChunk - 1, of kChunk adjacent
+// offsets of the search (T: the template, column-major (x, y); W: the window from the chunk's
+// first offset on, column-major with column stride \p stride, kChunk - 1 readable values past
+// each column's end). Each sum is one chain of additions in a fixed order: the products of the
+// template's rows x = 0 .. kSide - 2 in two partial sums (even x, odd x) column after column,
+// the two added, then the products of its last row column after column (the order of Eigen's
+// two-lane packet sum of T.cwiseProduct(W.block(k, 0)), whose results these are to the bit). The
+// chunk's chains are independent: side by side, none waits on another's additions.
+void crossChunk(const double *T, const double *W, Eigen::Index stride, double *out) {
+  // two offsets a vector: the chunk's 2 x kChunk chains in kChunk vectors (a vector's lanes are
+  // two chains: its operations are those of the lanes, one by one)
+  typedef double Pair __attribute__((vector_size(2 * sizeof(double))));
+  constexpr int pairs = kChunk / 2;
+  auto load = [](const double *at) {
+    Pair v;
+    std::memcpy(&v, at, sizeof v);
+    return v;
   };
-  return (1.0 - b) * ((1.0 - a) * texel(u0, v0) + a * texel(u0 + 1, v0)) +
-         b * ((1.0 - a) * texel(u0, v0 + 1) + a * texel(u0 + 1, v0 + 1));
+  Pair even[pairs], odd[pairs];
+  for (int k = 0; k < pairs; ++k) {
+    even[k] = T[0] * load(W + 2 * k);
+    odd[k] = T[1] * load(W + 2 * k + 1);
+  }
+  for (int y = 0; y < kSide; ++y) {
+    const double *t = T + y * kSide, *w = W + y * stride;
+    for (int x = (y == 0 ? 2 : 0); x < kPaired; x += 2) {
+      const double te = t[x], to = t[x + 1];
+      for (int k = 0; k < pairs; ++k) {
+        even[k] += te * load(w + x + 2 * k);
+        odd[k] += to * load(w + x + 1 + 2 * k);
+      }
+    }
+  }
+  Pair sum[pairs];
+  for (int k = 0; k < pairs; ++k)
+    sum[k] = even[k] + odd[k];
+  for (int y = 0; y < kSide; ++y) {
+    const double last = T[y * kSide + kPaired], *w = W + y * stride + kPaired;
+    for (int k = 0; k < pairs; ++k)
+      sum[k] += last * load(w + 2 * k);
+  }
+  std::memcpy(out, sum, sizeof sum);
 }
 
-// Buffers of the search, kept between calls (one set a thread) so that a call allocates nothing.
-std::vector<double> &scoreBuffer(int size) {
-  thread_local std::vector<double> buffer;
-  if (static_cast<int>(buffer.size()) < size)
-    buffer.resize(size);
-  return buffer;
-}
+// The buffers of the search, kept between calls (one set a thread) so that a call allocates
+// nothing: the window, column-major (x, y), kChunk - 1 zeros past each column for the last chunk
+// of offsets; the integral images of I and I^2 (first row and column 0); the scores.
+struct SearchBuffers {
+  int roi = -1;
+  Eigen::MatrixXd window, integral, integral2;
+  std::vector<double> score;
 
-Eigen::MatrixXd &squareBuffer(Eigen::MatrixXd &buffer, int side) {
-  if (buffer.rows() != side)
-    buffer.setZero(side, side); // an integral image's first row and column stay 0
-  return buffer;
-}
+  void size(int side, int positions) {
+    if (side != roi) {
+      roi = side;
+      window.setZero(side + kChunk - 1, side);
+      integral.setZero(side + 1, side + 1);
+      integral2.setZero(side + 1, side + 1);
+    }
+    const int chunks = (positions + kChunk - 1) / kChunk;
+    if (static_cast<int>(score.size()) < positions * chunks * kChunk)
+      score.resize(positions * chunks * kChunk);
+  }
+};
 
-Eigen::MatrixXd &windowBuffer(int side) {
-  thread_local Eigen::MatrixXd buffer;
-  return squareBuffer(buffer, side);
-}
-
-Eigen::MatrixXd &integralBuffer(int side) {
-  thread_local Eigen::MatrixXd buffer;
-  return squareBuffer(buffer, side);
-}
-
-Eigen::MatrixXd &integral2Buffer(int side) {
-  thread_local Eigen::MatrixXd buffer;
-  return squareBuffer(buffer, side);
+SearchBuffers &searchBuffers(int side, int positions) {
+  thread_local SearchBuffers buffers;
+  buffers.size(side, positions);
+  return buffers;
 }
 
 } // namespace
 
 bool refineByGuidedMatching(const cv::Mat &pathGrey, const Eigen::Matrix3d &warp, const Eigen::Vector2d &m,
                             cv::Point2f &p, const cv::Mat &frame, int radius, double minScore) {
-  constexpr int half = 7, side = 2 * half + 1;
+  constexpr int half = kHalf, side = kSide;
   const int cx = static_cast<int>(std::lround(p.x)), cy = static_cast<int>(std::lround(p.y));
   const int x0 = cx - half - radius, y0 = cy - half - radius, roi = side + 2 * radius;
   if (x0 < 0 || y0 < 0 || x0 + roi > frame.cols || y0 + roi > frame.rows)
@@ -87,9 +147,10 @@ bool refineByGuidedMatching(const cv::Mat &pathGrey, const Eigen::Matrix3d &warp
   if (!(normT >= 4.0 * n)) // standard deviation under 2 grey levels: a flat patch
     return false;
   // The search window as doubles, (x, y), with the integral images of I and I^2 for the window
-  // sums; the cross term sum(T' I) is a fixed-size product that Eigen vectorizes.
-  Eigen::MatrixXd &window = windowBuffer(roi);
-  Eigen::MatrixXd &integral = integralBuffer(roi + 1), &integral2 = integral2Buffer(roi + 1);
+  // sums; the cross terms sum(T' I), a chunk of offsets at a time.
+  const int positions = 2 * radius + 1, stride = ((positions + kChunk - 1) / kChunk) * kChunk;
+  SearchBuffers &buffers = searchBuffers(roi, positions);
+  Eigen::MatrixXd &window = buffers.window, &integral = buffers.integral, &integral2 = buffers.integral2;
   for (int y = 0; y < roi; ++y) {
     const unsigned char *row = frame.ptr<unsigned char>(y0 + y) + x0;
     double line = 0.0, line2 = 0.0;
@@ -105,30 +166,32 @@ bool refineByGuidedMatching(const cv::Mat &pathGrey, const Eigen::Matrix3d &warp
   auto boxSum = [&](const Eigen::MatrixXd &S, int x, int y) {
     return S(x + side, y + side) - S(x, y + side) - S(x + side, y) + S(x, y);
   };
-  const int positions = 2 * radius + 1;
-  std::vector<double> &score = scoreBuffer(positions * positions);
+  double *score = buffers.score.data(); // (ox, oy) at oy * stride + ox
   double best = -2.0;
   int atX = 0, atY = 0;
-  for (int oy = 0; oy < positions; ++oy)
+  for (int oy = 0; oy < positions; ++oy) {
+    double *cross = score + oy * stride;
+    for (int ox = 0; ox < positions; ox += kChunk)
+      crossChunk(templ.data(), &window(ox, oy), window.outerStride(), cross + ox);
     for (int ox = 0; ox < positions; ++ox) {
-      const double cross = templ.cwiseProduct(window.block<side, side>(ox, oy)).sum();
       const double sumI = boxSum(integral, ox, oy), sumI2 = boxSum(integral2, ox, oy);
       const double varI = sumI2 - sumI * sumI / n;
-      const double ncc = varI > 1e-9 * n ? cross / std::sqrt(normT * varI) : 0.0;
-      score[oy * positions + ox] = ncc;
+      const double ncc = varI > 1e-9 * n ? cross[ox] / std::sqrt(normT * varI) : 0.0;
+      cross[ox] = ncc;
       if (ncc > best) {
         best = ncc;
         atX = ox;
         atY = oy;
       }
     }
+  }
   if (!(best >= minScore))
     return false;
   auto peak = [](double a, double b, double c) {
     const double den = a - 2.0 * b + c;
     return std::abs(den) > 1e-6 ? std::clamp(0.5 * (a - c) / den, -0.5, 0.5) : 0.0;
   };
-  auto at = [&](int x, int y) { return score[y * positions + x]; };
+  auto at = [&](int x, int y) { return score[y * stride + x]; };
   double dx = 0.0, dy = 0.0;
   if (atX > 0 && atX < positions - 1)
     dx = peak(at(atX - 1, atY), at(atX, atY), at(atX + 1, atY));
