@@ -276,6 +276,38 @@ TEST(Collineation, ManyOutliersDoNotEndTheSearchAfterOneSample) {
   EXPECT_LE(wrong, 3);
 }
 
+TEST(Collineation, TheRobustEstimateIsTheDltOfItsConsensus) {
+  // the samples' hypotheses only choose the consensus: the estimate returned is ViSP's DLT of the
+  // inliers, to the bit, and every inlier (and no other point) lies within the threshold of it
+  std::mt19937 rng(13);
+  std::normal_distribution<double> noise(0.0, 0.6);
+  std::uniform_real_distribution<double> anywhere(0.0, 640.0);
+  for (int trial = 0; trial < 10; ++trial) {
+    const TwoViews v = makeViews(rng);
+    const PlanarScene scene = PlanarScene::random(150, 0.25, 300 + trial);
+    Points2 pa = test::project(scene.cam, v.wMa, scene.points);
+    const Points2 pb = test::project(scene.cam, v.wMb, scene.points);
+    for (Eigen::Index i = 0; i < pa.rows(); ++i) {
+      pa(i, 0) += i < 4 * trial ? anywhere(rng) : noise(rng);
+      pa(i, 1) += noise(rng);
+    }
+    RansacOptions opt;
+    opt.seed = 50 + trial;
+    const HomographyFit fit = estimateHomography(pb, pa, opt);
+    Points2 ib(fit.numInliers, 2), ia(fit.numInliers, 2);
+    Eigen::Index k = 0;
+    for (Eigen::Index i = 0; i < pa.rows(); ++i)
+      if (fit.inliers[i]) {
+        ib.row(k) = pb.row(i);
+        ia.row(k++) = pa.row(i);
+      }
+    EXPECT_EQ(fit.aGb, homographyDLT(ib, ia)) << "trial " << trial;
+    const Eigen::VectorXd e = transferErrors(fit.aGb, pb, pa);
+    for (Eigen::Index i = 0; i < pa.rows(); ++i)
+      EXPECT_EQ(fit.inliers[i], e(i) <= opt.thresholdPx) << "trial " << trial << " row " << i;
+  }
+}
+
 TEST(Collineation, SeededEstimationIsRepeatable) {
   std::mt19937 rng(9);
   const TwoViews v = makeViews(rng);

@@ -4,7 +4,6 @@
 #include <cmath>
 #include <limits>
 #include <random>
-#include <set>
 #include <sstream>
 #include <utility>
 
@@ -25,10 +24,11 @@ double collinearity(const Points2 &p) {
 }
 
 int distinctCount(const Points2 &p, double tol) {
-  std::set<std::pair<long long, long long>> cells;
+  std::vector<std::pair<long long, long long>> cells(static_cast<std::size_t>(p.rows()));
   for (Eigen::Index i = 0; i < p.rows(); ++i)
-    cells.insert({std::llround(p(i, 0) / tol), std::llround(p(i, 1) / tol)});
-  return static_cast<int>(cells.size());
+    cells[i] = {std::llround(p(i, 0) / tol), std::llround(p(i, 1) / tol)};
+  std::sort(cells.begin(), cells.end());
+  return static_cast<int>(std::unique(cells.begin(), cells.end()) - cells.begin());
 }
 
 bool sampleDegenerate(const Points2 &p, const int idx[4]) {
@@ -44,6 +44,49 @@ bool sampleDegenerate(const Points2 &p, const int idx[4]) {
           return true;
       }
   return false;
+}
+
+// The similarity taking the four points idx of p to their centroid at the origin and their mean
+// distance from it to sqrt(2) (Hartley's normalization), with its inverse.
+void normalizeFour(const Points2 &p, const int idx[4], Eigen::Matrix3d &T, Eigen::Matrix3d &Tinv) {
+  Eigen::Vector2d c = Eigen::Vector2d::Zero();
+  for (int k = 0; k < 4; ++k)
+    c += p.row(idx[k]).transpose();
+  c /= 4.0;
+  double spread = 0.0;
+  for (int k = 0; k < 4; ++k)
+    spread += (p.row(idx[k]).transpose() - c).norm();
+  const double s = std::sqrt(2.0) / std::max(spread / 4.0, 1e-300);
+  T << s, 0.0, -s * c.x(), 0.0, s, -s * c.y(), 0.0, 0.0, 1.0;
+  Tinv << 1.0 / s, 0.0, c.x(), 0.0, 1.0 / s, c.y(), 0.0, 0.0, 1.0;
+}
+
+// The homography through the four correspondences idx (a RANSAC hypothesis), ||G||_F = 1: the null
+// vector of the 8 x 9 DLT system on normalized points, as the last column of the orthogonal factor
+// of its transpose. Zero when the system has rank below 8. (The hypotheses only choose the
+// consensus; the estimate returned is the DLT of that consensus.)
+Eigen::Matrix3d fitFour(const Points2 &pb, const Points2 &pa, const int idx[4]) {
+  Eigen::Matrix3d Tb, TbInv, Ta, TaInv;
+  normalizeFour(pb, idx, Tb, TbInv);
+  normalizeFour(pa, idx, Ta, TaInv);
+  Eigen::Matrix<double, 9, 8> At; // the transpose of A, one column a row of A h = 0
+  for (int k = 0; k < 4; ++k) {
+    const Eigen::Vector3d b = Tb * Eigen::Vector3d(pb(idx[k], 0), pb(idx[k], 1), 1.0);
+    const Eigen::Vector3d a = Ta * Eigen::Vector3d(pa(idx[k], 0), pa(idx[k], 1), 1.0);
+    At.col(2 * k) << -b, Eigen::Vector3d::Zero(), a.x() * b;
+    At.col(2 * k + 1) << Eigen::Vector3d::Zero(), -b, a.y() * b;
+  }
+  const Eigen::ColPivHouseholderQR<Eigen::Matrix<double, 9, 8>> qr(At);
+  if (qr.rank() < 8)
+    return Eigen::Matrix3d::Zero();
+  const Eigen::Matrix<double, 9, 1> h = qr.householderQ() * Eigen::Matrix<double, 9, 1>::Unit(8);
+  Eigen::Matrix3d Hn;
+  Hn << h(0), h(1), h(2), h(3), h(4), h(5), h(6), h(7), h(8);
+  const Eigen::Matrix3d G = TaInv * Hn * Tb;
+  const double n = G.norm();
+  if (!(n > 0.0) || !G.allFinite())
+    return Eigen::Matrix3d::Zero();
+  return G / n;
 }
 
 Eigen::Matrix3d fitDLT(const Points2 &pb, const Points2 &pa, const std::vector<int> &rows) {
@@ -160,7 +203,7 @@ HomographyFit estimateHomography(const Points2 &pb, const Points2 &pa, const Ran
     }
     if (sampleDegenerate(pb, idx) || sampleDegenerate(pa, idx))
       continue;
-    const Eigen::Matrix3d G = fitDLT(pb, pa, {idx[0], idx[1], idx[2], idx[3]});
+    const Eigen::Matrix3d G = fitFour(pb, pa, idx);
     if (G.isZero())
       continue;
     const Eigen::VectorXd e = transferErrors(G, pb, pa);

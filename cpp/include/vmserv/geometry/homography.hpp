@@ -40,8 +40,9 @@ Eigen::Matrix3d homographyDLT(const Points2 &pb, const Points2 &pa);
  *  differ in length. */
 Eigen::VectorXd transferErrors(const Eigen::Matrix3d &aGb, const Points2 &pb, const Points2 &pa);
 
-/** \brief Robust homography: seeded RANSAC on minimal samples (ViSP's DLT), refit on the consensus
- *  until the inlier set is stable, then a post-check that every inlier lies within the threshold.
+/** \brief Robust homography: seeded RANSAC on minimal samples (the DLT of four points), refit on the
+ *  consensus (ViSP's normalized DLT) until the inlier set is stable, then a post-check that every
+ *  inlier lies within the threshold.
  *  Throws InvalidInput on bad input or when fewer than minInliers correspondences agree. */
 HomographyFit estimateHomography(const Points2 &pb, const Points2 &pa, const RansacOptions &options = {});
 
