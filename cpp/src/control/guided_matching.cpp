@@ -136,11 +136,20 @@ bool refineByGuidedMatching(const cv::Mat &pathGrey, const Eigen::Matrix3d &warp
   // each step).
   constexpr int n = side * side;
   Eigen::Matrix<double, side, side> templ; // (x, y): column-major, as the window below
-  for (int y = 0; y < side; ++y)
+  for (int y = 0; y < side; ++y) {
+    // s = M (x, y, 1) a row at a time: s_i = (M_i0 x + M_i1 y) + M_i2, the positions first (the
+    // divisions side by side), then the samples
+    const double ry0 = M(0, 1) * y, ry1 = M(1, 1) * y, ry2 = M(2, 1) * y;
+    double u[side], v[side], w[side];
     for (int x = 0; x < side; ++x) {
-      const Eigen::Vector3d s = M * Eigen::Vector3d(x, y, 1.0);
-      templ(x, y) = s.z() > 1e-12 ? sampleBilinear(pathGrey, s.x() / s.z(), s.y() / s.z()) : 0.0;
+      w[x] = (M(2, 0) * x + ry2) + M(2, 2);
+      const double z = w[x] > 1e-12 ? w[x] : 1.0; // at or behind infinity: no sample
+      u[x] = ((M(0, 0) * x + ry0) + M(0, 2)) / z;
+      v[x] = ((M(1, 0) * x + ry1) + M(1, 2)) / z;
     }
+    for (int x = 0; x < side; ++x)
+      templ(x, y) = w[x] > 1e-12 ? sampleBilinear(pathGrey, u[x], v[x]) : 0.0;
+  }
   const double mean = templ.mean();
   templ.array() -= mean;
   const double normT = templ.squaredNorm();
