@@ -179,7 +179,8 @@ struct Controller::Impl {
                       0);
       return true;
     }
-    trackPoints(frame, current);
+    const bool noisy = params.trackingNoisePx > 0.0;
+    trackPoints(frame, current, remeasuresDesired() && !noisy);
     res.numLost = numTracks() - static_cast<int>(current.size());
     res.numRemoved = res.numLost;
     if (static_cast<int>(current.size()) < params.minTracked) {
@@ -189,7 +190,7 @@ struct Controller::Impl {
       res = stopStep(res, ControllerStatus::FeaturesLost, os.str(), numTracks());
       return false;
     }
-    if (focus.atDesired && geometry.known(path.last()))
+    if (remeasuresDesired() && noisy) // the noisy tracks, once drawn
       visibility.remeasure(path.last(), current, geometry, frame);
     // The images that matter near i*: from the one after the last needed (behind) up to the one
     // the law works toward (focus); the others are composed from them.
@@ -233,9 +234,27 @@ struct Controller::Impl {
     return false;
   }
 
-  /** KLT from the last frame, with the tracks' sources, and the injected noise. */
-  void trackPoints(const cv::Mat &frame, TrackSet &current) {
-    tracker.track(lastImage, tracks.points, tracks.ids, frame, current.ids, current.points);
+  /** Whether the tracks of the desired image are re-measured against it (the final stage). */
+  bool remeasuresDesired() const { return focus.atDesired && geometry.known(path.last()); }
+
+  /** KLT from the last frame, with the tracks' sources, and the injected noise; with \p remeasure,
+   *  the desired image's tracks re-measured alongside the tracker's photometric check (the same
+   *  positions as after it: the check only drops tracks). */
+  void trackPoints(const cv::Mat &frame, TrackSet &current, bool remeasure) {
+    TrackSet measured; // the tracks before the check, re-measured
+    FeatureTracker::Alongside alongside;
+    if (remeasure)
+      alongside = [&](const std::vector<long> &ids, const std::vector<cv::Point2f> &points) {
+        measured.ids = ids;
+        measured.points = points;
+        visibility.remeasure(path.last(), measured, geometry, frame);
+      };
+    tracker.track(lastImage, tracks.points, tracks.ids, frame, current.ids, current.points, alongside);
+    for (std::size_t k = 0, j = 0; remeasure && k < current.size(); ++k, ++j) {
+      while (measured.ids[j] != current.ids[k]) // the survivors, in order among them
+        ++j;
+      current.points[k] = measured.points[j];
+    }
     if (params.trackingNoisePx > 0.0) {
       std::normal_distribution<float> g(0.0f, static_cast<float>(params.trackingNoisePx));
       for (cv::Point2f &q : current.points) {

@@ -7,6 +7,7 @@
 
 #include "vmserv/types.hpp"
 
+#include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
 #include <visp3/klt/vpKltOpencv.h>
 
@@ -54,7 +55,7 @@ double patchNcc(const cv::Mat &a, cv::Point2f pa, const cv::Mat &b, cv::Point2f 
 
 void FeatureTracker::track(const cv::Mat &reference, const std::vector<cv::Point2f> &points,
                            const std::vector<long> &ids, const cv::Mat &current, std::vector<long> &outIds,
-                           std::vector<cv::Point2f> &outPoints) {
+                           std::vector<cv::Point2f> &outPoints, const Alongside &alongside) {
   outIds.clear();
   outPoints.clear();
   if (ids.size() != points.size()) {
@@ -88,6 +89,11 @@ void FeatureTracker::track(const cv::Mat &reference, const std::vector<cv::Point
   const std::vector<cv::Point2f> pts = m_klt->getFeatures();
   const std::vector<long> kept = m_klt->getFeaturesId();
   const float border = 0.5f * m_params.patch + 1.0f;
+  std::vector<long> &candidateIds = m_candidateIds;
+  std::vector<cv::Point2f> &candidates = m_candidates, &sources = m_sources;
+  candidateIds.clear();
+  candidates.clear();
+  sources.clear();
   for (std::size_t i = 0; i < pts.size(); ++i) {
     const cv::Point2f &p = pts[i];
     if (!(std::isfinite(p.x) && std::isfinite(p.y)))
@@ -97,11 +103,29 @@ void FeatureTracker::track(const cv::Mat &reference, const std::vector<cv::Point
     const auto it = before.find(kept[i]);
     if (it == before.end())
       continue;
-    if (patchNcc(reference, it->second, current, p, m_params.patch) < m_params.minNcc)
-      continue;
-    outIds.push_back(kept[i]);
-    outPoints.push_back(p);
+    candidateIds.push_back(kept[i]);
+    candidates.push_back(p);
+    sources.push_back(it->second);
   }
+  auto check = [&] {
+    for (std::size_t j = 0; j < candidates.size(); ++j)
+      if (patchNcc(reference, sources[j], current, candidates[j], m_params.patch) >= m_params.minNcc) {
+        outIds.push_back(candidateIds[j]);
+        outPoints.push_back(candidates[j]);
+      }
+  };
+  if (!alongside) {
+    check();
+    return;
+  }
+  // the check and the work alongside: two tasks, on two cores when both are free
+  cv::parallel_for_(cv::Range(0, 2), [&](const cv::Range &tasks) {
+    for (int t = tasks.start; t < tasks.end; ++t)
+      if (t == 0)
+        check();
+      else
+        alongside(candidateIds, candidates);
+  });
 }
 
 } // namespace vmserv
