@@ -179,22 +179,25 @@ struct Controller::Impl {
                       0);
       return true;
     }
-    const bool noisy = params.trackingNoisePx > 0.0;
-    trackPoints(frame, current, remeasuresDesired() && !noisy);
+    // The images that matter near i*: from the one after the last needed (behind) up to the one
+    // the law works toward (focus); the others are composed from them.
+    const int first = std::min(focus.focus, focus.behind + 1), last = focus.focus;
+    EarlyEstimate early;
+    trackPoints(frame, current, first, last, early);
     res.numLost = numTracks() - static_cast<int>(current.size());
     res.numRemoved = res.numLost;
     if (static_cast<int>(current.size()) < params.minTracked) {
+      if (early.done) // not this frame's geometry after all
+        geometry.restore(*early.before);
       std::ostringstream os;
       os << "only " << current.size() << " points tracked (minimum " << params.minTracked
          << "): stopped, waiting for them";
       res = stopStep(res, ControllerStatus::FeaturesLost, os.str(), numTracks());
       return false;
     }
-    if (remeasuresDesired() && noisy) // the noisy tracks, once drawn
+    if (remeasuresDesired() && params.trackingNoisePx > 0.0) // the noisy tracks, once drawn
       visibility.remeasure(path.last(), current, geometry, frame);
-    // The images that matter near i*: from the one after the last needed (behind) up to the one
-    // the law works toward (focus); the others are composed from them.
-    const GeometryUpdate g = geometry.update(current, std::min(focus.focus, focus.behind + 1), focus.focus);
+    const GeometryUpdate g = early.done ? std::move(early.update) : geometry.update(current, first, last);
     res.numDirect = g.numDirect;
     if (g.numDirect == 0) {
       res = stopStep(res, ControllerStatus::CollineationFailed,
@@ -237,39 +240,69 @@ struct Controller::Impl {
   /** Whether the tracks of the desired image are re-measured against it (the final stage). */
   bool remeasuresDesired() const { return focus.atDesired && geometry.known(path.last()); }
 
-  /** KLT from the last frame, with the tracks' sources, and the injected noise; with \p remeasure,
-   *  the desired image's tracks re-measured alongside the tracker's photometric check (the same
-   *  positions as after it: the check only drops tracks). */
-  void trackPoints(const cv::Mat &frame, TrackSet &current, bool remeasure) {
-    TrackSet measured; // the tracks before the check, re-measured
+  /** The view geometry estimated alongside the tracker's photometric check, from the tracks before
+   *  it: the frame's own when the check drops none (else it is undone). */
+  struct EarlyEstimate {
+    std::unique_ptr<ViewGeometry::State> before; // the geometry before the estimate
+    GeometryUpdate update;
+    bool done = false;
+  };
+
+  /** KLT from the last frame, with the tracks' sources, and the injected noise. Without noise, the
+   *  desired image's tracks re-measured (final stage) and the view geometry of the images
+   *  \p first ... \p last estimated (into \p early) alongside the tracker's photometric check, on
+   *  the tracks before it: the same work as after it, which only drops tracks. */
+  void trackPoints(const cv::Mat &frame, TrackSet &current, int first, int last, EarlyEstimate &early) {
+    std::unordered_map<long, int> sourceOf;
+    for (std::size_t k = 0; k < tracks.size(); ++k)
+      sourceOf[tracks.ids[k]] = tracks.sources[k];
+    auto findSources = [&](TrackSet &t) {
+      t.sources.resize(t.ids.size());
+      for (std::size_t k = 0; k < t.ids.size(); ++k) {
+        const auto it = sourceOf.find(t.ids[k]);
+        t.sources[k] = it == sourceOf.end() ? 0 : it->second;
+      }
+    };
+    const bool noisy = params.trackingNoisePx > 0.0;
+    const bool remeasure = remeasuresDesired() && !noisy;
+    std::unique_ptr<ViewGeometry::State> before = noisy ? nullptr : geometry.save();
+    TrackSet measured; // the tracks before the check
     FeatureTracker::Alongside alongside;
-    if (remeasure)
+    if (remeasure || before)
       alongside = [&](const std::vector<long> &ids, const std::vector<cv::Point2f> &points) {
         measured.ids = ids;
         measured.points = points;
-        visibility.remeasure(path.last(), measured, geometry, frame);
+        findSources(measured);
+        if (remeasure)
+          visibility.remeasure(path.last(), measured, geometry, frame);
+        if (before) {
+          early.update = geometry.update(measured, first, last);
+          early.done = true;
+        }
       };
     tracker.track(lastImage, tracks.points, tracks.ids, frame, current.ids, current.points, alongside);
+    if (early.done && current.size() == measured.size()) { // none dropped: the frame's tracks
+      current = std::move(measured);
+      early.before = std::move(before);
+      return;
+    }
+    if (early.done) { // estimated on tracks the check dropped some of
+      geometry.restore(*before);
+      early.done = false;
+    }
     for (std::size_t k = 0, j = 0; remeasure && k < current.size(); ++k, ++j) {
       while (measured.ids[j] != current.ids[k]) // the survivors, in order among them
         ++j;
       current.points[k] = measured.points[j];
     }
-    if (params.trackingNoisePx > 0.0) {
+    if (noisy) {
       std::normal_distribution<float> g(0.0f, static_cast<float>(params.trackingNoisePx));
       for (cv::Point2f &q : current.points) {
         q.x += g(noise);
         q.y += g(noise);
       }
     }
-    std::unordered_map<long, int> sourceOf;
-    for (std::size_t k = 0; k < tracks.size(); ++k)
-      sourceOf[tracks.ids[k]] = tracks.sources[k];
-    current.sources.resize(current.ids.size());
-    for (std::size_t k = 0; k < current.ids.size(); ++k) {
-      const auto it = sourceOf.find(current.ids[k]);
-      current.sources[k] = it == sourceOf.end() ? 0 : it->second;
-    }
+    findSources(current);
   }
 
   /** 3. Tracks leaving C_free removed, reprojections entering it added; then V_i. */

@@ -30,6 +30,12 @@ RansacOptions ransacOptions(const HomographyGeometryParams &p, std::uint32_t see
   return ro;
 }
 
+// What update() changes: the collineations, which are direct, which were decomposed this frame.
+struct HomographyState final : ViewGeometry::State {
+  std::vector<std::optional<Eigen::Matrix3d>> tG;
+  std::vector<char> direct, viewed;
+};
+
 } // namespace
 
 HomographyViewGeometry::HomographyViewGeometry(const ImagePathData &path,
@@ -94,6 +100,21 @@ bool HomographyViewGeometry::estimateDirect(int i, const TrackSet &tracks, Eigen
   } catch (const InvalidInput &) {
     return false; // degenerate or no consensus for this image: it will be composed
   }
+}
+
+std::unique_ptr<ViewGeometry::State> HomographyViewGeometry::save() const {
+  auto s = std::make_unique<HomographyState>();
+  s->tG = m_tG;
+  s->direct = m_direct;
+  s->viewed = m_viewed;
+  return s;
+}
+
+void HomographyViewGeometry::restore(const State &saved) {
+  const auto &s = dynamic_cast<const HomographyState &>(saved);
+  m_tG = s.tG;
+  m_direct = s.direct;
+  m_viewed = s.viewed;
 }
 
 GeometryUpdate HomographyViewGeometry::update(const TrackSet &tracks, int first, int last) {

@@ -17,6 +17,13 @@ namespace {
 
 constexpr double kMinDepth = 1e-9; // a point closer than this to the camera plane is not projected
 
+// What update() changes: the pose, which images are direct, the inliers' count.
+struct StructureState final : ViewGeometry::State {
+  std::optional<Eigen::Matrix4d> cM0;
+  std::vector<char> direct;
+  int inliers = 0;
+};
+
 Eigen::Vector3d transform(const Eigen::Matrix4d &aMb, const Eigen::Vector3d &Xb) {
   return aMb.topLeftCorner<3, 3>() * Xb + aMb.topRightCorner<3, 1>();
 }
@@ -119,6 +126,21 @@ bool StructureViewGeometry::position(int i, int row, Eigen::Vector3d &X) const {
   if (m_path.pointInFirstFrame(i, row, X))
     return true;
   return positionFor(m_path.image(i).ids.at(row), i, X);
+}
+
+std::unique_ptr<ViewGeometry::State> StructureViewGeometry::save() const {
+  auto s = std::make_unique<StructureState>();
+  s->cM0 = m_cM0;
+  s->direct = m_direct;
+  s->inliers = m_inliers;
+  return s;
+}
+
+void StructureViewGeometry::restore(const State &saved) {
+  const auto &s = dynamic_cast<const StructureState &>(saved);
+  m_cM0 = s.cM0;
+  m_direct = s.direct;
+  m_inliers = s.inliers;
 }
 
 GeometryUpdate StructureViewGeometry::update(const TrackSet &tracks, int first, int last) {

@@ -32,6 +32,8 @@ public:
   void reset() override;
   void initializeAtStart() override;
   GeometryUpdate update(const TrackSet &tracks, int first, int last) override;
+  std::unique_ptr<State> save() const override;
+  void restore(const State &saved) override;
   bool known(int i) const override { return m_tG.at(i).has_value(); }
   bool isDirect(int i) const override { return m_direct.at(i); }
   bool predict(int i, int row, Eigen::Vector2d &pixel) const override;

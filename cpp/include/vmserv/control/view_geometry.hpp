@@ -8,6 +8,7 @@
 #include "vmserv/control/track_set.hpp"
 #include "vmserv/types.hpp"
 
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -44,6 +45,17 @@ public:
    *  images \p first ... \p last are the ones the law works on: the others may be derived from
    *  them rather than estimated. */
   virtual GeometryUpdate update(const TrackSet &tracks, int first, int last) = 0;
+
+  /** \brief What update() changes, as save() keeps it. */
+  class State {
+  public:
+    virtual ~State() = default;
+  };
+  /** \brief The state update() changes, so that an update can be tried and undone (restore());
+   *  null when this geometry's updates cannot be undone (then none is tried). */
+  virtual std::unique_ptr<State> save() const { return nullptr; }
+  /** \brief Puts back the state \p saved by this geometry's save(). */
+  virtual void restore(const State & /*saved*/) {}
 
   /** \brief Whether the geometry of image \p i to the current frame is known. */
   virtual bool known(int i) const = 0;
