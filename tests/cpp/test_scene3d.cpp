@@ -94,6 +94,42 @@ TEST(Scene3dRenderer, FloorScenesRenderBitIdenticallyToSceneRenderer) {
   EXPECT_FALSE(r.isPlanar());
 }
 
+TEST(Scene3dRenderer, BothRenderersLookUpCornersAndReturnImagesAlike) {
+  // the shared look-up (textured_scene.hpp): the corners given, a missing index refused with its
+  // name; render() returning the image is the image rendered into a buffer
+  SceneRenderer planar;
+  Scene3dRenderer r;
+  const TextureCorners c = textureCornersFromPose(poseOf(0.1, -0.1, 0, 0, 0, 0.3), 0.4, 0.3);
+  const TextureCorners wall = textureCornersFromPose(poseOf(0.0, 1.0, 0.5, M_PI / 2, 0, 0), 0.5, 0.5);
+  planar.addTexture(randomTexture(60, 80, 3), c);
+  r.addTexture(randomTexture(60, 80, 3), c);
+  r.addTexture(randomTexture(40, 40, 4), wall);
+  EXPECT_EQ(planar.textureCorners(0), c);
+  EXPECT_EQ(r.textureCorners(0), c);
+  EXPECT_EQ(r.textureCorners(1), wall);
+  for (std::size_t missing : {std::size_t{1}, std::size_t{7}}) {
+    try {
+      planar.textureCorners(missing);
+      ADD_FAILURE() << "no exception for texture " << missing;
+    } catch (const InvalidInput &e) {
+      EXPECT_EQ(std::string(e.what()),
+                "index: texture " + std::to_string(missing) + " does not exist (1 textures)");
+    }
+  }
+  EXPECT_THROW(r.textureCorners(2), InvalidInput);
+  CameraIntrinsics cam;
+  const Pose wMc = toEigen(downPose(0.05, 0.0, 0.7, 0.2, 0.1, 0.0));
+  vpImage<unsigned char> intoPlanar, into3d;
+  planar.render(wMc, cam, intoPlanar);
+  r.render(wMc, cam, into3d);
+  const auto a = planar.render(wMc, cam), b = r.render(wMc, cam);
+  ASSERT_EQ(a.getSize(), intoPlanar.getSize());
+  ASSERT_EQ(b.getSize(), into3d.getSize());
+  EXPECT_EQ(std::memcmp(a.bitmap, intoPlanar.bitmap, a.getSize()), 0);
+  EXPECT_EQ(std::memcmp(b.bitmap, into3d.bitmap, b.getSize()), 0);
+  EXPECT_GT(fractionNot(a, 128), 0.05);
+}
+
 TEST(Scene3dRenderer, WallReadsAsInItsFileSeenFromItsFront) {
   // A wall at y = 1 facing -y (its +z): width along world +x, first row up (world +z).
   CameraIntrinsics cam;

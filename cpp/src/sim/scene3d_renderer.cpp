@@ -1,4 +1,5 @@
 #include "vmserv/sim/scene3d_renderer.hpp"
+#include "vmserv/sim/textured_scene.hpp"
 
 #include <algorithm>
 #include <array>
@@ -134,18 +135,11 @@ std::size_t Scene3dRenderer::addTexture(const vpImage<unsigned char> &image,
 }
 
 const TextureCorners &Scene3dRenderer::textureCorners(std::size_t index) const {
-  if (index >= m_textures.size()) {
-    std::ostringstream os;
-    os << "index: texture " << index << " does not exist (" << m_textures.size() << " textures)";
-    throw InvalidInput(os.str());
-  }
-  return m_textures[index]->corners;
+  return textureCornersAt(m_textures, index);
 }
 
 vpImage<unsigned char> Scene3dRenderer::render(const Pose &wMc, const CameraIntrinsics &cam) const {
-  vpImage<unsigned char> out;
-  render(wMc, cam, out);
-  return out;
+  return renderedImage(*this, wMc, cam);
 }
 
 void Scene3dRenderer::render(const Pose &wMc, const CameraIntrinsics &cam, vpImage<unsigned char> &out,

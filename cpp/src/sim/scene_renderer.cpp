@@ -1,4 +1,5 @@
 #include "vmserv/sim/scene_renderer.hpp"
+#include "vmserv/sim/textured_scene.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -128,18 +129,11 @@ std::size_t SceneRenderer::addTexture(const vpImage<unsigned char> &image,
 }
 
 const TextureCorners &SceneRenderer::textureCorners(std::size_t index) const {
-  if (index >= m_textures.size()) {
-    std::ostringstream os;
-    os << "index: texture " << index << " does not exist (" << m_textures.size() << " textures)";
-    throw InvalidInput(os.str());
-  }
-  return m_textures[index]->corners;
+  return textureCornersAt(m_textures, index);
 }
 
 vpImage<unsigned char> SceneRenderer::render(const Pose &wMc, const CameraIntrinsics &cam) const {
-  vpImage<unsigned char> out;
-  render(wMc, cam, out);
-  return out;
+  return renderedImage(*this, wMc, cam);
 }
 
 void SceneRenderer::render(const Pose &wMc, const CameraIntrinsics &cam, vpImage<unsigned char> &out) const {
