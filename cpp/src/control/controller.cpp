@@ -132,9 +132,11 @@ struct Controller::Impl {
   cv::Mat lastImage; // the last good frame
   // Two frame buffers, written in turn: the one that is not lastImage receives the next frame,
   // so that a step copies the caller's image without allocating (and faulting in) 300 KB anew.
+  // A step works on the caller's image; the copy is kept for the next one.
   cv::Mat frameBuffers[2];
   int nextBuffer = 0;
-  VisibleSet visible; // V_i of the last frame
+  bool frameKept = false; // this step's frame is in frameBuffers[nextBuffer]
+  VisibleSet visible;     // V_i of the last frame
   bool initialized = false;
   bool finalStage = false; // the proposed law's final servo has started
   int step = 0;
@@ -267,9 +269,10 @@ struct Controller::Impl {
     const bool remeasure = remeasuresDesired() && !noisy;
     std::unique_ptr<ViewGeometry::State> before = noisy ? nullptr : geometry.save();
     TrackSet measured; // the tracks before the check
-    FeatureTracker::Alongside alongside;
-    if (remeasure || before)
-      alongside = [&](const std::vector<long> &ids, const std::vector<cv::Point2f> &points) {
+    FeatureTracker::Alongside alongside = [&](const std::vector<long> &ids,
+                                              const std::vector<cv::Point2f> &points) {
+      keepFrame(frame);
+      if (remeasure || before) {
         measured.ids = ids;
         measured.points = points;
         findSources(measured);
@@ -279,7 +282,8 @@ struct Controller::Impl {
           early.update = geometry.update(measured, first, last);
           early.done = true;
         }
-      };
+      }
+    };
     tracker.track(lastImage, tracks.points, tracks.ids, frame, current.ids, current.points, alongside);
     if (early.done && current.size() == measured.size()) { // none dropped: the frame's tracks
       current = std::move(measured);
@@ -305,6 +309,13 @@ struct Controller::Impl {
     findSources(current);
   }
 
+  /** The caller's frame copied for the next step, once. */
+  void keepFrame(const cv::Mat &frame) {
+    if (!frameKept)
+      frame.copyTo(frameBuffers[nextBuffer]);
+    frameKept = true;
+  }
+
   /** 3. Tracks leaving C_free removed, reprojections entering it added; then V_i. */
   void updateVisibility(const cv::Mat &frame, TrackSet &current, StepResult &res) {
     const int N = path.last();
@@ -314,8 +325,10 @@ struct Controller::Impl {
     changes.left = visibility.removeLeaving(current, behind);
     visibility.addEntering(current, geometry, frame, towards, behind, changes);
     initialized = true;
-    lastImage = frame;
+    keepFrame(frame);
+    lastImage = frameBuffers[nextBuffer];
     nextBuffer ^= 1;
+    frameKept = false;
     tracks = std::move(current);
     res.numLeft = changes.left;
     res.numAdded = changes.added;
@@ -485,8 +498,8 @@ StepResult Controller::step(const unsigned char *data, int width, int height, st
   if (s.progress.stalled)
     return stopStep(res, ControllerStatus::Stalled, "no progress: stopped (reset to start again)",
                     s.numTracks());
-  cv::Mat &frame = s.frameBuffers[s.nextBuffer];
-  cv::Mat(height, width, CV_8UC1, const_cast<unsigned char *>(data), rowStride).copyTo(frame);
+  const cv::Mat frame(height, width, CV_8UC1, const_cast<unsigned char *>(data), rowStride);
+  s.frameKept = false;
   TrackSet current;
   if (!s.trackAndEstimate(frame, current, res)) // 1-2. tracking, view geometry
     return res;

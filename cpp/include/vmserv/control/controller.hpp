@@ -70,7 +70,8 @@ public:
   Controller &operator=(const Controller &) = delete;
 
   /** \brief One control iteration on the current grey image (row-major, width x height of the
-   *  path's camera). The first frame is taken as the initial image psi_0. */
+   *  path's camera), read during the call (it must not change meanwhile) and copied for the next
+   *  one. The first frame is taken as the initial image psi_0. */
   StepResult step(const unsigned char *data, int width, int height, std::size_t rowStride);
 
   /** \brief Forget the motion: the next frame is the initial image again. */
