@@ -101,6 +101,30 @@ PotentialLawParams potentialLawParams(const ControllerParams &p) {
   return {p.mode, p.eps, p.planeDistance, p.holdGain, p.potentialYaw};
 }
 
+// The sources of the tracks of \p t: those of the same ids in \p from (0 for an id it has not).
+// The tracker keeps the order of the tracks it is given: a walk along \p from finds them, a
+// look-up when the order is not kept.
+void sourcesFrom(const TrackSet &from, TrackSet &t) {
+  t.sources.resize(t.ids.size());
+  std::size_t k = 0;
+  for (std::size_t j = 0; k < t.ids.size(); ++k, ++j) {
+    while (j < from.size() && from.ids[j] != t.ids[k])
+      ++j;
+    if (j == from.size())
+      break; // not in order, or not there: looked up
+    t.sources[k] = from.sources[j];
+  }
+  if (k == t.ids.size())
+    return;
+  std::unordered_map<long, int> sourceOf;
+  for (std::size_t j = 0; j < from.size(); ++j)
+    sourceOf[from.ids[j]] = from.sources[j];
+  for (k = 0; k < t.ids.size(); ++k) {
+    const auto it = sourceOf.find(t.ids[k]);
+    t.sources[k] = it == sourceOf.end() ? 0 : it->second;
+  }
+}
+
 // The first frame must show the initial path image psi_0 where its points are: each is searched
 // for within this radius of its own position (the first frame's tracks start there) ...
 constexpr int kStartSearchRadiusPx = 4;
@@ -255,16 +279,7 @@ struct Controller::Impl {
    *  \p first ... \p last estimated (into \p early) alongside the tracker's photometric check, on
    *  the tracks before it: the same work as after it, which only drops tracks. */
   void trackPoints(const cv::Mat &frame, TrackSet &current, int first, int last, EarlyEstimate &early) {
-    std::unordered_map<long, int> sourceOf;
-    for (std::size_t k = 0; k < tracks.size(); ++k)
-      sourceOf[tracks.ids[k]] = tracks.sources[k];
-    auto findSources = [&](TrackSet &t) {
-      t.sources.resize(t.ids.size());
-      for (std::size_t k = 0; k < t.ids.size(); ++k) {
-        const auto it = sourceOf.find(t.ids[k]);
-        t.sources[k] = it == sourceOf.end() ? 0 : it->second;
-      }
-    };
+    auto findSources = [&](TrackSet &t) { sourcesFrom(tracks, t); };
     const bool noisy = params.trackingNoisePx > 0.0;
     const bool remeasure = remeasuresDesired() && !noisy;
     std::unique_ptr<ViewGeometry::State> before = noisy ? nullptr : geometry.save();

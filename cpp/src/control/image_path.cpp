@@ -131,6 +131,14 @@ void ImagePathData::index() {
     for (long id : m_images[i].ids) {
       m_last[id] = static_cast<int>(i); // images in order: the last assignment is the last image
       m_holders[id].push_back(static_cast<int>(i));
+      m_pointOf.emplace(id, static_cast<int>(m_pointOf.size()));
+    }
+  m_rowPoint.resize(m_images.size());
+  m_rowLast.resize(m_images.size());
+  for (std::size_t i = 0; i < m_images.size(); ++i)
+    for (long id : m_images[i].ids) {
+      m_rowPoint[i].push_back(m_pointOf.at(id));
+      m_rowLast[i].push_back(m_last.at(id));
     }
   m_matching.resize(m_G.size());
   for (std::size_t i = 0; i < m_G.size(); ++i) {

@@ -5,7 +5,6 @@
 #include <algorithm>
 #include <cmath>
 #include <numeric>
-#include <unordered_set>
 
 #include <opencv2/core/utility.hpp>
 
@@ -87,7 +86,12 @@ int Visibility::removeLeaving(TrackSet &tracks, int behind) const {
 void Visibility::addEntering(TrackSet &tracks, const ViewGeometry &geometry, const cv::Mat &frame, int focus,
                              int behind, VisibilityChanges &changes) const {
   const int N = m_path.last();
-  std::unordered_set<long> tracked(tracks.ids.begin(), tracks.ids.end());
+  std::vector<char> tracked(m_path.numPoints(), 0); // by the points' indices
+  for (long id : tracks.ids) {
+    const int point = m_path.pointIndex(id);
+    if (point >= 0)
+      tracked[point] = 1;
+  }
   std::vector<int> order(N + 1);
   std::iota(order.begin(), order.end(), 0);
   std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
@@ -105,8 +109,8 @@ void Visibility::addEntering(TrackSet &tracks, const ViewGeometry &geometry, con
     for (Eigen::Index r = 0; r < im.pixels.rows(); ++r) {
       if (static_cast<int>(tracks.size()) >= m_params.maxTracked)
         break;
-      const long id = im.ids[r];
-      if (tracked.count(id) || m_path.lastImageOf(id) < behind)
+      const int point = m_path.pointOfRow(i, static_cast<int>(r));
+      if (tracked[point] || m_path.lastImageOfRow(i, static_cast<int>(r)) < behind)
         continue; // tracked already, or behind the camera along the path
       Eigen::Vector2d p;
       if (!geometry.predict(i, static_cast<int>(r), p) || !m_free.contains(p.x(), p.y()))
@@ -120,8 +124,8 @@ void Visibility::addEntering(TrackSet &tracks, const ViewGeometry &geometry, con
           continue;
         }
       }
-      tracks.add(id, q, i);
-      tracked.insert(id);
+      tracks.add(im.ids[r], q, i);
+      tracked[point] = 1;
       ++changes.added;
     }
   }

@@ -55,6 +55,17 @@ public:
     const auto it = m_last.find(id);
     return it == m_last.end() ? -1 : it->second;
   }
+  /** \brief The number of distinct points of the path. */
+  int numPoints() const { return static_cast<int>(m_pointOf.size()); }
+  /** \brief The index (0 .. numPoints() - 1) of point \p id among the path's points, or -1. */
+  int pointIndex(long id) const {
+    const auto it = m_pointOf.find(id);
+    return it == m_pointOf.end() ? -1 : it->second;
+  }
+  /** \brief The index among the path's points of point \p row of image \p i. */
+  int pointOfRow(int i, int row) const { return m_rowPoint[i][row]; }
+  /** \brief lastImageOf() the point of row \p row of image \p i. */
+  int lastImageOfRow(int i, int row) const { return m_rowLast[i][row]; }
   /** \brief The path images that hold point \p id, in order (empty if none). */
   const std::vector<int> &imagesOf(long id) const {
     static const std::vector<int> none;
@@ -83,9 +94,12 @@ private:
   std::vector<std::vector<long>> m_matching;
   std::unordered_map<long, int> m_last;
   std::unordered_map<long, std::vector<int>> m_holders;
-  std::vector<Eigen::Matrix4d> m_poses;   // iM0, empty without structure
-  std::vector<Eigen::MatrixXd> m_points0; // per image, N_i x 3 points in frame 0 (NaN rows: none)
-  std::vector<double> m_medianDepth;      // per image
+  std::unordered_map<long, int> m_pointOf;  // id -> index among the path's points
+  std::vector<std::vector<int>> m_rowPoint; // per image and row: the point's index
+  std::vector<std::vector<int>> m_rowLast;  // per image and row: the point's last image
+  std::vector<Eigen::Matrix4d> m_poses;     // iM0, empty without structure
+  std::vector<Eigen::MatrixXd> m_points0;   // per image, N_i x 3 points in frame 0 (NaN rows: none)
+  std::vector<double> m_medianDepth;        // per image
 
   void index();
   void indexStructure();
