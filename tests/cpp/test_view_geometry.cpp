@@ -120,3 +120,40 @@ TEST(HomographyViewGeometry, PartialPoseAndDepthRatiosMatchThePoses) {
   // a view not asked for this frame has no depth ratios
   EXPECT_THROW(geometry.depthRatios(3, {}, metric), InvalidInput);
 }
+
+TEST(HomographyViewGeometry, AViewPreparedAheadIsTheViewAndOtherwiseLeavesNoTrace) {
+  // two geometries through the same frames: one prepares views ahead (right or wrong image), one
+  // does not; every answer is the same, and so is every later decomposition (the continuity state)
+  const test::SyntheticPath sp = makePath();
+  HomographyViewGeometry plain(sp.path, {}), ahead(sp.path, {});
+  const vpHomogeneousMatrix frames[] = {
+      test::downPose(0.30, 0.02, 0.82, 0.05, 0.02, -0.01), test::downPose(0.33, 0.03, 0.81, 0.04, 0.02, 0.00),
+      test::downPose(0.36, 0.02, 0.80, 0.03, 0.01, 0.01), test::downPose(0.39, 0.01, 0.80, 0.02, 0.01, 0.01)};
+  for (int f = 0; f < 4; ++f) {
+    const TrackSet tracks = sp.tracksAt(frames[f], 2);
+    plain.update(tracks, 1, 3);
+    ahead.update(tracks, 1, 3);
+    ahead.prepareView(f % 2 ? 3 : 2); // frames 1 and 3: an image the law does not ask
+    std::string whyPlain, whyAhead;
+    const auto a = plain.viewTo(2, whyPlain), b = ahead.viewTo(2, whyAhead);
+    ASSERT_TRUE(a && b) << "frame " << f;
+    EXPECT_EQ(a->partialPose, b->partialPose) << "frame " << f;
+    EXPECT_EQ(a->planeNormal, b->planeNormal);
+    EXPECT_EQ(a->distanceRatio, b->distanceRatio);
+    ASSERT_TRUE(plain.motion(2) && ahead.motion(2));
+    EXPECT_EQ(plain.motion(2)->R, ahead.motion(2)->R);
+    EXPECT_EQ(plain.motion(3).has_value(), ahead.motion(3).has_value()); // 3 never asked: untouched
+  }
+  // a view prepared before an update is forgotten by it
+  const TrackSet t1 = sp.tracksAt(test::downPose(0.45, 0.0, 0.8), 2),
+                 t2 = sp.tracksAt(test::downPose(0.5, 0.01, 0.79, 0.0, 0.0, 0.02), 2);
+  plain.update(t1, 1, 3);
+  ahead.update(t1, 1, 3);
+  ahead.prepareView(2); // for t1's collineations
+  plain.update(t2, 1, 3);
+  ahead.update(t2, 1, 3);
+  std::string why;
+  const auto a = plain.viewTo(2, why), b = ahead.viewTo(2, why);
+  ASSERT_TRUE(a && b);
+  EXPECT_EQ(a->partialPose, b->partialPose);
+}

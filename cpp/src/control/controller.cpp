@@ -277,7 +277,8 @@ struct Controller::Impl {
   /** KLT from the last frame, with the tracks' sources, and the injected noise. Without noise, the
    *  desired image's tracks re-measured (final stage) and the view geometry of the images
    *  \p first ... \p last estimated (into \p early) alongside the tracker's photometric check, on
-   *  the tracks before it: the same work as after it, which only drops tracks. */
+   *  the tracks before it: the same work as after it, which only drops tracks; in the potential
+   *  stage, the view to the last step's reference image too (prepared, for the law to ask). */
   void trackPoints(const cv::Mat &frame, TrackSet &current, int first, int last, EarlyEstimate &early) {
     auto findSources = [&](TrackSet &t) { sourcesFrom(tracks, t); };
     const bool noisy = params.trackingNoisePx > 0.0;
@@ -296,6 +297,8 @@ struct Controller::Impl {
         if (before) {
           early.update = geometry.update(measured, first, last);
           early.done = true;
+          if (params.method == Method::Proposed && !finalStage && early.update.numDirect > 0)
+            geometry.prepareView(focus.focus); // the reference image of the last step's law
         }
       }
     };

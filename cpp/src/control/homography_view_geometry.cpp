@@ -51,6 +51,7 @@ void HomographyViewGeometry::reset() {
   m_direct.assign(n, 0);
   m_motion.assign(n, std::nullopt);
   m_viewed.assign(n, 0);
+  m_prepared.reset();
 }
 
 const Eigen::Matrix3d &HomographyViewGeometry::between(int i, int k) {
@@ -67,6 +68,7 @@ void HomographyViewGeometry::initializeAtStart() {
     m_direct[i] = (i == 0);
   }
   std::fill(m_viewed.begin(), m_viewed.end(), 0);
+  m_prepared.reset();
 }
 
 bool HomographyViewGeometry::estimateDirect(int i, const TrackSet &tracks, Eigen::Matrix3d &G,
@@ -115,6 +117,7 @@ void HomographyViewGeometry::restore(const State &saved) {
   m_tG = s.tG;
   m_direct = s.direct;
   m_viewed = s.viewed;
+  m_prepared.reset();
 }
 
 GeometryUpdate HomographyViewGeometry::update(const TrackSet &tracks, int first, int last) {
@@ -124,6 +127,7 @@ GeometryUpdate HomographyViewGeometry::update(const TrackSet &tracks, int first,
   GeometryUpdate out;
   out.outlier.assign(tracks.size(), 0);
   std::fill(m_viewed.begin(), m_viewed.end(), 0);
+  m_prepared.reset();
   std::vector<std::optional<Eigen::Matrix3d>> tG(N + 1);
   std::vector<char> direct(N + 1, 0);
   // direct where card(V_i) >= N_h: the images that matter first, the others only if none of them can be
@@ -225,10 +229,10 @@ bool HomographyViewGeometry::predict(int i, int row, Eigen::Vector2d &pixel) con
   return transfer(*G, px(row, 0), px(row, 1), pixel);
 }
 
-std::optional<PlanarMotion> HomographyViewGeometry::decompose(int i, std::string &why) {
+std::optional<PlanarMotion> HomographyViewGeometry::solveMotion(int i, std::string &why) const {
   const CameraIntrinsics &cam = m_path.camera();
   const Eigen::Matrix3d H = normalizeCollineation(cam.Kinv() * (*m_tG[i]) * cam.K());
-  std::optional<PlanarMotion> &last = m_motion[i];
+  const std::optional<PlanarMotion> &last = m_motion[i];
   DecompositionPrior prior;
   if (last)
     prior.previous = last;
@@ -249,12 +253,40 @@ std::optional<PlanarMotion> HomographyViewGeometry::decompose(int i, std::string
     // plane's normal in frame i is a constant of the scene, so the one found earlier is kept.
     if (m.tOverD.norm() < kSmallTranslation)
       m = decomposeWithNormal(H, last ? last->n : Eigen::Vector3d(0.0, 0.0, 1.0));
-    last = m;
+    return m;
   } catch (const InvalidInput &e) {
     why = e.what();
     return std::nullopt;
   }
-  return last;
+}
+
+std::optional<PlanarMotion> HomographyViewGeometry::decompose(int i, std::string &why) {
+  std::optional<PlanarMotion> m;
+  if (m_prepared && m_prepared->image == i) {
+    m = m_prepared->motion;
+    if (!m)
+      why = m_prepared->why;
+    m_prepared.reset();
+  } else {
+    m = solveMotion(i, why);
+  }
+  if (m)
+    m_motion[i] = m;
+  return m;
+}
+
+void HomographyViewGeometry::prepareView(int i) {
+  m_prepared.reset();
+  if (i < 0 || i >= m_path.numImages() || !m_tG[i] || m_viewed[i])
+    return;
+  PreparedView p;
+  p.image = i;
+  try {
+    p.motion = solveMotion(i, p.why);
+  } catch (...) {
+    return; // left to viewTo(), to fail there as it does
+  }
+  m_prepared = std::move(p);
 }
 
 std::optional<ViewToImage> HomographyViewGeometry::viewTo(int i, std::string &why) {

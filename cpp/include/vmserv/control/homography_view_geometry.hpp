@@ -39,6 +39,7 @@ public:
   bool predict(int i, int row, Eigen::Vector2d &pixel) const override;
   std::optional<Eigen::Matrix3d> localWarp(int i, int /*row*/) const override { return m_tG.at(i); }
   std::optional<ViewToImage> viewTo(int i, std::string &why) override;
+  void prepareView(int i) override;
   Eigen::VectorXd depthRatios(int i, const std::vector<long> &ids, const Points2 &metric) override;
 
   /** \brief tG_i (pixels) of the last frame, if known. */
@@ -50,6 +51,8 @@ private:
   /** The decomposition of tG_i with continuity: the previous solution for image i, else the
    *  fronto-parallel normal. */
   std::optional<PlanarMotion> decompose(int i, std::string &why);
+  /** The decomposition decompose() stores, computed and returned only. */
+  std::optional<PlanarMotion> solveMotion(int i, std::string &why) const;
   /** The direct estimate of tG_i from image i's tracked points (at least N_h); flags the outliers. */
   bool estimateDirect(int i, const TrackSet &tracks, Eigen::Matrix3d &G, std::vector<char> &outlier);
   /** The direct estimate for the image with the most tracks, from every track transferred into it. */
@@ -62,9 +65,15 @@ private:
   HomographyGeometryParams m_params;
   std::vector<std::optional<Eigen::Matrix3d>> m_tG; // current pixel homographies tG_i
   std::vector<char> m_direct;
-  std::vector<std::optional<PlanarMotion>> m_motion;        // last decomposition of each image
-  std::vector<char> m_viewed;                               // decomposed this frame
-  std::vector<int> m_rows, m_members;                       // work space of the direct estimates
+  std::vector<std::optional<PlanarMotion>> m_motion; // last decomposition of each image
+  std::vector<char> m_viewed;                        // decomposed this frame
+  struct PreparedView {                              // a decomposition computed ahead
+    int image = -1;
+    std::optional<PlanarMotion> motion;
+    std::string why;
+  };
+  std::optional<PreparedView> m_prepared; // by prepareView(), for this frame's collineations
+  std::vector<int> m_rows, m_members;     // work space of the direct estimates
   std::unordered_map<long long, Eigen::Matrix3d> m_between; // cache of iG_k, key i * (N + 1) + k
 };
 

@@ -70,6 +70,9 @@ public:
   /** \brief The view to image \p i; computed once a frame (later calls return the same). Empty,
    *  with the reason in \p why, when it cannot be determined. */
   virtual std::optional<ViewToImage> viewTo(int i, std::string &why) = 0;
+  /** \brief Computes viewTo(\p i)'s answer ahead (alongside other work), with no effect until
+   *  viewTo(i) asks it this frame; forgotten at the next update(). */
+  virtual void prepareView(int /*i*/) {}
   /** \brief Depth ratios rho_j = Z_j / d_i of the points \p ids at current-frame metric positions
    *  \p metric (N x 2), for the view to image \p i (viewTo(i) must have succeeded this frame).
    *  Throws InvalidInput when a depth is not positive. */
