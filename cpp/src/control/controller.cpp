@@ -101,6 +101,30 @@ PotentialLawParams potentialLawParams(const ControllerParams &p) {
   return {p.mode, p.eps, p.planeDistance, p.holdGain, p.potentialYaw};
 }
 
+// The sources of the tracks of \p t: those of the same ids in \p from (0 for an id it has not).
+// The tracker keeps the order of the tracks it is given: a walk along \p from finds them, a
+// look-up when the order is not kept.
+void sourcesFrom(const TrackSet &from, TrackSet &t) {
+  t.sources.resize(t.ids.size());
+  std::size_t k = 0;
+  for (std::size_t j = 0; k < t.ids.size(); ++k, ++j) {
+    while (j < from.size() && from.ids[j] != t.ids[k])
+      ++j;
+    if (j == from.size())
+      break; // not in order, or not there: looked up
+    t.sources[k] = from.sources[j];
+  }
+  if (k == t.ids.size())
+    return;
+  std::unordered_map<long, int> sourceOf;
+  for (std::size_t j = 0; j < from.size(); ++j)
+    sourceOf[from.ids[j]] = from.sources[j];
+  for (k = 0; k < t.ids.size(); ++k) {
+    const auto it = sourceOf.find(t.ids[k]);
+    t.sources[k] = it == sourceOf.end() ? 0 : it->second;
+  }
+}
+
 // The first frame must show the initial path image psi_0 where its points are: each is searched
 // for within this radius of its own position (the first frame's tracks start there) ...
 constexpr int kStartSearchRadiusPx = 4;
@@ -132,9 +156,11 @@ struct Controller::Impl {
   cv::Mat lastImage; // the last good frame
   // Two frame buffers, written in turn: the one that is not lastImage receives the next frame,
   // so that a step copies the caller's image without allocating (and faulting in) 300 KB anew.
+  // A step works on the caller's image; the copy is kept for the next one.
   cv::Mat frameBuffers[2];
   int nextBuffer = 0;
-  VisibleSet visible; // V_i of the last frame
+  bool frameKept = false; // this step's frame is in frameBuffers[nextBuffer]
+  VisibleSet visible;     // V_i of the last frame
   bool initialized = false;
   bool finalStage = false; // the proposed law's final servo has started
   int step = 0;
@@ -179,21 +205,25 @@ struct Controller::Impl {
                       0);
       return true;
     }
-    trackPoints(frame, current);
+    // The images that matter near i*: from the one after the last needed (behind) up to the one
+    // the law works toward (focus); the others are composed from them.
+    const int first = std::min(focus.focus, focus.behind + 1), last = focus.focus;
+    EarlyEstimate early;
+    trackPoints(frame, current, first, last, early);
     res.numLost = numTracks() - static_cast<int>(current.size());
     res.numRemoved = res.numLost;
     if (static_cast<int>(current.size()) < params.minTracked) {
+      if (early.done) // not this frame's geometry after all
+        geometry.restore(*early.before);
       std::ostringstream os;
       os << "only " << current.size() << " points tracked (minimum " << params.minTracked
          << "): stopped, waiting for them";
       res = stopStep(res, ControllerStatus::FeaturesLost, os.str(), numTracks());
       return false;
     }
-    if (focus.atDesired && geometry.known(path.last()))
+    if (remeasuresDesired() && params.trackingNoisePx > 0.0) // the noisy tracks, once drawn
       visibility.remeasure(path.last(), current, geometry, frame);
-    // The images that matter near i*: from the one after the last needed (behind) up to the one
-    // the law works toward (focus); the others are composed from them.
-    const GeometryUpdate g = geometry.update(current, std::min(focus.focus, focus.behind + 1), focus.focus);
+    const GeometryUpdate g = early.done ? std::move(early.update) : geometry.update(current, first, last);
     res.numDirect = g.numDirect;
     if (g.numDirect == 0) {
       res = stopStep(res, ControllerStatus::CollineationFailed,
@@ -233,24 +263,75 @@ struct Controller::Impl {
     return false;
   }
 
-  /** KLT from the last frame, with the tracks' sources, and the injected noise. */
-  void trackPoints(const cv::Mat &frame, TrackSet &current) {
-    tracker.track(lastImage, tracks.points, tracks.ids, frame, current.ids, current.points);
-    if (params.trackingNoisePx > 0.0) {
+  /** Whether the tracks of the desired image are re-measured against it (the final stage). */
+  bool remeasuresDesired() const { return focus.atDesired && geometry.known(path.last()); }
+
+  /** The view geometry estimated alongside the tracker's photometric check, from the tracks before
+   *  it: the frame's own when the check drops none (else it is undone). */
+  struct EarlyEstimate {
+    std::unique_ptr<ViewGeometry::State> before; // the geometry before the estimate
+    GeometryUpdate update;
+    bool done = false;
+  };
+
+  /** KLT from the last frame, with the tracks' sources, and the injected noise. Without noise, the
+   *  desired image's tracks re-measured (final stage) and the view geometry of the images
+   *  \p first ... \p last estimated (into \p early) alongside the tracker's photometric check, on
+   *  the tracks before it: the same work as after it, which only drops tracks; in the potential
+   *  stage, the view to the last step's reference image too (prepared, for the law to ask). */
+  void trackPoints(const cv::Mat &frame, TrackSet &current, int first, int last, EarlyEstimate &early) {
+    auto findSources = [&](TrackSet &t) { sourcesFrom(tracks, t); };
+    const bool noisy = params.trackingNoisePx > 0.0;
+    const bool remeasure = remeasuresDesired() && !noisy;
+    std::unique_ptr<ViewGeometry::State> before = noisy ? nullptr : geometry.save();
+    TrackSet measured; // the tracks before the check
+    FeatureTracker::Alongside alongside = [&](const std::vector<long> &ids,
+                                              const std::vector<cv::Point2f> &points) {
+      keepFrame(frame);
+      if (remeasure || before) {
+        measured.ids = ids;
+        measured.points = points;
+        findSources(measured);
+        if (remeasure)
+          visibility.remeasure(path.last(), measured, geometry, frame);
+        if (before) {
+          early.update = geometry.update(measured, first, last);
+          early.done = true;
+          if (params.method == Method::Proposed && !finalStage && early.update.numDirect > 0)
+            geometry.prepareView(focus.focus); // the reference image of the last step's law
+        }
+      }
+    };
+    tracker.track(lastImage, tracks.points, tracks.ids, frame, current.ids, current.points, alongside);
+    if (early.done && current.size() == measured.size()) { // none dropped: the frame's tracks
+      current = std::move(measured);
+      early.before = std::move(before);
+      return;
+    }
+    if (early.done) { // estimated on tracks the check dropped some of
+      geometry.restore(*before);
+      early.done = false;
+    }
+    for (std::size_t k = 0, j = 0; remeasure && k < current.size(); ++k, ++j) {
+      while (measured.ids[j] != current.ids[k]) // the survivors, in order among them
+        ++j;
+      current.points[k] = measured.points[j];
+    }
+    if (noisy) {
       std::normal_distribution<float> g(0.0f, static_cast<float>(params.trackingNoisePx));
       for (cv::Point2f &q : current.points) {
         q.x += g(noise);
         q.y += g(noise);
       }
     }
-    std::unordered_map<long, int> sourceOf;
-    for (std::size_t k = 0; k < tracks.size(); ++k)
-      sourceOf[tracks.ids[k]] = tracks.sources[k];
-    current.sources.resize(current.ids.size());
-    for (std::size_t k = 0; k < current.ids.size(); ++k) {
-      const auto it = sourceOf.find(current.ids[k]);
-      current.sources[k] = it == sourceOf.end() ? 0 : it->second;
-    }
+    findSources(current);
+  }
+
+  /** The caller's frame copied for the next step, once. */
+  void keepFrame(const cv::Mat &frame) {
+    if (!frameKept)
+      frame.copyTo(frameBuffers[nextBuffer]);
+    frameKept = true;
   }
 
   /** 3. Tracks leaving C_free removed, reprojections entering it added; then V_i. */
@@ -262,8 +343,10 @@ struct Controller::Impl {
     changes.left = visibility.removeLeaving(current, behind);
     visibility.addEntering(current, geometry, frame, towards, behind, changes);
     initialized = true;
-    lastImage = frame;
+    keepFrame(frame);
+    lastImage = frameBuffers[nextBuffer];
     nextBuffer ^= 1;
+    frameKept = false;
     tracks = std::move(current);
     res.numLeft = changes.left;
     res.numAdded = changes.added;
@@ -433,8 +516,8 @@ StepResult Controller::step(const unsigned char *data, int width, int height, st
   if (s.progress.stalled)
     return stopStep(res, ControllerStatus::Stalled, "no progress: stopped (reset to start again)",
                     s.numTracks());
-  cv::Mat &frame = s.frameBuffers[s.nextBuffer];
-  cv::Mat(height, width, CV_8UC1, const_cast<unsigned char *>(data), rowStride).copyTo(frame);
+  const cv::Mat frame(height, width, CV_8UC1, const_cast<unsigned char *>(data), rowStride);
+  s.frameKept = false;
   TrackSet current;
   if (!s.trackAndEstimate(frame, current, res)) // 1-2. tracking, view geometry
     return res;

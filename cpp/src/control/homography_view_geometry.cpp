@@ -30,6 +30,12 @@ RansacOptions ransacOptions(const HomographyGeometryParams &p, std::uint32_t see
   return ro;
 }
 
+// What update() changes: the collineations, which are direct, which were decomposed this frame.
+struct HomographyState final : ViewGeometry::State {
+  std::vector<std::optional<Eigen::Matrix3d>> tG;
+  std::vector<char> direct, viewed;
+};
+
 } // namespace
 
 HomographyViewGeometry::HomographyViewGeometry(const ImagePathData &path,
@@ -45,6 +51,7 @@ void HomographyViewGeometry::reset() {
   m_direct.assign(n, 0);
   m_motion.assign(n, std::nullopt);
   m_viewed.assign(n, 0);
+  m_prepared.reset();
 }
 
 const Eigen::Matrix3d &HomographyViewGeometry::between(int i, int k) {
@@ -61,6 +68,7 @@ void HomographyViewGeometry::initializeAtStart() {
     m_direct[i] = (i == 0);
   }
   std::fill(m_viewed.begin(), m_viewed.end(), 0);
+  m_prepared.reset();
 }
 
 bool HomographyViewGeometry::estimateDirect(int i, const TrackSet &tracks, Eigen::Matrix3d &G,
@@ -96,6 +104,22 @@ bool HomographyViewGeometry::estimateDirect(int i, const TrackSet &tracks, Eigen
   }
 }
 
+std::unique_ptr<ViewGeometry::State> HomographyViewGeometry::save() const {
+  auto s = std::make_unique<HomographyState>();
+  s->tG = m_tG;
+  s->direct = m_direct;
+  s->viewed = m_viewed;
+  return s;
+}
+
+void HomographyViewGeometry::restore(const State &saved) {
+  const auto &s = dynamic_cast<const HomographyState &>(saved);
+  m_tG = s.tG;
+  m_direct = s.direct;
+  m_viewed = s.viewed;
+  m_prepared.reset();
+}
+
 GeometryUpdate HomographyViewGeometry::update(const TrackSet &tracks, int first, int last) {
   const int N = m_path.last();
   first = std::clamp(first, 0, N);
@@ -103,6 +127,7 @@ GeometryUpdate HomographyViewGeometry::update(const TrackSet &tracks, int first,
   GeometryUpdate out;
   out.outlier.assign(tracks.size(), 0);
   std::fill(m_viewed.begin(), m_viewed.end(), 0);
+  m_prepared.reset();
   std::vector<std::optional<Eigen::Matrix3d>> tG(N + 1);
   std::vector<char> direct(N + 1, 0);
   // direct where card(V_i) >= N_h: the images that matter first, the others only if none of them can be
@@ -204,10 +229,10 @@ bool HomographyViewGeometry::predict(int i, int row, Eigen::Vector2d &pixel) con
   return transfer(*G, px(row, 0), px(row, 1), pixel);
 }
 
-std::optional<PlanarMotion> HomographyViewGeometry::decompose(int i, std::string &why) {
+std::optional<PlanarMotion> HomographyViewGeometry::solveMotion(int i, std::string &why) const {
   const CameraIntrinsics &cam = m_path.camera();
   const Eigen::Matrix3d H = normalizeCollineation(cam.Kinv() * (*m_tG[i]) * cam.K());
-  std::optional<PlanarMotion> &last = m_motion[i];
+  const std::optional<PlanarMotion> &last = m_motion[i];
   DecompositionPrior prior;
   if (last)
     prior.previous = last;
@@ -228,12 +253,40 @@ std::optional<PlanarMotion> HomographyViewGeometry::decompose(int i, std::string
     // plane's normal in frame i is a constant of the scene, so the one found earlier is kept.
     if (m.tOverD.norm() < kSmallTranslation)
       m = decomposeWithNormal(H, last ? last->n : Eigen::Vector3d(0.0, 0.0, 1.0));
-    last = m;
+    return m;
   } catch (const InvalidInput &e) {
     why = e.what();
     return std::nullopt;
   }
-  return last;
+}
+
+std::optional<PlanarMotion> HomographyViewGeometry::decompose(int i, std::string &why) {
+  std::optional<PlanarMotion> m;
+  if (m_prepared && m_prepared->image == i) {
+    m = m_prepared->motion;
+    if (!m)
+      why = m_prepared->why;
+    m_prepared.reset();
+  } else {
+    m = solveMotion(i, why);
+  }
+  if (m)
+    m_motion[i] = m;
+  return m;
+}
+
+void HomographyViewGeometry::prepareView(int i) {
+  m_prepared.reset();
+  if (i < 0 || i >= m_path.numImages() || !m_tG[i] || m_viewed[i])
+    return;
+  PreparedView p;
+  p.image = i;
+  try {
+    p.motion = solveMotion(i, p.why);
+  } catch (...) {
+    return; // left to viewTo(), to fail there as it does
+  }
+  m_prepared = std::move(p);
 }
 
 std::optional<ViewToImage> HomographyViewGeometry::viewTo(int i, std::string &why) {

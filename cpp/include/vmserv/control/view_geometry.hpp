@@ -8,6 +8,7 @@
 #include "vmserv/control/track_set.hpp"
 #include "vmserv/types.hpp"
 
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -45,6 +46,17 @@ public:
    *  them rather than estimated. */
   virtual GeometryUpdate update(const TrackSet &tracks, int first, int last) = 0;
 
+  /** \brief What update() changes, as save() keeps it. */
+  class State {
+  public:
+    virtual ~State() = default;
+  };
+  /** \brief The state update() changes, so that an update can be tried and undone (restore());
+   *  null when this geometry's updates cannot be undone (then none is tried). */
+  virtual std::unique_ptr<State> save() const { return nullptr; }
+  /** \brief Puts back the state \p saved by this geometry's save(). */
+  virtual void restore(const State & /*saved*/) {}
+
   /** \brief Whether the geometry of image \p i to the current frame is known. */
   virtual bool known(int i) const = 0;
   /** \brief Whether it was estimated from image \p i's own points (else composed along the path). */
@@ -58,6 +70,9 @@ public:
   /** \brief The view to image \p i; computed once a frame (later calls return the same). Empty,
    *  with the reason in \p why, when it cannot be determined. */
   virtual std::optional<ViewToImage> viewTo(int i, std::string &why) = 0;
+  /** \brief Computes viewTo(\p i)'s answer ahead (alongside other work), with no effect until
+   *  viewTo(i) asks it this frame; forgotten at the next update(). */
+  virtual void prepareView(int /*i*/) {}
   /** \brief Depth ratios rho_j = Z_j / d_i of the points \p ids at current-frame metric positions
    *  \p metric (N x 2), for the view to image \p i (viewTo(i) must have succeeded this frame).
    *  Throws InvalidInput when a depth is not positive. */
