@@ -128,6 +128,17 @@ def test_the_saved_index_loads_and_ranks_the_base_images_themselves(compact):
     assert per_image <= 80_000
     with pytest.raises(ValueError, match="not a saved index"):
         VocabularyTreeIndex.from_bytes(b"nonsense")
+    # read in place: the arrays are the saved ones; a cut or compressed archive is refused
+    np.testing.assert_array_equal(again.levels[-1], index.levels[-1])
+    assert not again.levels[-1].flags.writeable
+    with pytest.raises(ValueError, match="not a saved index"):
+        VocabularyTreeIndex.from_bytes(data[: len(data) // 2])
+    import io
+
+    buf = io.BytesIO()
+    np.savez_compressed(buf, format=np.array(2), names=np.array(["a"]))
+    with pytest.raises(ValueError, match="not a stored .npy array"):
+        VocabularyTreeIndex.from_bytes(buf.getvalue())
 
 
 def test_a_stale_index_falls_back_to_flann(compact, tmp_path, caplog):

@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import io
 import math
+import struct
+import zipfile
 from collections.abc import Iterable, Iterator
 
 import cv2
@@ -154,7 +156,9 @@ class VocabularyTreeIndex:
                 f"vocabulary index: the word counts are {counts.shape}, expected "
                 f"({self.num_words}, {len(self.names)})"
             )
-        counts.sum_duplicates()
+        if not counts.has_canonical_format:  # (arrays read in place are read-only)
+            counts = counts.copy()
+            counts.sum_duplicates()
         self._word_counts = counts
         self._image_counts: sp.csr_matrix | None = None
         n = max(len(self.names), 1)
@@ -162,10 +166,10 @@ class VocabularyTreeIndex:
         self.idf = np.where(holders > 0, np.log(n / np.maximum(holders, 1)), 0.0)
         # tf-idf weights, each image's histogram scaled to unit L1 norm, in place: a large index
         # is millions of entries, and every fresh array costs its pages.
-        w = np.repeat(self.idf, holders)
+        w = np.repeat(self.idf.astype(np.float32), holders)
         w *= counts.data
         norms = np.bincount(counts.indices, w, len(self.names))
-        w *= (1.0 / np.where(norms > 0, norms, 1.0))[counts.indices]
+        w *= (1.0 / np.where(norms > 0, norms, 1.0)).astype(np.float32)[counts.indices]
         #: word -> images: rows are words, the inverted file.
         self._inverted = sp.csr_matrix((w, counts.indices, counts.indptr), shape=counts.shape)
         self._inverted.sort_indices()
@@ -364,11 +368,11 @@ class VocabularyTreeIndex:
         """The index saved by :meth:`to_bytes` (or of format 1: the word counts image by image,
         no direct index); ValueError when the bytes are not one."""
         try:
-            z = np.load(io.BytesIO(data), allow_pickle=False)
+            z = _stored_arrays(data)
             version = int(z["format"])
             if version not in _READABLE:
                 raise ValueError(f"format {version}, this vmserv reads {_READABLE}")
-            levels = [z[f"level{i}"] for i in range(sum(k.startswith("level") for k in z.files))]
+            levels = [z[f"level{i}"] for i in range(sum(k.startswith("level") for k in z))]
             names = [str(n) for n in z["names"]]
             words = levels[0].shape[1] ** len(levels)
             direct = None
@@ -379,7 +383,7 @@ class VocabularyTreeIndex:
                 by_word = (z["word_counts"], z["word_images"], z["word_indptr"])
                 counts = sp.csr_matrix(by_word, shape=(words, len(names)))
                 direct = (z["direct_offsets"], z["direct_words"])
-        except (OSError, KeyError, ValueError, IndexError, EOFError) as exc:
+        except (OSError, KeyError, ValueError, IndexError, EOFError, zipfile.BadZipFile) as exc:
             raise ValueError(f"vocabulary index: not a saved index ({exc})") from None
         return cls(levels, names, counts, direct)
 
@@ -394,6 +398,40 @@ class VocabularyTreeIndex:
         if again.names != self.names:
             raise ValueError("vocabulary index: the images are not those of the index")
         return again
+
+
+def _stored_arrays(data: bytes) -> dict[str, np.ndarray]:
+    """The arrays of an uncompressed ``numpy.savez`` archive, read in place: views into ``data``
+    (read-only), not copies. ``numpy.load`` copies every member; a 10 000-image index is 77 MB,
+    and on this platform fresh memory costs more than the reading itself."""
+    out = {}
+    view = memoryview(data)
+    with zipfile.ZipFile(io.BytesIO(data)) as archive:
+        for info in archive.infolist():
+            if info.compress_type != zipfile.ZIP_STORED or not info.filename.endswith(".npy"):
+                raise ValueError(f"member {info.filename!r} is not a stored .npy array")
+            # the local header: 30 bytes, then the name and the extra field, then the data
+            name_len, extra_len = struct.unpack(
+                "<HH", data[info.header_offset + 26 : info.header_offset + 30]
+            )
+            start = info.header_offset + 30 + name_len + extra_len
+            member = io.BytesIO(view[start : start + min(info.file_size, 65536)])
+            version = np.lib.format.read_magic(member)
+            if version == (1, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_1_0(member)
+            elif version == (2, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_2_0(member)
+            else:
+                raise ValueError(f"member {info.filename!r}: .npy version {version}")
+            if dtype.hasobject or fortran:
+                raise ValueError(f"member {info.filename!r} is not a C-ordered plain array")
+            count = int(np.prod(shape, dtype=np.int64))
+            offset = start + member.tell()
+            if offset + count * dtype.itemsize > start + info.file_size:
+                raise ValueError(f"member {info.filename!r} is shorter than its header says")
+            arr = np.frombuffer(data, dtype=dtype, count=count, offset=offset)
+            out[info.filename[: -len(".npy")]] = arr.reshape(shape)
+    return out
 
 
 def _word_dtype(num_words: int) -> type:
