@@ -372,3 +372,26 @@ def test_locating_at_scale_describes_a_query_image_at_its_strongest_points(compa
                       "FROM pairs WHERE G IS NOT NULL AND num_matches >= 12)")  # fmt: skip
         with VisualMemory.open(other) as mem:
             assert not mem.planar
+
+
+def test_a_damaged_direct_index_is_reported_not_used(compact, tmp_path):
+    """Offsets of the direct index that do not fit the word counts: the memory says it is
+    damaged (StoreError naming the index), it does not locate with wrong words."""
+    import io
+    import shutil
+
+    from vmserv.memory.store import StoreError
+
+    mem = tmp_path / "mem"
+    shutil.copytree(compact, mem)
+    with MemoryStore(mem, create=True) as s:
+        fp, data = s.get_index(INDEX_NAME)
+        z = dict(np.load(io.BytesIO(data)))
+        z["direct_offsets"] = z["direct_offsets"].copy()
+        z["direct_offsets"][1:] -= 1  # one word fewer for every image
+        buf = io.BytesIO()
+        np.savez(buf, **z)
+        with s.transaction():
+            s.put_index(INDEX_NAME, fp, buf.getvalue())
+    with VisualMemory.open(mem) as m, pytest.raises(StoreError, match="damaged.*direct index"):
+        m.locate(np.zeros((480, 640), np.uint8))
