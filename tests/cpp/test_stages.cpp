@@ -24,6 +24,15 @@ test::SyntheticPath makePath() {
   return test::SyntheticPath(test::PlanarScene::random(3000, 1.5, 5), test::routeAlongX(5, 0.25));
 }
 
+// A 640 x 480 texture: uniform noise from rng, blurred by a Gaussian of sigma px.
+cv::Mat blurredNoise(cv::RNG &rng, double sigma) {
+  cv::Mat noise(480, 640, CV_32F), grey;
+  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
+  cv::GaussianBlur(noise, noise, cv::Size(0, 0), sigma);
+  noise.convertTo(grey, CV_8U);
+  return grey;
+}
+
 vpHomogeneousMatrix moved(const vpHomogeneousMatrix &wMc, const Vector6 &T, double dt) {
   vpColVector v(6);
   for (int i = 0; i < 6; ++i)
@@ -92,12 +101,9 @@ TEST(Visibility, ReprojectedPointsLandOnTheTruePixelAndRespectCapacity) {
 
 TEST(Visibility, GuidedRefinementFindsTheTruePixel) {
   // a textured path image, and the current frame: the same texture shifted by (3.4, -2.2) px
-  cv::Mat path(480, 640, CV_8UC1), frame(480, 640, CV_8UC1);
   cv::RNG rng(3);
-  cv::Mat noise(480, 640, CV_32F);
-  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
-  cv::GaussianBlur(noise, noise, cv::Size(0, 0), 2.0);
-  noise.convertTo(path, CV_8U);
+  const cv::Mat path = blurredNoise(rng, 2.0);
+  cv::Mat frame(480, 640, CV_8UC1);
   const cv::Mat shift = (cv::Mat_<double>(2, 3) << 1, 0, 3.4, 0, 1, -2.2);
   cv::warpAffine(path, frame, shift, path.size(), cv::INTER_LINEAR);
   Eigen::Matrix3d G = Eigen::Matrix3d::Identity();
@@ -157,10 +163,7 @@ bool refineWithOpenCv(const cv::Mat &path, const Eigen::Matrix3d &warp, const Ei
 
 TEST(Visibility, GuidedRefinementAgreesWithOpenCvsWarpAndTemplateMatching) {
   cv::RNG rng(11);
-  cv::Mat noise(480, 640, CV_32F), path;
-  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
-  cv::GaussianBlur(noise, noise, cv::Size(0, 0), 2.5);
-  noise.convertTo(path, CV_8U);
+  const cv::Mat path = blurredNoise(rng, 2.5);
   std::vector<double> apart, off;
   for (int trial = 0; trial < 60; ++trial) {
     // a perspective warp near the identity: rotation, scale, shear, a little projective part
@@ -207,10 +210,8 @@ TEST(Visibility, GuidedRefinementSearchesAnyRadiusAndTemplatesAcrossThePathImage
   // template reaches past the path image's border (those texels count as 0): the search agrees
   // with OpenCV's, and a search gives the same answer whatever radius the one before used
   cv::RNG rng(5);
-  cv::Mat noise(480, 640, CV_32F), path, frame;
-  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
-  cv::GaussianBlur(noise, noise, cv::Size(0, 0), 2.5);
-  noise.convertTo(path, CV_8U);
+  const cv::Mat path = blurredNoise(rng, 2.5);
+  cv::Mat frame;
   Eigen::Matrix3d G;
   G << 1.02, 0.03, 40.3, -0.02, 0.99, 30.6, 1e-5, -2e-5, 1.0;
   cv::Mat Gcv(3, 3, CV_64F);
@@ -305,10 +306,8 @@ private:
 TEST(Visibility, RemeasureMovesEveryTrackOfTheImageOntoItsTruePixel) {
   // a textured path image with 120 points; the frame is the texture shifted by (2.6, -1.3) px
   cv::RNG rng(5);
-  cv::Mat noise(480, 640, CV_32F), grey, frame;
-  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
-  cv::GaussianBlur(noise, noise, cv::Size(0, 0), 2.0);
-  noise.convertTo(grey, CV_8U);
+  const cv::Mat grey = blurredNoise(rng, 2.0);
+  cv::Mat frame;
   const double sx = 2.6, sy = -1.3;
   const cv::Mat shift = (cv::Mat_<double>(2, 3) << 1, 0, sx, 0, 1, sy);
   cv::warpAffine(grey, frame, shift, grey.size(), cv::INTER_LINEAR);
