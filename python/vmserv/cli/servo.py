@@ -9,15 +9,45 @@ from pathlib import Path
 from vmserv.cli.arguments import integer, number
 from vmserv.control.controller import METHODS, MODES, make_controller
 from vmserv.control.replay import replay_recording
-from vmserv.control.servo import run_servo
+from vmserv.control.servo import ServoRun, run_servo
 from vmserv.geometry.calibration import load_calibration
 from vmserv.geometry.poses import parse_pose
+from vmserv.memory.image_path import ImagePath
 from vmserv.memory.planning import plan_path, summary
 from vmserv.memory.visual_memory import VisualMemory
 from vmserv.robots.registry import make_robot, robot_kind_help, robot_kinds
 from vmserv.sim.scene import Scene, load_grey_image
 
 __all__ = ["register"]
+
+
+def _save_path(args: argparse.Namespace, path: ImagePath) -> Path:
+    """RUN_DIR made, the image path saved in it (and summarised unless --json); RUN_DIR."""
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path.save(out / "image_path.npz")
+    if not args.json:
+        print(summary(path))
+    return out
+
+
+def _report(
+    args: argparse.Namespace, out: Path, run: ServoRun, path: ImagePath, settings: dict
+) -> dict:
+    """The run saved in RUN_DIR with its summary (the run's, then ``settings``, then the path's
+    images) as summary.json, printed as JSON or a line a key; the summary."""
+    run.save(out)
+    s = run.summary()
+    s.update(settings)
+    s["path_images"] = path.names
+    with open(out / "summary.json", "w") as f:
+        json.dump(s, f, indent=2)
+    if args.json:
+        print(json.dumps(s))
+    else:
+        for key, value in s.items():
+            print(f"{key}: {value}")
+    return s
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
@@ -38,21 +68,8 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         max_steps=args.max_steps,
         progress=not args.json,
     )
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    path.save(out / "image_path.npz")
-    if not args.json:
-        print(summary(path))
-    run.save(out)
-    s = run.summary()
-    s.update({"method": args.method, "mode": args.mode, "path_images": path.names})
-    with open(out / "summary.json", "w") as f:
-        json.dump(s, f, indent=2)
-    if args.json:
-        print(json.dumps(s))
-    else:
-        for key, value in s.items():
-            print(f"{key}: {value}")
+    out = _save_path(args, path)
+    _report(args, out, run, path, {"method": args.method, "mode": args.mode})
     return 0 if run.steps else 1
 
 
@@ -75,11 +92,7 @@ def _cmd_servo(args: argparse.Namespace) -> int:
     )
     with VisualMemory.open(args.memory) as mem:
         path = plan_path(mem, initial, desired)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    path.save(out / "image_path.npz")
-    if not args.json:
-        print(summary(path))
+    out = _save_path(args, path)
     ctl = make_controller(path, mode=args.mode, method=args.method, seed=args.seed)
     robot_opts = {}
     if args.robot == "arm":
@@ -95,17 +108,9 @@ def _cmd_servo(args: argparse.Namespace) -> int:
         close = getattr(robot, "close", None)
         if close is not None:
             close()
-    run.save(out)
-    s = run.summary()
-    s.update({"method": args.method, "mode": args.mode, "robot": args.robot})
-    s["path_images"] = path.names
-    with open(out / "summary.json", "w") as f:
-        json.dump(s, f, indent=2)
-    if args.json:
-        print(json.dumps(s))
-    else:
-        for key, value in s.items():
-            print(f"{key}: {value}")
+    s = _report(
+        args, out, run, path, {"method": args.method, "mode": args.mode, "robot": args.robot}
+    )
     return 0 if s["status"] == "CONVERGED" else 1
 
 

@@ -630,14 +630,7 @@ class MemoryStore:
     def pair(self, name_a: str, name_b: str) -> tuple[int, np.ndarray, np.ndarray | None] | None:
         """(num_putative, matches (m, 2) int64 (in a, in b), aGb or None), or None when the pair
         was not matched. Either order of the names is accepted; the result is oriented a to b."""
-        flip = name_a > name_b
-        a, b = (name_b, name_a) if flip else (name_a, name_b)
-        row = self.conn.execute(
-            "SELECT p.num_putative, p.matches, p.G FROM pairs p "
-            "JOIN images a ON a.image_id = p.image_a JOIN images b ON b.image_id = p.image_b "
-            "WHERE a.name = ? AND b.name = ?",
-            (a, b),
-        ).fetchone()
+        row, flip = self._pair_row(name_a, name_b, "p.num_putative, p.matches, p.G")
         if row is None:
             return None
         matches = _array(row[1], "int32", 2).astype(np.int64)
@@ -648,19 +641,24 @@ class MemoryStore:
             G = None if G is None else G / np.linalg.norm(G)
         return int(row[0]), matches, G
 
-    @_sqlite_errors
-    def pair_model(self, name_a: str, name_b: str) -> tuple[str, np.ndarray | None] | None:
-        """(model, aFb or None) of a matched pair, oriented a to b (a version-1 store:
-        ("homography", None)); None when the pair was not matched."""
+    def _pair_row(self, name_a: str, name_b: str, columns: str) -> tuple[tuple | None, bool]:
+        """(the ``columns`` of the pair's row or None, whether a and b are stored b, a)."""
         flip = name_a > name_b
         a, b = (name_b, name_a) if flip else (name_a, name_b)
-        cols = "p.model, p.fundamental" if self.version >= 2 else "'homography', NULL"
         row = self.conn.execute(
-            f"SELECT {cols} FROM pairs p "
+            f"SELECT {columns} FROM pairs p "
             "JOIN images a ON a.image_id = p.image_a JOIN images b ON b.image_id = p.image_b "
             "WHERE a.name = ? AND b.name = ?",
             (a, b),
         ).fetchone()
+        return row, flip
+
+    @_sqlite_errors
+    def pair_model(self, name_a: str, name_b: str) -> tuple[str, np.ndarray | None] | None:
+        """(model, aFb or None) of a matched pair, oriented a to b (a version-1 store:
+        ("homography", None)); None when the pair was not matched."""
+        cols = "p.model, p.fundamental" if self.version >= 2 else "'homography', NULL"
+        row, flip = self._pair_row(name_a, name_b, cols)
         if row is None:
             return None
         F = None if row[1] is None else _array(row[1], "float64", 3)
