@@ -46,3 +46,16 @@ def distort_frames(images, cal: Calibration):
     at = cv2.undistortPointsIter(raw, cal.K, cal.dist_coeffs, None, cal.K, crit)
     at = at.reshape(c.height, c.width, 2).astype(np.float32)
     return [cv2.remap(im, at[..., 0], at[..., 1], cv2.INTER_LINEAR) for im in images]
+
+
+def base_motion_recorder(robot) -> tuple[list, list, object]:
+    """(wheels, lateral, on_step) for ``run_servo``: at each step the simulator's wheel speeds
+    and the base's sideways speed (pybullet's base velocity along its own y axis)."""
+    wheels, lateral = [], []
+
+    def on_step(k, res, wMc, image):
+        wheels.append(robot.simulator_wheel_speeds())
+        lin, _ = robot.simulator_velocity()
+        lateral.append(float(robot.base_pose()[:2, 1] @ lin[:2]))
+
+    return wheels, lateral, on_step

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from recordings import base_motion_recorder
 
 from vmserv.geometry.poses import pose_distance, pose_from_vector
 from vmserv.sim.acquisition import AcquisitionSettings
@@ -92,14 +93,8 @@ def test_mobile_base_drives_the_end_of_the_l_under_the_ceiling(ceiling, ceiling_
     params = robot_controller_params("mobile", ceiling, start)
     assert params["plane_distance"] == pytest.approx(2.1)
     ctl = make_controller(path, **params)
-    wheels, lateral = [], []
     with make_robot("mobile", start) as robot:
-
-        def record(k, res, wMc, image):
-            wheels.append(robot.simulator_wheel_speeds())
-            lin, _ = robot.simulator_velocity()
-            lateral.append(float(robot.base_pose()[:2, 1] @ lin[:2]))
-
+        wheels, lateral, record = base_motion_recorder(robot)
         run = run_servo(ctl, robot, ceiling.render, goal=goal, max_steps=2500, on_step=record)
         final = robot.base_pose() @ robot.eMc  # pybullet's base pose and the rigid mount
         limit, qdot_max = robot.max_wheel_speed, robot.qdot_max

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from recordings import base_motion_recorder
 
 from vmserv.geometry.poses import pose_distance
 from vmserv.sim.scene import Scene
@@ -29,14 +30,8 @@ def test_forward_looking_base_converges_in_the_room(tmp_path):
         path = plan_path(mem, scene.render(start), scene.render(goal))
     assert path.structure is not None and path.structure.ok, path.structure
     ctl = make_controller(path, **robot_controller_params("mobile", scene, start))
-    wheels, lateral = [], []
     with make_robot("mobile", start) as robot:
-
-        def record(k, res, wMc, image):
-            wheels.append(robot.simulator_wheel_speeds())
-            lin, _ = robot.simulator_velocity()
-            lateral.append(float(robot.base_pose()[:2, 1] @ lin[:2]))
-
+        wheels, lateral, record = base_motion_recorder(robot)
         run = run_servo(ctl, robot, scene.render, goal=goal, max_steps=1500, on_step=record)
         final = robot.base_pose() @ robot.eMc
         limit = robot.max_wheel_speed
