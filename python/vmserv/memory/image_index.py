@@ -280,13 +280,12 @@ class VocabularyTreeIndex:
         ``k`` is accepted for the interface of ``RetrievalIndex.rank`` and not used; ``votes``
         of a :class:`Vote` is the number of distinct words in common, ``score`` the L1 score.
         """
-        return self._ranked(*self.scores(query), top)
+        return self.rank_words(self.words(query), top)
 
     def rank_words(self, words: np.ndarray, top: int | None = None) -> list[Vote]:
         """:meth:`rank` of a query whose descriptors' words (:meth:`words`) are known."""
-        if len(words) == 0 or self.num_images == 0:
-            return []
-        return self._ranked(*self._scores(*np.unique(words, return_counts=True)), top)
+        w, c = np.unique(np.asarray(words, np.int64), return_counts=True)
+        return self._ranked(*self._scores(w, c), top)
 
     def rank_image(self, i: int, top: int | None = None) -> list[Vote]:
         """The ranking of the indexed image ``i``'s own words (itself first)."""
