@@ -25,7 +25,8 @@ if ((${#missing[@]})); then
   DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 fi
 
-# 2. The venv and the Python dependencies (re-installed only when the requirement files change).
+# 2. The venv and the Python dependencies, the ROS 2 wheels included (re-installed only when the
+#    requirement files change).
 if [[ ! -x $venv/bin/python ]]; then
   echo "[setup] creating venv $venv"
   "$py" -m venv "$venv"
@@ -41,7 +42,8 @@ if [[ ! -f $venv/.vmserv-deps-$req_hash ]]; then
 import tomllib
 with open("pyproject.toml", "rb") as f:
     meta = tomllib.load(f)["project"]
-print("\n".join(meta["dependencies"] + meta["optional-dependencies"]["dev"]))
+extras = meta["optional-dependencies"]
+print("\n".join(meta["dependencies"] + extras["dev"] + extras["ros"]))
 PYEOF
   "$vpy" -m pip install -q -r "$venv/.vmserv-runtime-reqs.txt"
   rm -f "$venv"/.vmserv-deps-*

@@ -13,13 +13,21 @@ PACKAGE = Path(__file__).resolve().parents[2] / "python" / "vmserv"
 
 #: Areas from the lowest up; a module may import its own area and the areas below it.
 LAYERS: list[tuple[str, ...]] = [
-    ("vmserv", "vmserv._core", "vmserv.schema", "vmserv.progress", "vmserv.image_files"),
+    (
+        "vmserv",
+        "vmserv._core",
+        "vmserv.schema",
+        "vmserv.progress",
+        "vmserv.image_files",
+        "vmserv.image_encodings",
+    ),
     ("vmserv.geometry",),
     ("vmserv.sim",),
     ("vmserv.memory",),
     ("vmserv.robots",),
     ("vmserv.control",),
     ("vmserv.experiments",),
+    ("vmserv.ros",),
     ("vmserv.cli",),
 ]
 #: Ground-truth helpers for tests (as numpy.testing): they may import any area; only the

@@ -38,6 +38,7 @@ COMMAND_MODULES: list[str] = [
     "vmserv.cli.servo",
     "vmserv.cli.demo",
     "vmserv.cli.reproduce",
+    "vmserv.cli.ros",
 ]
 
 
@@ -106,7 +107,9 @@ def describe_error(exc: BaseException) -> tuple[str, int]:
 
 def _command_name(args: argparse.Namespace) -> str:
     words = [args.command] + [
-        getattr(args, k) for k in ("memory_command", "scene_command") if getattr(args, k, None)
+        getattr(args, k)
+        for k in ("memory_command", "scene_command", "ros_command")
+        if getattr(args, k, None)
     ]
     return "vmserv " + " ".join(words)
 
@@ -114,10 +117,19 @@ def _command_name(args: argparse.Namespace) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Run ``vmserv ARGS``; return the exit status (see the module's description)."""
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ros_args: list[str] = []
+    if "--ros-args" in argv:  # ROS's own arguments, passed to rclpy as they are
+        i = argv.index("--ros-args")
+        argv, ros_args = argv[:i], argv[i:]
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, --version of a sub-parser, or a usage error
         return 0 if exc.code is None else exc.code if isinstance(exc.code, int) else 2
+    if ros_args and args.command != "ros":
+        _log.error("vmserv: error: --ros-args is for the vmserv ros commands")
+        return 2
+    args.ros_args = ros_args
     configure_logging(args.log_verbose, args.log_quiet)
     if args.version:
         import vmserv

@@ -48,6 +48,8 @@ def _cmd_build(args: argparse.Namespace) -> int:
     )
     options = dict(
         camera=args.camera,
+        topic=args.topic,
+        camera_info_topic=args.camera_info_topic,
         every=args.every,
         keyframe_overlap=args.keyframe_overlap,
         feature_settings=fs,
@@ -159,14 +161,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "build",
         help="build (or resume) a memory from a folder of images or a video",
         description="Build a memory from SOURCE: a folder, DIR/images/*.png (or DIR/*.png etc.) "
-        "and DIR/camera.json ({px, py, u0, v0, width, height}), or a video file with --camera. "
+        "and DIR/camera.json ({px, py, u0, v0, width, height}), a video file with --camera, or a "
+        "ROS bag with --topic (ROS 2 sqlite3/MCAP folder or ROS 1 .bag; the calibration from its "
+        "camera_info unless --camera is given). "
         "Images are undistorted on reading when the calibration has distortion (docs/cameras.md). "
         "Re-running resumes.",
     )
     b.add_argument(
         "dir",
         metavar="SOURCE",
-        help="image folder (as `vmserv scene acquire` writes it) or video file (.mp4, .avi, ...)",
+        help="image folder (as `vmserv scene acquire` writes it), video file (.mp4, .avi, ...) "
+        "or ROS bag",
+    )
+    b.add_argument("--topic", help="a bag's sensor_msgs/Image (or CompressedImage) topic")
+    b.add_argument(
+        "--camera-info-topic",
+        help="a bag's sensor_msgs/CameraInfo topic (default: camera_info beside --topic)",
     )
     b.add_argument("--out", required=True, help="memory folder to write")
     b.add_argument(

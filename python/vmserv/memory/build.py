@@ -28,6 +28,7 @@ import numpy as np
 from vmserv.geometry.calibration import Calibration, load_calibration
 from vmserv.geometry.camera import Camera, as_camera
 from vmserv.image_files import write_image
+from vmserv.memory.bag_source import bag_camera_info, default_camera_info_topic
 from vmserv.memory.features import Features, FeatureSettings, extract_features
 from vmserv.memory.image_index import INDEX_NAME, VocabularyTreeIndex, sample_descriptors
 from vmserv.memory.image_sources import (
@@ -150,6 +151,8 @@ def build_memory(
     out: str | Path,
     *,
     camera: Calibration | Any | None = None,
+    topic: str | None = None,
+    camera_info_topic: str | None = None,
     every: int | None = None,
     keyframe_overlap: float | None = None,
     feature_settings: FeatureSettings | None = None,
@@ -177,12 +180,18 @@ def build_memory(
     camera : Calibration, Camera, CameraIntrinsics, dict or path, optional
         The camera: a calibration (with distortion), intrinsics (validated), or a calibration
         file (``vmserv.geometry.calibration.load_calibration``); default:
-        ``SOURCE/camera.json`` (required for a video). With distortion, every image is
+        ``SOURCE/camera.json`` (required for a video; a bag's camera_info otherwise). With
+        distortion, every image is
         undistorted once on reading to the calibration's pinhole camera; the memory's
         ``camera`` is that pinhole camera and its ``calibration`` the one given.
+    topic, camera_info_topic : str, optional
+        For a ROS bag (``vmserv.memory.bag_source``): its image topic (required), and the
+        ``sensor_msgs/CameraInfo`` topic read when no ``camera`` is given (default: the
+        ``camera_info`` beside the image topic).
     every, keyframe_overlap : optional
         Which images to keep: every k-th, or key frames by overlap (see
-        ``ImageSource.images``); a folder keeps all by default, a video uses key frames.
+        ``ImageSource.images``); a folder keeps all by default, a video or a bag uses key
+        frames.
     feature_settings, match_settings : optional
         Defaults of ``FeatureSettings`` and ``MatchSettings``. A resumed store must have been
         built with the same settings.
@@ -223,10 +232,10 @@ def build_memory(
     check_int(batch_size, "batch_size", 1)
     runner = runner or SerialRunner()
     source = Path(source)
-    src = ImageSource(source)
+    src = ImageSource(source, topic)
     folder, rejected = src.folder, list(src.rejected)
-    calibration = _calibration(camera, src)
-    undistort = calibration.undistorter(what=_calibration_name(camera, src))
+    calibration = _calibration(camera, src, camera_info_topic)
+    undistort = calibration.undistorter(what=_calibration_name(camera, src, camera_info_topic))
     raw_camera = calibration.camera.to_dict()
     camera = calibration.pinhole().to_dict()
     selected_failures: list[tuple[str, str]] = []
@@ -497,14 +506,23 @@ def _index_shortlist(index: VocabularyTreeIndex, k: int) -> list[tuple[str, str]
     return sorted(out)
 
 
-def _calibration(camera: Any, src: ImageSource) -> Calibration:
-    """The calibration of a build: given (a record or a file), or SOURCE/camera.json."""
+def _camera_info_topic(src: ImageSource, camera_info_topic: str | None) -> str:
+    return camera_info_topic or default_camera_info_topic(src.topic or "")
+
+
+def _calibration(camera: Any, src: ImageSource, camera_info_topic: str | None) -> Calibration:
+    """The calibration of a build: given (a record or a file), a bag's camera_info, or
+    SOURCE/camera.json."""
+    if camera_info_topic is not None and src.kind != "bag":
+        raise ValueError("memory build: a camera_info topic is for a ROS bag")
     if isinstance(camera, Calibration):
         return camera
     if isinstance(camera, (str, Path)):
         return load_calibration(camera)
     if camera is not None:
         return Calibration.pinhole_camera(as_camera(camera))
+    if src.kind == "bag":
+        return bag_camera_info(src.path, _camera_info_topic(src, camera_info_topic))
     if src.kind == "video":
         raise ValueError(
             f"memory build: a video ({src.path}) needs its camera: give a calibration file "
@@ -516,9 +534,11 @@ def _calibration(camera: Any, src: ImageSource) -> Calibration:
     return Calibration.pinhole_camera(Camera.load(cam_file))
 
 
-def _calibration_name(camera: Any, src: ImageSource) -> str:
+def _calibration_name(camera: Any, src: ImageSource, camera_info_topic: str | None) -> str:
     if isinstance(camera, (str, Path)):
         return str(camera)
+    if camera is None and src.kind == "bag":
+        return f"bag {src.path} {_camera_info_topic(src, camera_info_topic)}"
     return "the memory's calibration" if camera is not None else f"{src.path}/camera.json"
 
 

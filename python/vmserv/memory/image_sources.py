@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 
 from vmserv.geometry.calibration import Undistorter
+from vmserv.memory.bag_source import IMAGE_TYPES, bag_frames, bag_topics, is_bag
 from vmserv.memory.matching import homography_overlap
 from vmserv.schema import check_int, check_number
 
@@ -185,18 +186,32 @@ class ImageSource:
     path : Path
         The folder or video given.
     kind : str
-        ``"folder"`` or ``"video"``.
+        ``"folder"``, ``"video"`` or ``"bag"`` (a ROS bag's image topic, :mod:`.bag_source`).
+    topic : str or None
+        A bag's image topic.
     folder : Path
         The folder the images are listed from (a video's own folder).
     rejected : list of (str, str)
         A folder's entries with an image suffix that are not files.
     """
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, topic: str | None = None) -> None:
         self.path = Path(path)
+        self.topic = topic
         self.rejected: list[tuple[str, str]] = []
         self._files: list[Path] = []
-        if is_video(self.path) and not self.path.is_dir():
+        if is_bag(self.path):
+            if not topic:
+                topics = [t for t, m in bag_topics(self.path).items() if m in IMAGE_TYPES]
+                raise ValueError(
+                    f"bag {self.path}: give its image topic (--topic; its image topics: "
+                    f"{', '.join(sorted(topics)) or 'none'})"
+                )
+            self.kind = "bag"
+            self.folder = self.path.parent
+        elif topic is not None:
+            raise ValueError(f"{self.path}: a topic is for a ROS bag, and this is not one")
+        elif is_video(self.path) and not self.path.is_dir():
             if not self.path.is_file():
                 raise FileNotFoundError(f"video file not found: {self.path}")
             self.kind = "video"
@@ -208,6 +223,15 @@ class ImageSource:
     def __repr__(self) -> str:
         return f"ImageSource({self.kind} {self.path})"
 
+    @property
+    def _recorded(self) -> bool:
+        """Whether the frames come decoded from one recording (a video or a bag)."""
+        return self.kind in ("video", "bag")
+
+    @property
+    def _what(self) -> str:
+        return f"video {self.path}" if self.kind == "video" else f"bag {self.path} {self.topic}"
+
     def _items(self) -> Iterator[SourceImage]:
         """Every image, in order; a video's frames decoded, a folder's files not read."""
         if self.kind == "folder":
@@ -215,6 +239,12 @@ class ImageSource:
                 yield SourceImage(f.name, str(f), i, file=f)
             return
         stem = self.path.stem
+        if self.kind == "bag":
+            for i, _, frame in bag_frames(self.path, self.topic or ""):
+                yield SourceImage(
+                    f"{stem}_{i:06d}.png", f"{self.path}#{self.topic}={i}", i, image=frame
+                )
+            return
         for i, frame in enumerate(read_video(self.path)):
             yield SourceImage(f"{stem}_{i:06d}.png", f"{self.path}#frame={i}", i, image=frame)
 
@@ -254,11 +284,11 @@ class ImageSource:
             check_int(every, "every", 1)
         if keyframe_overlap is not None:
             check_number(keyframe_overlap, "keyframe_overlap", 0.0, 1.0, above=True)
-        if self.kind == "video" and every is None and keyframe_overlap is None:
+        if self._recorded and every is None and keyframe_overlap is None:
             keyframe_overlap = DEFAULT_KEYFRAME_OVERLAP
         if keyframe_overlap is None:
             items = self._items()
-            if self.kind == "video":
+            if self._recorded:
                 items = self._checked(items, undistorter)
             return [im for k, im in enumerate(items) if k % (every or 1) == 0]
         frames = self._undistorted(undistorter, failures)
@@ -267,7 +297,7 @@ class ImageSource:
     def _checked(self, items: Iterable[SourceImage], undistorter: Undistorter):
         for im in items:
             if im.image is not None:
-                undistorter.check_size(im.image, f"video {self.path}")
+                undistorter.check_size(im.image, self._what)
             yield im
 
     def _undistorted(
@@ -285,7 +315,7 @@ class ImageSource:
                     if failures is not None:
                         failures.append((im.path, reason))
                     continue
-            what = f"video {self.path}" if self.kind == "video" else im.path
+            what = self._what if self._recorded else im.path
             yield im, undistorter.image(im.image, what)
 
     def frames(self, undistorter: Undistorter) -> Iterator[tuple[SourceImage, np.ndarray]]:
@@ -308,7 +338,7 @@ class ImageSource:
                     im.image = im.decode(data, camera)
                 except ValueError as exc:
                     raise ValueError(f"{im.path}: {exc}") from None
-            what = f"video {self.path}" if self.kind == "video" else im.path
+            what = self._what if self._recorded else im.path
             yield im, undistorter.image(im.image, what)
 
 

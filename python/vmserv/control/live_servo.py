@@ -1,0 +1,300 @@
+"""The controller driven by frames that arrive from outside: a camera driver, a ROS topic.
+
+:class:`LiveServo` answers every frame with exactly one command and a status, whatever the
+frame holds. The first good frame is located in the memory and the image path planned from it
+to the desired image, as ``vmserv servo`` does; the controller then steps on every frame. It is
+the transport-independent half of the ROS node (:mod:`vmserv.ros.servo_node`): a transport
+turns its messages into a grey image and a :class:`~vmserv.geometry.calibration.Calibration`,
+and the answer back into its own message.
+
+Safety rules, each a zero command with a status saying why:
+
+- a frame whose calibration differs from the memory's (size, intrinsics, distortion), a frame of
+  another size than its calibration, a frame that cannot be read: ``ERROR`` and its reason; the
+  next good frame is answered as usual;
+- no frame for a while (the transport's watchdog calls :meth:`LiveServo.timeout`):
+  ``IMAGE_TIMEOUT``;
+- ``CONVERGED``, ``STALLED``, a status that holds the robot for more than
+  ``max_holding_frames`` frames, a non-finite twist or a shutdown: the servo stops, and every
+  later frame gets a zero command and that final status.
+
+Commands: for a free camera or an arm, the camera twist (6,) (v, omega) in the camera frame; for
+a mobile base, its (v, omega) (2,), the laws solved on the base's velocities (the controller's
+robot Jacobian, ``J = cVe eJe`` of the camera mount ``eMc``).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vmserv import _core
+from vmserv.control.controller import controller_params, make_controller
+from vmserv.control.servo import HOLDING, TERMINAL
+from vmserv.geometry.calibration import Calibration
+from vmserv.geometry.camera import Camera
+from vmserv.geometry.camera_info import same_intrinsics
+from vmserv.geometry.poses import velocity_twist_matrix
+from vmserv.memory.planning import plan_path
+from vmserv.memory.visual_memory import VisualMemory
+from vmserv.robots.robot import check_pose
+from vmserv.schema import check_int, check_number
+
+__all__ = ["ROBOT_KINDS", "STATUSES", "Answer", "LiveServo"]
+
+_log = logging.getLogger(__name__)
+
+#: the robots a live servo commands: what its command is
+ROBOT_KINDS = {
+    "camera": "camera twist (6,)",
+    "arm": "camera twist (6,)",
+    "mobile": "base (v, omega) (2,)",
+}
+#: the statuses of a live servo beyond the controller's (ControllerStatus names)
+STATUSES = ("WAITING", "ERROR", "IMAGE_TIMEOUT", "SHUTDOWN")
+
+
+@dataclass(frozen=True)
+class Answer:
+    """A live servo's answer to one frame (or to a timeout, a shutdown).
+
+    Attributes
+    ----------
+    command : ndarray
+        (6,) camera twist or (2,) base (v, omega); finite; zeros when stopped or waiting.
+    status : str
+        A ``ControllerStatus`` name or one of :data:`STATUSES`.
+    step : int
+        The controller's steps so far.
+    tracked : int
+        Points tracked in the last step.
+    i_star : int
+        The path image attracted (-1 before the first step).
+    error_estimate : float or None
+        The controller's norm of its error (its own estimate, not a ground truth).
+    reason : str or None
+        Why the command is zero (an error, a stop), else None.
+    stopped : bool
+        Whether the servo has stopped for good (every later answer is this one).
+    """
+
+    command: np.ndarray
+    status: str
+    step: int = 0
+    tracked: int = 0
+    i_star: int = -1
+    error_estimate: float | None = None
+    reason: str | None = None
+    stopped: bool = False
+
+    def record(self) -> dict[str, Any]:
+        """The status as a JSON object's fields (``reason`` only when there is one)."""
+        out: dict[str, Any] = {
+            "status": self.status,
+            "step": self.step,
+            "tracked": self.tracked,
+            "i_star": self.i_star,
+            "error_estimate": self.error_estimate,
+            "stopped": self.stopped,
+        }
+        if self.reason is not None:
+            out["reason"] = self.reason
+        return out
+
+
+class LiveServo:
+    """The controller on frames from outside (see the module).
+
+    Parameters
+    ----------
+    memory : str or Path
+        The memory folder.
+    desired_image : ndarray
+        (H, W) uint8, taken by the memory's camera (undistorted as the memory's images are).
+    robot : str
+        One of :data:`ROBOT_KINDS`.
+    mount : (4, 4) array_like, optional
+        For ``robot="mobile"`` (required): ``eMc``, the camera in the base frame (x forward,
+        z up, at the axle's centre on the floor).
+    qdot_max : (2,) array_like
+        For ``robot="mobile"``: the bounds of |v| (m/s) and |omega| (rad/s).
+    mode, method : str
+        As ``vmserv.control.controller.make_controller``.
+    max_holding_frames : int
+        Frames the controller may hold the robot (lost features, no geometry) before it stops.
+    intrinsics_tolerance : float
+        The relative agreement asked of a frame's calibration with the memory's.
+    **params
+        Controller parameters (``vmserv._core.ControllerParams`` fields), checked here.
+
+    Raises
+    ------
+    ValueError
+        For bad parameters, a desired image of another size than the memory's camera, a mobile
+        robot without a mount.
+    """
+
+    def __init__(
+        self,
+        memory: str | Path,
+        desired_image: np.ndarray,
+        *,
+        robot: str = "camera",
+        mount: Any = None,
+        qdot_max: Any = (0.5, 1.0),
+        mode: str = "default",
+        method: str = "proposed",
+        max_holding_frames: int = 100,
+        intrinsics_tolerance: float = 0.01,
+        **params: Any,
+    ) -> None:
+        if robot not in ROBOT_KINDS:
+            raise ValueError(f"robot: expected one of {', '.join(ROBOT_KINDS)}, got {robot!r}")
+        check_int(max_holding_frames, "max_holding_frames", 1)
+        check_number(intrinsics_tolerance, "intrinsics_tolerance", 0.0, above=True)
+        controller_params(mode, method, **params)  # checked now, not at the first frame
+        self.robot = robot
+        self._mode, self._method, self._params = mode, method, dict(params)
+        self._jacobian = None
+        if robot == "mobile":
+            if mount is None:
+                raise ValueError(
+                    "robot mobile: the camera mount eMc is required (the camera's pose in the "
+                    "base frame)"
+                )
+            eMc = check_pose(mount, "mount")
+            qmax = np.asarray(qdot_max, dtype=float)
+            if qmax.shape != (2,) or not np.all(np.isfinite(qmax)) or np.any(qmax <= 0):
+                raise ValueError(f"qdot_max: expected two positive numbers, got {qdot_max!r}")
+            cVe = velocity_twist_matrix(np.linalg.inv(eMc))
+            self._jacobian = (cVe, np.array(_core.UnicycleBase.eJe()), qmax)
+        self._max_holding = max_holding_frames
+        self._tolerance = intrinsics_tolerance
+        self._memory = VisualMemory.open(memory)
+        try:
+            self.calibration = Calibration.of_memory(
+                self._memory.camera, self._memory.store.get_meta("calibration"), str(memory)
+            )
+            self._target = Camera.from_dict(self._memory.camera)
+            undistort = self.calibration.undistorter(self._target, f"the memory {memory}")
+            self._desired = undistort.image(np.ascontiguousarray(desired_image), "desired image")
+        except Exception:
+            self._memory.close()
+            raise
+        self._undistort = undistort
+        self._controller: Any = None
+        self.path: Any = None
+        self._last: Answer = Answer(self.zero(), "WAITING")
+        self._stopped: Answer | None = None
+        self._holding = 0
+
+    # ------------------------------------------------------------------ state
+    def zero(self) -> np.ndarray:
+        """The zero command of this robot."""
+        return np.zeros(2 if self.robot == "mobile" else 6)
+
+    @property
+    def stopped(self) -> Answer | None:
+        """The final answer once the servo has stopped, else None."""
+        return self._stopped
+
+    @property
+    def last(self) -> Answer:
+        return self._last
+
+    def close(self) -> None:
+        """Close the memory."""
+        self._memory.close()
+
+    # ------------------------------------------------------------------ answers
+    def _hold(self, status: str, reason: str, stopped: bool = False) -> Answer:
+        """A zero command with the last step's figures."""
+        a = self._last
+        z = self.zero()
+        return Answer(z, status, a.step, a.tracked, a.i_star, a.error_estimate, reason, stopped)
+
+    def _stop(self, status: str, reason: str) -> Answer:
+        self._stopped = self._hold(status, reason, stopped=True)
+        _log.info("live servo stopped: %s (%s)", status, reason)
+        return self._stopped
+
+    def timeout(self, seconds: float) -> Answer:
+        """The answer when no frame has come for ``seconds``: a zero command."""
+        if self._stopped is not None:
+            return self._stopped
+        return self._hold("IMAGE_TIMEOUT", f"no image for {seconds:.3g} s")
+
+    def shutdown(self, reason: str = "shut down") -> Answer:
+        """Stop for good (a signal, the transport closing): the final zero command."""
+        if self._stopped is None:
+            self._stop("SHUTDOWN", reason)
+        return self._stopped
+
+    def waiting(self, reason: str) -> Answer:
+        """The answer to a frame that cannot be used yet (its calibration has not come)."""
+        if self._stopped is not None:
+            return self._stopped
+        return self._hold("WAITING", reason)
+
+    def error(self, reason: str) -> Answer:
+        """The answer to a frame that could not be read (the transport's own checks)."""
+        if self._stopped is not None:
+            return self._stopped
+        return self._hold("ERROR", reason)
+
+    def frame(self, image: np.ndarray, calibration: Calibration, what: str = "image") -> Answer:
+        """Answer one frame: (H, W) uint8 grey, taken by a camera of ``calibration``."""
+        if self._stopped is not None:
+            return self._stopped
+        mismatch = same_intrinsics(calibration, self.calibration, self._tolerance)
+        if mismatch is not None:
+            return self._hold(
+                "ERROR", f"camera_info does not match the memory's camera: {mismatch}"
+            )
+        try:
+            grey = self._undistort.image(image, what)
+        except ValueError as exc:
+            return self._hold("ERROR", str(exc))
+        if self._controller is None:
+            try:
+                self._start(grey)
+            except ValueError as exc:  # not located, no route
+                return self._hold("ERROR", f"cannot plan from this image: {exc}")
+        res = self._controller.step(grey)
+        return self._answer(res)
+
+    def _start(self, grey: np.ndarray) -> None:
+        self.path = plan_path(self._memory, grey, self._desired)
+        ctl = make_controller(self.path, self._mode, self._method, **self._params)
+        if self._jacobian is not None:
+            ctl.set_robot_jacobian(*self._jacobian)
+        self._controller = ctl
+        _log.info("live servo: image path of %d images planned", len(self.path.names))
+
+    def _answer(self, res: dict) -> Answer:
+        status = res["status"]
+        command = np.asarray(
+            res["robot_velocity" if self._jacobian is not None else "twist"], dtype=float
+        )
+        if command.shape != self.zero().shape or not np.all(np.isfinite(command)):
+            return self._stop("ERROR", f"the controller gave a bad command {command.tolist()}")
+        self._last = Answer(
+            command,
+            status.name,
+            int(res["step"]),
+            int(res["num_tracked"]),
+            int(res["i_star"]),
+            float(res["error_norm"]) if np.isfinite(res["error_norm"]) else None,
+        )
+        if status in TERMINAL:
+            return self._stop(status.name, res["message"] or status.name.lower())
+        self._holding = self._holding + 1 if status in HOLDING else 0
+        if self._holding > self._max_holding:
+            return self._stop(status.name, f"held for {self._holding} frames: {res['message']}")
+        if status in HOLDING:
+            return self._hold(status.name, res["message"] or status.name.lower())
+        return self._last
