@@ -62,6 +62,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         desired,
         calibration=calibration,
         calibration_name=args.camera or "",
+        topic=args.topic,
         mode=args.mode,
         method=args.method,
         seed=args.seed,
@@ -78,6 +79,8 @@ def _cmd_servo(args: argparse.Namespace) -> int:
         return _cmd_replay(args)
     if args.camera:
         raise ValueError("--camera is for --replay (a simulated camera is the scene's)")
+    if args.topic:
+        raise ValueError("--topic is for --replay BAG")
     for given, what in ((args.scene, "scene"), (args.start, "--start")):
         if given is None:
             raise ValueError(f"the following arguments are required: {what}")
@@ -124,7 +127,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "--desired-image), plan the image path in the memory, and run the controller in the "
             "loop with the simulated robot. Writes RUN_DIR/{image_path.npz, log.json, poses.npy, "
             "summary.json}. Errors against the goal come from the simulator (ground truth). "
-            "Exit status 0 when CONVERGED, 1 otherwise. With --replay FOLDER_OR_VIDEO (no SCENE, "
+            "Exit status 0 when CONVERGED, 1 otherwise. With --replay RECORDING (no SCENE, "
             "no --start): the controller runs open-loop on the recorded frames, from the first "
             "frame to --desired-image, and log.json holds its twist, status and tracked points "
             "per frame (exit status 0 when frames were replayed)."
@@ -135,13 +138,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--start", help='start pose wMc "tx ty tz tux tuy tuz" (required with SCENE)')
     p.add_argument(
         "--replay",
-        metavar="FOLDER_OR_VIDEO",
-        help="replay a recording open-loop instead of simulating (docs/cameras.md)",
+        metavar="RECORDING",
+        help="replay a recording (an image folder, a video, a ROS bag with --topic) open-loop "
+        "instead of simulating (docs/cameras.md)",
     )
     p.add_argument(
         "--camera",
         help="with --replay: the recording camera's calibration file (default: the memory's)",
     )
+    p.add_argument("--topic", help="with --replay BAG: the bag's image topic")
     target = p.add_mutually_exclusive_group(required=True)
     target.add_argument(
         "--goal", help='goal pose wMc "tx ty tz tux tuy tuz" (the errors are measured to it)'

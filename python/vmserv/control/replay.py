@@ -146,6 +146,7 @@ def replay_recording(
     calibration: Calibration | None = None,
     calibration_name: str = "",
     desired_name: str = "--desired-image",
+    topic: str | None = None,
     mode: str = "default",
     method: str = "proposed",
     seed: int = 1,
@@ -159,7 +160,9 @@ def replay_recording(
     memory : str or Path
         The memory folder.
     recording : str or Path
-        A video file or an image folder (``vmserv.memory.image_sources.ImageSource``).
+        A video file, an image folder or a ROS bag (``vmserv.memory.image_sources.ImageSource``).
+    topic : str, optional
+        A bag's image topic.
     desired_image : ndarray
         (H, W) uint8, taken by the recording's camera (undistorted like the frames).
     calibration : Calibration, optional
@@ -176,7 +179,7 @@ def replay_recording(
         an undecodable frame or video; NotLocatedError when the first frame or the desired image
         is not found in the memory.
     """
-    src = ImageSource(recording)
+    src = ImageSource(recording, topic)
     with VisualMemory.open(memory) as mem:
         cal = calibration if calibration is not None else memory_calibration(mem)
         target = Camera.from_dict(mem.camera)

@@ -27,6 +27,7 @@ __all__ = [
     "bag_camera_info",
     "bag_frames",
     "bag_topics",
+    "check_image_topic",
     "default_camera_info_topic",
     "is_bag",
 ]
@@ -74,6 +75,12 @@ def bag_topics(path: str | Path) -> dict[str, str]:
     """topic -> message type of every connection of a bag."""
     with _open(path) as reader:
         return {c.topic: c.msgtype for c in reader.connections}
+
+
+def check_image_topic(path: str | Path, topic: str) -> None:
+    """``ValueError`` unless ``topic`` is an image topic of the bag (naming the ones it has)."""
+    with _open(path) as reader:
+        _connections(reader, path, topic, IMAGE_TYPES)
 
 
 def _connections(reader: Any, path: Any, topic: str, types: tuple[str, ...]) -> list[Any]:

@@ -22,7 +22,13 @@ import cv2
 import numpy as np
 
 from vmserv.geometry.calibration import Undistorter
-from vmserv.memory.bag_source import IMAGE_TYPES, bag_frames, bag_topics, is_bag
+from vmserv.memory.bag_source import (
+    IMAGE_TYPES,
+    bag_frames,
+    bag_topics,
+    check_image_topic,
+    is_bag,
+)
 from vmserv.memory.matching import homography_overlap
 from vmserv.schema import check_int, check_number
 
@@ -207,6 +213,7 @@ class ImageSource:
                     f"bag {self.path}: give its image topic (--topic; its image topics: "
                     f"{', '.join(sorted(topics)) or 'none'})"
                 )
+            check_image_topic(self.path, topic)
             self.kind = "bag"
             self.folder = self.path.parent
         elif topic is not None:
