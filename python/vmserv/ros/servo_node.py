@@ -15,8 +15,8 @@ Publishes:
   when no image has come for ``image_timeout_s`` (then again every ``image_timeout_s``), and on
   SIGINT or SIGTERM before the node exits with status 0;
 - ``~/status`` (``std_msgs/String``): a JSON object after every answer (fields of
-  :meth:`vmserv.control.live_servo.Answer.record`, and ``latency_ms``, the time from the image's
-  arrival to its command's publication).
+  :meth:`vmserv.control.live_servo.Answer.record`, ``stamp_ns``, the stamp of the twist it goes
+  with, and for an image ``latency_ms``, the time from its arrival to its twist's publication).
 
 The frames are answered by :class:`vmserv.control.live_servo.LiveServo`, which holds every rule
 of what is commanded when; this module only turns messages into its inputs and its answers into
@@ -37,6 +37,7 @@ import rclpy
 from geometry_msgs.msg import TwistStamped
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -63,7 +64,11 @@ NODE_PARAMETERS: dict[str, tuple[Any, str]] = {
     "max_base_turn_rate": (1.0, "mobile: the largest |omega| (rad/s)"),
     "max_holding_frames": (100, "frames the controller may hold the robot before it stops"),
     "intrinsics_tolerance": (0.01, "relative agreement of camera_info with the memory's camera"),
-    "image_reliability": ("best_effort", "QoS of the image subscriptions: best_effort, reliable"),
+    "image_reliability": (
+        "reliable",
+        "QoS of the image subscriptions: reliable (image_transport's default) or best_effort "
+        "(for a driver that publishes best-effort: sensor-data QoS)",
+    ),
 }
 #: camera_info messages kept to pair with images by stamp
 CAMERA_INFO_KEPT = 30
@@ -128,8 +133,14 @@ class ServoNode:
         sensor_qos = QoSProfile(depth=1, reliability=reliability)
         self._infos: dict[tuple[int, int], Any] = {}
         self._latest_info: Any = None
-        node.create_subscription(CameraInfo, "camera/camera_info", self._on_info, sensor_qos)
-        node.create_subscription(Image, "camera/image_raw", self._on_image, sensor_qos)
+        self._qos_problem: str | None = None
+        events = SubscriptionEventCallbacks(incompatible_qos=self._on_incompatible_qos)
+        node.create_subscription(
+            CameraInfo, "camera/camera_info", self._on_info, sensor_qos, event_callbacks=events
+        )
+        node.create_subscription(
+            Image, "camera/image_raw", self._on_image, sensor_qos, event_callbacks=events
+        )
         self.cmd_pub = node.create_publisher(TwistStamped, "cmd_vel", 10)
         self.status_pub = node.create_publisher(String, "~/status", 10)
         self._last_image = time.monotonic()
@@ -190,12 +201,22 @@ class ServoNode:
             time.monotonic()
         )  # busy on it, not starved: the watchdog counts from here
 
+    def _on_incompatible_qos(self, _info: Any) -> None:
+        self._qos_problem = (
+            "a camera publisher's QoS is incompatible with this node's (a best-effort camera: "
+            "set -p image_reliability:=best_effort)"
+        )
+        _log.warning("%s: %s", NODE_NAME, self._qos_problem)
+
     def _watchdog(self) -> None:
         now = time.monotonic()
         idle = now - self._last_image
         if idle >= self.timeout_s and now - self._last_timeout >= self.timeout_s:
             self._last_timeout = now
-            self._publish(self.servo.timeout(idle), self.node.get_clock().now().to_msg(), "")
+            answer = self.servo.timeout(idle)
+            if self._qos_problem is not None and not answer.stopped:
+                answer = self.servo.error(f"no image for {idle:.3g} s: {self._qos_problem}")
+            self._publish(answer, self.node.get_clock().now().to_msg(), "")
 
     def _publish(self, answer: Answer, stamp: Any, frame_id: str, t0: float | None = None) -> None:
         cmd = TwistStamped()
@@ -210,6 +231,7 @@ class ServoNode:
             lin.x, lin.y, lin.z, ang.x, ang.y, ang.z = (float(v) for v in c)
         self.cmd_pub.publish(cmd)
         record = answer.record()
+        record["stamp_ns"] = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
         if t0 is not None:
             record["latency_ms"] = 1e3 * (time.perf_counter() - t0)
             self.answers += 1

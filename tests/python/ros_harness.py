@@ -1,0 +1,71 @@
+"""The ROS 2 tests' harness: every process that opens a ROS context runs in a private network
+namespace with only loopback (``vmserv.ros.isolation``), with a ROS_DOMAIN_ID of its test's own.
+
+A test asks :func:`run_scenario` for a scenario of ``ros_scenarios.py``: that script is started
+inside a new namespace, starts the nodes as processes (they inherit the namespace), talks to
+them through a probe node of its own, and prints what it saw as one JSON line; the test asserts
+on it. There is no other way for a test to open a ROS context: ``ros_scenarios.py`` refuses to
+run outside a private namespace. Without the ``ros`` extra or without the rights to make a
+namespace, the tests skip, saying why.
+"""
+
+from __future__ import annotations
+
+import functools
+import itertools
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+HERE = Path(__file__).resolve().parent
+#: a domain id a scenario: distinct within a run, and between two runs at once on one machine
+_DOMAINS = itertools.count(1 + (os.getpid() % 20) * 10)
+
+
+@functools.cache
+def _missing() -> str | None:
+    try:
+        import rclpy  # noqa: F401  (imported, not initialised: no context is opened here)
+    except ImportError as exc:
+        return f"the ros extra is not installed ({exc})"
+    from vmserv.ros.isolation import isolation_problem
+
+    problem = isolation_problem()
+    return f"no private network namespace can be made here: {problem}" if problem else None
+
+
+def require_ros() -> None:
+    """Skip the test, saying why, when ROS 2 or a private namespace is not to be had."""
+    missing = _missing()
+    if missing is not None:
+        pytest.skip(missing)
+
+
+def run_scenario(name: str, timeout: float = 240.0, **args) -> dict:
+    """Run scenario ``name`` of ros_scenarios.py with ``args`` in a private namespace; its
+    JSON result."""
+    require_ros()
+    from vmserv.ros.isolation import isolated_command
+
+    domain = next(_DOMAINS) % 230
+    script = [sys.executable, str(HERE / "ros_scenarios.py"), name, json.dumps(args)]
+    env = dict(os.environ, OMP_WAIT_POLICY="PASSIVE")
+    try:
+        res = subprocess.run(
+            isolated_command(script, domain),
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            cwd=HERE,
+            env=env,
+        )
+    except subprocess.TimeoutExpired as exc:
+        pytest.fail(f"scenario {name} did not end within {timeout} s:\n{exc.stderr or ''}")
+    assert res.returncode == 0, f"scenario {name} failed ({res.returncode}):\n{res.stderr[-4000:]}"
+    lines = res.stdout.strip().splitlines()
+    assert lines, f"scenario {name} printed nothing:\n{res.stderr[-4000:]}"
+    return json.loads(lines[-1])
