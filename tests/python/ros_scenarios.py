@@ -75,8 +75,9 @@ class Probe(Node):
         their matching)."""
         found = self.spin_for(
             seconds,
-            until=lambda: self.count_publishers("cmd_vel")
-            and self.count_publishers("/vmserv_servo/status"),
+            until=lambda: (
+                self.count_publishers("cmd_vel") and self.count_publishers("/vmserv_servo/status")
+            ),
         )
         if not found:
             raise RuntimeError("the servo node's publishers were not discovered")
@@ -190,7 +191,9 @@ def servo_alone(a: dict) -> dict:
     for k, kind in enumerate(a["frames"]):
         stamp = cam.send(k, grey, kind)
         n = len(probe.cmds)
-        probe.spin_for(60.0, until=lambda: any(c["stamp"] == stamp for c in probe.cmds[n:]))
+        probe.spin_for(
+            60.0, until=lambda s=stamp, n=n: any(c["stamp"] == s for c in probe.cmds[n:])
+        )
         probe.spin_for(0.1)  # its status follows the twist
         answers.append({"kind": kind, "stamp": stamp})
     t_last = probe.cmds[-1]["t"] if probe.cmds else 0.0
