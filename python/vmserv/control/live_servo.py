@@ -26,6 +26,7 @@ robot Jacobian, ``J = cVe eJe`` of the camera mount ``eMc``).
 from __future__ import annotations
 
 import logging
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -80,6 +81,8 @@ class Answer:
         Why the command is zero (an error, a stop), else None.
     stopped : bool
         Whether the servo has stopped for good (every later answer is this one).
+    step_ms : float or None
+        The controller step's time on this frame (ms), when it stepped.
     """
 
     command: np.ndarray
@@ -90,6 +93,7 @@ class Answer:
     error_estimate: float | None = None
     reason: str | None = None
     stopped: bool = False
+    step_ms: float | None = None
 
     def record(self) -> dict[str, Any]:
         """The status as a JSON object's fields (``reason`` only when there is one)."""
@@ -103,6 +107,8 @@ class Answer:
         }
         if self.reason is not None:
             out["reason"] = self.reason
+        if self.step_ms is not None:
+            out["step_ms"] = self.step_ms
         return out
 
 
@@ -264,8 +270,9 @@ class LiveServo:
                 self._start(grey)
             except ValueError as exc:  # not located, no route
                 return self._hold("ERROR", f"cannot plan from this image: {exc}")
+        t0 = time.perf_counter()
         res = self._controller.step(grey)
-        return self._answer(res)
+        return self._answer(res, 1e3 * (time.perf_counter() - t0))
 
     def _start(self, grey: np.ndarray) -> None:
         self.path = plan_path(self._memory, grey, self._desired)
@@ -275,7 +282,7 @@ class LiveServo:
         self._controller = ctl
         _log.info("live servo: image path of %d images planned", len(self.path.names))
 
-    def _answer(self, res: dict) -> Answer:
+    def _answer(self, res: dict, step_ms: float) -> Answer:
         status = res["status"]
         command = np.asarray(
             res["robot_velocity" if self._jacobian is not None else "twist"], dtype=float
@@ -289,6 +296,7 @@ class LiveServo:
             int(res["num_tracked"]),
             int(res["i_star"]),
             float(res["error_norm"]) if np.isfinite(res["error_norm"]) else None,
+            step_ms=step_ms,
         )
         if status in TERMINAL:
             return self._stop(status.name, res["message"] or status.name.lower())
