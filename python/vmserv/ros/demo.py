@@ -141,7 +141,7 @@ def _summary(
         "status": run.status,
         "reason": final.get("reason") if final else None,
         "images": int(len(poses)),
-        "controller_steps": final["step"] if final else None,
+        "controller_steps": final["step"] + 1 if final else None,
         "path_length_m": length,
         "final_translation_error_m": t_err,
         "final_rotation_error_deg": r_err,
