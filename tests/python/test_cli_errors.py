@@ -198,6 +198,22 @@ CASES: list[tuple[str, ...]] = [
     ("reproduce --methods bogus --out {tmp}/r", "argument --methods: invalid choice: 'bogus'"),
     ("reproduce --seeds one --out {tmp}/r", "argument --seeds: expected an integer"),
     ("reproduce --rewrite --out {tmp}", "no results.json in {tmp}"),
+    # ros (every error before a ROS context is opened)
+    ("ros servo --memory {mem}", "the following arguments are required: --desired-image"),
+    ("ros servo --memory {mem} --desired-image {none}.png", "{none}.png"),
+    ("ros servo --memory {none} --desired-image {img}", "memory store not found"),
+    ("ros servo --memory {mem} --desired-image {img} --robot tank", "argument --robot: invalid"),
+    ("ros sim default --start '1 2'", "--start: expected 6 numbers"),
+    ("ros sim default --start '0 0 1 3.14 0 0' --rate 0", "argument --rate: "),
+    ("ros sim {none}.yaml --start '0 0 1 3.14 0 0'", "{none}.yaml"),
+    ("ros demo --max-steps 0", "argument --max-steps: expected an integer >= 1, got 0"),
+    ("scene top default --out {tmp}/t.png --ros-args -p x:=1", "--ros-args is for the vmserv ros"),
+    ("memory build {base} --topic /cam/image_raw --out {tmp}/m", "a topic is for a ROS bag"),
+    (
+        "servo --memory {mem} --replay {base} --topic /cam/image_raw --desired-image {img} "
+        "--out {tmp}/s",
+        "a topic is for a ROS bag",
+    ),
 ]
 
 
@@ -239,7 +255,7 @@ def test_every_command_is_in_the_matrix():
     commands = set(sub.choices)
     covered = {c[0].split()[0] for c in CASES}
     assert commands <= covered, commands - covered
-    for group in ("scene", "memory"):
+    for group in ("scene", "memory", "ros"):
         inner = next(a for a in sub.choices[group]._actions if a.dest.endswith("_command"))
         covered_sub = {c[0].split()[1] for c in CASES if c[0].startswith(group + " ")}
         assert set(inner.choices) <= covered_sub, set(inner.choices) - covered_sub

@@ -17,10 +17,12 @@ __all__ = ["register"]
 
 def _cmd_servo(args: argparse.Namespace) -> int:
     from vmserv.control.live_servo import LiveServo
+    from vmserv.memory.visual_memory import VisualMemory
     from vmserv.ros.servo_node import run_servo_node
     from vmserv.sim.scene import load_grey_image
 
     desired = load_grey_image(Path(args.desired_image), "--desired-image")
+    VisualMemory.open(args.memory).close()  # a missing or damaged memory: said before ROS starts
     make = partial(
         LiveServo, args.memory, desired, robot=args.robot, mode=args.mode, method=args.method
     )
