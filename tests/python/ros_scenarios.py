@@ -209,7 +209,22 @@ def servo_alone(a: dict) -> dict:
             "returncode": code}  # fmt: skip
 
 
-SCENARIOS = {"closed_loop": closed_loop, "servo_alone": servo_alone}
+def bad_parameters(a: dict) -> dict:
+    """The servo node started with each set of bad parameters: its exit status and last line."""
+    out = []
+    for params in a["cases"]:
+        argv = servo_command(a, *sum((["-p", p] for p in params), []))
+        res = subprocess.run(argv, capture_output=True, text=True, timeout=60)
+        lines = res.stderr.strip().splitlines()
+        out.append({"params": params, "code": res.returncode, "last": lines[-1] if lines else ""})
+    return {"cases": out}
+
+
+SCENARIOS = {
+    "closed_loop": closed_loop,
+    "servo_alone": servo_alone,
+    "bad_parameters": bad_parameters,
+}
 
 if __name__ == "__main__":
     try:

@@ -302,3 +302,23 @@ def test_live_servo_converges_as_the_loop_does_then_holds_still(live):
         assert again is a  # every later frame: the final status and a zero twist
     finally:
         servo.close()
+
+
+def test_live_servo_commands_a_mobile_base_with_its_two_velocities(live):
+    from planar_views import CAMERA, default_scene
+
+    from vmserv.robots.mobile_base import mount_from_start
+
+    mem, start, goal = live
+    plane = default_scene()
+    cal = Calibration.pinhole_camera(Camera.from_dict(CAMERA))
+    _, eMc = mount_from_start(start)
+    servo = LiveServo(mem, plane.render(goal, noise=0.0), robot="mobile", mount=eMc)
+    try:
+        assert servo.zero().shape == (2,)
+        a = servo.frame(plane.render(start, noise=0.0), cal)
+        assert a.status in ("RUNNING", "FINAL_APPROACH") and a.command.shape == (2,)
+        assert np.isfinite(a.command).all()
+        assert abs(a.command[0]) <= 0.5 and abs(a.command[1]) <= 1.0  # qdot_max's defaults
+    finally:
+        servo.close()

@@ -122,3 +122,16 @@ def test_the_servo_node_answers_every_image_and_stops_safely(task):
     assert res["returncode"] == 0
     assert res["after_signal"] and not np.array(res["after_signal"][-1]["twist"]).any()
     assert res["statuses"][-1]["status"] == "SHUTDOWN" and res["statuses"][-1]["stopped"]
+
+
+def test_bad_ros_parameters_stop_the_node_at_start_naming_them(task):
+    cases = {
+        ("eps:=-1.0",): "eps",
+        ("eps:=fast",): "ROS parameter eps: Trying to set parameter 'eps' to 'fast'",
+        ("bogus:=1",): "ROS parameter 'bogus': not a parameter of vmserv_servo",
+        ("image_timeout_s:=0.0",): "ROS parameter image_timeout_s: must be > 0",
+    }
+    res = run_scenario("bad_parameters", **task, cases=[list(c) for c in cases])
+    for case, expected in zip(res["cases"], cases.values()):
+        assert case["code"] == 2, case
+        assert "vmserv ros servo: error: " in case["last"] and expected in case["last"], case
