@@ -183,7 +183,9 @@ def servo_alone(a: dict) -> dict:
     rclpy.init()
     probe = Probe()
     cam = Camera(probe, Scene.load(a["scene"]))
-    servo = start(servo_command(a, "-p", f"image_timeout_s:={a['image_timeout_s']}"))
+    # final_gain:=1, an integer for a float parameter, is read as 1.0
+    params = ["-p", f"image_timeout_s:={a['image_timeout_s']}", "-p", "final_gain:=1"]
+    servo = start(servo_command(a, *params))
     probe.spin_for(60.0, until=lambda: cam.image_pub.get_subscription_count() > 0)
     probe.wait_for_servo()
     grey = cam.scene.render(parse_pose(a["start"]))

@@ -127,7 +127,7 @@ def test_the_servo_node_answers_every_image_and_stops_safely(task):
 def test_bad_ros_parameters_stop_the_node_at_start_naming_them(task):
     cases = {
         ("eps:=-1.0",): "eps",
-        ("eps:=fast",): "ROS parameter eps: Trying to set parameter 'eps' to 'fast'",
+        ("eps:=fast",): "ROS parameter eps: expected a number, got 'fast'",
         ("bogus:=1",): "ROS parameter 'bogus': not a parameter of vmserv_servo",
         ("image_timeout_s:=0.0",): "ROS parameter image_timeout_s: must be > 0",
     }

@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 import rclpy
 from geometry_msgs.msg import TwistStamped
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
@@ -150,14 +151,23 @@ class ServoNode:
 
     # ------------------------------------------------------------------ parameters
     def _declare(self, name: str, default: Any) -> Any:
+        """The parameter's value, of the default's type (an integer given for a float is read
+        as a float: ``-p eps:=1`` works)."""
         try:
-            return self.node.declare_parameter(name, default).value
+            value = self.node.declare_parameter(
+                name, default, ParameterDescriptor(dynamic_typing=True)
+            ).value
         except ParameterException as exc:
             raise ValueError(f"ROS parameter {name}: {exc}") from None
-        except Exception as exc:  # rclpy's type errors are not all ParameterException
+        kind = type(default)
+        if kind is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if type(value) is not kind:
+            what = {float: "a number", int: "an integer", bool: "true or false", str: "a string"}
             raise ValueError(
-                f"ROS parameter {name}: expected a {type(default).__name__} ({exc})"
-            ) from None
+                f"ROS parameter {name}: expected {what.get(kind, kind.__name__)}, got {value!r}"
+            )
+        return value
 
     def _given(self) -> list[str]:
         overrides = getattr(self.node, "_parameter_overrides", {}) or {}
