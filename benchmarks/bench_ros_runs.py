@@ -110,7 +110,8 @@ def row(name: str, r: dict, goal) -> str:
     P = r["poses"]
     length = float(np.sum(np.linalg.norm(np.diff(P[:, :3, 3], axis=0), axis=1)))
     t, a = pose_distance(P[-1], goal)
-    return f"{name:42s} {r['status']:10s} {r['steps']:5d} {length:7.3f} m {1e3 * t:6.2f} mm {a:5.2f} deg"
+    error = f"{1e3 * t:6.2f} mm {a:5.2f} deg"
+    return f"{name:42s} {r['status']:10s} {r['steps']:5d} {length:7.3f} m {error}"
 
 
 def main() -> None:
