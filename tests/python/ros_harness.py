@@ -15,6 +15,7 @@ import functools
 import itertools
 import json
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -54,18 +55,28 @@ def run_scenario(name: str, timeout: float = 240.0, **args) -> dict:
     domain = next(_DOMAINS) % 230
     script = [sys.executable, str(HERE / "ros_scenarios.py"), name, json.dumps(args)]
     env = dict(os.environ, OMP_WAIT_POLICY="PASSIVE")
+    # a session of its own: the scenario and every node it started end with it, whatever happens
+    proc = subprocess.Popen(
+        isolated_command(script, domain),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=HERE,
+        env=env,
+        start_new_session=True,
+    )
     try:
-        res = subprocess.run(
-            isolated_command(script, domain),
-            capture_output=True,
-            text=True,
-            timeout=timeout,
-            cwd=HERE,
-            env=env,
-        )
-    except subprocess.TimeoutExpired as exc:
-        pytest.fail(f"scenario {name} did not end within {timeout} s:\n{exc.stderr or ''}")
-    assert res.returncode == 0, f"scenario {name} failed ({res.returncode}):\n{res.stderr[-4000:]}"
-    lines = res.stdout.strip().splitlines()
-    assert lines, f"scenario {name} printed nothing:\n{res.stderr[-4000:]}"
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        _, err = proc.communicate()
+        pytest.fail(f"scenario {name} did not end within {timeout} s:\n{err[-4000:]}")
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # any node left behind
+        except ProcessLookupError:
+            pass
+    assert proc.returncode == 0, f"scenario {name} failed ({proc.returncode}):\n{err[-4000:]}"
+    lines = out.strip().splitlines()
+    assert lines, f"scenario {name} printed nothing:\n{err[-4000:]}"
     return json.loads(lines[-1])
