@@ -96,7 +96,15 @@ void bindControllerParams(py::module_ &m) {
     doc << ". Default " << pythonLiteral(defaults.*member) << ".";
     if (info.rule.kind != ParamRule::Kind::None && info.rule.kind != ParamRule::Kind::Enumerator)
       doc << " Must " << info.rule.describe() << ".";
-    p.def_readwrite(info.pyName, member, doc.str().c_str());
+    if constexpr (std::is_same_v<T, bool>) // pybind11 would take None, 2.5 or nan as a bool
+      p.def_property(
+          info.pyName, [member](const ControllerParams &c) { return c.*member; },
+          [member, name = std::string(info.pyName)](ControllerParams &c, const py::object &v) {
+            c.*member = toBool(v, name);
+          },
+          doc.str().c_str());
+    else
+      p.def_readwrite(info.pyName, member, doc.str().c_str());
   });
   p.def("validate", &ControllerParams::validate,
         "Check every parameter against its rule and the rules between them (max_tracked >= min_tracked). "

@@ -30,7 +30,8 @@ void bindFeatureTracker(py::module_ &m) {
              return std::make_unique<FeatureTracker>(p);
            }),
            py::arg("window") = 15, py::arg("levels") = 3, py::arg("min_eig") = 1e-4, py::arg("min_ncc") = 0.7,
-           "A tracker with a KLT window [px] >= 3, pyramid levels >= 0, a minimum eigenvalue > 0 and a "
+           "A tracker with a KLT window [px] in [3, 255] (and at most the images' smaller side), pyramid "
+           "levels >= 0, a minimum eigenvalue > 0 and a "
            "minimum zero-mean NCC in (-1, 1). Raises ValueError naming a bad argument.")
       .def(
           "track",

@@ -20,7 +20,8 @@ void bindMobile(py::module_ &m) {
            "A base at (x, y) [m] with heading theta [rad] about the world's z.")
       .def("apply_velocity", &UnicycleBase::applyVelocity, py::arg("v"), py::arg("omega"), py::arg("dt"),
            "Apply v [m/s] along x_e and omega [rad/s] about z_e for dt >= 0 s: x += v cos(theta) dt, "
-           "y += v sin(theta) dt, theta += omega dt. ValueError on non-finite values or dt < 0.")
+           "y += v sin(theta) dt, theta += omega dt. ValueError on non-finite values, dt < 0, or a motion "
+           "whose state would not be finite (the state is then unchanged).")
       .def("set_state", &UnicycleBase::setState, py::arg("x"), py::arg("y"), py::arg("theta"),
            "Put the base at (x, y) [m], heading theta [rad].")
       .def_property_readonly(

@@ -132,13 +132,40 @@ inline std::vector<Eigen::Matrix<double, R, C>> toFixedList(const py::sequence &
   return out;
 }
 
-/** A one-dimensional array of integers (point ids). */
+/** A one-dimensional array of integers (point ids): integer dtypes, or floats that are finite
+ *  and integral (a cast would turn NaN into some integer and 1.9 into 1, merging distinct ids). */
 inline std::vector<long> toIds(const py::handle &obj, const std::string &name) {
   py::array a = asNumericArray(obj, name);
   if (a.ndim() != 1)
     throw InvalidInput(name + " must be one-dimensional, got shape " + shapeString(a));
+  constexpr double kLimit = 9007199254740992.0; // 2^53: every integer below it is exact
+  const char kind = a.dtype().kind();
+  if (kind == 'f' || (kind == 'u' && a.dtype().itemsize() == 8)) {
+    auto f = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(a);
+    for (py::ssize_t i = 0; i < f.shape(0); ++i) {
+      const double v = f.data()[i];
+      if (!std::isfinite(v) || v != std::floor(v) || std::abs(v) > kLimit) {
+        std::ostringstream os;
+        os << name << "[" << i << "]: a point id must be an integer (or an integral float below 2^53), got "
+           << v;
+        throw InvalidInput(os.str());
+      }
+    }
+  }
   auto d = py::array_t<long long, py::array::c_style | py::array::forcecast>::ensure(a);
   return std::vector<long>(d.data(), d.data() + d.shape(0));
+}
+
+/** \p obj as a bool: True, False or a numpy bool only (pybind11's conversion takes None as False
+ *  and any number as its truth value); TypeError naming \p name otherwise. */
+inline bool toBool(const py::handle &obj, const std::string &name) {
+  if (PyBool_Check(obj.ptr()))
+    return obj.ptr() == Py_True;
+  const std::string type = py::str(py::type::handle_of(obj).attr("__name__"));
+  if (type == "bool" || type == "bool_") // numpy.bool_ (numpy.bool in numpy 2)
+    return PyObject_IsTrue(obj.ptr()) == 1;
+  throw py::type_error(name + ": expected a bool (True or False), got " + type + " " +
+                       std::string(py::repr(obj)));
 }
 
 /** \p value if every entry is finite; otherwise InvalidInput "what: the result is not finite

@@ -67,18 +67,21 @@ def _grey_level(value: Any) -> int:
     return value
 
 
-def float_list(n: int) -> Any:
-    """The type of a list of ``n`` finite numbers (read as a tuple of floats)."""
+def float_list(n: int, bound: float | None = None) -> Any:
+    """The type of a list of ``n`` finite numbers (read as a tuple of floats), each within
+    ``[-bound, bound]`` when ``bound`` is given."""
 
     def check(value: Any) -> tuple[float, ...]:
         if not isinstance(value, (list, tuple)) or len(value) != n:
-            raise ValueError(f"expected a list of {n} numbers, got {value!r}")
+            raise ValueError(f"expected a list of {n} numbers, got {value!r:.200}")
         out = []
         for i, v in enumerate(value):
             try:
                 out.append(_number(v))
             except ValueError as exc:
                 raise ValueError(f"[{i}]: {exc}") from None
+            if bound is not None and abs(out[-1]) > bound:
+                raise ValueError(f"[{i}]: expected a number within +-{bound:g}, got {v!r}")
         return tuple(out)
 
     return Annotated[tuple[float, ...], BeforeValidator(check)]

@@ -73,7 +73,7 @@ const std::vector<Expectation> &expectations() {
       {"converged_steps", {0.0}, 1.0},
       {"convergence_filter", {0.0, 1.0000001, kNaN}, 1.0},
       {"min_tracked", {3.0}, 4.0},
-      {"stall_steps", {0.0, -1.0}, 1.0},
+      {"stall_time", {0.0, -1.0, kNaN, kInf}, 1e-6},
       {"ransac_threshold_px", {0.0, kInf}, 1e-6},
       {"max_tracked", {3.0}, 8.0}, // also >= min_tracked (8 by default)
       {"klt_window", {2.0}, 3.0},

@@ -170,7 +170,15 @@ def correspondences(draw: st.DrawFn) -> tuple:
     return b, a
 
 
-PAIRS = mostly(correspondences(), st.tuples(points(), points()))
+#: finite values whose squares (or products) overflow a double
+OVERFLOWING = st.sampled_from([1e155, -1e155, 1e200, -1e200, 1e300, 1e308, -1e308])
+PAIRS = mostly(
+    correspondences(),
+    st.one_of(
+        st.tuples(points(), points()),
+        st.tuples(correspondences(), OVERFLOWING).map(lambda c: (c[0][0] * c[1], c[0][1] * c[1])),
+    ),
+)
 HOMOGRAPHY = mostly(homographies(), MATRIX3)
 
 
@@ -305,7 +313,7 @@ def transfer_points(H, p):
 @given(
     mostly(collineations(), MATRIX3),
     mostly(st.none(), arrays_like((-1, 2), st.floats(-0.5, 0.5))),
-    mostly(st.none(), VEC3),
+    mostly(st.none(), st.one_of(VEC3, st.just(np.zeros(3)), st.just(np.array([0.0, -0.0, 0.0])))),
     st.booleans(),
 )
 def decompose_collineation(H, pts, normal, with_previous):
@@ -315,7 +323,9 @@ def decompose_collineation(H, pts, normal, with_previous):
         previous = call_checked(
             _core.PlanarMotion, np.eye(3), np.zeros(3), np.array([0.0, 0.0, 1.0])
         )
-    call_checked(_core.decompose_collineation, H, normal, previous, pts)
+    out = call_checked(_core.decompose_collineation, H, normal, previous, pts)
+    if isinstance(normal, np.ndarray) and normal.shape == (3,) and not normal.any():
+        assert out is None, "a zero prior normal is no direction: refused"
 
 
 @SETTINGS
@@ -366,8 +376,21 @@ def interaction_matrix(args):
     call_checked(_core.interaction_matrix, *args)
 
 
+@st.composite
+def overflowing_twists(draw: st.DrawFn) -> np.ndarray:
+    """A finite twist with components whose squares overflow (1e155 and beyond)."""
+    t = np.array(draw(st.lists(st.sampled_from([0.0, 1.0, -0.5]), min_size=6, max_size=6)))
+    for i in draw(st.lists(st.integers(0, 5), min_size=1, max_size=6)):
+        t[i] = draw(OVERFLOWING)
+    return t
+
+
 @SETTINGS
-@given(TWIST, number(st.floats(0.01, 10.0)), number(st.floats(0.01, 10.0)))
+@given(
+    mostly(TWIST, overflowing_twists()),
+    number(st.floats(0.01, 10.0)),
+    number(st.floats(0.01, 10.0)),
+)
 def saturate_twist(t, vmax, wmax):
     out = call_checked(_core.saturate_twist, t, vmax, wmax)
     if out is not None:
@@ -376,6 +399,15 @@ def saturate_twist(t, vmax, wmax):
             1 + 1e-12
         )
         assert 0.0 <= s <= 1.0
+        # a finite twist keeps its direction: scaled, never zeroed (|(1e200, 0, ...)| overflowed)
+        t = np.asarray(t, dtype=float)
+        for part in (slice(0, 3), slice(3, 6)):
+            if np.any(t[part]) and s > 0:
+                big = np.max(np.abs(t[part]))
+                unit_in, unit_out = t[part] / big, v[part] / np.max(np.abs(v[part]))
+                np.testing.assert_allclose(unit_out, unit_in, atol=1e-9)
+        if np.any(t):
+            assert s > 0.0, (t, v, s)
 
 
 @SETTINGS
@@ -406,13 +438,16 @@ def tracking_inputs(draw: st.DrawFn) -> tuple:
 
 @SETTINGS
 @given(
-    mostly(st.integers(3, 21), st.integers(-2, 40)), mostly(st.integers(0, 3), st.integers(-2, 6)),
+    mostly(st.integers(3, 21), st.one_of(st.integers(-2, 40), st.sampled_from([256, 10**6]))),
+    mostly(st.integers(0, 3), st.integers(-2, 6)),
     number(st.floats(1e-6, 1e-2)), number(st.floats(-0.9, 0.9)),
     mostly(tracking_inputs(), st.tuples(grey_images(), points(), grey_images())),
 )  # fmt: skip
 def feature_tracker(window, levels, min_eig, min_ncc, inputs):
     ref, pts, cur = inputs
     t = call_checked(_core.FeatureTracker, window, levels, min_eig, min_ncc)
+    if isinstance(window, int) and window > 255:  # refused before KLT allocates window^2 a point
+        assert t is None, window
     t = t if t is not None else _core.FeatureTracker()
     out = call_checked(t.track, ref, pts, cur)
     if out is not None:
@@ -514,7 +549,9 @@ def simulated_camera(start, other, twist, dt):
     st.tuples(number(st.floats(-10.0, 10.0)), number(st.floats(-10.0, 10.0)), FLOATS),
     st.lists(
         st.tuples(
-            number(st.floats(-2.0, 2.0)), number(st.floats(-2.0, 2.0)), number(st.floats(0.0, 1.0))
+            mostly(number(st.floats(-2.0, 2.0)), OVERFLOWING),
+            mostly(number(st.floats(-2.0, 2.0)), OVERFLOWING),
+            mostly(number(st.floats(0.0, 1.0)), OVERFLOWING),
         ),
         max_size=5,
     ),
@@ -557,7 +594,14 @@ PARAM_NAMES = [n for n in dir(_core.ControllerParams) if not n.startswith("_") a
 def controller_params(changes):
     p = _core.ControllerParams()
     for name, value in changes:
-        call_checked(setattr, p, name, value)
+        was_bool = isinstance(getattr(p, name), bool)
+        try:
+            setattr(p, name, value)
+        except REFUSALS as e:
+            assert str(e), f"{name}: an error without a message"
+            continue
+        if was_bool:  # a boolean field takes booleans only (None was False, 2.5 True)
+            assert isinstance(value, (bool, np.bool_)) and getattr(p, name) == value, (name, value)
     call_checked(p.validate)
     call_checked(repr, p)
 
@@ -565,6 +609,15 @@ def controller_params(changes):
 def _texture(seed: int, side: int = 64) -> np.ndarray:
     rng = np.random.default_rng(seed)
     return np.kron(rng.integers(0, 256, (side // 4, side // 4)), np.ones((4, 4))).astype(np.uint8)
+
+
+@st.composite
+def fractional_ids(draw: st.DrawFn, m: int) -> np.ndarray:
+    """Float ids 0..m-1 with one made NaN, infinite or fractional."""
+    ids = np.arange(m, dtype=np.float64)
+    if m:
+        ids[draw(st.integers(0, m - 1))] = draw(st.sampled_from([math.nan, math.inf, 1.9, 0.5]))
+    return ids
 
 
 @st.composite
@@ -584,7 +637,7 @@ def image_paths(draw: st.DrawFn) -> tuple:
     for _ in range(n):
         m = draw(st.integers(0, 40))
         pts.append(field(rng.uniform(20, 44, (m, 2)), points()))
-        ids.append(field(np.arange(m), arrays_like((-1,))))
+        ids.append(field(np.arange(m), st.one_of(arrays_like((-1,)), fractional_ids(m))))
     Gs = [field(np.eye(3), MATRIX3) for _ in range(max(0, n - 1))]
     images = field([tex] * n, st.one_of(st.none(), st.lists(grey_images(64), max_size=n)))
     shown = st.tuples(st.integers(-1, 1), st.integers(-1, 1)).map(
@@ -606,6 +659,10 @@ def controller(path, cam, i):
     ctl = call_checked(_core.Controller, pts, ids, Gs, cam, params, images)
     if ctl is None:
         return
+    for i_ids in ids:  # ids must be integers: NaN or 1.9 cast to some integer would merge points
+        a = np.asarray(i_ids)
+        if a.dtype.kind == "f":
+            assert np.all(np.isfinite(a) & (a == np.floor(a))), a
     for f in frames:
         r = call_checked(ctl.step, f)
         if r is not None:

@@ -13,7 +13,14 @@ PACKAGE = Path(__file__).resolve().parents[2] / "python" / "vmserv"
 
 #: Areas from the lowest up; a module may import its own area and the areas below it.
 LAYERS: list[tuple[str, ...]] = [
-    ("vmserv", "vmserv._core", "vmserv.schema", "vmserv.progress", "vmserv.image_files"),
+    (
+        "vmserv",
+        "vmserv._core",
+        "vmserv.schema",
+        "vmserv.progress",
+        "vmserv.image_files",
+        "vmserv.yaml_files",
+    ),
     ("vmserv.geometry",),
     ("vmserv.sim",),
     ("vmserv.memory",),

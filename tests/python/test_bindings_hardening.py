@@ -397,3 +397,110 @@ def test_a_texture_far_larger_than_the_view_is_drawn_or_refused_never_lost():
     lines = out.strip().splitlines()
     assert lines[0].startswith("refused corners_world: a coordinate of 1e+300 m is beyond"), out
     assert lines[1] == "drawn 200 200", out
+
+
+# ---- the second probe: overflow-sized finite values, integral ids, zero directions ----------
+
+
+@pytest.mark.parametrize(
+    ("twist", "expected"),
+    [
+        ([1e200, 0, 0, 0, 0, 0], [0.1, 0, 0, 0, 0, 0]),
+        ([1e155, 1e155, 0, 0, 0, 0], [0.1 / np.sqrt(2), 0.1 / np.sqrt(2), 0, 0, 0, 0]),
+        ([0, 0, 0, 0, 0, -1e308], [0, 0, 0, 0, 0, -0.4]),
+        ([1e308, 1e308, 1e308, 1e-300, 0, 0], [0.1 / np.sqrt(3)] * 3 + [0, 0, 0]),
+    ],
+)
+def test_saturate_twist_scales_an_overflowing_twist_instead_of_zeroing_it(twist, expected):
+    v, s = _core.saturate_twist(np.array(twist, dtype=float), 0.1, 0.4)
+    np.testing.assert_allclose(v, expected, rtol=1e-12, atol=1e-300)
+    assert 0.0 < s < 1e-150
+
+
+@pytest.mark.parametrize(
+    ("command", "state"),
+    [((1e308, 0.0, 1e308), (0.0, 0.0, 0.0)), ((1e200, 1e200, 1e200), (1.0, 2.0, 0.5))],
+)
+def test_the_unicycle_refuses_a_motion_that_leaves_the_finite_range(command, state):
+    base = _core.UnicycleBase(*state)
+    with pytest.raises(ValueError, match="beyond the finite range .* the state is unchanged"):
+        base.apply_velocity(*command)
+    assert base.state == state  # untouched, and later motions are finite
+    base.apply_velocity(0.1, 0.2, 1.0)
+    assert np.all(np.isfinite(base.pose))
+
+
+def test_homography_dlt_of_overflowing_points_is_a_value_error():
+    b = GRID[:30] if len(GRID) >= 30 else np.vstack([GRID, GRID[:10] + 3.0])
+    a = b + 5.0
+    np.testing.assert_allclose(_core.homography_dlt(b, a) / _core.homography_dlt(b, a)[2, 2],
+                               [[1, 0, 5], [0, 1, 5], [0, 0, 1]], atol=1e-9)  # fmt: skip
+    for scale in (1e200, 1e13):
+        with pytest.raises(ValueError, match=r"points_b has a coordinate beyond 1e\+12"):
+            _core.homography_dlt(b * scale, a * scale)
+    with pytest.raises(ValueError, match=r"points_a has a coordinate beyond"):
+        _core.estimate_homography(b, a * 1e200)
+
+
+@pytest.mark.parametrize("window", [256, 100_000, 999_999])
+def test_the_tracker_window_is_bounded_at_construction(window):
+    with pytest.raises(ValueError, match=rf"window must lie in \[3, 255\], got {window}"):
+        _core.FeatureTracker(window=window)
+    p = _core.ControllerParams()
+    p.klt_window = window
+    with pytest.raises(ValueError, match="klt_window must lie in"):
+        p.validate()
+
+
+def test_the_tracker_window_is_bounded_by_the_image():
+    t = _core.FeatureTracker(window=41)
+    img = np.zeros((32, 64), np.uint8)
+    with pytest.raises(ValueError, match="window: 41 px is larger than the 64x32 images"):
+        t.track(img, np.array([[10.0, 10.0]]), img)
+
+
+def test_a_controller_window_larger_than_the_camera_image_is_refused(bottom):
+    path, _ = bottom
+    with pytest.raises(ValueError, match="klt_window: 255 px is larger than the camera's 200x150"):
+        _core.Controller(path.points, path.point_ids, path.collineations,
+                         _core.CameraIntrinsics(150.0, 150.0, 100.0, 75.0, 200, 150),
+                         controller_params(klt_window=255))  # fmt: skip
+
+
+@pytest.mark.parametrize("value", [None, float("nan"), -1, 2.5, 1e308, 0, 1, "yes"])
+def test_a_boolean_parameter_takes_booleans_only(value):
+    p = _core.ControllerParams()
+    with pytest.raises(TypeError, match=r"potential_yaw: expected a bool \(True or False\)"):
+        p.potential_yaw = value
+    assert p.potential_yaw is False
+    p.potential_yaw = True
+    assert p.potential_yaw is True
+    p.potential_yaw = np.bool_(False)
+    assert p.potential_yaw is False
+    with pytest.raises(ValueError, match="potential_yaw"):
+        controller_params(potential_yaw=value)
+
+
+@pytest.mark.parametrize(("bad", "shown"), [(np.nan, "nan"), (1.9, "1.9"), (np.inf, "inf")])
+def test_point_ids_must_be_integers(bottom, bad, shown):
+    path, _ = bottom
+    ids = [np.asarray(i, dtype=np.float64).copy() for i in path.point_ids]
+    ctl = _core.Controller(path.points, ids, path.collineations, vmserv.CameraIntrinsics(),
+                           controller_params())  # integral floats are ids  # fmt: skip
+    assert ctl.num_images == path.num_images
+    ids[0][1] = bad
+    with pytest.raises(ValueError, match=rf"image path: point_ids\[0\]\[1\]: a point id must be an "
+                                         rf"integer .*, got {shown}"):  # fmt: skip
+        _core.Controller(path.points, ids, path.collineations, vmserv.CameraIntrinsics(),
+                         controller_params())  # fmt: skip
+
+
+@pytest.mark.parametrize("normal", [np.zeros(3), np.array([0.0, -0.0, 0.0])])
+def test_decompose_collineation_refuses_a_zero_prior_normal(normal):
+    m = _core.PlanarMotion(np.eye(3), np.array([0.1, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]))
+    H = m.collineation()
+    assert np.allclose(_core.decompose_collineation(H, np.array([0, 0, 1.0])).n, [0, 0, 1])
+    with pytest.raises(
+        ValueError, match="prior_normal: the plane normal must be finite and non-zero"
+    ):
+        _core.decompose_collineation(H, normal)

@@ -8,6 +8,8 @@ import json
 import cv2
 import numpy as np
 import pytest
+from hostile_files import HOSTILE_CALIBRATIONS, ros_yaml, write_hostile_calibrations
+from isolated import run_ok
 
 from vmserv.geometry.calibration import Calibration, load_calibration
 from vmserv.geometry.camera import Camera
@@ -143,7 +145,7 @@ def test_plain_yaml_as_ros_writes_it(tmp_path):
     with pytest.raises(ValueError, match=f"{f}: distortion_model equidistant is not read"):
         load_calibration(f)
     f.write_text("image_width: 640\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [1, 2]\n")
-    with pytest.raises(ValueError, match=f"{f}: camera_matrix: not rows x cols"):
+    with pytest.raises(ValueError, match=f"{f}: camera_matrix: 3 rows x 3 cols but 2 values"):
         load_calibration(f)
 
 
@@ -293,3 +295,50 @@ def test_opencv_file_missing_a_field_names_it(tmp_path):
         load_calibration(f)
     with pytest.raises(FileNotFoundError, match="calibration file not found"):
         load_calibration(tmp_path / "none.xml")
+
+
+def test_hostile_calibration_files_are_refused_naming_file_and_field(tmp_path):
+    """Files that hung (aliases), ran out of memory (100000 x 100000), ended as unexpected
+    errors (OpenCV assertions, OverflowError, RecursionError) or were read with a lens model
+    that folds back inside the image: each a ValueError naming the file and what is wrong, in a
+    child interpreter so that a hang fails this test and not the suite."""
+    files = write_hostile_calibrations(tmp_path)
+    out = run_ok(
+        f"""
+        import json
+        from vmserv.geometry.calibration import load_calibration
+        out = {{}}
+        for name, path in {json.dumps({k: str(v) for k, v in files.items()})}.items():
+            try:
+                load_calibration(path)
+                out[name] = "accepted"
+            except ValueError as exc:
+                out[name] = str(exc)
+        print(json.dumps(out))
+        """,
+        timeout=90,
+    )
+    errors = json.loads(out)
+    for name, (file, _, fragment) in HOSTILE_CALIBRATIONS.items():
+        assert errors[name].startswith(f"camera calibration {tmp_path / file}: "), errors[name]
+        assert fragment in errors[name], (name, errors[name])
+
+
+@pytest.mark.parametrize("kud", [-0.196, -0.3, 0.3])
+def test_a_lens_model_that_stays_one_to_one_is_read(tmp_path, kud):
+    # the same camera as the folding ones (px 600 on 640x480, corner at r = 0.667):
+    # r (1 + kud r^2) rises over the whole image when 1 + 3 kud r^2 > 0
+    f = tmp_path / "c.xml"
+    f.write_text(HOSTILE_CALIBRATIONS["ViSP kud -1 folds back"][1].replace("-1.0", str(kud)))
+    cal = load_calibration(f)
+    assert cal.distortion[0] == kud
+
+
+def test_exponent_numbers_in_a_ros_yaml_are_numbers(tmp_path):
+    f = tmp_path / "ost.yaml"
+    f.write_text(
+        ros_yaml(K="[6e2, 0, 3.2e2, 0, 6E+2, 240, 0, 0, 1]", D="[-2e-1, 4e-2, 1e-6, 0, 0]")
+    )
+    cal = load_calibration(f)
+    assert (cal.camera.px, cal.camera.u0, cal.camera.py) == (600.0, 320.0, 600.0)
+    assert cal.distortion == (-0.2, 0.04, 1e-6, 0.0, 0.0)

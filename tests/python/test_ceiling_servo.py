@@ -5,6 +5,11 @@ the simulator's truth (pybullet's base pose, base velocity and wheel joints)."""
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from recordings import base_motion_recorder
@@ -137,3 +142,57 @@ def test_floor_plan_shows_the_ceiling_from_below_and_the_base_where_it_is(ceilin
     assert len(u) > 20
     assert u.min() < centre[0] < u.max() and v.min() < centre[1] < v.max()
     assert max(u.max() - u.min(), v.max() - v.min()) < 1.2 * scale  # the base, not the plan
+
+
+def _vmserv(*argv: str) -> subprocess.CompletedProcess:
+    """``vmserv ARGV`` in a child process: what reaches its file descriptors 1 and 2."""
+    env = dict(os.environ, OMP_WAIT_POLICY="PASSIVE")
+    return subprocess.run([sys.executable, "-m", "vmserv.cli", *argv], capture_output=True,
+                          text=True, timeout=600, env=env)  # fmt: skip
+
+
+def test_servo_mobile_json_is_json_and_the_ceiling_task_converges(ceiling_memory, tmp_path):
+    """``vmserv servo ceiling --robot mobile --json``: stdout is the one JSON object (pybullet's
+    C-level lines, ``pybullet build time`` and a ``b3Warning`` a link without inertia, went to
+    stdout before); the plane distance is the ceiling's 2.1 m above the camera, not the floor's
+    0.8 m default, and the 0.5 m forward task converges (it stopped STALLED 2.4 mm short)."""
+    pytest.importorskip("pybullet")
+    start, goal = "0.5 3.0 0.3 0 0 0", "0.5 3.5 0.3 0 0 0"
+    res = _vmserv("servo", "ceiling", "--memory", str(ceiling_memory), "--robot", "mobile",
+                  "--start", start, "--goal", goal, "--out", str(tmp_path / "run"), "--json",
+                  "--max-steps", "1500")  # fmt: skip
+    summary = json.loads(res.stdout)  # the whole of stdout: one JSON object
+    assert res.stdout.count("\n") == 1
+    assert "pybullet" in res.stderr  # its lines went to the log, each once
+    assert res.stderr.count("No inertial data for link base_link") <= 1
+    assert summary["plane_distance"] == pytest.approx(2.1)
+    assert summary["status"] == "CONVERGED", summary
+    assert summary["final_translation_error_m"] < 0.005, summary
+    assert res.returncode == 0
+
+
+def test_the_stall_test_counts_seconds_of_the_controller_s_period(ceiling, ceiling_memory):
+    """At dt = 1e-4 s a base driving toward its goal makes little progress a step: it stopped
+    STALLED after 153 steps (0.16 mm); the stall time is seconds, 6 s at any period."""
+    pytest.importorskip("pybullet")
+    from vmserv.control.controller import make_controller
+    from vmserv.control.servo import run_servo
+    from vmserv.experiments.demo import robot_controller_params
+    from vmserv.memory.planning import plan_path
+    from vmserv.memory.visual_memory import VisualMemory
+    from vmserv.robots import make_robot
+
+    start = pose_from_vector([0.5, 3.0, 0.3, 0, 0, 0])
+    goal = pose_from_vector([0.5, 3.5, 0.3, 0, 0, 0])
+    with VisualMemory.open(ceiling_memory) as memory:
+        path = plan_path(memory, ceiling.render(start), ceiling.render(goal))
+    params = robot_controller_params("mobile", ceiling, start)
+    ctl = make_controller(path, dt=1e-4, **params)
+    with make_robot("mobile", start) as robot:
+        with pytest.raises(ValueError, match="dt: the loop's period 0.04 s is not the controller"):
+            run_servo(ctl, robot, ceiling.render, max_steps=5)
+        run = run_servo(ctl, robot, ceiling.render, dt=1e-4, max_steps=400)
+        moved = np.linalg.norm(robot.base_pose()[:2, 3] - start[:2, 3])
+    assert run.status == "MAX_STEPS", run.steps[-1]["message"]
+    assert moved > 1e-4 and run.steps[-1]["status"].name == "RUNNING"  # still driving
+    assert ctl.params.stall_time == 6.0

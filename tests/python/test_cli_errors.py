@@ -8,8 +8,19 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from hostile_files import HOSTILE_CALIBRATIONS, write_hostile_calibrations, write_hostile_scenes
 
 from vmserv import cli
+
+#: the fragments of the errors of the scenes of hostile_files.write_hostile_scenes, in order
+HOSTILE_SCENE_ERRORS = [
+    "acquisition.poses: 100001 poses listed (at most 100000)",
+    "acquisition.poses: an empty list",
+    "textures[0].width: expected a finite number >= 1e-06",
+    "acquisition.spacing: 1e-06 m asks for",
+    "textures[0].pose[0]: expected a number within +-100000, got 1e+300",
+    "a YAML alias (*a)",
+]
 
 #: (argv, a fragment the one error line must hold). Placeholders: {mem} a memory, {img} one of
 #: its images, {base} its image folder, {file} a plain file, {none} a path that does not exist,
@@ -30,6 +41,11 @@ CASES: list[tuple[str, ...]] = [
     ("scene render default --demo start --out {tmp}/r.xyz", "--out: {tmp}/r.xyz: .xyz is not"),
     ("scene render default --demo start --out {file}/r.png", "{file}"),
     ("scene render {none}.yaml --demo start --out {tmp}/r.png", "{none}.yaml"),
+    # scene files the reader must refuse (hostile_files.py), by the command that reads them
+    *[
+        (f"scene acquire {{scenes}}/scene{i}.yaml --out {{tmp}}/b", fragment)
+        for i, fragment in enumerate(HOSTILE_SCENE_ERRORS)
+    ],
     # scene top
     ("scene top default", "the following arguments are required: --out"),
     ("scene top default --out {tmp}/t.xyz", "--out: {tmp}/t.xyz: .xyz is not an image format"),
@@ -77,6 +93,11 @@ CASES: list[tuple[str, ...]] = [
         "argument --keyframe-overlap: not allowed with argument --every",
     ),
     ("memory build {base} --out {tmp}/m --camera {file}", "calibration {file}: unknown format"),
+    # calibration files made to hang, exhaust or fool the reader (hostile_files.py)
+    *[
+        (f"memory build {{base}} --out {{tmp}}/m --camera {{bad}}/{file}", fragment)
+        for file, _, fragment in HOSTILE_CALIBRATIONS.values()
+    ],
     ("memory build {none}.mp4 --out {tmp}/m", "video file not found: {none}.mp4"),
     (
         "memory build {base} --out {tmp}/m --workers 0",
@@ -116,6 +137,10 @@ CASES: list[tuple[str, ...]] = [
     ("match {img} {none}.png", "image B: file not found: {none}.png"),
     ("match {file} {img}", "image A: cannot read {file} as an image"),
     ("match {img} {img} --threshold 0", "argument --threshold: "),
+    (
+        "match {img} {img} --threshold 1e300",
+        "argument --threshold: expected a finite number > 0.0 and <= 10000.0, got 1e+300",
+    ),
     ("match {img} {img} --max-points 0", "argument --max-points: "),
     ("match {img} {img} --detector fast", "argument --detector: invalid choice: 'fast'"),
     ("match {img} {img} --draw {tmp}/m.xyz", "--draw: {tmp}/m.xyz: .xyz is not"),
@@ -201,10 +226,24 @@ CASES: list[tuple[str, ...]] = [
 ]
 
 
+@pytest.fixture(scope="module")
+def hostile(tmp_path_factory) -> dict[str, str]:
+    """Folders of hostile calibration files ({bad}) and scene files ({scenes})."""
+    from vmserv.sim.scene import default_scene_path
+
+    root = tmp_path_factory.mktemp("hostile")
+    write_hostile_calibrations(root / "calibrations")
+    photo = default_scene_path().parent / "photos" / "gravel.png"
+    scenes = write_hostile_scenes(root / "scenes", photo)
+    assert [fragment for _, fragment in scenes.values()] == HOSTILE_SCENE_ERRORS
+    return {"bad": str(root / "calibrations"), "scenes": str(root / "scenes")}
+
+
 @pytest.fixture
-def places(small_memory, small_base, tmp_path) -> dict[str, str]:
+def places(small_memory, small_base, hostile, tmp_path) -> dict[str, str]:
     (tmp_path / "plain.txt").write_text("a plain file")
     return {
+        **hostile,
         "mem": str(small_memory),
         "img": str(small_base / "images" / "0002.png"),
         "base": str(small_base),

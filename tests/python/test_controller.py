@@ -78,7 +78,7 @@ def test_rotated_intermediate_images_leave_the_trajectory_unchanged(scene, gt_pa
 def test_paper_mode_stalls_at_the_start(scene, gt_path_cache):
     """The literal law: M_0 is already inside C_free, the potential is flat, the camera stays."""
     path, views = gt_path_cache(U_ROUTE)
-    run = servo(path, views, scene, mode="paper", stall_steps=60)
+    run = servo(path, views, scene, mode="paper", stall_time=2.4)
     s = run.summary()
     assert s["status"] == ControllerStatus.STALLED.name
     assert s["final_translation_error_m"] > 1.0

@@ -395,3 +395,83 @@ def test_a_damaged_direct_index_is_reported_not_used(compact, tmp_path):
             s.put_index(INDEX_NAME, fp, buf.getvalue())
     with VisualMemory.open(mem) as m, pytest.raises(StoreError, match="damaged.*direct index"):
         m.locate(np.zeros((480, 640), np.uint8))
+
+
+def _damage_index(compact, folder, **changes):
+    """A copy of ``compact`` whose saved index has the arrays ``changes`` replaced (a valid npz
+    otherwise): name -> function of the stored array."""
+    import io
+    import shutil
+
+    mem = folder / "mem"
+    shutil.copytree(compact, mem)
+    with MemoryStore(mem, create=True) as s:
+        fp, data = s.get_index(INDEX_NAME)
+        z = dict(np.load(io.BytesIO(data)))
+        for name, change in changes.items():
+            z[name] = change(z[name])
+        buf = io.BytesIO()
+        np.savez(buf, **z)
+        with s.transaction():
+            s.put_index(INDEX_NAME, fp, buf.getvalue())
+    return mem
+
+
+def _swap_pointers(p: np.ndarray) -> np.ndarray:
+    p = p.copy()
+    i, j = 1, int(np.argmax(p > p[1]))  # first and last still 0 and the entries: they decrease
+    p[i], p[j] = p[j], p[i]
+    return p
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"direct_words": lambda w: np.full_like(w, 65535)}, "direct index"),
+        ({"direct_words": lambda w: w[::-1].copy()}, "the direct index of image"),
+        ({"word_images": lambda w: np.full_like(w, 2**30)}, "counts name image 1073741824"),
+        ({"word_counts": lambda c: np.zeros_like(c)}, "the word counts are not all positive"),
+        ({"word_indptr": _swap_pointers}, "the word counts' pointers decrease"),
+        ({"level1": lambda lv: np.full_like(lv, np.nan)}, "level 1 holds non-finite centres"),
+    ],
+    ids=["direct_words 65535", "direct_words reversed", "word_images 2^30", "zero counts",
+         "pointers swapped", "NaN centres"],
+)  # fmt: skip
+def test_a_damaged_index_array_is_reported_as_damaged(
+    compact, default_base, tmp_path, capsys, changes, message
+):
+    """Arrays of a saved index rewritten within a valid npz (all words 65535 made every query
+    "not located"; image 2^30 allocated 1e9 elements for 33 s): one line, status 2."""
+    mem = _damage_index(compact, tmp_path, **changes)
+    query = str(default_base / "images" / "0000.png")
+    assert cli.main(["memory", "locate", str(mem), query]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and len(err.strip().splitlines()) == 1, err
+    assert f"memory store {mem} is damaged: vocabulary index: " in err and message in err, err
+    assert cli.main(["memory", "locate", str(compact), query]) == 0  # the intact store finds it
+    assert "0000.png: located, best 0000.png" in capsys.readouterr().out
+
+
+def test_locate_reports_each_query_and_fails_when_one_cannot_be_read(
+    compact, default_base, tmp_path, capsys
+):
+    good = [str(default_base / "images" / f"00{i}.png") for i in (10, 33)]
+    missing, garbage = str(tmp_path / "missing.png"), tmp_path / "garbage.png"
+    garbage.write_bytes(b"not an image")
+    argv = ["memory", "locate", str(compact), good[0], missing, good[1], str(garbage), "--json"]
+    assert cli.main(argv) == 2
+    out, err = capsys.readouterr()
+    rows = [json.loads(line) for line in out.strip().splitlines()]
+    assert [r["image"] for r in rows] == [good[0], missing, good[1], str(garbage)]
+    assert [r["status"] for r in rows] == ["located", "error", "located", "error"]
+    assert rows[0]["best"] == "0010.png" and rows[2]["best"] == "0033.png"
+    assert "file not found" in rows[1]["error"] and "cannot read" in rows[3]["error"]
+    assert err.strip().splitlines()[-1] == (
+        f"vmserv memory locate: error: 2 of 4 queries could not be located: {missing}: image: "
+        f"file not found: {missing}"
+    )
+    assert "Traceback" not in err
+    assert cli.main(["memory", "locate", str(compact), good[0], missing]) == 2  # text output too
+    out, _ = capsys.readouterr()
+    assert out.startswith(f"{good[0]}: located, best 0010.png")
+    assert f"{missing}: error: image: file not found: {missing}" in out

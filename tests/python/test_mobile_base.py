@@ -8,6 +8,8 @@ import pytest
 
 pytest.importorskip("pybullet")
 
+from isolated import run_python  # noqa: E402
+
 from vmserv import _core  # noqa: E402
 from vmserv.geometry.poses import pose_from_vector  # noqa: E402
 from vmserv.robots import RobotStatus, make_robot  # noqa: E402
@@ -148,3 +150,28 @@ def test_external_view_shows_a_ceiling_photo_from_below_and_the_base(quadrant_ph
         with_path = base.render_external(160, 120)
         without = base.render_external(160, 120, trajectory=False)
         assert (np.abs(with_path.astype(int) - without).sum(axis=2) > 60).sum() >= 10
+
+
+def test_pybullet_writes_nothing_on_stdout():
+    """pybullet prints at C level (``pybullet build time``, a ``b3Warning`` for every Husky link
+    without inertia), where ``sys.stdout`` does not reach: a child's file descriptor 1 must hold
+    only what the program printed, its stderr the log of those lines."""
+    res = run_python(
+        """
+        import logging, sys
+        logging.basicConfig(level=logging.INFO, stream=sys.stderr)
+        import numpy as np
+        from vmserv.geometry.poses import look_down_pose
+        from vmserv.robots import make_robot
+        for _ in range(2):
+            with make_robot("mobile", look_down_pose(0.26, 0.3, 0.8, yaw=np.pi)) as robot:
+                robot.apply_twist(np.zeros(6), 0.04)
+        print('{"only": "this"}')
+        """
+    )
+    assert res.returncode == 0, res.stderr
+    assert res.stdout == '{"only": "this"}\n'
+    assert "pybullet build time" in res.stderr
+    assert res.stderr.count("No inertial data for link") == len(
+        set(line for line in res.stderr.splitlines() if "No inertial data for link" in line)
+    )  # each line once, though the URDF was loaded twice

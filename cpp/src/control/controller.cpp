@@ -31,7 +31,8 @@ double saturateTwist(Vector6 &twist, double maxLinear, double maxAngular) {
     twist.setZero();
     return 0.0;
   }
-  const double v = twist.head<3>().norm(), w = twist.tail<3>().norm();
+  // stableNorm scales before squaring: |(1e200, 0, 0)| is 1e200, not an overflow to infinity
+  const double v = twist.head<3>().stableNorm(), w = twist.tail<3>().stableNorm();
   double scale = 1.0;
   if (v > maxLinear)
     scale = std::min(scale, maxLinear / v);
@@ -403,11 +404,11 @@ struct Controller::Impl {
       // heading error may grow meanwhile, and so may ||X||), then its heading error
       const BaseGoal g = unicycleFinal.goal(X, robot->cMe());
       if (unicycleFinal.turningInPlace())
-        progress.record(2 * N + 2, std::abs(g.heading), params.stallSteps);
+        progress.record(2 * N + 2, std::abs(g.heading), params.dt, params.stallTime);
       else
-        progress.record(2 * N + 1, std::hypot(g.x, g.y), params.stallSteps);
+        progress.record(2 * N + 1, std::hypot(g.x, g.y), params.dt, params.stallTime);
     } else {
-      progress.record(2 * N + 1, X.norm(), params.stallSteps);
+      progress.record(2 * N + 1, X.norm(), params.dt, params.stallTime);
     }
     res.conditionNumber = 1.0;
     return finishStep(res, ControllerStatus::FinalApproach, ctx.params, progress.stalled, numTracks());
@@ -421,7 +422,7 @@ struct Controller::Impl {
       return res;
     if (params.mode == ControlMode::Default)
       selection.recordPotential(a, res.potential, res.numAttractedVisible == res.numAttracted);
-    progress.record(2 * a, res.potential, params.stallSteps);
+    progress.record(2 * a, res.potential, params.dt, params.stallTime);
     return finishStep(res, ControllerStatus::Running, params, progress.stalled, numTracks());
   }
 };
@@ -431,6 +432,12 @@ Controller::Controller(ImagePathData path, ControllerParams params)
     , m_params(params) {
   m_params.validate();
   const CameraIntrinsics &cam = m_path.camera();
+  if (m_params.kltWindow > std::min(cam.width, cam.height)) {
+    std::ostringstream os;
+    os << "klt_window: " << m_params.kltWindow << " px is larger than the camera's " << cam.width << "x"
+       << cam.height << " images";
+    throw InvalidInput(os.str());
+  }
   m_potential =
       VisibilityPotential::freeArea(cam.width, cam.height, m_params.freeMarginPx, m_params.k, m_params.t);
   reset();

@@ -1,10 +1,12 @@
 #include "vmserv/control/feature_tracker.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 #include <string>
 #include <unordered_map>
 
+#include "vmserv/control/controller_params.hpp"
 #include "vmserv/types.hpp"
 
 #include <opencv2/core/utility.hpp>
@@ -16,6 +18,7 @@ namespace vmserv {
 FeatureTracker::FeatureTracker(const TrackerParams &params)
     : m_params(params)
     , m_klt(std::make_unique<vpKltOpencv>()) {
+  paramRule("klt_window").require(params.window, "window"); // KLT allocates window^2 a point
   m_klt->setMaxFeatures(params.maxFeatures);
   m_klt->setWindowSize(params.window);
   m_klt->setPyramidLevels(params.levels);
@@ -70,6 +73,12 @@ void FeatureTracker::track(const cv::Mat &reference, const std::vector<cv::Point
     std::ostringstream os;
     os << "current: the image is " << current.rows << "x" << current.cols << ", the reference "
        << reference.rows << "x" << reference.cols << ": both must have one size";
+    throw InvalidInput(os.str());
+  }
+  if (m_params.window > std::min(reference.rows, reference.cols)) {
+    std::ostringstream os;
+    os << "window: " << m_params.window << " px is larger than the " << reference.cols << "x"
+       << reference.rows << " images";
     throw InvalidInput(os.str());
   }
   for (std::size_t i = 0; i < points.size(); ++i)

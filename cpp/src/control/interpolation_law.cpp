@@ -83,7 +83,7 @@ StepResult InterpolationLaw::step(LawContext &ctx, StepResult res) {
     m_motion.reset();
   }
   if (m_reachingTarget)
-    ctx.progress.record(4 * k + 1, res.potential, p.stallSteps);
+    ctx.progress.record(4 * k + 1, res.potential, p.dt, p.stallTime);
   else
     ctx.progress.advancing(); // the interpolation advances with time
   return finishStep(res, status, p, ctx.progress.stalled, ctx.numTracked);

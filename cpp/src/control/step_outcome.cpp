@@ -1,5 +1,6 @@
 #include "vmserv/control/step_outcome.hpp"
 
+#include <cmath>
 #include <sstream>
 
 namespace vmserv {
@@ -25,7 +26,8 @@ StepResult finishStep(StepResult res, ControllerStatus status, const ControllerP
                     numTracked);
   if (stalled) {
     std::ostringstream os;
-    os << "no progress for " << params.stallSteps << " steps: stopped";
+    os << "no progress for " << params.stallTime << " s (" << std::lround(params.stallTime / params.dt)
+       << " steps of " << params.dt << " s): stopped";
     return stopStep(res, ControllerStatus::Stalled, os.str(), numTracked);
   }
   res.status = status;

@@ -34,7 +34,7 @@ StepResult SwitchingLaw::step(LawContext &ctx, StepResult res) {
   } else if (m_hold.held(res.potential, p.intermediateTolerancePx)) {
     ++m_target; // reached its target before enough of the next image came into view: move on
   }
-  ctx.progress.record(4 * k + 1, res.potential, p.stallSteps);
+  ctx.progress.record(4 * k + 1, res.potential, p.dt, p.stallTime);
   return finishStep(res, status, p, ctx.progress.stalled, ctx.numTracked);
 }
 

@@ -182,6 +182,11 @@ std::vector<PlanarMotion> decomposeCollineationAll(const Eigen::Matrix3d &aHb, c
 }
 
 PlanarMotion decomposeCollineation(const Eigen::Matrix3d &aHb, const DecompositionPrior &prior) {
+  if (prior.normal) {
+    const double n = prior.normal->stableNorm();
+    if (!(n > 0.0) || !std::isfinite(n) || !prior.normal->allFinite())
+      throw InvalidInput("prior_normal: the plane normal must be finite and non-zero (it is a direction)");
+  }
   std::vector<Eigen::Vector3d> hints;
   if (prior.normal)
     hints.push_back(prior.normal->normalized());

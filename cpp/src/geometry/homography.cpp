@@ -7,6 +7,7 @@
 #include <sstream>
 #include <utility>
 
+#include <visp3/core/vpException.h>
 #include <visp3/vision/vpHomography.h>
 
 namespace vmserv {
@@ -102,7 +103,11 @@ Eigen::Matrix3d fitDLT(const Points2 &pb, const Points2 &pa, const std::vector<i
     ya.push_back(pa(r, 1));
   }
   vpHomography H;
-  vpHomography::DLT(xb, yb, xa, ya, H, true);
+  try {
+    vpHomography::DLT(xb, yb, xa, ya, H, true);
+  } catch (const vpException &) { // a rank-deficient system (ViSP's matrix exception)
+    return Eigen::Matrix3d::Zero();
+  }
   Eigen::Matrix3d G;
   for (int i = 0; i < 3; ++i)
     for (int j = 0; j < 3; ++j)
@@ -133,6 +138,15 @@ void checkCorrespondences(const Points2 &pb, const Points2 &pa, int minCount) {
   }
   requireFinite(pb, "points_b");
   requireFinite(pa, "points_a");
+  const char *named[2] = {"points_b", "points_a"};
+  const Points2 *both[2] = {&pb, &pa};
+  for (int s = 0; s < 2; ++s)
+    if (both[s]->cwiseAbs().maxCoeff() > kMaxPointCoordinate) {
+      std::ostringstream os;
+      os << "correspondences: " << named[s] << " has a coordinate beyond " << kMaxPointCoordinate
+         << " (a homography's normalization and transfer of such points overflow)";
+      throw InvalidInput(os.str());
+    }
   const char *names[2] = {"points_b", "points_a"};
   const Points2 *sets[2] = {&pb, &pa};
   for (int s = 0; s < 2; ++s) {

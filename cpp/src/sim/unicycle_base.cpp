@@ -21,9 +21,15 @@ void UnicycleBase::setState(double x, double y, double theta) {
 void UnicycleBase::applyVelocity(double v, double omega, double dt) {
   if (!std::isfinite(v) || !std::isfinite(omega) || !std::isfinite(dt) || dt < 0.0)
     throw InvalidInput("unicycle base: (v, omega) must be finite and dt >= 0");
-  m_x += v * std::cos(m_theta) * dt;
-  m_y += v * std::sin(m_theta) * dt;
-  m_theta += omega * dt;
+  const double x = m_x + v * std::cos(m_theta) * dt;
+  const double y = m_y + v * std::sin(m_theta) * dt;
+  const double theta = m_theta + omega * dt;
+  if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(theta))
+    throw InvalidInput("unicycle base: (v, omega) for dt moves the state beyond the finite range "
+                       "(v dt or omega dt too large); the state is unchanged");
+  m_x = x;
+  m_y = y;
+  m_theta = theta;
 }
 
 Pose UnicycleBase::pose() const {

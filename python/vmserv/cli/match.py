@@ -10,7 +10,7 @@ from vmserv.cli.arguments import integer, number
 from vmserv.geometry.camera import Camera
 from vmserv.image_files import check_image_format
 from vmserv.memory.features import FeatureSettings, descriptor_kinds, detector_kinds
-from vmserv.memory.homography_estimation import ESTIMATORS
+from vmserv.memory.homography_estimation import ESTIMATORS, MAX_THRESHOLD_PX
 from vmserv.memory.image_pair import PAIR_FEATURE_SETTINGS, PAIR_MATCH_SETTINGS, match_images
 from vmserv.memory.match_drawing import draw_matches
 from vmserv.memory.matching import MatchSettings
@@ -117,7 +117,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--threshold",
-        type=number(0.0, above=True),
+        type=number(0.0, MAX_THRESHOLD_PX, above=True),
         default=PAIR_MATCH_SETTINGS.threshold_px,
         help="inlier threshold, pixels (default %(default)s)",
     )

@@ -88,15 +88,30 @@ def _locate_result(image: str, loc, top: int, time_ms: float) -> dict:
     }
 
 
+def _read_queries(files: list[str]) -> list:
+    """Each query image, or the reason it cannot be read; one query, or all of them, unreadable
+    is an error of the command (ValueError or OSError, as any bad input)."""
+    out: list = []  # (H, W) uint8 images, or the reasons they cannot be read
+    for f in files:
+        try:
+            out.append(load_grey_image(Path(f), "image"))
+        except (OSError, ValueError) as exc:
+            if len(files) == 1:
+                raise
+            out.append(str(exc))
+    if all(isinstance(q, str) for q in out):
+        raise ValueError(f"no query can be read: {out[0]}")
+    return out
+
+
 def _cmd_locate(args: argparse.Namespace) -> int:
-    images = [load_grey_image(Path(f), "image") for f in args.image]  # all checked first
+    queries = _read_queries(args.image)  # all read first
     all_located = True
+    failed: list[str] = []
     with VisualMemory.open(args.memory) as mem:
         mem.check_locate_options(args.k, args.candidates)
         cal = Calibration.of_memory(mem.camera, mem.store.get_meta("calibration"), args.memory)
-        if cal.has_distortion:  # queries from the memory's real camera: undistorted as the base
-            undistort = cal.undistorter(Camera.from_dict(mem.camera))
-            images = [undistort.image(img, f) for f, img in zip(args.image, images)]
+        undistort = cal.undistorter(Camera.from_dict(mem.camera)) if cal.has_distortion else None
         t = time.perf_counter()
         index = mem.index  # loaded (or built) once, before the queries are timed
         _log.info(
@@ -106,7 +121,24 @@ def _cmd_locate(args: argparse.Namespace) -> int:
             index.num_images,
             1e3 * (time.perf_counter() - t),
         )
-        for file, img in zip(args.image, images):
+        for file, img in zip(args.image, queries):
+            if not isinstance(img, str):
+                try:  # queries from the memory's real camera: undistorted as the base
+                    if undistort is None:
+                        mem.check_image_size(img, "query image")
+                    else:
+                        img = undistort.image(img, "query image")
+                except ValueError as exc:
+                    if len(args.image) == 1:
+                        raise
+                    img = str(exc)
+            if isinstance(img, str):  # this query failed; the others are answered
+                failed.append(f"{file}: {img}")
+                if args.json:
+                    print(json.dumps({"image": file, "status": "error", "error": img}), flush=True)
+                else:
+                    print(f"{file}: error: {img}", flush=True)
+                continue
             t = time.perf_counter()
             loc = mem.locate(
                 img, k=args.k, candidates=args.candidates, query_points=args.query_points
@@ -121,6 +153,10 @@ def _cmd_locate(args: argparse.Namespace) -> int:
             for v in loc.ranked[: args.top]:
                 m = loc.verified.get(v.name)
                 print(f"  {v.name}  {v.votes} votes" + (f", {m.num_matches} matches" if m else ""))
+    if failed:
+        raise ValueError(
+            f"{len(failed)} of {len(args.image)} queries could not be located: {failed[0]}"
+        )
     return 0 if all_located else 1
 
 

@@ -10,6 +10,7 @@ from vmserv.cli.arguments import integer, number
 from vmserv.control.controller import METHODS, MODES, make_controller
 from vmserv.control.replay import replay_recording
 from vmserv.control.servo import ServoRun, run_servo
+from vmserv.experiments.demo import robot_controller_params
 from vmserv.geometry.calibration import load_calibration
 from vmserv.geometry.poses import parse_pose
 from vmserv.memory.image_path import ImagePath
@@ -93,7 +94,12 @@ def _cmd_servo(args: argparse.Namespace) -> int:
     with VisualMemory.open(args.memory) as mem:
         path = plan_path(mem, initial, desired)
     out = _save_path(args, path)
-    ctl = make_controller(path, mode=args.mode, method=args.method, seed=args.seed)
+    # the loop's period, and the plane's distance from the scene (a ceiling's height above the
+    # camera) rather than the default that fits the floor
+    params = robot_controller_params(args.robot, scene, start)
+    ctl = make_controller(
+        path, mode=args.mode, method=args.method, seed=args.seed, dt=args.dt, **params
+    )
     robot_opts = {}
     if args.robot == "arm":
         x0, y0, x1, y1 = scene.bounds()
@@ -108,9 +114,8 @@ def _cmd_servo(args: argparse.Namespace) -> int:
         close = getattr(robot, "close", None)
         if close is not None:
             close()
-    s = _report(
-        args, out, run, path, {"method": args.method, "mode": args.mode, "robot": args.robot}
-    )
+    settings = {"method": args.method, "mode": args.mode, "robot": args.robot}
+    s = _report(args, out, run, path, {**settings, "plane_distance": ctl.params.plane_distance})
     return 0 if s["status"] == "CONVERGED" else 1
 
 

@@ -137,6 +137,12 @@ def run_servo(
     """
     check_int(max_steps, "max_steps", 1)
     check_number(dt, "dt", 0.0, above=True)
+    ctl_dt = getattr(getattr(controller, "params", None), "dt", None)
+    if ctl_dt is not None and abs(ctl_dt - dt) > 1e-9 * dt:
+        raise ValueError(
+            f"dt: the loop's period {dt} s is not the controller's dt {ctl_dt} s (its stall test "
+            f"counts seconds in steps of it): make the controller with dt={dt}"
+        )
     robot_jacobian = getattr(robot, "robot_jacobian", None)
     if robot_jacobian is not None:
         controller.set_robot_jacobian(*robot_jacobian())

@@ -47,15 +47,14 @@ class _SceneJob:
 
 
 def _scene_jobs(out: Path, seeds: Sequence[int]) -> list[_SceneJob]:
-    import yaml
-
     from vmserv.sim.scene import default_scene_path
+    from vmserv.yaml_files import load_yaml
 
     default = default_scene_path()
     jobs = [
         _SceneJob(
             "default",
-            yaml.safe_load(default.read_text(encoding="utf-8")),
+            load_yaml(default),
             str(default.parent),
             str(out / "scenes" / "default"),
         )

@@ -42,6 +42,7 @@ from pydantic import field_validator
 
 from vmserv.geometry.camera import Camera
 from vmserv.schema import Model, validate
+from vmserv.yaml_files import NotYamlError, load_yaml
 
 __all__ = [
     "CALIBRATION_SUFFIXES",
@@ -53,6 +54,9 @@ __all__ = [
 
 #: The file suffixes :func:`load_calibration` reads.
 CALIBRATION_SUFFIXES = (".json", ".xml", ".yaml", ".yml")
+#: The most rows or columns of a calibration matrix read (a camera matrix is 3 x 3, a
+#: distortion vector at most 14 long).
+_MAX_MATRIX_SIDE = 16
 #: The lengths of an OpenCV distortion vector (k1 k2 p1 p2 [k3 [k4 k5 k6 [s1 s2 s3 s4 [tx ty]]]]).
 DISTORTION_LENGTHS = (0, 4, 5, 8, 12, 14)
 
@@ -153,6 +157,12 @@ class Calibration(Model):
     def _find_pinhole(self) -> Camera:
         if not self.has_distortion:
             return self.camera
+        # over the calibrated camera's own image: the pinhole image is that one (barrel) or a
+        # part of it (pincushion, zoomed in)
+        self._check_monotonic(self.camera)
+        return self._zoomed_pinhole()
+
+    def _zoomed_pinhole(self) -> Camera:
         c = self.camera
         if self._border_inside(1.0):
             return c
@@ -168,6 +178,46 @@ class Calibration(Model):
             mid = 0.5 * (lo + hi)
             lo, hi = (lo, mid) if self._border_inside(mid) else (mid, hi)
         return c.model_copy(update={"px": c.px * hi, "py": c.py * hi})
+
+    def _check_monotonic(self, target: Camera) -> None:
+        """``ValueError`` unless the lens model is one-to-one over the whole image of the
+        pinhole camera ``target`` (undistorted coordinates): at every point of a grid over it (64 x 48 cells and the border) the
+        forward model keeps its orientation (Jacobian determinant > 0) and does not send the
+        point to the other side of the principal point. A model that folds back inside the
+        image (ViSP's kud = -1: r (1 - r^2) peaks at r = 0.577, the corner is at 0.667) or whose
+        rational denominator reaches zero there would give the same raw pixel to two places."""
+        w, h = target.width, target.height
+        us, vs = np.meshgrid(np.linspace(0.0, w - 1.0, 65), np.linspace(0.0, h - 1.0, 49))
+        x = ((us.ravel() - target.u0) / target.px).astype(np.float64)
+        y = ((vs.ravel() - target.v0) / target.py).astype(np.float64)
+        step = 1e-6 * max(1.0, float(np.max(np.hypot(x, y))))
+
+        def forward(dx: float, dy: float) -> np.ndarray:
+            return self._distort_normalized(x + dx, y + dy)
+
+        d0 = forward(0.0, 0.0)
+        jx = (forward(step, 0.0) - forward(-step, 0.0)) / (2 * step)
+        jy = (forward(0.0, step) - forward(0.0, -step)) / (2 * step)
+        det = jx[:, 0] * jy[:, 1] - jx[:, 1] * jy[:, 0]
+        same_side = d0[:, 0] * x + d0[:, 1] * y
+        bad = ~np.isfinite(det) | (det <= 0.0) | ~np.isfinite(same_side) | (same_side < 0.0)
+        if np.any(bad):
+            i = int(np.argmax(bad))
+            raise ValueError(
+                f"the distortion {list(self.distortion)} is not one-to-one inside the image: the "
+                f"lens model folds back near pixel ({us.ravel()[i]:.0f}, {vs.ravel()[i]:.0f}) of "
+                f"the undistorted {w}x{h} image (r = {math.hypot(x[i], y[i]):.3f})"
+            )
+
+    def _distort_normalized(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """(N, 2) distorted normalized coordinates of undistorted ones (OpenCV's model)."""
+        import cv2
+
+        obj = np.column_stack([x, y, np.ones_like(x)]).reshape(-1, 1, 3)
+        zero = np.zeros(3)
+        with np.errstate(all="ignore"):
+            out, _ = cv2.projectPoints(obj, zero, zero, np.eye(3), self.dist_coeffs)
+        return out.reshape(-1, 2).astype(np.float64)
 
     def _border_inside(self, scale: float) -> bool:
         """Whether the border of the undistorted image at focal ``scale`` maps inside the
@@ -352,24 +402,30 @@ def load_calibration(path: str | Path) -> Calibration:
             f"{', '.join(CALIBRATION_SUFFIXES)}"
         )
     try:
-        if suffix == ".json":
-            return _read_json(path)
-        if suffix == ".xml":
-            try:
-                root = ET.parse(path).getroot()
-            except (ET.ParseError, UnicodeDecodeError) as exc:
-                raise ValueError(f"not well-formed XML ({exc})") from None
-            if root.tag == "opencv_storage":
-                return _read_opencv(path)
-            if root.find("camera") is not None:
-                return _read_visp(root)
-            raise ValueError(
-                f"an XML file whose root <{root.tag}> is neither ViSP's (<root><camera>) nor "
-                "OpenCV's (<opencv_storage>)"
-            )
-        return _read_opencv(path)
+        calibration = _read(path, suffix)
+        calibration.pinhole()  # the lens model checked over the whole image (see _find_pinhole)
+        return calibration
     except ValueError as exc:
         raise ValueError(f"camera calibration {path}: {exc}") from None
+
+
+def _read(path: Path, suffix: str) -> Calibration:
+    if suffix == ".json":
+        return _read_json(path)
+    if suffix == ".xml":
+        try:
+            root = ET.parse(path).getroot()
+        except (ET.ParseError, UnicodeDecodeError) as exc:
+            raise ValueError(f"not well-formed XML ({exc})") from None
+        if root.tag == "opencv_storage":
+            return _read_opencv(path)
+        if root.find("camera") is not None:
+            return _read_visp(root)
+        raise ValueError(
+            f"an XML file whose root <{root.tag}> is neither ViSP's (<root><camera>) nor "
+            "OpenCV's (<opencv_storage>)"
+        )
+    return _read_opencv(path)
 
 
 def _read_json(path: Path) -> Calibration:
@@ -377,6 +433,8 @@ def _read_json(path: Path) -> Calibration:
         values = json.loads(path.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ValueError(f"not valid JSON ({exc})") from None
+    except RecursionError:
+        raise ValueError("not valid JSON (nested too deeply)") from None
     if not isinstance(values, dict):
         raise ValueError(f"expected a mapping, got {type(values).__name__}")
     values = dict(values)
@@ -476,11 +534,9 @@ def _read_opencv(path: Path) -> Calibration:
 def _read_plain_yaml(path: Path) -> Calibration:
     """The same fields in a YAML file without OpenCV's header and tags, as ROS's
     ``camera_calibration`` writes it (``camera_matrix: {rows, cols, data}``)."""
-    import yaml
-
     try:
-        values = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (yaml.YAMLError, UnicodeDecodeError):
+        values = load_yaml(path, "")
+    except NotYamlError:
         values = None
     if not isinstance(values, dict) or "camera_matrix" not in values:
         raise ValueError(
@@ -492,11 +548,27 @@ def _read_plain_yaml(path: Path) -> Calibration:
         node = values.get(key)
         if not isinstance(node, dict) or "data" not in node:
             raise ValueError(f"missing {key} (a mapping with rows, cols, data)")
-        try:
-            data = np.asarray(node["data"], dtype=np.float64)
-            return data.reshape(int(node.get("rows", 1)), int(node.get("cols", data.size)))
-        except (TypeError, ValueError):
-            raise ValueError(f"{key}: not rows x cols numbers ({node!r})") from None
+        data = node["data"]
+        if not isinstance(data, list):
+            raise ValueError(f"{key}.data: expected a list of numbers, got {data!r:.60}")
+        for i, v in enumerate(data):
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ValueError(f"{key}.data[{i}]: expected a number, got {v!r:.60}")
+            if not math.isfinite(_as_float(v)):
+                raise ValueError(f"{key}.data[{i}]: expected a finite number, got {v!r:.60}")
+        shape = []
+        for dim, default in (("rows", 1), ("cols", len(data))):
+            n = node.get(dim, default)
+            if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= _MAX_MATRIX_SIDE:
+                raise ValueError(
+                    f"{key}.{dim}: expected an integer in [1, {_MAX_MATRIX_SIDE}], got {n!r:.60}"
+                )
+            shape.append(n)
+        if shape[0] * shape[1] != len(data):
+            raise ValueError(
+                f"{key}: {shape[0]} rows x {shape[1]} cols but {len(data)} values in data"
+            )
+        return np.array([float(v) for v in data], dtype=np.float64).reshape(shape)
 
     model = values.get("distortion_model", "plumb_bob")
     if model not in ("plumb_bob", "rational_polynomial"):
@@ -507,8 +579,18 @@ def _read_plain_yaml(path: Path) -> Calibration:
         v = values.get(key)
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise ValueError(f"missing or non-numeric {key}")
+        if not math.isfinite(_as_float(v)):
+            raise ValueError(f"{key}: expected a finite number, got {v!r:.60}")
         size[field] = v
     return _opencv_calibration(K, D, size)
+
+
+def _as_float(v: int | float) -> float:
+    """``v`` as a float; an integer beyond a double's range is infinite (not OverflowError)."""
+    try:
+        return float(v)
+    except OverflowError:
+        return math.inf
 
 
 def _opencv_calibration(K: np.ndarray, D: np.ndarray, size: dict) -> Calibration:
@@ -532,10 +614,29 @@ def _opencv_calibration(K: np.ndarray, D: np.ndarray, size: dict) -> Calibration
 
 
 def _fs_matrix(fs: Any, key: str) -> np.ndarray:
+    import cv2
+
     node = fs.getNode(key)
     if node.isNone():
         raise ValueError(f"missing {key}")
-    mat = node.mat()
+    if not node.isMap():
+        raise ValueError(f"{key} is not an OpenCV matrix (!!opencv-matrix with rows, cols, data)")
+    shape = []
+    for dim in ("rows", "cols"):  # checked before OpenCV allocates rows x cols
+        n = node.getNode(dim)
+        value = n.real() if n.isInt() else None
+        if value is None or not 1 <= value <= _MAX_MATRIX_SIDE:
+            raise ValueError(f"{key}.{dim}: expected an integer in [1, {_MAX_MATRIX_SIDE}]")
+        shape.append(int(value))
+    data = node.getNode("data")
+    count = data.size() if data.isSeq() else 0
+    if count != shape[0] * shape[1]:
+        raise ValueError(f"{key}: {shape[0]} rows x {shape[1]} cols but {count} values in data")
+    try:
+        mat = node.mat()
+    except cv2.error as exc:
+        reason = " ".join(str(exc).split())[-120:]
+        raise ValueError(f"{key} is not an OpenCV matrix ({reason})") from None
     if mat is None:
         raise ValueError(f"{key} is not an OpenCV matrix (!!opencv-matrix)")
     return np.atleast_2d(np.asarray(mat, dtype=np.float64))

@@ -81,8 +81,12 @@ class Camera(Model):
             raise FileNotFoundError(f"camera intrinsics file not found: {path}")
         try:
             values = json.loads(path.read_text(encoding="utf-8"))
-        except json.JSONDecodeError as exc:
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise ValueError(f"camera intrinsics {path}: not valid JSON ({exc})") from None
+        except RecursionError:
+            raise ValueError(
+                f"camera intrinsics {path}: not valid JSON (nested too deeply)"
+            ) from None
         try:
             return cls.from_dict(values)
         except ValueError as exc:

@@ -42,6 +42,7 @@ from scipy.optimize import least_squares
 
 from vmserv._core import estimate_homography as _core_msac
 from vmserv._core import homography_dlt, transfer_errors
+from vmserv.schema import check_number
 
 __all__ = [
     "ESTIMATORS",
@@ -56,6 +57,11 @@ __all__ = [
 ESTIMATORS: tuple[str, ...] = ("msac", "magsac")
 #: With ``refine``: the robust runs of lowest MSAC cost that are refined.
 _REFINED_RUNS = 2
+
+
+#: The largest inlier threshold (pixels): beyond an image's diagonal every match is an inlier,
+#: and the MSAC cost's squared threshold overflows near 1e154.
+MAX_THRESHOLD_PX = 1e4
 
 
 @dataclass(frozen=True)
@@ -95,11 +101,10 @@ class HomographySettings:
     hypotheses: int = 8
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.threshold_px) and self.threshold_px > 0):
-            raise ValueError(
-                f"homography settings: threshold_px must be a positive number, "
-                f"got {self.threshold_px!r}"
-            )
+        check_number(
+            self.threshold_px, "homography settings: threshold_px", 0.0, MAX_THRESHOLD_PX,
+            above=True,
+        )  # fmt: skip
         if int(self.max_iterations) < 1:
             raise ValueError("homography settings: max_iterations must be at least 1")
         if int(self.min_inliers) < 4:

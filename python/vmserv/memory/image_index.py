@@ -144,6 +144,7 @@ class VocabularyTreeIndex:
         """``word_images``: the (words, images) word counts, word-major (the inverted file's
         layout, so that loading needs no transposition); ``direct``: (offsets (images + 1,),
         words) of each image's descriptors, or None."""
+        _check_levels(levels)
         self.levels = [np.ascontiguousarray(c, np.float32) for c in levels]
         self._sq = [np.einsum("nbd,nbd->nb", c, c) for c in self.levels]
         self.branching = int(self.levels[0].shape[1])
@@ -156,6 +157,7 @@ class VocabularyTreeIndex:
                 f"vocabulary index: the word counts are {counts.shape}, expected "
                 f"({self.num_words}, {len(self.names)})"
             )
+        _check_counts(counts)
         if not counts.has_canonical_format:  # (arrays read in place are read-only)
             counts = counts.copy()
             counts.sum_duplicates()
@@ -189,6 +191,7 @@ class VocabularyTreeIndex:
                     f"{len(words)} words, expected {len(self.names) + 1} increasing offsets "
                     f"from 0 to the {total} words counted"
                 )
+            _check_direct(counts, offsets.astype(np.int64), words)
             self._direct = (offsets.astype(np.int64), words)
 
     @property
@@ -397,6 +400,74 @@ class VocabularyTreeIndex:
         if again.names != self.names:
             raise ValueError("vocabulary index: the images are not those of the index")
         return again
+
+
+def _check_levels(levels: list[np.ndarray]) -> None:
+    """ValueError unless ``levels`` is a tree: level i of shape (b^i, b, d), finite centres."""
+    if not levels:
+        raise ValueError("vocabulary index: the tree has no level")
+    first = np.shape(levels[0])
+    if len(first) != 3 or first[0] != 1 or first[1] < 2 or first[2] < 1:
+        raise ValueError(f"vocabulary index: the tree's root level is {first}, expected (1, b, d)")
+    b, d = first[1], first[2]
+    if b ** len(levels) > 1 << 32:
+        raise ValueError(f"vocabulary index: {b}^{len(levels)} words (at most 2^32)")
+    for i, level in enumerate(levels):
+        if np.shape(level) != (b**i, b, d):
+            raise ValueError(
+                f"vocabulary index: the tree's level {i} is {np.shape(level)}, expected "
+                f"{(b**i, b, d)}"
+            )
+        if not np.issubdtype(np.asarray(level).dtype, np.floating) or not np.all(
+            np.isfinite(level)
+        ):
+            raise ValueError(f"vocabulary index: the tree's level {i} holds non-finite centres")
+
+
+def _check_counts(counts: sp.csr_matrix) -> None:
+    """ValueError unless the (words, images) word counts are in range: the row pointers rise
+    from 0 to the entries, each entry an image of the index with a positive count."""
+    words, images = counts.shape
+    ptr, idx, val = counts.indptr, counts.indices, counts.data
+    if ptr.shape != (words + 1,) or ptr[0] != 0 or ptr[-1] != len(idx) or len(val) != len(idx):
+        raise ValueError(
+            f"vocabulary index: the word counts' pointers ({len(ptr)}, ending at {ptr[-1]}) do not "
+            f"fit {words} words and {len(idx)} entries"
+        )
+    if np.any(np.diff(ptr) < 0):
+        raise ValueError("vocabulary index: the word counts' pointers decrease")
+    if len(idx) and (int(idx.min()) < 0 or int(idx.max()) >= images):
+        raise ValueError(
+            f"vocabulary index: the word counts name image {int(idx.max())} (or "
+            f"{int(idx.min())}); the index has {images} images"
+        )
+    if len(val) and not (np.all(np.isfinite(val)) and np.min(val) > 0):
+        raise ValueError("vocabulary index: the word counts are not all positive")
+
+
+def _check_direct(counts: sp.csr_matrix, offsets: np.ndarray, words: np.ndarray) -> None:
+    """ValueError unless each image's direct words are the words its counts say: in range, and
+    per image the same number, sum and sum of squares of words as its column of the counts."""
+    num_words, images = counts.shape
+    if not np.issubdtype(words.dtype, np.integer):
+        raise ValueError(f"vocabulary index: the direct words are {words.dtype}, not integers")
+    if len(words) and (int(words.min()) < 0 or int(words.max()) >= num_words):
+        raise ValueError(
+            f"vocabulary index: the direct index holds word {int(words.max())} (or "
+            f"{int(words.min())}); the tree has {num_words} words"
+        )
+    w = words.astype(np.int64)
+    row = np.repeat(np.arange(num_words, dtype=np.float64), np.diff(counts.indptr))
+    c = np.asarray(counts.data, dtype=np.float64)
+    for power in (1, 2):
+        cs = np.concatenate([[0.0], np.cumsum(w.astype(np.float64) ** power)])
+        direct = cs[offsets[1:]] - cs[offsets[:-1]]
+        counted = np.bincount(counts.indices, c * row**power, images)
+        if not np.allclose(direct, counted, rtol=1e-9, atol=0.5):
+            i = int(np.argmax(~np.isclose(direct, counted, rtol=1e-9, atol=0.5)))
+            raise ValueError(
+                f"vocabulary index: the direct index of image {i} is not the words it counts"
+            )
 
 
 def _stored_arrays(data: bytes) -> dict[str, np.ndarray]:

@@ -25,7 +25,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pybullet as pb
 import pybullet_data
 
 from vmserv.geometry.poses import (
@@ -39,6 +38,7 @@ from vmserv.geometry.poses import (
     velocity_twist_matrix,
 )
 from vmserv.robots.arm_view import ArmExternalView
+from vmserv.robots.pybullet_output import pb, pybullet_output_to_log
 from vmserv.robots.robot import RobotStatus, check_pose, check_twist
 
 __all__ = ["ArmStepReport", "PybulletArm", "URDF_PATH"]
@@ -125,10 +125,12 @@ class PybulletArm(ArmExternalView):
         self._base_xy = np.array(base_xy, dtype=float)
 
         self._workdir = Path(tempfile.mkdtemp(prefix="vmserv-arm-"))
-        self._cid = pb.connect(pb.DIRECT)
+        with pybullet_output_to_log():
+            self._cid = pb.connect(pb.DIRECT)
         self._closed = False
         try:
-            self._load(rail_x, rail_y)
+            with pybullet_output_to_log():
+                self._load(rail_x, rail_y)
         except Exception:
             self.close()
             raise

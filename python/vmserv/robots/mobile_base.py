@@ -24,11 +24,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as pb
 import pybullet_data
 
 from vmserv import _core
 from vmserv.robots.mobile_view import MobileExternalView
+from vmserv.robots.pybullet_output import pb, pybullet_output_to_log
 from vmserv.robots.robot import RobotStatus, check_pose, check_twist
 
 __all__ = ["MobileBase", "MobileStepReport", "mount_from_start"]
@@ -141,11 +141,13 @@ class MobileBase(MobileExternalView):
         self._wheels = np.zeros(2)
         self._wheel_angles = np.zeros(2)
         self._trail: list[np.ndarray] = []
-        self._cid = pb.connect(pb.DIRECT)
+        with pybullet_output_to_log():  # the Husky's links without inertia: warnings, to the log
+            self._cid = pb.connect(pb.DIRECT)
         self._closed = False
         try:
             pb.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=self._cid)
-            self._body = pb.loadURDF("husky/husky.urdf", physicsClientId=self._cid)
+            with pybullet_output_to_log():
+                self._body = pb.loadURDF("husky/husky.urdf", physicsClientId=self._cid)
             names = [
                 pb.getJointInfo(self._body, j, physicsClientId=self._cid)[1].decode()
                 for j in range(pb.getNumJoints(self._body, physicsClientId=self._cid))

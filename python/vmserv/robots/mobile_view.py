@@ -16,8 +16,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pybullet as pb
 
+from vmserv.robots.pybullet_output import pb
 from vmserv.robots.pybullet_scene import (
     add_textured_quad,
     draw_path,

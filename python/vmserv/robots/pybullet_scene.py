@@ -15,7 +15,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-import pybullet as pb
+
+from vmserv.robots.pybullet_output import pb, pybullet_output_to_log
 
 __all__ = [
     "add_textured_quad",
@@ -107,9 +108,10 @@ def add_textured_quad(
     lines += ["vn {:.6f} {:.6f} {:.6f}".format(*normal), f"usemtl photo_{index}"]
     lines += ["f " + " ".join(f"{i + 1}/{i + 1}/1" for i in t) for t in tris]
     obj.write_text("\n".join(lines) + "\n")
-    vis = pb.createVisualShape(pb.GEOM_MESH, fileName=str(obj), physicsClientId=client)
-    body = pb.createMultiBody(baseMass=0.0, baseVisualShapeIndex=vis, physicsClientId=client)
-    tex_id = pb.loadTexture(str(tex), physicsClientId=client)
+    with pybullet_output_to_log():
+        vis = pb.createVisualShape(pb.GEOM_MESH, fileName=str(obj), physicsClientId=client)
+        body = pb.createMultiBody(baseMass=0.0, baseVisualShapeIndex=vis, physicsClientId=client)
+        tex_id = pb.loadTexture(str(tex), physicsClientId=client)
     pb.changeVisualShape(body, -1, textureUniqueId=tex_id, physicsClientId=client)
     return body
 

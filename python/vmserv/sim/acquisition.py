@@ -49,7 +49,11 @@ __all__ = [
 def _pose_list(poses: Any) -> tuple[tuple[float, ...], ...]:
     """``poses`` as a tuple of 6-tuples of finite floats; ValueError naming the entry."""
     if not isinstance(poses, (list, tuple)):
-        raise ValueError(f"acquisition.poses: expected a list of 6-vectors, got {poses!r}")
+        raise ValueError(f"acquisition.poses: expected a list of 6-vectors, got {poses!r:.80}")
+    if len(poses) > MAX_VIEWS:
+        raise ValueError(
+            f"acquisition.poses: {len(poses)} poses listed (at most {MAX_VIEWS}): split the base"
+        )
     out = []
     for i, p in enumerate(poses):
         where = f"acquisition.poses[{i}]"
@@ -59,6 +63,8 @@ def _pose_list(poses: Any) -> tuple[tuple[float, ...], ...]:
             raise ValueError(f"{where}: expected numbers, got {p!r}")
         if not all(math.isfinite(v) for v in p):
             raise ValueError(f"{where}: values must be finite, got {p!r}")
+        if any(abs(v) > MAX_COORDINATE for v in p):
+            raise ValueError(f"{where}: values must lie within +-{MAX_COORDINATE:g}, got {p!r}")
         out.append(tuple(float(v) for v in p))
     return tuple(out)
 
@@ -107,6 +113,12 @@ class AcquisitionSettings:
                 continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ValueError(f"acquisition.{f.name}: expected a finite number, got {v!r}")
+        for name in ("height", "spacing", "margin", "position_jitter", "height_jitter"):
+            if abs(getattr(self, name)) > MAX_COORDINATE:
+                raise ValueError(
+                    f"acquisition.{name}: expected at most {MAX_COORDINATE:g} m, got "
+                    f"{getattr(self, name)}"
+                )
         if self.height <= 0:
             raise ValueError(f"acquisition.height: expected > 0 m, got {self.height}")
         if self.spacing <= 0:
@@ -130,6 +142,10 @@ class AcquisitionSettings:
             raise ValueError(
                 f"acquisition: unknown field(s) {', '.join(map(repr, unknown))}; "
                 f"allowed: {', '.join(sorted(names))}"
+            )
+        if "poses" in values and isinstance(values["poses"], (list, tuple)) and not values["poses"]:
+            raise ValueError(
+                "acquisition.poses: an empty list (list the poses, or drop the field for the grid)"
             )
         return cls(**dict(values))
 
@@ -167,9 +183,12 @@ class AcquisitionResult:
     skipped: int
 
 
-#: The most grid poses an acquisition plans (1681 views take about 26 s): a finer spacing is
-#: refused before anything is allocated.
+#: The most poses an acquisition plans, on the grid or listed (1681 views take about 26 s): a
+#: finer spacing, or a longer list, is refused before anything is allocated or rendered.
 MAX_VIEWS = 100_000
+#: the largest length or coordinate of the settings [m] (a scene file's bound, as
+#: vmserv.sim.scene.MAX_SCENE_COORDINATE)
+MAX_COORDINATE = 1e5
 
 
 def _grid_count(lo: float, hi: float, spacing: float) -> float:

@@ -47,6 +47,7 @@ from vmserv.schema import (
     validate,
 )
 from vmserv.sim.texture_placement import floor_corners, is_floor_pose, texture_corners
+from vmserv.yaml_files import load_yaml
 
 __all__ = [
     "DEFAULT_SCENE",
@@ -141,10 +142,15 @@ def _optional_block(value: Any) -> Any:
 
 #: the widest texture a scene may hold [m]: far beyond a room, a view sees one magnified texel
 MAX_TEXTURE_WIDTH_M = 1000.0
+#: the narrowest [m]: below a micrometre no camera of the scene resolves it
+MIN_TEXTURE_WIDTH_M = 1e-6
+#: the largest coordinate of a position or pose in a scene file [m] (and its theta-u [rad]):
+#: beyond it the renderer's corners and a camera's pose lose every digit of a texel
+MAX_SCENE_COORDINATE = 1e5
 
 
 def _texture_width(value: Any) -> float:
-    return check_number(value, "", 0.0, MAX_TEXTURE_WIDTH_M, above=True)
+    return check_number(value, "", MIN_TEXTURE_WIDTH_M, MAX_TEXTURE_WIDTH_M)
 
 
 class _TextureSpec(Model):
@@ -152,9 +158,9 @@ class _TextureSpec(Model):
 
     image: Annotated[str, BeforeValidator(_image_path)]
     width: Annotated[float, BeforeValidator(_texture_width)]
-    center: float_list(2) = (0.0, 0.0)
+    center: float_list(2, MAX_SCENE_COORDINATE) = (0.0, 0.0)
     yaw_deg: FiniteFloat = 0.0
-    pose: float_list(6) = ()
+    pose: float_list(6, MAX_SCENE_COORDINATE) = ()
 
     @model_validator(mode="after")
     def _one_placement(self) -> _TextureSpec:
@@ -169,8 +175,8 @@ class _TextureSpec(Model):
 
 
 class _DemoSpec(Model):
-    start: float_list(6)
-    goal: float_list(6)
+    start: float_list(6, MAX_SCENE_COORDINATE)
+    goal: float_list(6, MAX_SCENE_COORDINATE)
 
 
 class _SceneSpec(Model):
@@ -289,15 +295,10 @@ class Scene:
         ValueError
             A field is missing, unknown or ill-typed, or an image cannot be decoded.
         """
-        import yaml
-
         path = resolve_scene_path(path)
         if not path.is_file():
             raise FileNotFoundError(f"scene file not found: {path}")
-        try:
-            spec = yaml.safe_load(path.read_text(encoding="utf-8"))
-        except yaml.YAMLError as exc:
-            raise ValueError(f"{path}: not valid YAML: {exc}") from None
+        spec = load_yaml(path)
         try:
             return cls.from_dict(spec, base_dir=path.parent, path=path)
         except ValueError as exc:

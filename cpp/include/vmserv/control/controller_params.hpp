@@ -122,6 +122,8 @@ struct ParamRule {
   static constexpr ParamRule positive() { return {Kind::Positive}; }
   static constexpr ParamRule nonNegative() { return {Kind::NonNegative}; }
   static constexpr ParamRule atLeast(int n) { return {Kind::AtLeast, static_cast<double>(n)}; }
+  /** \brief lo <= v <= hi: the interval [lo, hi]. */
+  static constexpr ParamRule closed(double lo, double hi) { return {Kind::Interval, lo, hi, false, false}; }
   /** \brief lo < v <= hi: the interval (lo, hi]. */
   static constexpr ParamRule openClosed(double lo, double hi) {
     return {Kind::Interval, lo, hi, true, false};
@@ -186,14 +188,15 @@ struct ParamInfo {
     "exponential filter weight of a new X in the convergence test")                                          \
   X(int, minTracked, "min_tracked", 8, ParamRule::atLeast(4), "points",                                      \
     "fewer tracked points: FEATURES_LOST")                                                                   \
-  X(int, stallSteps, "stall_steps", 150, ParamRule::atLeast(1), "steps",                                     \
-    "steps without progress before STALLED")                                                                 \
+  X(double, stallTime, "stall_time", 6.0, ParamRule::positive(), "s",                                        \
+    "time without progress before STALLED, in steps of dt (150 steps at the default dt)")                    \
   X(double, ransacThresholdPx, "ransac_threshold_px", 2.0, ParamRule::positive(), "px",                      \
     "inlier threshold of the current collineations")                                                         \
   X(std::uint32_t, seed, "seed", 1, ParamRule::none(), "", "seed of every random estimator")                 \
   X(int, maxTracked, "max_tracked", 400, ParamRule::atLeast(4), "points",                                    \
     "tracker capacity (at least min_tracked)")                                                               \
-  X(int, kltWindow, "klt_window", 15, ParamRule::atLeast(3), "px", "KLT window")                             \
+  X(int, kltWindow, "klt_window", 15, ParamRule::closed(3, 255), "px",                                       \
+    "KLT window (at most the image's smaller side too)")                                                     \
   X(int, kltLevels, "klt_levels", 3, ParamRule::atLeast(0), "levels", "KLT pyramid levels")                  \
   X(double, kltMinEig, "klt_min_eig", 1e-4, ParamRule::positive(), "", "KLT minimum eigenvalue threshold")   \
   X(double, minNcc, "min_ncc", 0.7, ParamRule::open(-1.0, 1.0), "",                                          \

@@ -1,7 +1,8 @@
 #pragma once
 /** \file progress_monitor.hpp
  *  \brief The stall detection shared by the laws: progress is a later stage (a larger key) or a
- *  relative decrease of the stage's metric; none for too many steps stops the camera.
+ *  relative decrease of the stage's metric; none for too long (in seconds: steps of the control
+ *  period dt, so that a finer period does not stall sooner) stops the camera.
  */
 #include <algorithm>
 #include <cmath>
@@ -13,11 +14,13 @@ namespace vmserv {
 struct ProgressMonitor {
   int bestKey = -1;
   double bestMetric = std::numeric_limits<double>::infinity();
-  int sinceProgress = 0;
-  bool stalled = false; ///< set once stallSteps steps passed without progress (terminal until reset)
+  int sinceProgress = 0;        ///< steps since the last progress
+  double timeSinceProgress = 0; ///< their time [s]
+  bool stalled = false;         ///< set once stallTime seconds passed without progress (terminal until reset)
 
-  /** \brief Records a step at stage \p key with metric \p metric (lower is better). */
-  void record(int key, double metric, int stallSteps) {
+  /** \brief Records a step of \p dt seconds at stage \p key with metric \p metric (lower is
+   *  better). */
+  void record(int key, double metric, double dt, double stallTime) {
     // progress: a later stage, or a relative decrease of the metric of at least 1e-3
     if (key > bestKey || metric < bestMetric - 1e-3 * std::abs(bestMetric) - 1e-12) {
       if (key > bestKey)
@@ -25,12 +28,18 @@ struct ProgressMonitor {
       bestKey = std::max(bestKey, key);
       bestMetric = std::min(bestMetric, metric);
       sinceProgress = 0;
-    } else if (++sinceProgress > stallSteps) {
-      stalled = true;
+      timeSinceProgress = 0.0;
+    } else {
+      ++sinceProgress;
+      timeSinceProgress += dt;
+      stalled = stalled || timeSinceProgress > stallTime;
     }
   }
   /** \brief A step that advances by itself (e.g. with time): not a stall. */
-  void advancing() { sinceProgress = 0; }
+  void advancing() {
+    sinceProgress = 0;
+    timeSinceProgress = 0.0;
+  }
 };
 
 } // namespace vmserv

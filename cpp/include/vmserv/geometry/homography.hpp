@@ -28,8 +28,13 @@ struct HomographyFit {
   int iterations = 0;      ///< RANSAC samples drawn
 };
 
-/** \brief Throws InvalidInput unless \p pb and \p pa are finite, of equal length >= \p minCount,
- *  with at least 4 distinct points on each side, not all on one line. */
+/** \brief The largest |coordinate| of a correspondence (pixel or metric): beyond it the DLT's
+ *  normalization squares past the range of a double. */
+constexpr double kMaxPointCoordinate = 1e12;
+
+/** \brief Throws InvalidInput unless \p pb and \p pa are finite, within kMaxPointCoordinate, of
+ *  equal length >= \p minCount, with at least 4 distinct points on each side, not all on one
+ *  line. */
 void checkCorrespondences(const Points2 &pb, const Points2 &pa, int minCount = 4);
 
 /** \brief Least-squares homography through all correspondences (ViSP's normalized DLT). */
