@@ -76,7 +76,7 @@ const std::vector<Expectation> &expectations() {
       {"stall_time", {0.0, -1.0, kNaN, kInf}, 1e-6},
       {"ransac_threshold_px", {0.0, kInf}, 1e-6},
       {"max_tracked", {3.0}, 8.0}, // also >= min_tracked (8 by default)
-      {"klt_window", {2.0}, 3.0},
+      {"klt_window", {2.0, 256.0, 1e5}, 255.0},
       {"klt_levels", {-1.0}, 0.0},
       {"klt_min_eig", {0.0, -1e-4}, 1e-12},
       {"min_ncc", {-1.0, 1.0, kNaN}, -0.999},
@@ -205,8 +205,9 @@ TEST(ControllerStatus, NamesAreUpperSnakeCase) {
 }
 
 TEST(ControllerParams, RulesAreFoundByPythonName) {
-  EXPECT_EQ(paramRule("klt_window").kind, ParamRule::Kind::AtLeast);
+  EXPECT_EQ(paramRule("klt_window").kind, ParamRule::Kind::Interval);
   EXPECT_EQ(paramRule("klt_window").lo, 3.0);
+  EXPECT_EQ(paramRule("klt_window").describe(), "lie in [3, 255]");
   EXPECT_EQ(paramRule("min_ncc").describe(), "lie in (-1, 1)");
   EXPECT_THROW(paramRule("kltWindow"), std::out_of_range);
   EXPECT_THROW(paramRule("gain"), std::out_of_range);

@@ -8,6 +8,7 @@
 #include "vmserv/control/homography_view_geometry.hpp"
 #include "vmserv/control/interaction.hpp"
 #include "vmserv/control/matching_set_selection.hpp"
+#include "vmserv/control/progress_monitor.hpp"
 #include "vmserv/control/visibility.hpp"
 #include "vmserv/control/visibility_potential_law.hpp"
 
@@ -483,4 +484,32 @@ TEST(FinalServo, ExponentialDecreaseToTheGoalAndConvergenceTest) {
   FinalServo fresh(p);
   EXPECT_FALSE(fresh.converges(Vector6::Zero()));
   EXPECT_FALSE(fresh.converges(Vector6::Constant(0.1)));
+}
+
+// The stall test counts seconds in steps of the control period: at dt = 1e-4 s, 150 steps
+// without progress are 15 ms, not a stall; at the default 0.04 s they are 6 s, one.
+TEST(ProgressMonitor, StallsAfterItsTimeNotAfterACountOfSteps) {
+  const double stallTime = 6.0;
+  ProgressMonitor fine, coarse;
+  fine.record(0, 1.0, 1e-4, stallTime);
+  coarse.record(0, 1.0, 0.04, stallTime);
+  for (int k = 0; k < 150; ++k) {
+    fine.record(0, 1.0, 1e-4, stallTime);
+    coarse.record(0, 1.0, 0.04, stallTime);
+  }
+  EXPECT_FALSE(fine.stalled);
+  EXPECT_FALSE(coarse.stalled); // exactly 6 s: not more than the stall time
+  coarse.record(0, 1.0, 0.04, stallTime);
+  EXPECT_TRUE(coarse.stalled);
+  for (int k = 0; k < 59'850; ++k)
+    fine.record(0, 1.0, 1e-4, stallTime);
+  EXPECT_FALSE(fine.stalled);
+  for (int k = 0; k < 2; ++k)
+    fine.record(0, 1.0, 1e-4, stallTime);
+  EXPECT_TRUE(fine.stalled);
+  // progress (a relative decrease of 1e-3) starts the time again
+  ProgressMonitor p;
+  for (int k = 0; k < 1000; ++k)
+    p.record(0, 1.0 - 2e-3 * k, 0.04, stallTime);
+  EXPECT_FALSE(p.stalled);
 }

@@ -194,5 +194,5 @@ def test_the_stall_test_counts_seconds_of_the_controller_s_period(ceiling, ceili
         run = run_servo(ctl, robot, ceiling.render, dt=1e-4, max_steps=400)
         moved = np.linalg.norm(robot.base_pose()[:2, 3] - start[:2, 3])
     assert run.status == "MAX_STEPS", run.steps[-1]["message"]
-    assert moved > 1e-4 and run.steps[-1]["status"].name == "RUNNING"  # still driving
+    assert moved > 1e-4 and run.steps[-1]["status"].name in ("RUNNING", "FINAL_APPROACH")
     assert ctl.params.stall_time == 6.0

@@ -32,7 +32,8 @@ struct ProgressMonitor {
     } else {
       ++sinceProgress;
       timeSinceProgress += dt;
-      stalled = stalled || timeSinceProgress > stallTime;
+      // (a relative margin for the sum of the steps: 150 x 0.04 s is 6 s, not 6 s and 1e-15)
+      stalled = stalled || timeSinceProgress > stallTime * (1.0 + 1e-12);
     }
   }
   /** \brief A step that advances by itself (e.g. with time): not a stall. */
