@@ -181,11 +181,12 @@ class Calibration(Model):
 
     def _check_monotonic(self, target: Camera) -> None:
         """``ValueError`` unless the lens model is one-to-one over the whole image of the
-        pinhole camera ``target`` (undistorted coordinates): at every point of a grid over it (64 x 48 cells and the border) the
-        forward model keeps its orientation (Jacobian determinant > 0) and does not send the
-        point to the other side of the principal point. A model that folds back inside the
-        image (ViSP's kud = -1: r (1 - r^2) peaks at r = 0.577, the corner is at 0.667) or whose
-        rational denominator reaches zero there would give the same raw pixel to two places."""
+        pinhole camera ``target`` (undistorted coordinates): at every point of a grid over it
+        (64 x 48 cells and the border) the forward model keeps its orientation (Jacobian
+        determinant > 0) and does not send the point to the other side of the principal point.
+        A model that folds back inside the image (ViSP's kud = -1: r (1 - r^2) peaks at
+        r = 0.577, the corner is at 0.667) or whose rational denominator reaches zero there
+        would give the same raw pixel to two places."""
         w, h = target.width, target.height
         us, vs = np.meshgrid(np.linspace(0.0, w - 1.0, 65), np.linspace(0.0, h - 1.0, 49))
         x = ((us.ravel() - target.u0) / target.px).astype(np.float64)
