@@ -186,7 +186,7 @@ def test_the_step_status_is_the_enum_and_index_arguments_are_checked():
 
 
 def test_tracker_potential_and_saturation_check_their_arguments():
-    with pytest.raises(ValueError, match="window must be >= 3, got 2"):
+    with pytest.raises(ValueError, match=r"window must lie in \[3, 255\], got 2"):
         _core.FeatureTracker(window=2)
     with pytest.raises(ValueError, match=r"min_ncc must lie in \(-1, 1\), got 1"):
         _core.FeatureTracker(min_ncc=1.0)
