@@ -108,7 +108,7 @@ def test_bad_input_is_refused_with_its_name():
     with pytest.raises(ValueError, match="as many matches"):
         estimate_homography(p, p[:10])
     for field, value, text in [
-        ("threshold_px", 0.0, "threshold_px must be a positive number"),
+        ("threshold_px", 0.0, "threshold_px: expected a finite number > 0.0"),
         ("estimator", "lmeds", "estimator must be one of"),
         ("min_inliers", 3, "min_inliers must be at least 4"),
         ("hypotheses", 0, "hypotheses must be at least 1"),
@@ -117,7 +117,7 @@ def test_bad_input_is_refused_with_its_name():
             HomographySettings(**{field: value})
     with pytest.raises(ValueError, match="match settings: estimator"):
         MatchSettings(estimator="ransac")
-    with pytest.raises(ValueError, match="match settings: threshold_px must be a positive"):
+    with pytest.raises(ValueError, match="match settings: threshold_px: expected a finite"):
         MatchSettings(threshold_px=0.0)
 
 

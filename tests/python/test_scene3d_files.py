@@ -122,7 +122,7 @@ acquisition:
         ("pose: [0, 1,", "center: [0, 1], pose: [0, 1,", "give either 'center'.*or 'pose'"),
         (
             "pose: [0, 1, 0.5, 1.5707963267948966, 0, 0]",
-            "width: 0.4",
+            "yaw_deg: 0",
             "missing 'center'.*or 'pose'",
         ),
         ("width: 0.4}", "width: 0.4, yaw_deg: 3}", "'yaw_deg' goes with 'center'"),
