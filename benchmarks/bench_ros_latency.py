@@ -31,7 +31,7 @@ import numpy as np
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # as the nodes have it (PLATFORM_NOTES)
 
 #: controller parameters of both runs: no convergence, no stall, every frame a step
-PARAMS = {"converged_translation": 1e-9, "stall_steps": 100000}
+PARAMS = {"converged_translation": 1e-9, "stall_time": 1e5}
 TARGET_ADDED_MS = 1.0
 
 

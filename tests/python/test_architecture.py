@@ -20,6 +20,7 @@ LAYERS: list[tuple[str, ...]] = [
         "vmserv.progress",
         "vmserv.image_files",
         "vmserv.image_encodings",
+        "vmserv.yaml_files",
     ),
     ("vmserv.geometry",),
     ("vmserv.sim",),
