@@ -77,6 +77,34 @@ void bindScene3d(py::module_ &m) {
           },
           py::arg("index"), "(4, 3) outer world corners of texture `index`.")
       .def(
+          "set_texture_corners",
+          [](Scene3dRenderer &r, std::size_t i, ArrayLike corners) {
+            r.setTextureCorners(i, toFixed<4, 3>(corners, "corners_world"));
+          },
+          py::arg("index"), py::arg("corners_world"),
+          "Move texture `index` to new (4, 3) outer world corners (checked as add_texture's); the "
+          "views are then drawn with the depth test. Raises ValueError for a bad index or corners.")
+      .def("set_texture_hidden", &Scene3dRenderer::setTextureHidden, py::arg("index"),
+           py::arg("hidden") = true,
+           "Hide texture `index` (neither drawn nor labelled), or show it again with hidden=False. "
+           "Raises ValueError for a bad index.")
+      .def("texture_hidden", &Scene3dRenderer::textureHidden, py::arg("index"),
+           "True when texture `index` is hidden.")
+      .def("set_lighting", &Scene3dRenderer::setLighting, py::arg("gain") = 1.0, py::arg("bias") = 0.0,
+           py::arg("gamma") = 1.0,
+           "The lighting of the textures' texels (not the background): I -> 255 gain (I / 255)^gamma + "
+           "bias, clipped to [0, 255]. Raises ValueError unless gain >= 0, gamma > 0 and bias are "
+           "finite. (1, 0, 1) is no change.")
+      .def(
+          "set_gradient",
+          [](Scene3dRenderer &r, ArrayLike g) { r.setGradient(toFixed<3, 1>(g, "gradient")); },
+          py::arg("gradient"),
+          "A light falloff: a texel at world point p times 1 + g.p (g (3,) per metre), clipped to "
+          "[0.2, 2], after the lighting. Zeros is no change.")
+      .def_property_readonly("conditioned", &Scene3dRenderer::conditioned,
+                             "True when a texture was moved or hidden, or a lighting or gradient is "
+                             "set (every view then drawn with the depth test).")
+      .def(
           "render",
           [](const Scene3dRenderer &r, ArrayLike wMc, const CameraIntrinsics &cam) {
             const Pose M = checkedPose(wMc, "wMc");

@@ -30,6 +30,15 @@ CASES: list[tuple[str, ...]] = [
     ("scene render default --demo start --out {tmp}/r.xyz", "--out: {tmp}/r.xyz: .xyz is not"),
     ("scene render default --demo start --out {file}/r.png", "{file}"),
     ("scene render {none}.yaml --demo start --out {tmp}/r.png", "{none}.yaml"),
+    (
+        "scene render default --demo start --out {tmp}/r.png --conditions {none}.yaml",
+        "conditions: file not found: {none}.yaml",
+    ),
+    ("scene render default --demo start --out {tmp}/r.png --conditions {file}", "{file}: "),
+    (
+        "scene render default --demo start --out {tmp}/r.png --conditions dark --step -1",
+        "argument --step: expected an integer >= 0, got -1",
+    ),
     # scene top
     ("scene top default", "the following arguments are required: --out"),
     ("scene top default --out {tmp}/t.xyz", "--out: {tmp}/t.xyz: .xyz is not an image format"),
@@ -186,8 +195,19 @@ CASES: list[tuple[str, ...]] = [
         "servo --memory {mem} --replay {none}.avi --desired-image {img} --out {tmp}/s",
         "video file not found: {none}.avi",
     ),
+    (
+        "servo default --memory {mem} --start '0 0 1 3.14 0 0' --goal '0 0 1 3.14 0 0' "
+        "--out {tmp}/s --conditions {none}.yaml",
+        "conditions: file not found: {none}.yaml",
+    ),
+    (
+        "servo --memory {mem} --replay {base} --desired-image {img} --out {tmp}/s "
+        "--conditions dark",
+        "--replay runs no scene: drop --conditions",
+    ),
     # demo
     ("demo --robot tank", "argument --robot: invalid choice: 'tank'"),
+    ("demo --out {tmp}/d --conditions {none}.yaml", "conditions: file not found: {none}.yaml"),
     ("demo --out {file}/demo", "{file}"),
     # reproduce
     (

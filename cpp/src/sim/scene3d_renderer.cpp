@@ -17,6 +17,18 @@ struct Scene3dRenderer::Texture {
   double w = 0.0, h = 0.0;           // texels
   int stride = 0;                    // row length of the padded texture
   std::vector<unsigned char> padded; // the image with kPadTexels replicated texels on every side
+  bool hidden = false;               // setTextureHidden(): neither drawn nor labelled
+
+  /** Places the texture at \p cornersWorld (already checked). */
+  void place(const TextureCorners &cornersWorld) {
+    corners = cornersWorld;
+    tl = cornersWorld.row(0).transpose();
+    const Eigen::Vector3d eu = (cornersWorld.row(1) - cornersWorld.row(0)).transpose() / w;
+    const Eigen::Vector3d ev = (cornersWorld.row(3) - cornersWorld.row(0)).transpose() / h;
+    Eu = eu / eu.squaredNorm();
+    Ev = ev / ev.squaredNorm();
+    normal = ev.cross(eu).normalized();
+  }
 };
 
 namespace {
@@ -107,16 +119,9 @@ std::size_t Scene3dRenderer::addTexture(const vpImage<unsigned char> &image,
   checkCorners(cornersWorld);
   const int w = static_cast<int>(image.getWidth()), h = static_cast<int>(image.getHeight()), p = kPadTexels;
   auto tex = std::make_unique<Texture>();
-  tex->corners = cornersWorld;
-  const Eigen::Vector3d tl = cornersWorld.row(0).transpose();
-  const Eigen::Vector3d eu = (cornersWorld.row(1) - cornersWorld.row(0)).transpose() / w;
-  const Eigen::Vector3d ev = (cornersWorld.row(3) - cornersWorld.row(0)).transpose() / h;
-  tex->tl = tl;
-  tex->Eu = eu / eu.squaredNorm();
-  tex->Ev = ev / ev.squaredNorm();
-  tex->normal = ev.cross(eu).normalized();
   tex->w = w;
   tex->h = h;
+  tex->place(cornersWorld);
   tex->stride = w + 2 * p;
   tex->padded.resize(static_cast<std::size_t>(tex->stride) * (h + 2 * p));
   for (int i = 0; i < h + 2 * p; ++i) {
@@ -134,6 +139,50 @@ std::size_t Scene3dRenderer::addTexture(const vpImage<unsigned char> &image,
   return m_textures.size() - 1;
 }
 
+void Scene3dRenderer::setTextureCorners(std::size_t index, const TextureCorners &cornersWorld) {
+  checkCorners(cornersWorld);
+  std::lock_guard<std::mutex> lock(*m_mutex);
+  textureCornersAt(m_textures, index); // throws on a bad index
+  m_textures[index]->place(cornersWorld);
+  m_moved = true;
+}
+
+void Scene3dRenderer::setTextureHidden(std::size_t index, bool hidden) {
+  std::lock_guard<std::mutex> lock(*m_mutex);
+  textureCornersAt(m_textures, index);
+  Texture &tex = *m_textures[index];
+  if (tex.hidden != hidden)
+    m_hiddenCount = hidden ? m_hiddenCount + 1 : m_hiddenCount - 1;
+  tex.hidden = hidden;
+}
+
+bool Scene3dRenderer::textureHidden(std::size_t index) const {
+  std::lock_guard<std::mutex> lock(*m_mutex);
+  textureCornersAt(m_textures, index);
+  return m_textures[index]->hidden;
+}
+
+void Scene3dRenderer::setLighting(double gain, double bias, double gamma) {
+  if (!std::isfinite(gain) || gain < 0.0 || !std::isfinite(bias) || !std::isfinite(gamma) || !(gamma > 0.0)) {
+    std::ostringstream os;
+    os << "lighting: expected a finite gain >= 0, a finite bias and a finite gamma > 0, got gain " << gain
+       << ", bias " << bias << ", gamma " << gamma;
+    throw InvalidInput(os.str());
+  }
+  std::lock_guard<std::mutex> lock(*m_mutex);
+  for (int k = 0; k < 256; ++k)
+    m_lighting[k] =
+        static_cast<float>(std::clamp(255.0 * gain * std::pow(k / 255.0, gamma) + bias, 0.0, 255.0));
+  m_lit = !(gain == 1.0 && bias == 0.0 && gamma == 1.0);
+}
+
+void Scene3dRenderer::setGradient(const Eigen::Vector3d &g) {
+  requireFinite(g, "gradient");
+  std::lock_guard<std::mutex> lock(*m_mutex);
+  m_gradient = g;
+  m_graded = !g.isZero(0.0);
+}
+
 const TextureCorners &Scene3dRenderer::textureCorners(std::size_t index) const {
   return textureCornersAt(m_textures, index);
 }
@@ -147,7 +196,7 @@ void Scene3dRenderer::render(const Pose &wMc, const CameraIntrinsics &cam, vpIma
   cam.validate();
   const Pose M = fromVisp(toVisp(wMc, "wMc"));
   std::lock_guard<std::mutex> lock(*m_mutex);
-  if (!isPlanar()) {
+  if (!isPlanar() || conditioned()) {
     renderDepthTested(M, cam, out, labels);
     return;
   }
@@ -180,6 +229,8 @@ void Scene3dRenderer::renderDepthTested(const Pose &M, const CameraIntrinsics &c
 
   for (std::size_t k = 0; k < m_textures.size(); ++k) {
     const Texture &tex = *m_textures[k];
+    if (tex.hidden)
+      continue;
     // Signed distance of the camera centre from the plane: its back (or its edge) faces us.
     const double dist = tex.normal.dot(centre - tex.tl);
     if (!(dist > kPlaneTolerance))
@@ -230,6 +281,9 @@ void Scene3dRenderer::renderDepthTested(const Pose &M, const CameraIntrinsics &c
     const unsigned char *texels = tex.padded.data();
     const int stride = tex.stride, p = kPadTexels;
     const int label = static_cast<int>(k);
+    // The gradient's g.p at the pixel (j, i) is gc + lambda (gRow + j gx), p = centre + lambda ray.
+    const bool lit = m_lit, graded = m_graded;
+    const double gc = m_gradient.dot(centre), gx = m_gradient.dot(ex);
     for (int i = i0; i <= i1; ++i) {
       if (!(spanLo[i] <= spanHi[i]))
         continue;
@@ -237,6 +291,7 @@ void Scene3dRenderer::renderDepthTested(const Pose &M, const CameraIntrinsics &c
       const int j1 = static_cast<int>(std::min(W - 1.0, std::ceil(spanHi[i]) + 1.0));
       const Eigen::Vector3d rowRay = e0 + i * ey;
       const double rn = rowRay.dot(tex.normal), ru = rowRay.dot(tex.Eu), rv = rowRay.dot(tex.Ev);
+      const double gRow = m_gradient.dot(rowRay);
       unsigned char *o = out[i];
       float *zb = m_inverseDepth.data() + static_cast<std::size_t>(i) * W;
       int *lab = labels ? (*labels)[i] : nullptr;
@@ -261,7 +316,15 @@ void Scene3dRenderer::renderDepthTested(const Pose &M, const CameraIntrinsics &c
         const unsigned char *t0 = texels + static_cast<std::ptrdiff_t>(yi) * stride + xi, *t1 = t0 + stride;
         const float t00 = t0[0], t01 = t0[1], t10 = t1[0], t11 = t1[1];
         const float top = t00 + ax * (t01 - t00), bottom = t10 + ax * (t11 - t10);
-        const float value = top + ay * (bottom - top);
+        float value = top + ay * (bottom - top);
+        if (lit) {
+          const int l = std::min(static_cast<int>(value), 254);
+          value = m_lighting[l] + (value - l) * (m_lighting[l + 1] - m_lighting[l]);
+        }
+        if (graded) {
+          const double falloff = std::clamp(1.0 + gc + lambda * (gRow + j * gx), 0.2, 2.0);
+          value = static_cast<float>(std::min(255.0, value * falloff));
+        }
         if (a >= 1.0)
           o[j] = static_cast<unsigned char>(value + 0.5f);
         else

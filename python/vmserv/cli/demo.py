@@ -8,6 +8,7 @@ import logging
 
 from vmserv.experiments.demo import run_demo
 from vmserv.robots.registry import robot_kinds
+from vmserv.sim.conditions import PRESETS
 
 __all__ = ["register"]
 
@@ -22,6 +23,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         fresh=args.rebuild,
         progress=not args.quiet,
         video=not args.no_video,
+        conditions=args.conditions,
     )
     print(json.dumps(summary, indent=2))
     ok = summary["status"] == "CONVERGED"
@@ -53,6 +55,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--rebuild", action="store_true", help="rebuild the cached image base and memory"
+    )
+    p.add_argument(
+        "--conditions",
+        metavar="FILE_OR_PRESET",
+        help="run conditions of the robot's camera: a YAML file or a preset "
+        f"({', '.join(PRESETS)}); docs/conditions.md",
     )
     p.add_argument("--no-video", action="store_true", help="skip the video")
     p.add_argument("--quiet", action="store_true", help="no progress bars")

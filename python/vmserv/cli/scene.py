@@ -8,6 +8,7 @@ from pathlib import Path
 from vmserv.cli.arguments import integer, number
 from vmserv.geometry.poses import format_pose, parse_pose
 from vmserv.image_files import check_image_format, write_image
+from vmserv.sim.conditions import PRESETS, Conditions
 from vmserv.sim.scene import DEMO_POSES, Scene
 
 __all__ = ["register"]
@@ -36,7 +37,11 @@ def _cmd_render(args: argparse.Namespace) -> int:
             'give the camera pose with --pose "tx ty tz tux tuy tuz" or --demo start|goal'
         )
     out = _output_file(args.out)
-    image = scene.render(wMc)
+    if args.conditions is not None:  # the pose rendered is the run's start (occluders' frame)
+        view = Conditions.load(args.conditions).view(scene, start=wMc, seed=args.seed)
+        image = view.frame(wMc, args.step)
+    else:
+        image = scene.render(wMc)
     write_image(out, image, "--out")
     print(
         f"wrote {out} ({image.shape[1]}x{image.shape[0]}, pose {format_pose(wMc, 4)}, "
@@ -115,6 +120,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--demo", choices=list(DEMO_POSES), help="use the scene's demo start or goal pose"
     )
     r.add_argument("--out", required=True, help="output image file (.png)")
+    r.add_argument(
+        "--conditions",
+        metavar="FILE_OR_PRESET",
+        help=f"render under run conditions: a YAML file or a preset ({', '.join(PRESETS)})",
+    )
+    r.add_argument(
+        "--step", type=integer(0), default=0, help="with --conditions: the run's step to render"
+    )
+    r.add_argument("--seed", type=integer(0), default=1, help="with --conditions: the noise's seed")
     r.set_defaults(func=_cmd_render)
 
     t = sub.add_parser(

@@ -16,6 +16,7 @@ from vmserv.memory.image_path import ImagePath
 from vmserv.memory.planning import plan_path, summary
 from vmserv.memory.visual_memory import VisualMemory
 from vmserv.robots.registry import make_robot, robot_kind_help, robot_kinds
+from vmserv.sim.conditions import PRESETS, Conditions
 from vmserv.sim.scene import Scene, load_grey_image
 
 __all__ = ["register"]
@@ -51,7 +52,8 @@ def _report(
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    for given, what in ((args.scene, "SCENE"), (args.start, "--start"), (args.goal, "--goal")):
+    given_args = ((args.scene, "SCENE"), (args.start, "--start"), (args.goal, "--goal"))
+    for given, what in (*given_args, (args.conditions, "--conditions")):
         if given is not None:
             raise ValueError(f"--replay runs no scene: drop {what} (give --desired-image)")
     desired = load_grey_image(Path(args.desired_image), "--desired-image")
@@ -84,7 +86,10 @@ def _cmd_servo(args: argparse.Namespace) -> int:
     scene = Scene.load(args.scene)
     start = parse_pose(args.start, "--start")
     goal = parse_pose(args.goal, "--goal") if args.goal else None
-    initial = scene.render(start)
+    conditions = Conditions.load(args.conditions) if args.conditions else Conditions()
+    # the run's world (conditions) for the robot's camera; the memory's for the desired image
+    view = conditions.view(scene, start=start, seed=args.seed)
+    initial = view.frame(start, 0)
     desired = (
         load_grey_image(Path(args.desired_image), "--desired-image")
         if args.desired_image
@@ -101,16 +106,15 @@ def _cmd_servo(args: argparse.Namespace) -> int:
     robot = make_robot(args.robot, start, **robot_opts)
     try:
         run = run_servo(
-            ctl, robot, scene.render, dt=args.dt, max_steps=args.max_steps, goal=goal,
+            ctl, robot, view, dt=args.dt, max_steps=args.max_steps, goal=goal,
             progress=not args.json,
         )  # fmt: skip
     finally:
         close = getattr(robot, "close", None)
         if close is not None:
             close()
-    s = _report(
-        args, out, run, path, {"method": args.method, "mode": args.mode, "robot": args.robot}
-    )
+    settings = {"method": args.method, "mode": args.mode, "robot": args.robot}
+    s = _report(args, out, run, path, {**settings, "conditions": conditions.to_dict()})
     return 0 if s["status"] == "CONVERGED" else 1
 
 
@@ -157,6 +161,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--dt", type=number(0.0, above=True), default=0.04, help="control period (s)")
     p.add_argument(
         "--max-steps", type=integer(1), default=4000, help="steps (frames with --replay)"
+    )
+    p.add_argument(
+        "--conditions",
+        metavar="FILE_OR_PRESET",
+        help="run conditions of the camera's world (lighting, noise, removed textures, "
+        f"occluders): a YAML file or a preset ({', '.join(PRESETS)}); docs/conditions.md",
     )
     p.add_argument("--seed", type=integer(0), default=1, help="seed of the random estimators")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")

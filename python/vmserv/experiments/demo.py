@@ -261,6 +261,8 @@ def run_demo(
     video: bool = True,
     max_steps: int = MAX_STEPS,
     cache_dir: str | Path | None = None,
+    conditions: str | Path | None = None,
+    seed: int | None = None,
 ) -> dict:
     """Run the demonstration; returns the summary (also written to ``out_dir/summary.json``).
 
@@ -276,6 +278,10 @@ def run_demo(
     video : write the video
     max_steps : bound on the control steps
     cache_dir : where the base and memory are cached (default :func:`cache_root`)
+    conditions : run conditions of the robot's camera (a preset's name or a conditions file,
+        :mod:`vmserv.sim.conditions`); the image base is acquired without them
+    seed : the seed of the controller's random estimators and of the conditions' noise (None:
+        the controller's default, and noise seed 1)
 
     The summary's ``status`` is the run's final status (``CONVERGED`` on success).
     """
@@ -288,6 +294,7 @@ def run_demo(
     from vmserv.memory.visual_memory import VisualMemory
     from vmserv.robots.registry import make_robot
     from vmserv.sim.acquisition import load_poses
+    from vmserv.sim.conditions import Conditions
     from vmserv.sim.scene import Scene
 
     t_start = time.perf_counter()
@@ -300,6 +307,8 @@ def run_demo(
     if "start" not in sc.demo or "goal" not in sc.demo:
         raise ValueError(f"scene {scene!r} has no demo start and goal poses")
     start, goal = sc.demo["start"], sc.demo["goal"]
+    cond = Conditions.load(conditions) if conditions is not None else Conditions()
+    view = cond.view(sc, start=start, seed=1 if seed is None else seed)
 
     t0 = time.perf_counter()
     base, mem_dir, reused = prepare_memory(
@@ -308,7 +317,7 @@ def run_demo(
     t_memory = time.perf_counter() - t0
     _say(f"{'reused' if reused else 'built'} the memory {mem_dir} ({t_memory:.1f} s)", progress)
 
-    initial, desired = sc.render(start), sc.render(goal)
+    initial, desired = view.frame(start, 0), sc.render(goal)
     t0 = time.perf_counter()
     with VisualMemory.open(mem_dir) as memory:
         path = plan_path(memory, initial, desired)
@@ -328,6 +337,8 @@ def run_demo(
     path.save(out / "image_path.npz")
 
     ctl_params = robot_controller_params(robot, sc, start)
+    if seed is not None:
+        ctl_params["seed"] = seed
     ctl = make_controller(path, **ctl_params)
     if robot == "arm":
         xmin, ymin, xmax, ymax = sc.bounds()
@@ -372,7 +383,7 @@ def run_demo(
 
     def render(wMc: np.ndarray) -> np.ndarray:
         t = time.perf_counter()
-        image = sc.render(wMc)
+        image = view(wMc)
         render_times.append(time.perf_counter() - t)
         return image
 
@@ -429,6 +440,7 @@ def run_demo(
         final_rotation_error_deg=r_err,
         robot=robot,
         scene=str(sc.path),
+        conditions=cond.to_dict(),
         controller_params=ctl_params,
         robot_statuses=recorder.robot_statuses,
         path_images=list(path.names),

@@ -108,6 +108,22 @@ def load_grey_image(path: Path, what: str = "image") -> np.ndarray:
     return np.ascontiguousarray(image)
 
 
+def read_yaml(path: Path) -> Any:
+    """The YAML document of the file ``path`` (scene and run-conditions files alike).
+
+    Raises
+    ------
+    ValueError
+        When the file is not valid YAML (the message names the file).
+    """
+    import yaml
+
+    try:
+        return yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: not valid YAML: {exc}") from None
+
+
 # --------------------------------------------------------------------------- the file's schema
 
 
@@ -289,15 +305,10 @@ class Scene:
         ValueError
             A field is missing, unknown or ill-typed, or an image cannot be decoded.
         """
-        import yaml
-
         path = resolve_scene_path(path)
         if not path.is_file():
             raise FileNotFoundError(f"scene file not found: {path}")
-        try:
-            spec = yaml.safe_load(path.read_text(encoding="utf-8"))
-        except yaml.YAMLError as exc:
-            raise ValueError(f"{path}: not valid YAML: {exc}") from None
+        spec = read_yaml(path)
         try:
             return cls.from_dict(spec, base_dir=path.parent, path=path)
         except ValueError as exc:

@@ -8,6 +8,7 @@
 #include "vmserv/sim/scene_renderer.hpp"
 #include "vmserv/types.hpp"
 
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <mutex>
@@ -58,6 +59,24 @@ public:
    *  1e-6) of non-zero size. \return the texture's index. */
   std::size_t addTexture(const vpImage<unsigned char> &image, const TextureCorners &cornersWorld);
 
+  /** \brief Moves texture \p index to new outer world corners (same checks as addTexture()). The
+   *  renderer then draws every view with the depth test (never SceneRenderer's path). */
+  void setTextureCorners(std::size_t index, const TextureCorners &cornersWorld);
+  /** \brief Hides (or shows again) texture \p index: a hidden texture is neither drawn nor
+   *  labelled. */
+  void setTextureHidden(std::size_t index, bool hidden);
+  /** \brief The run's lighting, applied to every texture's texels (never to the background): a
+   *  grey level I becomes 255 gain (I / 255)^gamma + bias, clipped to [0, 255] (a table of the 256
+   *  levels, interpolated linearly between them). Throws InvalidInput unless gain >= 0, gamma > 0
+   *  and bias are finite. (1, 0, 1) is no change. */
+  void setLighting(double gain, double bias, double gamma);
+  /** \brief A light falloff: a texel at world point p is multiplied by 1 + g.p (g per metre),
+   *  clipped to [0.2, 2], after the lighting; the result clipped to 255. Zero is no change. */
+  void setGradient(const Eigen::Vector3d &g);
+  /** \brief True when a texture was moved or hidden, or a lighting or gradient is set: the views
+   *  are then drawn with the depth test, floor scenes included. */
+  bool conditioned() const { return m_moved || m_hiddenCount > 0 || m_lit || m_graded; }
+
   /** \brief The grey level where no texture is seen (default 128). */
   void setBackground(std::uint8_t level);
   std::uint8_t background() const { return m_background; }
@@ -67,6 +86,8 @@ public:
   const TextureCorners &textureCorners(std::size_t index) const;
   /** \brief True when every texture lies on z = 0 facing +z: render() is then SceneRenderer's. */
   bool isPlanar() const { return m_planarCount == m_textures.size(); }
+  /** \brief True when texture \p index is hidden (setTextureHidden()). */
+  bool textureHidden(std::size_t index) const;
 
   /** \brief The grey image (cam.height x cam.width) seen by a camera at pose \p wMc (camera in
    *  world). Throws InvalidInput on a non-rigid pose or invalid intrinsics. */
@@ -89,6 +110,10 @@ private:
   std::size_t m_planarCount = 0;
   SceneRenderer m_planar; // the same textures, while they all lie on the floor
   std::uint8_t m_background = 128;
+  bool m_moved = false, m_lit = false, m_graded = false;
+  std::size_t m_hiddenCount = 0;
+  std::array<float, 256> m_lighting{}; // the lit grey level of each level
+  Eigen::Vector3d m_gradient = Eigen::Vector3d::Zero();
   mutable std::unique_ptr<std::mutex> m_mutex;
   mutable std::vector<float> m_inverseDepth; // the depth buffer, 1/z per pixel (0: nothing)
   mutable vpImage<unsigned char> m_scratch;  // the image when only labels are asked of the floor

@@ -1,0 +1,106 @@
+"""The demonstrations under run conditions: the planar arm demo, the 3D corner (free camera) and
+the mobile ceiling run, each with no conditions and under every preset, a few seeds each
+(the controller's random estimators and the conditions' noise). Prints a markdown table (status,
+final errors, path length, steps, the fewest tracked points) and whether each run met its
+tolerance (arm and camera 1 cm and 1 degree, the mobile base 3 cm and 2 degrees); asserts
+nothing. The memories are cached as the demo caches them (``$VMSERV_CACHE``).
+
+python benchmarks/bench_conditions.py [--seeds 1 2 3] [--setups arm corner mobile]
+    [--conditions none dark ...] [--out out/bench_conditions] [--json FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from vmserv.experiments.demo import run_demo
+from vmserv.sim.conditions import PRESETS
+
+#: setup -> (robot, scene, tolerance (m, degrees))
+SETUPS = {
+    "arm": ("arm", "default", (0.01, 1.0)),
+    "corner": ("camera", "corner", (0.01, 1.0)),
+    "mobile": ("mobile", "ceiling", (0.03, 2.0)),
+}
+
+
+def run_one(setup: str, condition: str, seed: int, out: Path) -> dict:
+    robot, scene, (t_tol, r_tol) = SETUPS[setup]
+    t0 = time.perf_counter()
+    s = run_demo(
+        out / f"{setup}-{condition}-{seed}",
+        robot=robot,
+        scene=scene,
+        progress=False,
+        video=False,
+        conditions=None if condition == "none" else condition,
+        seed=seed,
+    )
+    t_err, r_err = s["final_translation_error_m"], s["final_rotation_error_deg"]
+    return {
+        "setup": setup,
+        "conditions": condition,
+        "seed": seed,
+        "status": s["status"],
+        "final_translation_error_m": t_err,
+        "final_rotation_error_deg": r_err,
+        "path_length_m": s["path_length_m"],
+        "steps": s["iterations"],
+        "replans": None,  # replanning is not built (docs/conditions.md)
+        "min_tracked": s["min_visible_points"],
+        "within_tolerance": s["status"] == "CONVERGED" and t_err <= t_tol and r_err <= r_tol,
+        "wall_s": time.perf_counter() - t0,
+    }
+
+
+def table(rows: list[dict]) -> str:
+    lines = [
+        "| setup | conditions | seed | status | error (mm, deg) | path (m) | steps | replans "
+        "| fewest tracked | within tolerance |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        replans = "-" if r["replans"] is None else r["replans"]
+        lines.append(
+            f"| {r['setup']} | {r['conditions']} | {r['seed']} | {r['status']} | "
+            f"{1e3 * r['final_translation_error_m']:.2f}, {r['final_rotation_error_deg']:.3f} | "
+            f"{r['path_length_m']:.3f} | {r['steps']} | {replans} | {r['min_tracked']} | "
+            f"{'yes' if r['within_tolerance'] else 'NO'} |"
+        )
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    ap.add_argument("--setups", nargs="+", choices=list(SETUPS), default=list(SETUPS))
+    ap.add_argument(
+        "--conditions", nargs="+", choices=["none", *PRESETS], default=["none", *PRESETS]
+    )
+    ap.add_argument("--out", type=Path, default=Path("out/bench_conditions"))
+    ap.add_argument("--json", type=Path, help="also write the rows to this JSON file")
+    args = ap.parse_args()
+    rows = []
+    for setup in args.setups:
+        for condition in args.conditions:
+            for seed in args.seeds:
+                r = run_one(setup, condition, seed, args.out)
+                rows.append(r)
+                print(
+                    f"# {setup} {condition} seed {seed}: {r['status']} "
+                    f"{1e3 * r['final_translation_error_m']:.2f} mm "
+                    f"{r['final_rotation_error_deg']:.3f} deg ({r['wall_s']:.0f} s)",
+                    flush=True,
+                )
+    print(table(rows))
+    ok = sum(r["within_tolerance"] for r in rows)
+    print(f"\n{ok} of {len(rows)} runs converged within their tolerance")
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,14 @@
+# All at once: a darker light reached over the first 200 steps, a window's gradient, a noisier
+# camera, and the walker of walker.yaml.
+conditions:
+  lighting: {gain: 0.65, bias: 10, gamma: 1.3}
+  lighting_steps: 200
+  gradient: [0.25, 0.35, 0.0]
+  noise_std: 3.0
+  occluders:
+    - image: people/walker.png
+      width: 0.15
+      from: [-0.45, 0.0, 0.4, 3.141592653589793, 0, 0]
+      to: [0.45, 0.0, 0.4, 3.141592653589793, 0, 0]
+      steps: 150
+      frame: start
