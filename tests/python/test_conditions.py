@@ -125,14 +125,18 @@ def test_occluder_goes_to_and_fro(tmp_path):
 
 def test_occluder_over_a_floor_scene_hides_the_floor(scene):
     start = scene.demo["start"]
-    view = Conditions.load("walker").view(scene, start=start)
+    view = Conditions.load("walker").view(scene, start=start, goal=scene.demo["goal"])
     n = len(scene.textures)
-    # at step 75 the walker is in the middle of the start view, 0.4 m in front of the camera
-    labels = view.labels(start, 75)
+    # at step 50 the walker is in the middle of the start view, 0.4 m in front of the camera
+    labels = view.labels(start, 50)
     share = float((labels == n).mean())
     assert 0.25 < share < 0.45, share  # about a third of the view
     assert (labels[:, 0] != n).all() and (labels[240] == n).any()
     assert (view.labels(start, 0) == n).mean() < 0.05  # it enters from the side
+    goal = scene.demo["goal"]
+    assert 0.25 < ((view.labels(goal, 50) == n + 1).mean()) < 0.45  # the other one, at the goal
+    with pytest.raises(ValueError, match=r"occluders\[1\].frame: 'goal' needs the run's goal"):
+        Conditions.load("walker").view(scene, start=start)
 
 
 def test_removed_texture_is_absent(scene):
@@ -162,7 +166,9 @@ def test_conditions_leave_the_scene_and_its_acquisition_unchanged(tmp_path):
     scene = Scene.load("default")
     settings = AcquisitionSettings(spacing=0.6, min_coverage=0.3)
     acquire(scene, tmp_path / "before", settings, progress=False)
-    view = Conditions.load("changed").view(scene, start=scene.demo["start"])
+    view = Conditions.load("changed").view(
+        scene, start=scene.demo["start"], goal=scene.demo["goal"]
+    )
     for _ in range(3):
         view(scene.demo["start"])
     acquire(scene, tmp_path / "after", settings, progress=False)
@@ -181,7 +187,7 @@ def test_every_preset_loads_and_changes_the_view(scene, name):
     c = Conditions.load(name)
     assert not c.is_none and c.name == name
     start = scene.demo["start"]
-    image = c.view(scene, start=start).frame(start, 200)
+    image = c.view(scene, start=start, goal=start).frame(start, 250)
     assert np.abs(image.astype(int) - scene.render(start)).mean() > 2.0
     assert c.to_dict()["name"] == name
 

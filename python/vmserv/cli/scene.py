@@ -37,9 +37,9 @@ def _cmd_render(args: argparse.Namespace) -> int:
             'give the camera pose with --pose "tx ty tz tux tuy tuz" or --demo start|goal'
         )
     out = _output_file(args.out)
-    if args.conditions is not None:  # the pose rendered is the run's start (occluders' frame)
-        view = Conditions.load(args.conditions).view(scene, start=wMc, seed=args.seed)
-        image = view.frame(wMc, args.step)
+    if args.conditions is not None:  # the pose rendered: the occluders' start and goal frames
+        c = Conditions.load(args.conditions)
+        image = c.view(scene, start=wMc, goal=wMc, seed=args.seed).frame(wMc, args.step)
     else:
         image = scene.render(wMc)
     write_image(out, image, "--out")

@@ -88,7 +88,7 @@ def _cmd_servo(args: argparse.Namespace) -> int:
     goal = parse_pose(args.goal, "--goal") if args.goal else None
     conditions = Conditions.load(args.conditions) if args.conditions else Conditions()
     # the run's world (conditions) for the robot's camera; the memory's for the desired image
-    view = conditions.view(scene, start=start, seed=args.seed)
+    view = conditions.view(scene, start=start, goal=goal, seed=args.seed)
     initial = view.frame(start, 0)
     desired = (
         load_grey_image(Path(args.desired_image), "--desired-image")

@@ -308,7 +308,7 @@ def run_demo(
         raise ValueError(f"scene {scene!r} has no demo start and goal poses")
     start, goal = sc.demo["start"], sc.demo["goal"]
     cond = Conditions.load(conditions) if conditions is not None else Conditions()
-    view = cond.view(sc, start=start, seed=1 if seed is None else seed)
+    view = cond.view(sc, start=start, goal=goal, seed=1 if seed is None else seed)
 
     t0 = time.perf_counter()
     base, mem_dir, reused = prepare_memory(

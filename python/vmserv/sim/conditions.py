@@ -14,15 +14,15 @@ A conditions file (YAML) reads::
           from: [tx, ty, tz, tux, tuy, tuz]   # wMt at step 0 (the `pose` of 3D textures)
           to: [tx, ty, tz, tux, tuy, tuz]     # wMt at step `steps`, then back again, to and fro
           steps: 300
-          frame: world               # optional: `start` for poses in the run's start camera frame
+          frame: world               # optional: `start` or `goal`: in that camera's frame
 
 The lighting clips to [0, 255], the gradient's factor to [0.2, 2]; both act on the textures'
 texels (occluders included), never on the background. The conditions apply to what the robot's
 camera sees while it runs (:class:`RunView`), never to an image base's acquisition: the scene
-itself is not changed. ``frame: start`` is this module's addition: an occluder given in the start
-camera's frame (z forward, x right, y down) crosses the first view of any scene, which lets one
-preset serve every scene. The shipped presets (``vmserv.sim.conditions.PRESETS``) live in
-``vmserv/data/conditions/``; see docs/conditions.md.
+itself is not changed. ``frame: start`` and ``frame: goal`` are this module's addition: an
+occluder given in the run's start (or goal) camera frame (z forward, x right, y down) crosses the
+first (or last) views of any scene, which lets one preset serve every scene. The shipped presets
+(:data:`PRESETS`) live in ``vmserv/data/conditions/``; see docs/conditions.md.
 """
 
 from __future__ import annotations
@@ -113,7 +113,7 @@ class _OccluderSpec(Model):
     start: float_list(6) = Field(alias="from")
     end: float_list(6) = Field(alias="to")
     steps: Annotated[int, BeforeValidator(lambda v: check_int(v, "", 1))]
-    frame: Literal["world", "start"] = "world"
+    frame: Literal["world", "start", "goal"] = "world"
 
     @model_validator(mode="after")
     def _one_look(self) -> _OccluderSpec:
@@ -144,7 +144,8 @@ class _FileSpec(Model):
 
 @dataclass(frozen=True, eq=False)
 class Occluder:
-    """A quad moving to and fro between two poses wMt (or poses in the start camera's frame)."""
+    """A quad moving to and fro between two poses wMt (or poses in the start or goal camera's
+    frame)."""
 
     image: np.ndarray
     width: float
@@ -291,10 +292,17 @@ class Conditions:
             "occluders": [o.to_dict() for o in self.occluders],
         }
 
-    def view(self, scene: Scene, *, start: np.ndarray | None = None, seed: int = 0) -> RunView:
+    def view(
+        self,
+        scene: Scene,
+        *,
+        start: np.ndarray | None = None,
+        goal: np.ndarray | None = None,
+        seed: int = 0,
+    ) -> RunView:
         """What the robot's camera sees in ``scene`` under these conditions (:class:`RunView`);
-        ``start`` is the run's start pose wMc (needed by occluders in the ``start`` frame)."""
-        return RunView(scene, self, start=start, seed=seed)
+        ``start`` and ``goal`` are the run's poses wMc (needed by occluders in their frames)."""
+        return RunView(scene, self, start=start, goal=goal, seed=seed)
 
 
 class RunView:
@@ -311,6 +319,7 @@ class RunView:
         conditions: Conditions,
         *,
         start: np.ndarray | None = None,
+        goal: np.ndarray | None = None,
         seed: int = 0,
     ) -> None:
         self.scene = scene
@@ -323,10 +332,15 @@ class RunView:
                 raise ValueError(
                     f"conditions.removed[{i}]: the scene has no texture {k} ({n} textures)"
                 )
-        needs_start = any(o.frame == "start" for o in conditions.occluders)
-        if needs_start and start is None:
-            raise ValueError("conditions.occluders: frame 'start' needs the run's start pose")
-        self._start = None if start is None else np.asarray(start, dtype=float)
+        self._frames = {"world": np.eye(4)}
+        for name, pose in (("start", start), ("goal", goal)):
+            if pose is not None:
+                self._frames[name] = np.asarray(pose, dtype=float)
+        for i, o in enumerate(conditions.occluders):
+            if o.frame not in self._frames:
+                raise ValueError(
+                    f"conditions.occluders[{i}].frame: '{o.frame}' needs the run's {o.frame} pose"
+                )
         self._rng = np.random.default_rng(seed)
         r = _core.Scene3dRenderer()
         r.set_background(scene.background)
@@ -341,9 +355,7 @@ class RunView:
         self._renderer = r
 
     def _occluder_corners(self, o: Occluder, step: int) -> np.ndarray:
-        M = o.pose_at(step)
-        if o.frame == "start":
-            M = self._start @ M
+        M = self._frames[o.frame] @ o.pose_at(step)
         return _core.texture_corners_from_pose(M, o.width, o.height)
 
     def frame(self, wMc: np.ndarray, step: int) -> np.ndarray:
@@ -353,10 +365,13 @@ class RunView:
         for i, o in enumerate(self.conditions.occluders):
             r.set_texture_corners(self._first_occluder + i, self._occluder_corners(o, step))
         image = r.render(np.asarray(wMc, dtype=float), self.camera)
-        if self.conditions.noise_std > 0.0:
+        if self.conditions.noise_std > 0.0:  # rounded and saturated to [0, 255] by OpenCV
+            import cv2
+
             noise = self._rng.standard_normal(image.shape, dtype=np.float32)
-            noisy = image + noise * np.float32(self.conditions.noise_std)
-            image = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
+            image = cv2.addWeighted(
+                image, 1.0, noise, self.conditions.noise_std, 0.0, dtype=cv2.CV_8U
+            )
         return image
 
     def labels(self, wMc: np.ndarray, step: int = 0) -> np.ndarray:
