@@ -27,6 +27,7 @@ first (or last) views of any scene, which lets one preset serve every scene. The
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -305,6 +306,16 @@ class Conditions:
         return RunView(scene, self, start=start, goal=goal, seed=seed)
 
 
+@functools.cache
+def _normal_quantiles() -> np.ndarray:
+    """The standard normal's quantiles at the centres of 65536 equal steps of probability: a
+    uniform 16-bit index into them draws a normal deviate (truncated at 4.3 sigma), five times
+    faster than numpy's normal sampler on a whole frame."""
+    from scipy.special import ndtri
+
+    return ndtri((np.arange(65536) + 0.5) / 65536).astype(np.float32)
+
+
 class RunView:
     """The camera's view of a scene under run conditions, frame after frame.
 
@@ -368,7 +379,9 @@ class RunView:
         if self.conditions.noise_std > 0.0:  # rounded and saturated to [0, 255] by OpenCV
             import cv2
 
-            noise = self._rng.standard_normal(image.shape, dtype=np.float32)
+            noise = _normal_quantiles()[
+                np.frombuffer(self._rng.bytes(2 * image.size), np.uint16).reshape(image.shape)
+            ]
             image = cv2.addWeighted(
                 image, 1.0, noise, self.conditions.noise_std, 0.0, dtype=cv2.CV_8U
             )
