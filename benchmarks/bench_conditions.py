@@ -1,18 +1,20 @@
 """The demonstrations under run conditions: the planar arm demo, the 3D corner (free camera) and
-the mobile ceiling run, each with no conditions and under every preset, a few seeds each
-(the controller's random estimators and the conditions' noise). Prints a markdown table (status,
-final errors, path length, steps, the fewest tracked points) and whether each run met its
-tolerance (arm and camera 1 cm and 1 degree, the mobile base 3 cm and 2 degrees); asserts
-nothing. The memories are cached as the demo caches them (``$VMSERV_CACHE``).
+the mobile ceiling run, each with no conditions and under every preset, a few seeds each (the
+controller's random estimators and the conditions' noise). Prints the render time of a frame
+under each condition, then a markdown table of the runs (status, final errors, path length,
+steps, the fewest tracked points) and whether each met its tolerance (arm and camera 1 cm and 1
+degree, the mobile base 3 cm and 2 degrees); asserts nothing. The memories are cached as the demo
+caches them (``$VMSERV_CACHE``).
 
 python benchmarks/bench_conditions.py [--seeds 1 2 3] [--setups arm corner mobile]
-    [--conditions none dark ...] [--out out/bench_conditions] [--json FILE]
+    [--conditions none dark ...] [--out out/bench_conditions] [--json FILE] [--render-only]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import time
 from pathlib import Path
 
@@ -56,6 +58,31 @@ def run_one(setup: str, condition: str, seed: int, out: Path) -> dict:
     }
 
 
+def render_times(frames: int = 40) -> str:
+    """Median render time of a frame [ms] of each setup's scene from its start pose, under each
+    condition, as a markdown table."""
+    from vmserv.sim.conditions import Conditions
+    from vmserv.sim.scene import Scene
+
+    names = ["none", *PRESETS]
+    lines = ["| scene | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
+    for scene_name in ("default", "corner", "ceiling"):
+        scene = Scene.load(scene_name)
+        start, goal = scene.demo["start"], scene.demo["goal"]
+        cells = []
+        for name in names:
+            c = Conditions() if name == "none" else Conditions.load(name)
+            view = c.view(scene, start=start, goal=goal)
+            times = []
+            for k in range(frames):
+                t = time.perf_counter()
+                view.frame(start, 25 + k)
+                times.append(time.perf_counter() - t)
+            cells.append(f"{1e3 * statistics.median(times):.1f}")
+        lines.append(f"| {scene_name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def table(rows: list[dict]) -> str:
     lines = [
         "| setup | conditions | seed | status | error (mm, deg) | path (m) | steps | replans "
@@ -82,7 +109,12 @@ def main() -> None:
     )
     ap.add_argument("--out", type=Path, default=Path("out/bench_conditions"))
     ap.add_argument("--json", type=Path, help="also write the rows to this JSON file")
+    ap.add_argument("--render-only", action="store_true", help="only the render times")
     args = ap.parse_args()
+    print("render time of a 640x480 frame from the start pose, median [ms]")
+    print(render_times())
+    if args.render_only:
+        return
     rows = []
     for setup in args.setups:
         for condition in args.conditions:
