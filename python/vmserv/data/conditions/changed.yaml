@@ -1,9 +1,9 @@
-# All at once: a darker light reached over the first 200 steps, a window's gradient, a noisier
-# camera, and the walkers of walker.yaml.
+# All at once: a darker light reached over the first 200 steps, the falloff of gradient.yaml, a
+# noisier camera, and the walkers of walker.yaml.
 conditions:
   lighting: {gain: 0.65, bias: 10, gamma: 1.3}
   lighting_steps: 200
-  gradient: [0.25, 0.35, 0.0]
+  gradient: [-0.05, -0.1, 0.0]
   noise_std: 3.0
   occluders:
     - image: people/walker.png
