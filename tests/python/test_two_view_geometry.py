@@ -5,6 +5,7 @@ shipped 3D scene ``room``, the planar ``default`` scene)."""
 from __future__ import annotations
 
 import sqlite3
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -176,3 +177,45 @@ def test_the_truth_poses_are_the_scene_files_own():
     """The base poses used as truth are the scene file's own 6-vectors."""
     first = rv.room().acquisition["poses"][0]
     np.testing.assert_allclose(rv.base_poses()[0], pose_from_vector(first), atol=1e-12)
+
+
+GRAF = Path("/usr/share/doc/opencv-doc/examples/data")
+
+
+@pytest.mark.skipif(
+    not (GRAF / "graf3.png").is_file(),
+    reason="OpenCV's sample data absent (Debian package opencv-doc; scripts/setup.sh installs it)",
+)
+def test_a_real_planar_pair_keeps_its_homography_under_model_selection():
+    """graf1 -> graf3 (a painted wall under a strong change of viewpoint): a fundamental matrix
+    collects more matches than the homography (a plane's degenerate F through wrong matches),
+    but its reconstruction puts part of the wall behind a camera; the selection keeps the
+    homography, within 2 px of the published ground truth at the corners, for any focal length
+    assumed from 0.6 to 2 times the nominal one."""
+    from vmserv.memory.image_pair import PAIR_FEATURE_SETTINGS, PAIR_MATCH_SETTINGS, nominal_camera
+    from vmserv.memory.matching import match_features
+    from vmserv.memory.two_view_geometry import fit_fundamental
+
+    a = cv2.imread(str(GRAF / "graf1.png"), cv2.IMREAD_GRAYSCALE)
+    b = cv2.imread(str(GRAF / "graf3.png"), cv2.IMREAD_GRAYSCALE)
+    fs = cv2.FileStorage(str(GRAF / "H1to3p.xml"), cv2.FILE_STORAGE_READ)
+    bHa = fs.getNode("H13").mat()
+    fa = extract_features(a, PAIR_FEATURE_SETTINGS)
+    fb = extract_features(b, PAIR_FEATURE_SETTINGS)
+    ms = PAIR_MATCH_SETTINGS
+    put = match_descriptors(fa.descriptors, fb.descriptors, ms.ratio, ms.mutual)
+    h_only = match_features(fa, fb, ms, 0, fundamental=False)
+    fit = fit_fundamental(fa.points[put[:, 0]], fb.points[put[:, 1]], ms.threshold_px, seed=0)
+    assert fit is not None and fit.inliers.sum() > 1.2 * h_only.num_matches  # the trap is there
+    h, w = a.shape
+    corners = np.array([[0, 0, 1], [w, 0, 1], [w, h, 1], [0, h, 1]], np.float64)
+    nominal = nominal_camera(h, w)
+    for scale in (0.6, 1.0, 2.0):
+        cam = dict(nominal, px=scale * nominal["px"], py=scale * nominal["py"])
+        pm = match_features(fa, fb, ms, 0, camera=cam)
+        assert pm.model == "homography" and pm.fundamental is None, scale
+        np.testing.assert_array_equal(pm.pairs, h_only.pairs)
+        est = corners @ np.linalg.inv(pm.G).T
+        true = corners @ bHa.T
+        err = np.linalg.norm(est[:, :2] / est[:, 2:] - true[:, :2] / true[:, 2:], axis=1)
+        assert err.mean() < 2.0, (scale, err)

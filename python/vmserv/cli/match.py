@@ -39,10 +39,12 @@ def _cmd_match(args: argparse.Namespace) -> int:
         check_image_format(args.draw, "--draw")
     a = load_grey_image(Path(args.a), "image A")
     b = load_grey_image(Path(args.b), "image B")
+    intrinsics = None
     if args.camera:
         cam = Camera.load(args.camera)
         _check_size(a, cam, args.a, args.camera)
         _check_size(b, cam, args.b, args.camera)
+        intrinsics = cam.to_dict()
     fs = FeatureSettings(
         detector=args.detector, descriptor=args.descriptor, max_points=args.max_points
     )
@@ -52,7 +54,9 @@ def _cmd_match(args: argparse.Namespace) -> int:
         estimator=args.estimator,
         refine=not args.no_refine,
     )
-    result = match_images(a, b, fs, ms, seed=args.seed, fundamental=args.model == "auto")
+    result = match_images(
+        a, b, fs, ms, seed=args.seed, fundamental=args.model == "auto", camera=intrinsics
+    )
     out = result.to_json_dict()
     if args.draw:
         out["drawing"] = str(draw_matches(a, b, result, args.draw))

@@ -130,11 +130,16 @@ def match_pairs_task(
     items: list[tuple[str, str, Features, Features]],
     settings: dict,
     match: Callable[..., PairMatch] = match_features,
+    camera: dict | None = None,
 ) -> list[tuple[str, str, PairMatch]]:
     """Verify a batch of pairs (a task): ``(a, b, PairMatch)`` of each ``(a, b, features of a,
-    features of b)``, each seeded by its names alone."""
+    features of b)``, each seeded by its names alone; ``camera``, the memory's intrinsics, for
+    the cheirality test of a fundamental matrix."""
     ms = MatchSettings.from_dict(settings)
-    return [(a, b, match(fa, fb, ms, seed=pair_seed(a, b, ms.seed))) for a, b, fa, fb in items]
+    return [
+        (a, b, match(fa, fb, ms, seed=pair_seed(a, b, ms.seed), camera=camera))
+        for a, b, fa, fb in items
+    ]
 
 
 def _choose(option: str, what: str, stored: Any, auto: Any, choices: tuple) -> Any:
@@ -350,7 +355,12 @@ def build_memory(
         def batches() -> Iterator[tuple]:
             for s in range(0, len(todo), batch_size):
                 part = todo[s : s + batch_size]
-                yield ([(a, b, feats_of(a), feats_of(b)) for a, b in part], ms.to_dict(), _match)
+                yield (
+                    [(a, b, feats_of(a), feats_of(b)) for a, b in part],
+                    ms.to_dict(),
+                    _match,
+                    camera,
+                )
 
         bar = track(range(len(todo)), desc="pairs", unit="pairs", enabled=progress, logger=_log)
         ticks = iter(bar)

@@ -18,7 +18,13 @@ import numpy as np
 from vmserv.memory.features import Features, FeatureSettings, as_grey, extract_features
 from vmserv.memory.matching import MatchSettings, PairMatch, match_features
 
-__all__ = ["PAIR_FEATURE_SETTINGS", "PAIR_MATCH_SETTINGS", "ImagePairMatch", "match_images"]
+__all__ = [
+    "PAIR_FEATURE_SETTINGS",
+    "PAIR_MATCH_SETTINGS",
+    "ImagePairMatch",
+    "match_images",
+    "nominal_camera",
+]
 
 #: Features for matching one pair: DoG/SIFT points, many of them (docs/perception.md).
 PAIR_FEATURE_SETTINGS = FeatureSettings(detector="dog", max_points=4000)
@@ -81,6 +87,7 @@ def match_images(
     seed: int = 0,
     *,
     fundamental: bool = False,
+    camera: dict | None = None,
 ) -> ImagePairMatch:
     """Features of two images and their matches verified by a homography p_a ~ aGb p_b, or
     with ``fundamental`` by the model GRIC selects (homography or fundamental matrix).
@@ -95,6 +102,9 @@ def match_images(
         Seed of the robust estimator.
     fundamental : bool
         Let a fundamental matrix verify the pair where GRIC prefers it (a non-planar scene).
+    camera : dict, optional
+        The intrinsics of both images (``px``, ``py``, ``u0``, ``v0``) for the cheirality test
+        of a fundamental matrix; default :func:`nominal_camera` of image a.
 
     Returns
     -------
@@ -104,4 +114,15 @@ def match_images(
     ms = match_settings or PAIR_MATCH_SETTINGS
     fa = extract_features(as_grey(image_a), fs)
     fb = extract_features(as_grey(image_b), fs)
-    return ImagePairMatch(fa, fb, match_features(fa, fb, ms, seed, fundamental=fundamental))
+    cam = camera if camera is not None else nominal_camera(*np.shape(image_a)[:2])
+    pm = match_features(fa, fb, ms, seed, fundamental=fundamental, camera=cam)
+    return ImagePairMatch(fa, fb, pm)
+
+
+def nominal_camera(height: int, width: int) -> dict:
+    """Intrinsics assumed for an uncalibrated image: the principal point at its centre, a focal
+    length of its larger side in pixels (a field of view of about 53 degrees). Used only by the
+    cheirality test of a fundamental matrix, whose verdict on the real planar pair of
+    docs/perception.md is the same for focal lengths from 0.6 to 2 times that."""
+    f = float(max(height, width))
+    return {"px": f, "py": f, "u0": width / 2.0, "v0": height / 2.0}

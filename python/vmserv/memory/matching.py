@@ -30,7 +30,13 @@ from vmserv.memory.homography_estimation import (
     estimate_homography,
     is_usable_homography,
 )
-from vmserv.memory.two_view_geometry import FUNDAMENTAL, fit_fundamental, select_model
+from vmserv.memory.two_view_geometry import (
+    FUNDAMENTAL,
+    camera_matrix,
+    epipolar_distances,
+    fit_fundamental,
+    select_model,
+)
 
 
 @dataclass(frozen=True)
@@ -282,6 +288,7 @@ def verify_matches(
     seed: int = 0,
     *,
     fundamental: bool = True,
+    camera: dict | None = None,
 ) -> PairMatch:
     """Keep the putative matches consistent with the pair's geometry: a homography
     p_a ~ aGb p_b, or a fundamental matrix p_a^T aFb p_b = 0 where GRIC prefers it
@@ -299,6 +306,10 @@ def verify_matches(
     fundamental : bool
         Also fit a fundamental matrix and select the model by GRIC (False: the homography
         verification alone).
+    camera : dict, optional
+        The intrinsics of both images (``px``, ``py``, ``u0``, ``v0``): a fundamental matrix
+        must then also reconstruct its points in front of both cameras
+        (:func:`vmserv.memory.two_view_geometry.select_model`).
 
     Returns
     -------
@@ -311,7 +322,8 @@ def verify_matches(
     hm = _verify_homography(points_a, points_b, pairs, settings, seed)
     if not fundamental:
         return hm
-    return _select_pair_model(hm, points_a, points_b, pairs, settings, seed)
+    K = None if camera is None else camera_matrix(camera)
+    return _select_pair_model(hm, points_a, points_b, pairs, settings, seed, K)
 
 
 def _select_pair_model(
@@ -321,6 +333,7 @@ def _select_pair_model(
     pairs: np.ndarray,
     settings: MatchSettings,
     seed: int,
+    K: np.ndarray | None = None,
 ) -> PairMatch:
     """The homography verification ``hm``, or the fundamental-matrix one when GRIC prefers it."""
     pairs = np.asarray(pairs, np.int64).reshape(-1, 2)
@@ -337,10 +350,10 @@ def _select_pair_model(
     key = pairs[:, 0] * (int(pairs[:, 1].max()) + 1) + pairs[:, 1]
     hkey = hm.pairs[:, 0] * (int(pairs[:, 1].max()) + 1) + hm.pairs[:, 1]
     h_inliers = np.isin(key, hkey) if hm.G is not None else np.zeros(n, bool)
-    choice = select_model(pa, pb, hm.G, h_inliers, fit, settings.threshold_px)
+    choice = select_model(pa, pb, hm.G, h_inliers, fit, settings.threshold_px, K=K)
     if choice.model != FUNDAMENTAL:
         return hm
-    inl = fit.inliers
+    inl = choice.fundamental_inliers
     G = None
     try:  # the best planar approximation of the edge, a local warp for guided matching
         G = np.asarray(homography_dlt(pb[inl], pa[inl]), np.float64)
@@ -348,9 +361,8 @@ def _select_pair_model(
         G = hm.G
     if G is None or not is_usable_homography(G):
         return hm
-    return PairMatch(
-        pairs[inl], G / np.linalg.norm(G), n, fit.rms_error_px, FUNDAMENTAL, fit.F.copy()
-    )
+    rms = float(np.sqrt(np.mean(epipolar_distances(fit.F, pa[inl], pb[inl]) ** 2)))
+    return PairMatch(pairs[inl], G / np.linalg.norm(G), n, rms, FUNDAMENTAL, fit.F.copy())
 
 
 def _verify_homography(
@@ -399,12 +411,16 @@ def match_features(
     seed: int = 0,
     *,
     fundamental: bool = True,
+    camera: dict | None = None,
 ) -> PairMatch:
     """Descriptor matching then geometric verification of two images' features (a to b); with
-    ``fundamental`` False, by a homography alone (see :func:`verify_matches`)."""
+    ``fundamental`` False, by a homography alone; ``camera``: the intrinsics of both, for the
+    cheirality test of a fundamental matrix (see :func:`verify_matches`)."""
     s = settings or MatchSettings()
     putative = match_descriptors(a.descriptors, b.descriptors, s.ratio, s.mutual)
-    return verify_matches(a.points, b.points, putative, s, seed, fundamental=fundamental)
+    return verify_matches(
+        a.points, b.points, putative, s, seed, fundamental=fundamental, camera=camera
+    )
 
 
 def homography_overlap(G: np.ndarray, width: int, height: int, step: int = 16) -> float:

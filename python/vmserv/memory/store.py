@@ -689,6 +689,20 @@ class MemoryStore:
         return int(row[0])
 
     @_sqlite_errors
+    def fundamental_images(self, min_matches: int) -> set[str]:
+        """Names of the images with at least one edge verified by a fundamental matrix (none in
+        a store of version 1)."""
+        if self.version < 2:
+            return set()
+        rows = self.conn.execute(
+            "SELECT a.name, b.name FROM pairs p "
+            "JOIN images a ON a.image_id = p.image_a JOIN images b ON b.image_id = p.image_b "
+            "WHERE p.G IS NOT NULL AND p.num_matches >= ? AND p.model = 'fundamental'",
+            (int(min_matches),),
+        )
+        return {n for pair in rows for n in pair}
+
+    @_sqlite_errors
     def num_pairs(self) -> int:
         return int(self.conn.execute("SELECT COUNT(*) FROM pairs").fetchone()[0])
 

@@ -238,6 +238,9 @@ class ModelChoice:
         How many matches were scored.
     num_off_plane : int
         Inliers of the fundamental matrix that are outliers of the homography.
+    fundamental_inliers : ndarray or None
+        (n,) bool: the fundamental matrix's inliers that pass its degeneracy checks (the
+        oriented epipolar constraint); None without a fundamental matrix.
     """
 
     model: str
@@ -245,6 +248,80 @@ class ModelChoice:
     gric_fundamental: float
     num_scored: int
     num_off_plane: int
+    fundamental_inliers: np.ndarray | None = None
+
+
+def epipolar_orientation(F: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
+    """(n,) signs (+1, -1, 0) of (e_a x p_a) . (aFb p_b), e_a the epipole in a (e_a^T aFb = 0).
+
+    The oriented epipolar constraint (Chum, Werner and Pajdla, "Joint orientation of epipoles",
+    BMVC 2003): for every scene point in front of both cameras, e_a x p_a and aFb p_b are the
+    same line with scales of one sign. A correspondence whose sign differs from that of the
+    others is the image of no point in front of both cameras (a wrong match), whatever the
+    calibration: the uncalibrated form of the cheirality test.
+    """
+    pa, pb = _check_points(pa, pb, "epipolar_orientation")
+    _, _, Vt = np.linalg.svd(np.asarray(F, np.float64).T)
+    e_a = Vt[-1]
+    ha, hb = _homogeneous(pa), _homogeneous(pb)
+    return np.sign(np.sum(np.cross(np.broadcast_to(e_a, ha.shape), ha) * (hb @ F.T), axis=1))
+
+
+def oriented_inliers(
+    F: np.ndarray, pa: np.ndarray, pb: np.ndarray, inliers: np.ndarray, plane: np.ndarray
+) -> np.ndarray:
+    """(n,) bool: the inliers of aFb that satisfy the oriented epipolar constraint.
+
+    The reference orientation is that of most inliers on the plane (``plane``, the
+    homography's inliers: points of a real surface), else of most inliers; an inlier of the
+    other orientation is no point in front of both cameras (:func:`epipolar_orientation`). On
+    a planar pair, the degenerate F = [e_a]x H of a RANSAC fits the plane and the wrong matches
+    that happen to lie near lines through the epipole it chose; about half of those lie on the
+    far side of the epipole, and this drops them.
+    """
+    inliers = np.asarray(inliers, bool)
+    sign = epipolar_orientation(F, pa, pb)
+    ref_set = inliers & np.asarray(plane, bool)
+    if not ref_set.any():
+        ref_set = inliers
+    ref = 1.0 if np.sum(sign[ref_set]) >= 0 else -1.0
+    return inliers & (sign == ref)
+
+
+#: Fewest of the plane's points (the homography's inliers) that a fundamental matrix's
+#: reconstruction must put in front of both cameras: a real plane lies wholly in front.
+PLANE_IN_FRONT = 0.9
+
+
+def in_front_of_both(
+    F: np.ndarray, K: np.ndarray, pa: np.ndarray, pb: np.ndarray, inliers: np.ndarray
+) -> np.ndarray:
+    """(n,) bool: the points reconstructed from aFb (with the intrinsics K of both views) that
+    lie in front of both cameras, under the one of the four motions of the essential matrix
+    K^T aFb K that puts most of ``inliers`` there (the cheirality test, calibrated).
+
+    Each point is triangulated linearly (OpenCV's ``triangulatePoints``); no distance limit is
+    applied (far points are kept, whatever their depth).
+    """
+    pa, pb = _check_points(pa, pb, "in_front_of_both")
+    E = K.T @ np.asarray(F, np.float64) @ K
+    R1, R2, t = cv2.decomposeEssentialMat(E)
+    xa, xb = normalized(pa, K), normalized(pb, K)
+    Pb = np.hstack([np.eye(3), np.zeros((3, 1))])
+    inliers = np.asarray(inliers, bool)
+    best, best_front = -1, np.zeros(len(pa), bool)
+    for R in (R1, R2):
+        for T in (t.ravel(), -t.ravel()):
+            # m_a^T [T]x R m_b = 0: X_a = R X_b + T, camera b at the origin
+            Pa = np.hstack([R, T[:, None]])
+            X = cv2.triangulatePoints(Pb, Pa, xb.T.copy(), xa.T.copy())
+            with np.errstate(divide="ignore", invalid="ignore"):
+                X = X[:3] / X[3]
+                front = (X[2] > 0) & ((R @ X + T[:, None])[2] > 0)
+            score = int(np.count_nonzero(front & inliers))
+            if score > best:
+                best, best_front = score, front
+    return best_front
 
 
 def select_model(
@@ -255,6 +332,7 @@ def select_model(
     fit: FundamentalFit | None,
     threshold_px: float,
     min_off_plane: int = MIN_OFF_PLANE,
+    K: np.ndarray | None = None,
 ) -> ModelChoice:
     """Choose between a homography p_a ~ G p_b and a fundamental matrix by GRIC.
 
@@ -262,7 +340,13 @@ def select_model(
     the homography does not (the points off the homography's plane) number at least
     ``min_off_plane`` and 10 % of its inliers. On a planar pair the fundamental matrix is
     degenerate (a family of them fits the plane), so that one of the family also passes
-    through a few wrong matches: this guard keeps such a pair a homography.
+    through a few wrong matches: this guard keeps such a pair a homography. Before it is
+    counted, the fundamental matrix's support is cut to the matches that can be points in front
+    of both cameras: the oriented epipolar constraint (:func:`oriented_inliers`, no
+    calibration needed) and, given the intrinsics ``K``, the cheirality of the points
+    reconstructed from it (:func:`in_front_of_both`); when that reconstruction puts more than
+    a tenth of the plane's own points (the homography's inliers) behind a camera, the
+    fundamental matrix is refused outright (a real plane lies wholly in front).
 
     Parameters
     ----------
@@ -279,22 +363,32 @@ def select_model(
     min_off_plane : int
         Fewest off-plane matches for a fundamental matrix (three times the eight points of its
         linear estimate, as 12 is three times the homography's four).
+    K : ndarray, optional
+        (3, 3) intrinsics of both views, for the cheirality test.
     """
     pa, pb = _check_points(pa, pb, "select_model")
     if fit is None:
         return ModelChoice(HOMOGRAPHY, float("nan"), float("inf"), 0, 0)
     h_inl = np.zeros(len(pa), bool) if G is None else np.asarray(homography_inliers, bool)
-    off_plane = int(np.count_nonzero(fit.inliers & ~h_inl))
-    enough = off_plane >= max(min_off_plane, OFF_PLANE_FRACTION * fit.inliers.sum())
+    f_inl = oriented_inliers(fit.F, pa, pb, fit.inliers, h_inl)
+    if K is not None:
+        front = in_front_of_both(fit.F, np.asarray(K, np.float64), pa, pb, f_inl)
+        plane = f_inl & h_inl
+        if plane.any() and np.count_nonzero(front & plane) < PLANE_IN_FRONT * plane.sum():
+            # the reconstruction cuts the plane: F is one of a plane's degenerate family
+            return ModelChoice(HOMOGRAPHY, float("nan"), float("inf"), 0, 0, f_inl & front)
+        f_inl = f_inl & front
+    off_plane = int(np.count_nonzero(f_inl & ~h_inl))
+    enough = off_plane >= max(min_off_plane, OFF_PLANE_FRACTION * f_inl.sum())
     if G is None:
         model = FUNDAMENTAL if enough else HOMOGRAPHY
-        return ModelChoice(model, float("inf"), float("nan"), int(fit.inliers.sum()), off_plane)
-    scored = fit.inliers | h_inl
+        return ModelChoice(model, float("inf"), float("nan"), int(f_inl.sum()), off_plane, f_inl)
+    scored = f_inl | h_inl
     sigma = noise_sigma(homography_errors(G, pa[h_inl], pb[h_inl]), threshold_px)
     g_h = gric(homography_errors(G, pa[scored], pb[scored]), sigma, HOMOGRAPHY)
     g_f = gric(sampson_errors(fit.F, pa[scored], pb[scored]), sigma, FUNDAMENTAL)
     model = FUNDAMENTAL if g_f < g_h and enough else HOMOGRAPHY
-    return ModelChoice(model, g_h, g_f, int(scored.sum()), off_plane)
+    return ModelChoice(model, g_h, g_f, int(scored.sum()), off_plane, f_inl)
 
 
 def camera_matrix(camera: dict) -> np.ndarray:
@@ -530,6 +624,7 @@ __all__ = [
     "FUNDAMENTAL",
     "HOMOGRAPHY",
     "MIN_OFF_PLANE",
+    "PLANE_IN_FRONT",
     "MIN_SIGMA_PX",
     "OFF_PLANE_FRACTION",
     "THRESHOLD_OVER_SIGMA",
@@ -538,12 +633,15 @@ __all__ = [
     "RelativePose",
     "camera_matrix",
     "epipolar_distances",
+    "epipolar_orientation",
     "essential_from_fundamental",
     "fit_fundamental",
     "gric",
     "homography_errors",
+    "in_front_of_both",
     "noise_sigma",
     "normalized",
+    "oriented_inliers",
     "refine_relative_pose",
     "relative_pose",
     "rotation_compensated_parallax",

@@ -48,7 +48,10 @@ RANKED_KEPT = 64
 SCALE_QUERY_POINTS = 200
 #: Base images whose features an opened memory keeps (a 10 000-image memory's would fill GBs).
 FEATURES_CACHED = 2048
-SCALE_PUTATIVE_SHARE = 0.5
+#: A candidate with fewer than this share of the best candidate's putative matches is not
+#: verified (:meth:`VisualMemory.locate`: it sees too little of the query to be the best).
+PUTATIVE_SHARE = 0.5
+SCALE_PUTATIVE_SHARE = PUTATIVE_SHARE
 
 
 class NotLocatedError(ValueError):
@@ -126,6 +129,7 @@ class VisualMemory:
         self._features: dict[str, Features] = {}
         self._csr: tuple[dict[str, int], np.ndarray] | None = None
         self._planar: bool | None = None
+        self._fundamental_images: set[str] | None = None
 
     @classmethod
     def open(cls, folder: str | Path) -> VisualMemory:
@@ -294,6 +298,16 @@ class VisualMemory:
         return isinstance(index, VocabularyTreeIndex) and index.has_direct_index
 
     @property
+    def fundamental_images(self) -> set[str]:
+        """The base images with an edge verified by a fundamental matrix: where the scene is not
+        planar, as far as the memory's pairs tell (:meth:`locate` fits a fundamental matrix to
+        a query's matches with these images only)."""
+        if self._fundamental_images is None:
+            min_matches = self.match_settings.min_matches
+            self._fundamental_images = self.store.fundamental_images(min_matches)
+        return self._fundamental_images
+
+    @property
     def planar(self) -> bool:
         """Whether every edge of the memory is a homography (no pair chose a fundamental
         matrix): its scene is a plane, as far as its pairs tell."""
@@ -315,13 +329,14 @@ class VisualMemory:
         A memory with a saved vocabulary tree and its direct index (:attr:`locates_at_scale`)
         locates as DBoW2 does: the query's words rank the images, and its putative matches with
         a candidate are sought among the descriptors of a shared node (the words' parents), not
-        among all pairs. Three more economies apply there, each measured on 10 000 images
-        (``docs/memory.md``): a query given as an image is described at its
-        ``SCALE_QUERY_POINTS`` strongest points (``query_points``); a candidate with fewer than
-        ``SCALE_PUTATIVE_SHARE`` of the best candidate's putative matches is not verified (it
-        sees too little of the query to be the best); a :attr:`planar` memory verifies by a
-        homography alone. Smaller memories locate exactly as they always did (unless
-        ``query_points`` is given).
+        among all pairs; a query given as an image is described there at its
+        ``SCALE_QUERY_POINTS`` strongest points (``query_points``), measured on 10 000 images
+        (``docs/memory.md``). At every size, a candidate with fewer than ``PUTATIVE_SHARE`` of
+        the best candidate's putative matches is not verified (it sees too little of the query
+        to be the best), and a fundamental matrix is fitted beside the homography only for a
+        candidate with a fundamental-matrix edge in the memory (:attr:`fundamental_images`:
+        where its scene is not planar); the others, all of a :attr:`planar` memory's, are
+        verified by a homography alone (docs/perception.md).
 
         Parameters
         ----------
@@ -353,8 +368,6 @@ class VisualMemory:
                 image = self.query_features(image, query_points or SCALE_QUERY_POINTS)
             feats, ranked, putative = image, *self._rank_by_words(image, candidates)
             best = max((len(p) for p in putative.values()), default=0)
-            putative = {n: p for n, p in putative.items() if len(p) >= SCALE_PUTATIVE_SHARE * best}
-            fundamental = not self.planar
         else:
             if not isinstance(image, Features):
                 image = self.query_features(image, query_points)
@@ -370,12 +383,17 @@ class VisualMemory:
                 )
                 for v in ranked[:candidates]
             }
-            fundamental = True
+        best = max((len(p) for p in putative.values()), default=0)
+        putative = {n: p for n, p in putative.items() if len(p) >= PUTATIVE_SHARE * best}
+        fundamental = self.fundamental_images
         verified: dict[str, PairMatch] = {}
         for name, pairs in putative.items():
             base = self.features(name)
             seed = pair_seed(seed_name, name)
-            pm = verify_matches(feats.points, base.points, pairs, s, seed, fundamental=fundamental)
+            pm = verify_matches(
+                feats.points, base.points, pairs, s, seed,
+                fundamental=name in fundamental, camera=self.camera,
+            )  # fmt: skip
             if pm.is_edge(s.min_matches):
                 verified[name] = pm
         w, h = int(self.camera["width"]), int(self.camera["height"])
