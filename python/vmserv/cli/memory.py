@@ -15,6 +15,7 @@ from vmserv.memory.build import (
     AUTO_COMPACT_ABOVE,
     AUTO_INDEX_ABOVE,
     AUTO_SHORTLIST_ABOVE,
+    DEFAULT_FEATURE_SETTINGS,
     INDEX_KINDS,
     build_memory,
 )
@@ -40,9 +41,14 @@ _DESCRIPTION = (
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
-    fs = FeatureSettings(
-        detector=args.detector, descriptor=args.descriptor, max_points=args.max_points
-    )
+    fs = None  # the build's default (DoG/SIFT), or a resumed store's own settings
+    if (args.detector, args.descriptor, args.max_points) != (None, None, None):
+        d = DEFAULT_FEATURE_SETTINGS
+        descriptor = args.descriptor or d.descriptor
+        detector = args.detector or (d.detector if descriptor == d.descriptor else "harris")
+        fs = FeatureSettings(
+            detector=detector, descriptor=descriptor, max_points=args.max_points or d.max_points
+        )
     ms = MatchSettings(
         min_matches=args.min_matches, estimator=args.estimator, refine=args.refine_homography
     )
@@ -185,12 +191,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument(
         "--detector",
         choices=detector_kinds(),
-        default=FeatureSettings.detector,
-        help="interest points: harris (one scale, default) or dog (scale-invariant, "
-        "docs/perception.md)",
+        help="interest points: dog (scale-invariant, the default of a new memory) or harris "
+        "(one scale, the paper's); a resumed memory keeps its own (docs/perception.md)",
     )
-    b.add_argument("--descriptor", choices=descriptor_kinds(), default=FeatureSettings.descriptor)
-    b.add_argument("--max-points", type=integer(1), default=FeatureSettings.max_points)
+    b.add_argument(
+        "--descriptor",
+        choices=descriptor_kinds(),
+        help=f"descriptor (default {DEFAULT_FEATURE_SETTINGS.descriptor})",
+    )
+    b.add_argument(
+        "--max-points",
+        type=integer(1),
+        help=f"points an image (default {DEFAULT_FEATURE_SETTINGS.max_points})",
+    )
     b.add_argument(
         "--min-matches",
         type=integer(4),

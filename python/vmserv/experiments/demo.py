@@ -79,6 +79,7 @@ def cache_root() -> Path:
 
 def _scene_key(scene: Any, settings: Any) -> str:
     import vmserv
+    from vmserv.memory.build import DEFAULT_FEATURE_SETTINGS
 
     h = hashlib.sha256()
     if scene.path is not None:
@@ -87,6 +88,7 @@ def _scene_key(scene: Any, settings: Any) -> str:
         h.update(Path(t.image_path).read_bytes())
         h.update(np.ascontiguousarray(t.corners).tobytes())
     h.update(json.dumps(settings.to_dict(), sort_keys=True).encode())
+    h.update(json.dumps(DEFAULT_FEATURE_SETTINGS.to_dict(), sort_keys=True).encode())
     h.update(str(vmserv.__version__).encode())
     return h.hexdigest()[:16]
 

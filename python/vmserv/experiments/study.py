@@ -85,7 +85,7 @@ def _prepare_scene(job: _SceneJob) -> dict:
     """Acquire the base, build the memory (kept and resumed between runs), plan the path."""
     import yaml
 
-    from vmserv.memory.build import build_memory
+    from vmserv.memory.build import PAPER_FEATURE_SETTINGS, build_memory
     from vmserv.memory.planning import plan_path
     from vmserv.memory.visual_memory import VisualMemory
     from vmserv.sim.acquisition import acquire
@@ -99,7 +99,13 @@ def _prepare_scene(job: _SceneJob) -> dict:
     base = out / "base"
     if not (base / "poses.json").exists():
         acquire(scene, base, overwrite=True, progress=False)
-    build_memory(base, out / "memory", progress=False, report=lambda line: None)
+    build_memory(  # the paper's Harris points: Section IV's results as they were
+        base,
+        out / "memory",
+        feature_settings=PAPER_FEATURE_SETTINGS,
+        progress=False,
+        report=lambda line: None,
+    )
     path_file = out / "path.npz"
     if not path_file.exists():
         with VisualMemory.open(out / "memory") as memory:

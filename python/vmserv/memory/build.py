@@ -47,8 +47,10 @@ __all__ = [
     "AUTO_COMPACT_ABOVE",
     "AUTO_INDEX_ABOVE",
     "AUTO_SHORTLIST_ABOVE",
+    "DEFAULT_FEATURE_SETTINGS",
     "IMAGE_SUFFIXES",
     "INDEX_KINDS",
+    "PAPER_FEATURE_SETTINGS",
     "BuildReport",
     "SerialRunner",
     "build_memory",
@@ -102,6 +104,13 @@ class BuildReport:
     new_pairs: int = 0
     num_edges: int = 0
     seconds: dict[str, float] = field(default_factory=dict)
+
+
+#: The features of a new memory: DoG/SIFT points, which locate views from 0.5x to 2x the
+#: base's altitude where the paper's one-scale Harris points do not (docs/perception.md).
+DEFAULT_FEATURE_SETTINGS = FeatureSettings(detector="dog")
+#: The paper's features (Harris points at one scale): ``vmserv reproduce`` keeps them.
+PAPER_FEATURE_SETTINGS = FeatureSettings(detector="harris")
 
 
 class SerialRunner:
@@ -189,8 +198,9 @@ def build_memory(
         Which images to keep: every k-th, or key frames by overlap (see
         ``ImageSource.images``); a folder keeps all by default, a video uses key frames.
     feature_settings, match_settings : optional
-        Defaults of ``FeatureSettings`` and ``MatchSettings``. A resumed store must have been
-        built with the same settings.
+        Default: for features, :data:`DEFAULT_FEATURE_SETTINGS` in a new store (scale-invariant
+        points) and its own settings in a resumed one; ``MatchSettings()``. A resumed store
+        given settings must have been built with the same.
     pairs : str
         ``"all"`` (every pair), ``"shortlist"`` (each image with its ``shortlist_k`` best
         retrieved images) or ``"auto"`` (all up to ``AUTO_SHORTLIST_ABOVE`` images, else the
@@ -218,7 +228,6 @@ def build_memory(
     -------
     BuildReport
     """
-    fs = feature_settings or FeatureSettings()
     ms = match_settings or MatchSettings()
     if pairs not in ("auto", "all", "shortlist"):
         raise ValueError(f"memory build: pairs must be auto, all or shortlist, got {pairs!r}")
@@ -269,6 +278,12 @@ def build_memory(
             "uint8" if len(files) > AUTO_COMPACT_ABOVE else "float32",
             CODECS,
         )
+        stored_fs = store.get_meta("feature_settings")
+        fs = feature_settings
+        if fs is None:  # a new store: the default; a resumed one: its own
+            fs = DEFAULT_FEATURE_SETTINGS
+            if isinstance(stored_fs, dict):
+                fs = FeatureSettings.from_dict(stored_fs)
         with store.transaction():
             for key, value, old in (
                 ("camera", camera, store.get_meta("camera")),
