@@ -54,8 +54,8 @@ BASE_HEIGHT = 0.8
 ALTITUDE_RATIOS = (0.5, 0.6, 0.75, 1.0, 1.33, 1.6, 2.0)
 TILTS_DEG = (0.0, 10.0, 20.0, 30.0)
 KINDS = {
-    "harris": FeatureSettings(),  # today's default
-    "dog": FeatureSettings(detector="dog"),
+    "harris": FeatureSettings(),  # the previous default (the paper's)
+    "dog": FeatureSettings(detector="dog"),  # today's default for a new memory
 }
 
 
@@ -486,6 +486,125 @@ def plot(result: dict, path: Path) -> None:
     print(f"wrote {path}")
 
 
+# --- model selection: fundamental-matrix edges by scene -------------------------------------
+
+
+def _previous_selection(commit: str):
+    """``select_model`` of the code at ``commit`` (read with ``git show``): the selection before
+    its degeneracy checks, to count its fundamental edges beside today's."""
+    import types
+
+    src = subprocess.run(["git", "-C", str(ROOT), "show",
+                          f"{commit}:python/vmserv/memory/two_view_geometry.py"],
+                         check=True, capture_output=True, text=True).stdout  # fmt: skip
+    mod = types.ModuleType("previous_two_view_geometry")
+    exec(compile(src, "previous_two_view_geometry.py", "exec"), mod.__dict__)
+    return mod.select_model
+
+
+def pair_models(work: Path, scenes: list[str], against: str) -> dict:
+    """Each scene's base built with today's defaults (all pairs up to 150 images, else the
+    shortlist); every candidate pair is verified with today's selection and with the one of
+    ``against``; the edges that chose a fundamental matrix counted for both."""
+    from vmserv.memory import matching as m
+    from vmserv.memory.store import MemoryStore
+
+    previous = _previous_selection(against)
+    today = m.select_model
+    counts = {"previous": [0, 0]}
+
+    def both(a, b, settings=None, seed=0, camera=None, **kw):
+        pm = m.match_features(a, b, settings, seed, camera=camera, **kw)
+        m.select_model = lambda pa, pb, G, h, fit, thr, K=None: previous(pa, pb, G, h, fit, thr)
+        try:
+            old = m.match_features(a, b, settings, seed, **kw)
+        finally:
+            m.select_model = today
+        edge = old.is_edge((settings or m.MatchSettings()).min_matches)
+        counts["previous"][0] += edge
+        counts["previous"][1] += edge and old.model == "fundamental"
+        return pm
+
+    out = {}
+    for scene in scenes:
+        data = work / f"models_{scene}" / "base"
+        if not (data / "poses.json").exists():
+            subprocess.run([sys.executable, "-m", "vmserv.cli", "scene", "acquire", scene,
+                            "--out", str(data), "--quiet"], check=True)  # fmt: skip
+        mem = work / f"models_{scene}" / "memory"
+        counts["previous"] = [0, 0]
+        build_memory(data, mem, _match=both)
+        with MemoryStore(mem) as st:
+            edges = st.edges(12)
+            n_f = st.num_fundamental_edges(12)
+        prev_edges, prev_f = counts["previous"]
+        out[scene] = {"edges": len(edges), "fundamental": n_f, "previous_edges": prev_edges,
+                      "previous_fundamental": prev_f}  # fmt: skip
+        print(
+            f"  {scene}: {n_f} of {len(edges)} edges fundamental (previous selection: "
+            f"{prev_f} of {prev_edges})",
+            flush=True,
+        )
+    return out
+
+
+# --- locate time on a planar floor by memory size --------------------------------------------
+
+
+def locate_floor(work: Path, side_m: float, n_queries: int, detector: str | None) -> dict:
+    """The generated floor (``vmserv.sim.large_floor``) of side ``side_m`` acquired and built
+    with the defaults (or ``detector``); held-out queries at the base's altitude, random
+    positions and yaws; locate time (wall and process CPU, medians) with today's rule and with
+    the previous one (a fundamental matrix fitted for every candidate of a memory with one
+    fundamental edge anywhere), and top-1 (footprint overlap >= 0.5, simulator truth)."""
+    from vmserv.sim.acquisition import acquire, load_poses
+    from vmserv.sim.large_floor import large_floor_acquisition, large_floor_scene
+
+    scene = large_floor_scene(side_m)
+    data = work / f"floor{side_m:g}" / "base"
+    if not (data / "poses.json").exists():
+        acquire(scene, data, large_floor_acquisition(), overwrite=True, progress=False)
+    mem_dir = work / f"floor{side_m:g}" / f"memory_{detector or 'default'}"
+    fs = None if detector is None else FeatureSettings(detector=detector)
+    t = time.perf_counter()
+    build_memory(data, mem_dir, feature_settings=fs)
+    build_s = time.perf_counter() - t
+    poses = load_poses(data / "poses.json")
+    rng = np.random.default_rng(5)
+    queries = random_queries(scene, rng, n_queries, BASE_HEIGHT, 0.0)
+    images = [scene.render(q) for q in queries]
+    res = {"side_m": side_m, "build_s": build_s, "rules": {}}
+    with VisualMemory.open(mem_dir) as mem:
+        res["images"] = len(mem.store.image_names())
+        res["fundamental_edges"] = mem.store.num_fundamental_edges(12)
+        res["edges"] = len(mem.store.edges(12))
+        mem.locate(images[0])  # warm the index and the caches
+        everything = set(mem.store.image_names())
+        for rule in ("today", "previous"):
+            if rule == "previous" and not mem.planar:
+                mem._fundamental_images = everything
+            elif rule == "previous":
+                continue  # a planar memory: the previous rule verified by homographies too
+            wall, cpu, hits, best = [], [], 0, []
+            for wMq, img in zip(queries, images):
+                t, c = time.perf_counter(), time.process_time()
+                loc = mem.locate(img)
+                wall.append(time.perf_counter() - t)
+                cpu.append(time.process_time() - c)
+                best.append(loc.best() if loc.located else None)
+                hits += loc.located and footprint_overlap(wMq, poses[loc.best()]) >= 0.5
+            r = res["rules"][rule] = {
+                "wall_ms": float(np.median(wall) * 1e3),
+                "cpu_ms": float(np.median(cpu) * 1e3),
+                "top1": hits / len(queries),
+                "best": best,
+            }
+            print(f"  floor {side_m} m, {res['images']} images ({res['fundamental_edges']} F "
+                  f"edges of {res['edges']}), rule {rule}: locate median {r['wall_ms']:.0f} ms "
+                  f"wall, {r['cpu_ms']:.0f} ms CPU, top-1 {100 * r['top1']:.0f}%")  # fmt: skip
+    return res
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--queries", type=int, default=30, help="queries a condition")
@@ -494,6 +613,11 @@ def main() -> None:
     ap.add_argument("--timing-images", type=int, default=40, help="base images of the timing")
     ap.add_argument("--timing-repeats", type=int, default=2, help="builds of each kind")
     ap.add_argument("--work", default=None, help="work folder (base and memories)")
+    ap.add_argument("--scenes", default="default,room,corner", help="scenes of 'models'")
+    ap.add_argument("--against", default="cd37d9c", help="commit of the previous selection")
+    ap.add_argument("--floor-sides", default="6.9", help="floor sides (m) of 'locate' "
+                    "(6.9: 1 681 views, 15.45: 10 201)")  # fmt: skip
+    ap.add_argument("--detector", default=None, help="detector of the 'locate' memories")
     ap.add_argument("--json", default=None, help="write the figures as JSON")
     ap.add_argument("--plot", default=None, help="write the retrieval plot (PNG)")
     args = ap.parse_args()
@@ -523,6 +647,13 @@ def main() -> None:
             print(f"  ratios dog / harris: build {build:.2f}x, locate {locate:.2f}x")
         if args.plot:
             plot(out["retrieval"], Path(args.plot))
+    if "models" in sections:
+        print("fundamental-matrix edges by scene (today's selection and the previous one):")
+        out["models"] = pair_models(work, args.scenes.split(","), args.against)
+    if "locate" in sections:
+        print("locate time on the generated planar floor:")
+        out["locate"] = [locate_floor(work, side, args.queries, args.detector)
+                         for side in (float(x) for x in args.floor_sides.split(","))]  # fmt: skip
     if "timing" in sections:
         print("build and locate time (interleaved):")
         if not (work / "base" / "poses.json").exists():

@@ -230,14 +230,16 @@ def test_reconstruction_inputs_are_checked():
 
 @pytest.fixture(scope="module")
 def room_memory(tmp_path_factory):
-    """The memory of the room's twelve base views (every pair matched)."""
-    from vmserv.memory.build import build_memory
+    """The memory of the room's twelve base views (every pair matched), with the paper's Harris
+    points (with the DoG default, the start's own edge to view 11 is a homography: GRIC scores
+    its 226 homography and 75 more epipolar inliers 1345 against 1358)."""
+    from vmserv.memory.build import PAPER_FEATURE_SETTINGS, build_memory
     from vmserv.memory.visual_memory import VisualMemory
     from vmserv.sim.acquisition import acquire
 
     root = tmp_path_factory.mktemp("room")
     acquire(rv.room(), root / "base", progress=False)
-    build_memory(root / "base", root / "mem", pairs="all")
+    build_memory(root / "base", root / "mem", pairs="all", feature_settings=PAPER_FEATURE_SETTINGS)
     return VisualMemory.open(root / "mem")
 
 
