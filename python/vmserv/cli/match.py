@@ -20,7 +20,8 @@ __all__ = ["register"]
 
 _DESCRIPTION = (
     "Match two images: features, descriptor matching, a robust homography refined to the exact "
-    "fit. The homography maps B's pixels to A's (p_a ~ G p_b, the memory's convention). Exit "
+    "fit, or a fundamental matrix where the scene is not planar (--model). The homography maps "
+    "B's pixels to A's (p_a ~ G p_b, the memory's convention). Exit "
     "status 0 when a model is found, 1 when none is."
 )
 
@@ -90,7 +91,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print JSON")
     p.add_argument("--draw", help="picture of the matches to write (.png, .jpg, ...)")
     p.add_argument(
-        "--camera", help="camera.json whose size both images must have (checked, optional)"
+        "--camera",
+        help="camera.json of both images (their size is checked; its intrinsics serve the "
+        "cheirality test of a fundamental matrix, else a nominal camera is assumed)",
     )
     p.add_argument(
         "--detector",
@@ -134,9 +137,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--model",
         choices=("homography", "auto"),
-        default="homography",
-        help="homography (a planar scene, default) or auto: a fundamental matrix where GRIC "
-        "prefers it (a non-planar scene, docs/nonplanar.md)",
+        default="auto",
+        help="auto (default): a fundamental matrix where GRIC prefers it and its reconstruction "
+        "passes the cheirality test (a non-planar scene, docs/nonplanar.md), else a homography; "
+        "homography: a homography alone",
     )
     p.add_argument("--seed", type=integer(0), default=0, help="seed of the robust estimator")
     p.set_defaults(func=_cmd_match)
