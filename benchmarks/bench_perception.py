@@ -498,8 +498,15 @@ def _previous_selection(commit: str):
                           f"{commit}:python/vmserv/memory/two_view_geometry.py"],
                          check=True, capture_output=True, text=True).stdout  # fmt: skip
     mod = types.ModuleType("previous_two_view_geometry")
+    sys.modules[mod.__name__] = mod
     exec(compile(src, "previous_two_view_geometry.py", "exec"), mod.__dict__)
-    return mod.select_model
+
+    def select(pa, pb, G, h_inliers, fit, threshold_px, K=None):
+        choice = mod.select_model(pa, pb, G, h_inliers, fit, threshold_px)
+        choice.fundamental_inliers = fit.inliers  # all of them, as that code kept
+        return choice
+
+    return select
 
 
 def pair_models(work: Path, scenes: list[str], against: str) -> dict:
@@ -515,7 +522,7 @@ def pair_models(work: Path, scenes: list[str], against: str) -> dict:
 
     def both(a, b, settings=None, seed=0, camera=None, **kw):
         pm = m.match_features(a, b, settings, seed, camera=camera, **kw)
-        m.select_model = lambda pa, pb, G, h, fit, thr, K=None: previous(pa, pb, G, h, fit, thr)
+        m.select_model = previous
         try:
             old = m.match_features(a, b, settings, seed, **kw)
         finally:

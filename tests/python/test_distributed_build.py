@@ -118,6 +118,7 @@ def test_the_command_line_builds_on_a_running_scheduler(serial, dataset, tmp_pat
 
     mem = tmp_path / "mem"
     argv = ["memory", "build", str(dataset), "--out", str(mem), "--max-points", "300",
+            "--detector", "harris",
             "--scheduler", client.scheduler.address, "--quiet"]  # fmt: skip
     assert cli.main(argv) == 0
     assert "8 images (8 new" in capsys.readouterr().out

@@ -20,7 +20,7 @@ from vmserv.memory.build import (
     build_memory,
 )
 from vmserv.memory.distributed_build import build_memory_distributed
-from vmserv.memory.features import FeatureSettings, descriptor_kinds, detector_kinds
+from vmserv.memory.features import descriptor_kinds, detector_kinds
 from vmserv.memory.graph_drawing import draw_graph
 from vmserv.memory.homography_estimation import ESTIMATORS
 from vmserv.memory.image_path import ImagePath
@@ -41,14 +41,12 @@ _DESCRIPTION = (
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
-    fs = None  # the build's default (DoG/SIFT), or a resumed store's own settings
-    if (args.detector, args.descriptor, args.max_points) != (None, None, None):
-        d = DEFAULT_FEATURE_SETTINGS
-        descriptor = args.descriptor or d.descriptor
-        detector = args.detector or (d.detector if descriptor == d.descriptor else "harris")
-        fs = FeatureSettings(
-            detector=detector, descriptor=descriptor, max_points=args.max_points or d.max_points
-        )
+    # the options given replace those of the build's default (DoG/SIFT) or of a resumed store
+    given = {
+        "detector": args.detector,
+        "descriptor": args.descriptor,
+        "max_points": args.max_points,
+    }
     ms = MatchSettings(
         min_matches=args.min_matches, estimator=args.estimator, refine=args.refine_homography
     )
@@ -56,7 +54,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
         camera=args.camera,
         every=args.every,
         keyframe_overlap=args.keyframe_overlap,
-        feature_settings=fs,
+        feature_options={k: v for k, v in given.items() if v is not None},
         match_settings=ms,
         pairs=args.pairs,
         shortlist_k=args.shortlist_k,

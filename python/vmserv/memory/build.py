@@ -15,6 +15,7 @@ process alone writes the store, committing each result as it arrives.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import logging
 import time
@@ -167,6 +168,7 @@ def build_memory(
     every: int | None = None,
     keyframe_overlap: float | None = None,
     feature_settings: FeatureSettings | None = None,
+    feature_options: dict | None = None,
     match_settings: MatchSettings | None = None,
     pairs: str = "auto",
     shortlist_k: int = 10,
@@ -201,6 +203,9 @@ def build_memory(
         Default: for features, :data:`DEFAULT_FEATURE_SETTINGS` in a new store (scale-invariant
         points) and its own settings in a resumed one; ``MatchSettings()``. A resumed store
         given settings must have been built with the same.
+    feature_options : dict, optional
+        Without ``feature_settings``: fields (``detector``, ``descriptor``, ``max_points``) that
+        replace those of that default (the command line's options).
     pairs : str
         ``"all"`` (every pair), ``"shortlist"`` (each image with its ``shortlist_k`` best
         retrieved images) or ``"auto"`` (all up to ``AUTO_SHORTLIST_ABOVE`` images, else the
@@ -284,6 +289,12 @@ def build_memory(
             fs = DEFAULT_FEATURE_SETTINGS
             if isinstance(stored_fs, dict):
                 fs = FeatureSettings.from_dict(stored_fs)
+            if feature_options:
+                options = dict(feature_options)
+                if "detector" not in options and fs.detector == "dog":
+                    if options.get("descriptor", fs.descriptor) != fs.descriptor:
+                        options["detector"] = "harris"  # DoG points are described by SIFT
+                fs = dataclasses.replace(fs, **options)
         with store.transaction():
             for key, value, old in (
                 ("camera", camera, store.get_meta("camera")),
