@@ -562,8 +562,9 @@ def locate_floor(work: Path, side_m: float, n_queries: int, detector: str | None
     """The generated floor (``vmserv.sim.large_floor``) of side ``side_m`` acquired and built
     with the defaults (or ``detector``); held-out queries at the base's altitude, random
     positions and yaws; locate time (wall and process CPU, medians) with today's rule and with
-    the previous one (a fundamental matrix fitted for every candidate of a memory with one
-    fundamental edge anywhere), and top-1 (footprint overlap >= 0.5, simulator truth)."""
+    the previous one for a memory with one fundamental edge anywhere (a fundamental matrix
+    fitted beside the homography for every candidate), and top-1 (footprint overlap >= 0.5,
+    simulator truth)."""
     from vmserv.sim.acquisition import acquire, load_poses
     from vmserv.sim.large_floor import large_floor_acquisition, large_floor_scene
 
@@ -588,10 +589,8 @@ def locate_floor(work: Path, side_m: float, n_queries: int, detector: str | None
         mem.locate(images[0])  # warm the index and the caches
         everything = set(mem.store.image_names())
         for rule in ("today", "previous"):
-            if rule == "previous" and not mem.planar:
-                mem._fundamental_images = everything
-            elif rule == "previous":
-                continue  # a planar memory: the previous rule verified by homographies too
+            if rule == "previous":  # F beside H for every candidate: the previous rule for a
+                mem._fundamental_images = everything  # memory with one F edge anywhere
             wall, cpu, hits, best = [], [], 0, []
             for wMq, img in zip(queries, images):
                 t, c = time.perf_counter(), time.process_time()
