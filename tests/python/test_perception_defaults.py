@@ -1,7 +1,7 @@
 """What a user gets by default: a new memory's scale-invariant points (a resumed one keeps its
-own), and locating by one rule at every size (the half-the-best rule; a fundamental matrix fitted
-only beside the images whose edges are not planar); on the small shared memory of the default
-scene, against its own unmodified locating and the simulator's poses."""
+own), and locating by one rule at every size (a fundamental matrix fitted only beside the images
+whose edges are not planar); on the small shared memory of the default scene, against its own
+unmodified locating and the simulator's poses."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from planar_views import default_scene, down_pose
 from vmserv.memory import visual_memory as vm
 from vmserv.memory.build import DEFAULT_FEATURE_SETTINGS, build_memory
 from vmserv.memory.store import MemoryStore
-from vmserv.memory.visual_memory import PUTATIVE_SHARE, VisualMemory
+from vmserv.memory.visual_memory import VisualMemory
 
 
 @pytest.fixture
@@ -57,18 +57,6 @@ def test_locate_fits_a_fundamental_matrix_only_beside_a_non_planar_edge(
     for _, fitted, pb in spied:  # each candidate's flag is its image's mark
         (name,) = [n for n, p in points.items() if p.shape == pb.shape and np.all(p == pb)]
         assert fitted == (name in marked), name
-
-
-def test_locate_verifies_only_candidates_with_half_the_best_putative_matches(small_memory, spied):
-    """At every size: a candidate with fewer than half the best one's putative matches is not
-    verified (it sees too little of the query to be its best image)."""
-    query = default_scene().render(down_pose(0.05, 0.1, 0.8, -0.7))
-    with VisualMemory.open(small_memory) as mem:
-        loc = mem.locate(query)
-    assert loc.located
-    counts = [n for n, _, _ in spied]
-    assert min(counts) >= PUTATIVE_SHARE * max(counts)
-    assert len(counts) < min(16, len(loc.ranked))  # some candidates were left unverified
 
 
 def test_a_new_memory_has_scale_invariant_points_and_a_resumed_one_keeps_its_own(

@@ -331,12 +331,13 @@ class VisualMemory:
         a candidate are sought among the descriptors of a shared node (the words' parents), not
         among all pairs; a query given as an image is described there at its
         ``SCALE_QUERY_POINTS`` strongest points (``query_points``), measured on 10 000 images
-        (``docs/memory.md``). At every size, a candidate with fewer than ``PUTATIVE_SHARE`` of
-        the best candidate's putative matches is not verified (it sees too little of the query
-        to be the best), and a fundamental matrix is fitted beside the homography only for a
-        candidate with a fundamental-matrix edge in the memory (:attr:`fundamental_images`:
-        where its scene is not planar); the others, all of a :attr:`planar` memory's, are
-        verified by a homography alone (docs/perception.md).
+        (``docs/memory.md``), and a candidate with fewer than ``PUTATIVE_SHARE`` of the best
+        candidate's putative matches is not verified (it sees too little of the query to be the
+        best; a smaller memory verifies all its candidates, because the planner joins the query
+        to every verified image, and fewer change its paths). At every size a fundamental matrix
+        is fitted beside the homography only for a candidate with a fundamental-matrix edge in
+        the memory (:attr:`fundamental_images`: where its scene is not planar); the others, all
+        of a :attr:`planar` memory's, are verified by a homography alone (docs/perception.md).
 
         Parameters
         ----------
@@ -368,6 +369,8 @@ class VisualMemory:
                 image = self.query_features(image, query_points or SCALE_QUERY_POINTS)
             feats, ranked, putative = image, *self._rank_by_words(image, candidates)
             best = max((len(p) for p in putative.values()), default=0)
+            putative = {n: p for n, p in putative.items() if len(p) >= PUTATIVE_SHARE * best}
+            best = max((len(p) for p in putative.values()), default=0)
         else:
             if not isinstance(image, Features):
                 image = self.query_features(image, query_points)
@@ -383,8 +386,6 @@ class VisualMemory:
                 )
                 for v in ranked[:candidates]
             }
-        best = max((len(p) for p in putative.values()), default=0)
-        putative = {n: p for n, p in putative.items() if len(p) >= PUTATIVE_SHARE * best}
         fundamental = self.fundamental_images
         verified: dict[str, PairMatch] = {}
         for name, pairs in putative.items():
