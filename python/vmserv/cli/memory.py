@@ -15,11 +15,12 @@ from vmserv.memory.build import (
     AUTO_COMPACT_ABOVE,
     AUTO_INDEX_ABOVE,
     AUTO_SHORTLIST_ABOVE,
+    DEFAULT_FEATURE_SETTINGS,
     INDEX_KINDS,
     build_memory,
 )
 from vmserv.memory.distributed_build import build_memory_distributed
-from vmserv.memory.features import FeatureSettings, descriptor_kinds, detector_kinds
+from vmserv.memory.features import descriptor_kinds, detector_kinds
 from vmserv.memory.graph_drawing import draw_graph
 from vmserv.memory.homography_estimation import ESTIMATORS
 from vmserv.memory.image_path import ImagePath
@@ -40,9 +41,12 @@ _DESCRIPTION = (
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
-    fs = FeatureSettings(
-        detector=args.detector, descriptor=args.descriptor, max_points=args.max_points
-    )
+    # the options given replace those of the build's default (DoG/SIFT) or of a resumed store
+    given = {
+        "detector": args.detector,
+        "descriptor": args.descriptor,
+        "max_points": args.max_points,
+    }
     ms = MatchSettings(
         min_matches=args.min_matches, estimator=args.estimator, refine=args.refine_homography
     )
@@ -52,7 +56,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
         camera_info_topic=args.camera_info_topic,
         every=args.every,
         keyframe_overlap=args.keyframe_overlap,
-        feature_settings=fs,
+        feature_options={k: v for k, v in given.items() if v is not None},
         match_settings=ms,
         pairs=args.pairs,
         shortlist_k=args.shortlist_k,
@@ -231,12 +235,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument(
         "--detector",
         choices=detector_kinds(),
-        default=FeatureSettings.detector,
-        help="interest points: harris (one scale, default) or dog (scale-invariant, "
-        "docs/perception.md)",
+        help="interest points: dog (scale-invariant, the default of a new memory) or harris "
+        "(one scale, the paper's); a resumed memory keeps its own (docs/perception.md)",
     )
-    b.add_argument("--descriptor", choices=descriptor_kinds(), default=FeatureSettings.descriptor)
-    b.add_argument("--max-points", type=integer(1), default=FeatureSettings.max_points)
+    b.add_argument(
+        "--descriptor",
+        choices=descriptor_kinds(),
+        help=f"descriptor (default {DEFAULT_FEATURE_SETTINGS.descriptor})",
+    )
+    b.add_argument(
+        "--max-points",
+        type=integer(1),
+        help=f"points an image (default {DEFAULT_FEATURE_SETTINGS.max_points})",
+    )
     b.add_argument(
         "--min-matches",
         type=integer(4),

@@ -15,6 +15,7 @@ process alone writes the store, committing each result as it arrives.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import logging
 import time
@@ -48,8 +49,10 @@ __all__ = [
     "AUTO_COMPACT_ABOVE",
     "AUTO_INDEX_ABOVE",
     "AUTO_SHORTLIST_ABOVE",
+    "DEFAULT_FEATURE_SETTINGS",
     "IMAGE_SUFFIXES",
     "INDEX_KINDS",
+    "PAPER_FEATURE_SETTINGS",
     "BuildReport",
     "SerialRunner",
     "build_memory",
@@ -105,6 +108,13 @@ class BuildReport:
     seconds: dict[str, float] = field(default_factory=dict)
 
 
+#: The features of a new memory: DoG/SIFT points, which locate views from 0.5x to 2x the
+#: base's altitude where the paper's one-scale Harris points do not (docs/perception.md).
+DEFAULT_FEATURE_SETTINGS = FeatureSettings(detector="dog")
+#: The paper's features (Harris points at one scale): ``vmserv reproduce`` keeps them.
+PAPER_FEATURE_SETTINGS = FeatureSettings(detector="harris")
+
+
 class SerialRunner:
     """Runs tasks in this process, one after the other, in order."""
 
@@ -131,11 +141,16 @@ def match_pairs_task(
     items: list[tuple[str, str, Features, Features]],
     settings: dict,
     match: Callable[..., PairMatch] = match_features,
+    camera: dict | None = None,
 ) -> list[tuple[str, str, PairMatch]]:
     """Verify a batch of pairs (a task): ``(a, b, PairMatch)`` of each ``(a, b, features of a,
-    features of b)``, each seeded by its names alone."""
+    features of b)``, each seeded by its names alone; ``camera``, the memory's intrinsics, for
+    the cheirality test of a fundamental matrix."""
     ms = MatchSettings.from_dict(settings)
-    return [(a, b, match(fa, fb, ms, seed=pair_seed(a, b, ms.seed))) for a, b, fa, fb in items]
+    return [
+        (a, b, match(fa, fb, ms, seed=pair_seed(a, b, ms.seed), camera=camera))
+        for a, b, fa, fb in items
+    ]
 
 
 def _choose(option: str, what: str, stored: Any, auto: Any, choices: tuple) -> Any:
@@ -156,6 +171,7 @@ def build_memory(
     every: int | None = None,
     keyframe_overlap: float | None = None,
     feature_settings: FeatureSettings | None = None,
+    feature_options: dict | None = None,
     match_settings: MatchSettings | None = None,
     pairs: str = "auto",
     shortlist_k: int = 10,
@@ -193,8 +209,12 @@ def build_memory(
         ``ImageSource.images``); a folder keeps all by default, a video or a bag uses key
         frames.
     feature_settings, match_settings : optional
-        Defaults of ``FeatureSettings`` and ``MatchSettings``. A resumed store must have been
-        built with the same settings.
+        Default: for features, :data:`DEFAULT_FEATURE_SETTINGS` in a new store (scale-invariant
+        points) and its own settings in a resumed one; ``MatchSettings()``. A resumed store
+        given settings must have been built with the same.
+    feature_options : dict, optional
+        Without ``feature_settings``: fields (``detector``, ``descriptor``, ``max_points``) that
+        replace those of that default (the command line's options).
     pairs : str
         ``"all"`` (every pair), ``"shortlist"`` (each image with its ``shortlist_k`` best
         retrieved images) or ``"auto"`` (all up to ``AUTO_SHORTLIST_ABOVE`` images, else the
@@ -222,7 +242,6 @@ def build_memory(
     -------
     BuildReport
     """
-    fs = feature_settings or FeatureSettings()
     ms = match_settings or MatchSettings()
     if pairs not in ("auto", "all", "shortlist"):
         raise ValueError(f"memory build: pairs must be auto, all or shortlist, got {pairs!r}")
@@ -273,6 +292,18 @@ def build_memory(
             "uint8" if len(files) > AUTO_COMPACT_ABOVE else "float32",
             CODECS,
         )
+        stored_fs = store.get_meta("feature_settings")
+        fs = feature_settings
+        if fs is None:  # a new store: the default; a resumed one: its own
+            fs = DEFAULT_FEATURE_SETTINGS
+            if isinstance(stored_fs, dict):
+                fs = FeatureSettings.from_dict(stored_fs)
+            if feature_options:
+                options = dict(feature_options)
+                if "detector" not in options and fs.detector == "dog":
+                    if options.get("descriptor", fs.descriptor) != fs.descriptor:
+                        options["detector"] = "harris"  # DoG points are described by SIFT
+                fs = dataclasses.replace(fs, **options)
         with store.transaction():
             for key, value, old in (
                 ("camera", camera, store.get_meta("camera")),
@@ -359,7 +390,12 @@ def build_memory(
         def batches() -> Iterator[tuple]:
             for s in range(0, len(todo), batch_size):
                 part = todo[s : s + batch_size]
-                yield ([(a, b, feats_of(a), feats_of(b)) for a, b in part], ms.to_dict(), _match)
+                yield (
+                    [(a, b, feats_of(a), feats_of(b)) for a, b in part],
+                    ms.to_dict(),
+                    _match,
+                    camera,
+                )
 
         bar = track(range(len(todo)), desc="pairs", unit="pairs", enabled=progress, logger=_log)
         ticks = iter(bar)
