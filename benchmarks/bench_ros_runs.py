@@ -37,43 +37,18 @@ from vmserv.memory.visual_memory import VisualMemory  # noqa: E402
 from vmserv.robots.mobile_base import mount_from_start  # noqa: E402
 from vmserv.robots.registry import make_robot  # noqa: E402
 from vmserv.ros.isolation import isolated_command  # noqa: E402
+from vmserv.ros.launch import servo_argv, sim_argv  # noqa: E402
 from vmserv.sim.scene import Scene  # noqa: E402
-
-VMSERV = [sys.executable, "-m", "vmserv.cli"]
 
 
 def over_ros(out: Path, scene: str, mem: Path, start, goal, robot: str, sim_opts, params) -> dict:
     cv2.imwrite(str(out / "desired.png"), Scene.load(scene).render(goal))
-    ros = sum((["-p", f"{k}:={v}"] for k, v in params.items()), [])
+    sim_options = ["--out", str(out / "sim"), *sim_opts]
     spec = {
         "processes": {
-            "servo": VMSERV
-            + [
-                "ros",
-                "servo",
-                "--memory",
-                str(mem),
-                "--desired-image",
-                str(out / "desired.png"),
-                "--robot",
-                robot,
-                "--ros-args",
-                *ros,
-            ],
-            "sim": VMSERV
-            + [
-                "ros",
-                "sim",
-                scene,
-                "--robot",
-                robot,
-                "--start",
-                format_pose(start, 17),
-                "--out",
-                str(out / "sim"),
-                *sim_opts,
-            ],
-        },  # fmt: skip
+            "servo": servo_argv(mem, out / "desired.png", robot, params),
+            "sim": sim_argv(scene, start, robot, *sim_options),
+        },
         "timeout_s": 900,
         "log_dir": str(out / "logs"),
     }

@@ -24,14 +24,9 @@ from typing import Any
 import numpy as np
 
 from vmserv.ros.isolation import isolated_command, isolation_problem
+from vmserv.ros.launch import servo_argv, sim_argv
 
 __all__ = ["run_ros_demo"]
-
-
-def _vector(M: np.ndarray) -> str:
-    from vmserv.geometry.poses import format_pose
-
-    return format_pose(M, digits=17)  # the exact pose: a lockstep run is then the in-process one
 
 
 def run_ros_demo(
@@ -66,38 +61,13 @@ def run_ros_demo(
     )
     desired = out / "desired.png"
     cv2.imwrite(str(desired), sc.render(goal))
-    vmserv = [sys.executable, "-m", "vmserv.cli"]
     scene_arg = str(sc.path) if sc.path is not None else scene
+    sim_options = ["--lockstep", "--max-steps", str(max_steps), "--out", str(out / "sim")]
     spec = {
         "processes": {
-            "sim": vmserv
-            + [
-                "ros",
-                "sim",
-                scene_arg,
-                "--start",
-                _vector(start),
-                "--lockstep",
-                "--max-steps",
-                str(max_steps),
-                "--out",
-                str(out / "sim"),
-            ],
-            "servo": vmserv
-            + [
-                "ros",
-                "servo",
-                "--memory",
-                str(mem),
-                "--desired-image",
-                str(desired),
-                "--robot",
-                "camera",
-                "--ros-args",
-                "-p",
-                "image_reliability:=reliable",
-            ],
-        },  # fmt: skip
+            "sim": sim_argv(scene_arg, start, "camera", *sim_options),
+            "servo": servo_argv(mem, desired, "camera"),
+        },
         "timeout_s": timeout_s,
         "log_dir": str(out / "logs"),
     }

@@ -20,7 +20,30 @@ from typing import Any
 
 from vmserv.ros.isolation import require_private_network
 
-__all__ = ["launch"]
+__all__ = ["launch", "servo_argv", "sim_argv"]
+
+#: the command line of vmserv in this interpreter
+VMSERV = [sys.executable, "-m", "vmserv.cli"]
+
+
+def servo_argv(
+    memory: str | Path, desired: str | Path, robot: str = "camera", params: dict | None = None
+) -> list[str]:
+    """The command of ``vmserv ros servo`` with ROS parameters ``params`` (name -> value)."""
+    argv = VMSERV + ["ros", "servo", "--memory", str(memory), "--desired-image", str(desired)]
+    argv += ["--robot", robot]
+    if params:
+        argv += ["--ros-args"] + [a for k, v in params.items() for a in ("-p", f"{k}:={v}")]
+    return argv
+
+
+def sim_argv(scene: str, start: Any, robot: str = "camera", *options: str) -> list[str]:
+    """The command of ``vmserv ros sim``; ``start`` (4, 4) written to the last digit, so that a
+    lockstep run starts where the same run in one process does."""
+    from vmserv.geometry.poses import format_pose
+
+    pose = format_pose(start, digits=17)
+    return VMSERV + ["ros", "sim", scene, "--robot", robot, "--start", pose, *options]
 
 
 def launch(
