@@ -147,7 +147,6 @@ class ServoNode:
         self._last_image = time.monotonic()
         self._last_timeout = 0.0
         node.create_timer(min(0.05, self.timeout_s / 5.0), self._watchdog)
-        self.answers = 0
 
     # ------------------------------------------------------------------ parameters
     def _declare(self, name: str, default: Any) -> Any:
@@ -244,7 +243,6 @@ class ServoNode:
         record["stamp_ns"] = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
         if t0 is not None:
             record["latency_ms"] = 1e3 * (time.perf_counter() - t0)
-            self.answers += 1
         self.status_pub.publish(String(data=json.dumps(record, allow_nan=False)))
 
     def shutdown(self, reason: str) -> None:
