@@ -35,6 +35,7 @@ import numpy as np
 
 from vmserv import _core
 from vmserv.control.controller import controller_params, make_controller
+from vmserv.control.replay import memory_calibration
 from vmserv.control.servo import HOLDING, TERMINAL
 from vmserv.geometry.calibration import Calibration
 from vmserv.geometry.camera import Camera
@@ -182,11 +183,9 @@ class LiveServo:
         self._tolerance = intrinsics_tolerance
         self._memory = VisualMemory.open(memory)
         try:
-            self.calibration = Calibration.of_memory(
-                self._memory.camera, self._memory.store.get_meta("calibration"), str(memory)
-            )
-            self._target = Camera.from_dict(self._memory.camera)
-            undistort = self.calibration.undistorter(self._target, f"the memory {memory}")
+            self.calibration = memory_calibration(self._memory)
+            target = Camera.from_dict(self._memory.camera)
+            undistort = self.calibration.undistorter(target, f"the memory {memory}")
             self._desired = undistort.image(np.ascontiguousarray(desired_image), "desired image")
         except Exception:
             self._memory.close()
