@@ -12,4 +12,5 @@ void bindFeatureTracker(pybind11::module_ &m);
 void bindLaw(pybind11::module_ &m);
 void bindController(pybind11::module_ &m);
 void bindMobile(pybind11::module_ &m);
+void bindRouteFollowing(pybind11::module_ &m);
 } // namespace vmserv::bind

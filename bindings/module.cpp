@@ -27,4 +27,5 @@ PYBIND11_MODULE(_core, m) {
   vmserv::bind::bindLaw(m);
   vmserv::bind::bindController(m);
   vmserv::bind::bindMobile(m);
+  vmserv::bind::bindRouteFollowing(m);
 }
