@@ -40,7 +40,7 @@ struct DriveResult {
 };
 
 DriveResult drive(const RouteFollowingLaw &law, const std::vector<Eigen::Vector2d> &route, UnicycleBase base,
-          double skip, int maxSteps = 20000) {
+                  double skip, int maxSteps = 20000) {
   DriveResult run;
   std::size_t hint = 0;
   double travelled = 0.0;
@@ -118,8 +118,8 @@ TEST(RouteFollowingLaw, ArrivesOnTheEndsHeading) {
   DriveResult run = drive(law, route, UnicycleBase(0.0, 0.0, 0.0), 0.0);
   ASSERT_TRUE(run.last.arrived);
   EXPECT_LT((Eigen::Vector2d(run.base.x(), run.base.y()) - route.back()).norm(), 0.01);
-  // 2 m after a quarter turn: on the end's heading within the 2 degrees asked of a repeat
-  EXPECT_LT(std::abs(std::remainder(run.base.theta() - M_PI / 2, 2 * M_PI)), 2.0 * M_PI / 180.0);
+  // on the end, then turned in place to its heading (0.005 rad)
+  EXPECT_LT(std::abs(std::remainder(run.base.theta() - M_PI / 2, 2 * M_PI)), 0.0051);
   // pure pursuit cuts the corner by a fraction of the look-ahead distance
   EXPECT_LT(run.maxLateral, 0.3);
 }

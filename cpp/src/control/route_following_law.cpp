@@ -30,18 +30,20 @@ void RouteFollowingParams::validate() const {
   require(positive(minSpeed) && minSpeed <= speed, "min_speed", "in (0, speed] m/s");
   require(positive(arrivalTolerance), "arrival_tolerance", "a finite number > 0 m");
   require(positive(maxAngularSpeed), "max_angular_speed", "a finite number > 0 rad/s");
-  require(positive(turnInPlaceAngle) && turnInPlaceAngle <= M_PI, "turn_in_place_angle",
-          "in (0, pi] rad");
+  require(positive(turnInPlaceAngle) && turnInPlaceAngle <= M_PI, "turn_in_place_angle", "in (0, pi] rad");
+  require(positive(arrivalHeadingTolerance) && arrivalHeadingTolerance < M_PI, "arrival_heading_tolerance",
+          "in (0, pi) rad");
   require(searchSegments >= 1, "search_segments", ">= 1");
 }
 
-RouteFollowingLaw::RouteFollowingLaw(const RouteFollowingParams &params) : m_params(params) {
+RouteFollowingLaw::RouteFollowingLaw(const RouteFollowingParams &params)
+    : m_params(params) {
   m_params.validate();
 }
 
 RouteFollowingCommand RouteFollowingLaw::compute(const std::vector<Eigen::Vector2d> &route,
-                                                 const BasePose2 &pose, std::size_t hint,
-                                                 double beyond, double endHeading) const {
+                                                 const BasePose2 &pose, std::size_t hint, double beyond,
+                                                 double endHeading) const {
   if (!std::isfinite(pose.x) || !std::isfinite(pose.y) || !std::isfinite(pose.theta))
     throw InvalidInput("route following: the base pose must be finite");
   if (!std::isfinite(beyond) || beyond < 0.0)
@@ -100,15 +102,20 @@ RouteFollowingCommand RouteFollowingLaw::compute(const std::vector<Eigen::Vector
   out.heading = wrapAngle(pose.theta - std::atan2(u.y(), u.x()));
   out.along = cumulative[bestSeg] + bestT;
   out.remaining = cumulative[nseg] - out.along + beyond;
-  if (out.remaining <= m_params.arrivalTolerance) {
-    out.arrived = true;
+  if (out.remaining <= m_params.arrivalTolerance && beyond == 0.0) {
+    // On the end: turn in place to the end's heading, then stop.
+    const double error = wrapAngle(pose.theta - endHeading);
+    if (std::abs(error) <= m_params.arrivalHeadingTolerance) {
+      out.arrived = true;
+      return out;
+    }
+    out.omega = std::clamp(-2.0 * error, -m_params.maxAngularSpeed, m_params.maxAngularSpeed);
     return out;
   }
   // The look-ahead point: one look-ahead distance further along the route and its continuation;
   // within the last look-ahead distance it shrinks to a third, so that the base settles on the
   // end's line and heading before it stops there.
-  const double lookahead =
-      std::min(m_params.lookahead, std::max(m_params.lookahead / 3.0, out.remaining));
+  const double lookahead = std::min(m_params.lookahead, std::max(m_params.lookahead / 3.0, out.remaining));
   const double s = std::max(out.along, 0.0) + lookahead;
   Eigen::Vector2d target;
   if (s <= cumulative[nseg]) {

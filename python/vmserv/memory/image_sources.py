@@ -14,7 +14,7 @@ the threshold. The geometry runs on undistorted frames (the pinhole camera, see
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -403,6 +403,7 @@ def select_keyframes(
     frames: Iterable[tuple[SourceImage, np.ndarray]],
     threshold: float,
     tracker: OverlapTracker | None = None,
+    too_far: Callable[[SourceImage, SourceImage], bool] | None = None,
 ) -> Iterator[tuple[SourceImage, float]]:
     """Key frames of a sequence: the first frame, then, each time a frame's overlap with the
     last key frame drops below ``threshold``, the frame before it (the last one still above);
@@ -415,6 +416,12 @@ def select_keyframes(
         The images with their undistorted (H, W) uint8 pixels, in order.
     threshold : float
         In (0, 1): the fraction of a frame the last key frame must see.
+    tracker : OverlapTracker, optional
+        The overlap's measure (default ``OverlapTracker()``).
+    too_far : callable, optional
+        ``too_far(key, frame)``: true when ``frame`` is too far from the last key frame by
+        another measure (a taught route's odometry: distance driven, angle turned); such a
+        frame counts as one whose overlap dropped below ``threshold``.
 
     Yields
     ------
@@ -433,6 +440,8 @@ def select_keyframes(
                 yield im, 1.0
             continue
         ov = tr.update(img)
+        if too_far is not None and too_far(key[0], im):
+            ov = 0.0
         if ov >= threshold:
             prev, prev_overlap = (im, img), ov
             continue

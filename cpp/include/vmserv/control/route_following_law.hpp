@@ -8,8 +8,9 @@
  *  On a circle of any radius a base on the route and along it is commanded exactly the circle's
  *  curvature (the chord to the look-ahead point subtends it), so curves need no feed-forward; off
  *  the route, the base joins it over about one look-ahead distance. Past its last point the route
- *  goes on straight along the last heading, and within the last look-ahead distance the look-ahead
- *  shrinks to a third of it, so that the base arrives on the end's line and aligned with it.
+ *  goes on straight along the last heading; on the end the base turns in place to the end's
+ *  heading (pure pursuit aligns it only over a distance) and stops. Within the last look-ahead distance the
+ * look-ahead shrinks to a third of it, so that the base arrives on the end's line and aligned with it.
  *
  *  The same law steers the base while a route is taught (on its true pose and the route file's
  *  waypoints) and while it is repeated (on the pose measured from the images, relative to the
@@ -24,14 +25,15 @@ namespace vmserv {
 
 /** \brief The parameters of the route-following law. */
 struct RouteFollowingParams {
-  double speed = 0.5;               ///< forward speed along the route [m/s], > 0
-  double lookahead = 0.6;           ///< pure pursuit's look-ahead distance [m], > 0
-  double approachGain = 1.0;        ///< near the end v <= approachGain * remaining [1/s], > 0
-  double minSpeed = 0.02;           ///< ... but at least this until arrived [m/s], in (0, speed]
-  double arrivalTolerance = 0.005;  ///< arrived within this distance along the route [m], > 0
-  double maxAngularSpeed = 1.0;     ///< |omega| at most this, v scaled with it [rad/s], > 0
-  double turnInPlaceAngle = 1.3;    ///< look-ahead point this far off the heading: turn in place [rad]
-  std::size_t searchSegments = 4;   ///< segments searched for the projection, from the hint, >= 1
+  double speed = 0.5;                     ///< forward speed along the route [m/s], > 0
+  double lookahead = 0.6;                 ///< pure pursuit's look-ahead distance [m], > 0
+  double approachGain = 1.0;              ///< near the end v <= approachGain * remaining [1/s], > 0
+  double minSpeed = 0.02;                 ///< ... but at least this until arrived [m/s], in (0, speed]
+  double arrivalTolerance = 0.005;        ///< on the end within this distance along the route [m], > 0
+  double arrivalHeadingTolerance = 0.005; ///< ... then turned in place to its heading within this [rad]
+  double maxAngularSpeed = 1.0;           ///< |omega| at most this, v scaled with it [rad/s], > 0
+  double turnInPlaceAngle = 1.3;          ///< look-ahead point this far off the heading: turn in place [rad]
+  std::size_t searchSegments = 4;         ///< segments searched for the projection, from the hint, >= 1
 
   /** \brief Throws InvalidInput naming the first field out of its range. */
   void validate() const;
@@ -51,7 +53,7 @@ struct RouteFollowingCommand {
   double along = 0.0;      ///< arc length from the route's first point to the projection [m]
   double remaining = 0.0;  ///< arc length still to go, beyond the given points included [m]
   std::size_t segment = 0; ///< the segment the base projects on (the next call's hint)
-  bool arrived = false;    ///< within arrivalTolerance of the end: the command is zero
+  bool arrived = false;    ///< on the end and on its heading: the command is zero
 };
 
 /** \brief Pure pursuit along a polyline (see the file's comment). Stateless. */

@@ -1,0 +1,351 @@
+"""Repeat a taught route: each frame, the base's pose relative to the key frame it is at, then the
+route-following law's (v, omega) along the taught key frames.
+
+The stages of a step (:meth:`RouteFollower.step`):
+
+1. **tracking**: the points of the last frame, each bound to a landmark of a key frame near the
+   base, tracked by the core's KLT with its photometric check (``vmserv._core.FeatureTracker``);
+2. **pose**: the camera's pose in the frame of the current key frame k by robust PnP (OpenCV's
+   ``solvePnPRansac`` on the landmarks' metric 3D points, moved into k's frame by the odometry
+   between neighbouring key frames), seeded by the last pose;
+3. **re-acquisition**, when the pose is lost, or when the tracks thin out (below
+   ``reacquire_below``, at most every ``reacquire_every`` frames: a description costs tens of
+   milliseconds):
+   the frame's features (the memory's detector and descriptor) matched to the landmarks of the
+   window of key frames k-1 .. k+2, gated by the last pose's prediction, verified by PnP;
+4. **hand-over**: the base's projection on the taught path passes key frame k+1: k advances;
+5. **law**: the route-following law (``vmserv._core.RouteFollowingLaw``, pure pursuit) on the
+   taught key frames k-1 .. k+4 expressed in k's base frame, at the route's speed, stopping on
+   the last key frame (or ``to``) on its heading.
+
+Everything a step touches is a window of key frames around k: its cost does not grow with the
+route (docs/teach_repeat.md measures it at key frames 10 and 140). A frame whose pose cannot be
+measured gets a zero command (``HOLDING``); ``max_lost_frames`` of them in a row end the repeat
+(``LOST``): the base stops rather than drive blind.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+from dataclasses import asdict, dataclass
+
+import cv2
+import numpy as np
+
+from vmserv import _core
+from vmserv.memory.taught_route import Landmarks, TaughtRoute
+from vmserv.memory.visual_memory import VisualMemory
+from vmserv.schema import check_int, check_number
+
+__all__ = ["FollowerAnswer", "FollowerStatus", "RouteFollower"]
+
+
+class FollowerStatus(enum.StrEnum):
+    FOLLOWING = "FOLLOWING"  # a pose, a command
+    HOLDING = "HOLDING"  # no pose this frame: zero command
+    ARRIVED = "ARRIVED"  # on the last key frame: zero command, done
+    LOST = "LOST"  # no pose for max_lost_frames frames: zero command, done
+
+    @property
+    def done(self) -> bool:
+        return self in (FollowerStatus.ARRIVED, FollowerStatus.LOST)
+
+
+@dataclass
+class FollowerAnswer:
+    """One frame's answer: the command and where the base is on the route."""
+
+    status: FollowerStatus
+    v: float = 0.0
+    omega: float = 0.0
+    keyframe: int = 0
+    tracked: int = 0
+    inliers: int = 0
+    lateral: float = math.nan
+    heading: float = math.nan
+    remaining: float = math.nan
+    reacquired: bool = False
+    step_ms: float = 0.0
+
+    def record(self) -> dict:
+        d = asdict(self)
+        d["status"] = str(self.status)
+        return d
+
+
+def _planar(M: np.ndarray) -> tuple[float, float, float]:
+    return float(M[0, 3]), float(M[1, 3]), float(math.atan2(M[1, 0], M[0, 0]))
+
+
+class RouteFollower:
+    """The repeat's controller for one taught route (see the module docstring).
+
+    Parameters
+    ----------
+    route : TaughtRoute
+    memory : VisualMemory
+        The route's memory (``route.memory_folder``): its features' settings describe a frame.
+    to : int, optional
+        The key frame to stop on (default the last).
+    speed : float, optional
+        Forward speed (m/s; default the route's).
+    lookahead : float
+        The law's look-ahead distance (m).
+    """
+
+    WINDOW_BEHIND, WINDOW_AHEAD = 1, 4  # key frames of the law's polyline around k
+    LANDMARKS_AHEAD = 2  # landmarks of key frames k-1 .. k+2
+
+    def __init__(
+        self,
+        route: TaughtRoute,
+        memory: VisualMemory,
+        *,
+        to: int | None = None,
+        speed: float | None = None,
+        lookahead: float = 0.6,
+        max_angular_speed: float = 1.0,
+        reacquire_below: int = 40,
+        reacquire_every: int = 10,
+        max_lost_frames: int = 25,
+        min_inliers: int = 10,
+        reprojection_px: float = 2.0,
+    ) -> None:
+        self.route = route
+        self.memory = memory
+        n = len(route)
+        self.end = n - 1 if to is None else check_int(to, "to", 1, n - 1)
+        self.speed = check_number(
+            route.speed if speed is None else speed, "speed", 0.0, 2.0, above=True
+        )
+        self.law = _core.RouteFollowingLaw(
+            speed=self.speed,
+            lookahead=check_number(lookahead, "lookahead", 0.0, 10.0, above=True),
+            max_angular_speed=check_number(max_angular_speed, "max_angular_speed", 0.0, above=True),
+            min_speed=min(0.02, self.speed),
+        )
+        self.reacquire_below = check_int(reacquire_below, "reacquire_below", 4)
+        self.reacquire_every = check_int(reacquire_every, "reacquire_every", 1)
+        self._since_reacquire = 0
+        self.max_lost_frames = check_int(max_lost_frames, "max_lost_frames", 1)
+        self.min_inliers = check_int(min_inliers, "min_inliers", 6)
+        self.reprojection_px = check_number(reprojection_px, "reprojection_px", 0.0, above=True)
+        cam = route.camera
+        self.K = np.array(
+            [[cam["px"], 0.0, cam["u0"]], [0.0, cam["py"], cam["v0"]], [0.0, 0.0, 1.0]]
+        )
+        self.tracker = _core.FeatureTracker()
+        self.eMc = route.eMc
+        self.cMe = np.linalg.inv(route.eMc)
+        self.k = 0
+        self.kMc: np.ndarray | None = None  # the camera in key frame k's camera frame
+        self._pts = np.zeros((0, 2))
+        self._lm_kf = np.zeros(0, dtype=int)  # each track's landmark: its key frame ...
+        self._lm_xyz = np.zeros((0, 3))  # ... and its point in that key frame's camera frame
+        self._prev: np.ndarray | None = None
+        self._lost = 0
+        self._done: FollowerStatus | None = None
+        self.passed: list[int] = []
+
+    # ------------------------------------------------------------------ geometry
+    def _kMj(self, j: int) -> np.ndarray:
+        return np.linalg.inv(self.route.wMc(self.k)) @ self.route.wMc(j)
+
+    def _points_in_k(self) -> np.ndarray:
+        out = np.empty_like(self._lm_xyz)
+        for j in np.unique(self._lm_kf):
+            sel = self._lm_kf == j
+            M = self._kMj(int(j))
+            out[sel] = self._lm_xyz[sel] @ M[:3, :3].T + M[:3, 3]
+        return out
+
+    def _pnp(self, X: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """kMc and the inlier mask, or None."""
+        if len(X) < self.min_inliers:
+            return None
+        guess = self.kMc is not None
+        rvec = tvec = None
+        if guess:
+            cMk = np.linalg.inv(self.kMc)
+            rvec = cv2.Rodrigues(cMk[:3, :3])[0]
+            tvec = cMk[:3, 3].reshape(3, 1).copy()
+        ok, rvec, tvec, inl = cv2.solvePnPRansac(
+            X.astype(np.float64),
+            p.astype(np.float64),
+            self.K,
+            None,
+            rvec,
+            tvec,
+            useExtrinsicGuess=guess,
+            iterationsCount=200,
+            reprojectionError=self.reprojection_px,
+            confidence=0.999,
+            flags=cv2.SOLVEPNP_ITERATIVE,
+        )
+        if not ok or inl is None or len(inl) < self.min_inliers:
+            return None
+        mask = np.zeros(len(X), bool)
+        mask[inl.ravel()] = True
+        cMk = np.eye(4)
+        cMk[:3, :3] = cv2.Rodrigues(rvec)[0]
+        cMk[:3, 3] = tvec.ravel()
+        if not np.all(np.isfinite(cMk)):
+            return None
+        return np.linalg.inv(cMk), mask
+
+    def _window(self) -> range:
+        return range(max(0, self.k - 1), min(self.end, self.k + self.LANDMARKS_AHEAD) + 1)
+
+    # ------------------------------------------------------------------ perception
+    def _reacquire(self, image: np.ndarray) -> bool:
+        """Match the frame's features to the window's landmarks; replace the tracks on success."""
+        feats = self.memory.query_features(image)
+        if len(feats) < self.min_inliers:
+            return False
+        lms: list[Landmarks] = [self.route.landmarks[j] for j in self._window()]
+        kfs = np.concatenate(
+            [np.full(len(lm.points), j, int) for j, lm in zip(self._window(), lms, strict=True)]
+        )
+        if len(kfs) < self.min_inliers:
+            return False
+        xyz = np.concatenate([lm.xyz for lm in lms])
+        desc = np.ascontiguousarray(np.concatenate([lm.descriptors for lm in lms]), np.float32)
+        knn = cv2.BFMatcher(cv2.NORM_L2).knnMatch(
+            np.ascontiguousarray(feats.descriptors, np.float32), desc, k=2
+        )
+        pairs = [
+            (m[0].queryIdx, m[0].trainIdx)
+            for m in knn
+            if len(m) == 2 and m[0].distance < 0.8 * m[1].distance
+        ]
+        if len(pairs) < self.min_inliers:
+            return False
+        qi, li = np.array(pairs).T
+        saved = (self._lm_kf, self._lm_xyz)
+        self._lm_kf, self._lm_xyz = kfs[li], xyz[li]
+        X = self._points_in_k()
+        self._lm_kf, self._lm_xyz = saved
+        p = feats.points[qi]
+        if self.kMc is not None:  # gate by the last pose's prediction
+            cMk = np.linalg.inv(self.kMc)
+            Xc = X @ cMk[:3, :3].T + cMk[:3, 3]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                q = Xc @ self.K.T
+                pred = q[:, :2] / q[:, 2:3]
+            near = (Xc[:, 2] > 0.05) & (np.linalg.norm(pred - p, axis=1) < 40.0)
+            qi, li, X, p = qi[near], li[near], X[near], p[near]
+        fit = self._pnp(X, p)
+        if fit is None:
+            return False
+        self.kMc, mask = fit
+        self._pts = p[mask].astype(float)
+        self._lm_kf, self._lm_xyz = kfs[li[mask]], xyz[li[mask]]
+        return True
+
+    def _track(self, image: np.ndarray) -> bool:
+        """Track the points into ``image`` and measure the pose from them."""
+        if self._prev is None or len(self._pts) < self.min_inliers:
+            return False
+        rows, pts = self.tracker.track(self._prev, self._pts, image)
+        self._pts, self._lm_kf, self._lm_xyz = pts, self._lm_kf[rows], self._lm_xyz[rows]
+        fit = self._pnp(self._points_in_k(), self._pts)
+        if fit is None:
+            return False
+        self.kMc, mask = fit
+        self._pts, self._lm_kf, self._lm_xyz = (
+            self._pts[mask],
+            self._lm_kf[mask],
+            self._lm_xyz[mask],
+        )
+        return True
+
+    # ------------------------------------------------------------------ the loop
+    def start(self, image: np.ndarray) -> int:
+        """Locate ``image`` in the route's memory and measure the first pose; the key frame it
+        is at. ``ValueError`` when it cannot be located or its pose not measured."""
+        loc = self.memory.locate(image)
+        if not loc.located:
+            raise ValueError("repeat: the start view is not located in the taught route's memory")
+        for name in loc.ranked_by_overlap():
+            k = self.route.index(name)
+            if k >= self.end:
+                continue
+            self.k, self.kMc = k, None
+            if self._reacquire(image):
+                self._prev = image
+                return k
+        raise ValueError(
+            "repeat: the start view is located but its pose relative to the key frames cannot be "
+            "measured (too few landmarks match)"
+        )
+
+    def base_in_k(self) -> tuple[float, float, float]:
+        """The base's (x, y, theta) in key frame k's base frame."""
+        return _planar(self.eMc @ self.kMc @ self.cMe)
+
+    def step(self, image: np.ndarray) -> FollowerAnswer:
+        """The command for ``image``, the frame after the last one (see the module docstring)."""
+        t0 = time.perf_counter()
+        if self._done is not None:
+            return FollowerAnswer(self._done, keyframe=self.k)
+        if self.kMc is None:
+            raise RuntimeError("repeat: call start() with the first frame first")
+        ok = self._track(image)
+        reacquired = False
+        self._since_reacquire += 1
+        thin = len(self._pts) < self.reacquire_below
+        if not ok or (thin and self._since_reacquire >= self.reacquire_every):
+            reacquired = self._reacquire(image)
+            self._since_reacquire = 0
+            ok = ok or reacquired
+        self._prev = image
+        if not ok:
+            self._lost += 1
+            status = FollowerStatus.HOLDING
+            if self._lost >= self.max_lost_frames:
+                status = self._done = FollowerStatus.LOST
+            return FollowerAnswer(status, keyframe=self.k, tracked=len(self._pts), step_ms=_ms(t0))
+        self._lost = 0
+        cmd, answer = self._command()
+        answer.reacquired = reacquired
+        answer.tracked = len(self._pts)
+        answer.step_ms = _ms(t0)
+        return answer
+
+    def _command(self) -> tuple[object, FollowerAnswer]:
+        lo = max(0, self.k - self.WINDOW_BEHIND)
+        hi = min(self.end, self.k + self.WINDOW_AHEAD)
+        wMek = self.route.wMe(self.k)
+        inv = np.linalg.inv(wMek)
+        poly = np.array([(inv @ self.route.wMe(j))[:2, 3] for j in range(lo, hi + 1)])
+        end_heading = _planar(inv @ self.route.wMe(hi))[2]
+        beyond = float(self.route.arc_length[self.end] - self.route.arc_length[hi])
+        x, y, th = self.base_in_k()
+        cmd = self.law.compute(
+            poly, x, y, th, hint=max(0, self.k - lo - 1), beyond=beyond, end_heading=end_heading
+        )
+        passed = lo + cmd.segment  # the key frame the base has passed
+        if passed > self.k:  # hand over to the key frame passed: the pose into its frame
+            M = np.linalg.inv(self.route.wMc(passed)) @ self.route.wMc(self.k)
+            self.kMc = M @ self.kMc
+            self.passed.extend(range(self.k + 1, passed + 1))
+            self.k = passed
+        status = FollowerStatus.FOLLOWING
+        if cmd.arrived:
+            status = self._done = FollowerStatus.ARRIVED
+        return cmd, FollowerAnswer(
+            status,
+            v=0.0 if cmd.arrived else float(cmd.v),
+            omega=0.0 if cmd.arrived else float(cmd.omega),
+            keyframe=self.k,
+            inliers=len(self._pts),
+            lateral=float(cmd.lateral),
+            heading=float(cmd.heading),
+            remaining=float(cmd.remaining),
+        )
+
+
+def _ms(t0: float) -> float:
+    return (time.perf_counter() - t0) * 1000.0
