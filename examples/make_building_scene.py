@@ -30,8 +30,10 @@ LOOP = [(0.0, 0.0), (12.0, 0.0), (12.0, 6.0), (8.0, 6.0), (8.0, 10.0), (0.0, 10.
 HALF_WIDTH = 1.0  # metres from the centre line to a wall
 WALL_HEIGHT = 1.2
 WALL_GREY, FLOOR_GREY, BACKGROUND = 160, 90, 128
-POSTER_WIDTH, POSTER_Z, POSTER_SPACING = 1.0, 0.55, 2.5
-CORNER_CLEARANCE = 1.6  # no side poster closer to a corner than this, along the corridor
+POSTER_WIDTH, POSTER_Z, POSTER_SPACING = 1.0, 0.55, 2.0
+# a side poster's centre this far from a turn at least, along the corridor: on the turn's inner
+# side the wall ends 1 m before the turn; on its outer side it goes on 1 m past it
+INNER_CLEARANCE, OUTER_CLEARANCE = 1.6, 0.6
 CAMERA_HEIGHT = 0.3
 DOORWAY_Y, DOORWAY_OPENING = 8.0, 1.0
 
@@ -43,7 +45,7 @@ def grey(image: np.ndarray) -> np.ndarray:
 
 
 def poster_images() -> list[tuple[str, np.ndarray]]:
-    """Every poster's image: the left and right halves of each sample image, 320 px wide."""
+    """Every poster's image: the four quadrants of each sample image, 320 px wide."""
     hubble = grey(skimage.data.hubble_deep_field())
     sources = {
         "astronaut": grey(skimage.data.astronaut()),
@@ -66,13 +68,26 @@ def poster_images() -> list[tuple[str, np.ndarray]]:
     }
     out = []
     for name, image in sources.items():
-        w = image.shape[1]
-        for side, half in (("l", image[:, : w // 2]), ("r", image[:, w // 2 :])):
-            h = max(8, round(half.shape[0] * 320 / half.shape[1]))
-            h = min(h, 320)  # at most square: a poster is at most 1 m high
-            crop = half[: round(half.shape[1] * h / 320)] if h == 320 else half
-            out.append((f"{name}_{side}", cv2.resize(crop, (320, h), interpolation=cv2.INTER_AREA)))
-    return out
+        h, w = image.shape[:2]
+        quadrants = {
+            "tl": image[: h // 2, : w // 2],
+            "tr": image[: h // 2, w // 2 :],
+            "bl": image[h // 2 :, : w // 2],
+            "br": image[h // 2 :, w // 2 :],
+        }
+        for where, q in quadrants.items():
+            rows = min(q.shape[0], q.shape[1])  # at most square: a poster is at most 1 m high
+            q = q[:rows]
+            size = (320, max(8, round(320 * q.shape[0] / q.shape[1])))
+            q = cv2.resize(q, size, interpolation=cv2.INTER_AREA).astype(float)
+            lo, hi = np.percentile(q, (1, 99))  # printed: the full range of grey
+            q = np.clip((q - lo) * 255.0 / max(hi - lo, 1.0), 0, 255).astype(np.uint8)
+            out.append((f"{name}_{where}", q))
+    # the most textured first (corners to track), in the sources' order among them
+    found = [cv2.goodFeaturesToTrack(q, 400, 0.01, 8, blockSize=5) for _, q in out]
+    corners = [0 if f is None else len(f) for f in found]
+    keep = sorted(np.argsort(corners)[::-1][:48])
+    return [out[i] for i in keep]
 
 
 def wall_pose(centre: np.ndarray, normal: np.ndarray) -> list[float]:
@@ -102,8 +117,6 @@ def main() -> None:
     (OUT / "posters").mkdir(parents=True, exist_ok=True)
     (OUT / "walls").mkdir(parents=True, exist_ok=True)
     images = poster_images()
-    for name, image in images:
-        cv2.imwrite(str(OUT / "posters" / f"{name}.png"), image, [cv2.IMWRITE_PNG_COMPRESSION, 9])
     tile = int(round(WALL_HEIGHT * 10))
     cv2.imwrite(str(OUT / "walls/wall.png"), np.full((tile, tile), WALL_GREY, np.uint8))
     lines = [
@@ -154,14 +167,24 @@ def main() -> None:
         lines.append(f"  - {{image: posters/{name}.png, pose: {fmt(pose)}, width: {width}}}")
 
     P = [np.asarray(p) for p in LOOP]
+
+    def turn(i: int) -> float:
+        """+1 for a left turn at LOOP[i], -1 for a right one."""
+        a, b, c = P[i - 1], P[i], P[(i + 1) % n]
+        d1, d2 = b - a, c - b
+        return float(np.sign(d1[0] * d2[1] - d1[1] * d2[0]))
+
     for i in range(n):
         a, b = P[i], P[(i + 1) % n]
         length = float(np.linalg.norm(b - a))
         u = (b - a) / length
         left = np.array([-u[1], u[0]])
         for sign, phase in ((1.0, 0.0), (-1.0, POSTER_SPACING / 2)):
-            s = CORNER_CLEARANCE + phase
-            while s <= length - CORNER_CLEARANCE:
+            # the left wall (sign +1) is the inner side of a left turn
+            first = INNER_CLEARANCE if turn(i) == sign else OUTER_CLEARANCE
+            last = INNER_CLEARANCE if turn((i + 1) % n) == sign else OUTER_CLEARANCE
+            s = first + phase
+            while s <= length - last:
                 if not (i == 3 and abs(s - (DOORWAY_Y - 6.0)) < 1.0):  # clear of the doorway
                     poster(a + s * u + sign * HALF_WIDTH * left, -sign * left)
                 s += POSTER_SPACING
@@ -173,6 +196,8 @@ def main() -> None:
         poster(np.array([x, DOORWAY_Y]), np.array([0.0, -1.0]), width=half)
     if used > len(images):
         raise SystemExit(f"{used} posters but only {len(images)} distinct images")
+    for name, image in images[:used]:
+        cv2.imwrite(str(OUT / "posters" / f"{name}.png"), image, [cv2.IMWRITE_PNG_COMPRESSION, 9])
     # the base views (none: the memory is taught) and the demo's start and goal (the route's)
     start = camera_pose(2.0, 0.0, 0.0)
     lines += [

@@ -36,6 +36,7 @@ COMMAND_MODULES: list[str] = [
     "vmserv.cli.match",
     "vmserv.cli.plan",
     "vmserv.cli.servo",
+    "vmserv.cli.teach",
     "vmserv.cli.demo",
     "vmserv.cli.reproduce",
     "vmserv.cli.ros",

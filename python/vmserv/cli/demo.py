@@ -5,17 +5,39 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+from pathlib import Path
 
 from vmserv.experiments.demo import run_demo
+from vmserv.experiments.teach_repeat import run_teach_repeat_demo
 from vmserv.robots.registry import robot_kinds
-from vmserv.sim.conditions import PRESETS
+from vmserv.sim.conditions import PRESETS, Conditions
+from vmserv.sim.scene import Scene, resolve_scene_path
 
 __all__ = ["register"]
 
 _log = logging.getLogger(__name__)
 
 
+def _taught_scene(args: argparse.Namespace) -> Scene | None:
+    """The mobile base's scene when it has a teaching route (route.yaml beside it)."""
+    if args.robot != "mobile" or args.scene is None:
+        return None
+    scene = Scene.load(resolve_scene_path(args.scene))
+    return scene if (Path(scene.path).parent / "route.yaml").is_file() else None
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
+    taught = _taught_scene(args)
+    if taught is not None:  # teach the scene's route, then repeat it
+        conditions = None if args.conditions is None else Conditions.load(args.conditions)
+        summary = run_teach_repeat_demo(
+            args.out, taught, conditions=conditions, progress=not args.quiet
+        )
+        summary.pop("step_ms_by_keyframe", None)
+        print(json.dumps(summary, indent=2))
+        if summary["status"] != "ARRIVED":
+            _log.warning("vmserv demo: the repeat ended with status %s", summary["status"])
+        return 0 if summary["status"] == "ARRIVED" else 1
     summary = run_demo(
         args.out,
         robot=args.robot,
@@ -41,6 +63,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "path between two views that share no point, run the controller on the robot, and write "
         "a video, the figures and summary.json to --out. The scene is the default one for the "
         "arm and the camera, the ceiling for the mobile base, unless --scene names another. "
+        "A mobile base in a scene with a teaching route (route.yaml beside it: 'building') "
+        "teaches the route and repeats it instead (docs/teach_repeat.md). "
         "Exit 0 when the run converges, 1 otherwise.",
     )
     p.add_argument("--out", default="out/demo", help="output folder (default: out/demo)")

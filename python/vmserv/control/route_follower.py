@@ -96,7 +96,7 @@ class RouteFollower:
     """
 
     WINDOW_BEHIND, WINDOW_AHEAD = 1, 4  # key frames of the law's polyline around k
-    LANDMARKS_AHEAD = 2  # landmarks of key frames k-1 .. k+2
+    LANDMARKS_BEHIND, LANDMARKS_AHEAD = 2, 3  # landmarks of key frames k-2 .. k+3
 
     def __init__(
         self,
@@ -107,8 +107,8 @@ class RouteFollower:
         speed: float | None = None,
         lookahead: float = 0.6,
         max_angular_speed: float = 1.0,
-        reacquire_below: int = 40,
-        reacquire_every: int = 10,
+        reacquire_below: int = 60,
+        reacquire_every: int = 5,
         max_lost_frames: int = 25,
         min_inliers: int = 10,
         reprojection_px: float = 2.0,
@@ -196,11 +196,13 @@ class RouteFollower:
         return np.linalg.inv(cMk), mask
 
     def _window(self) -> range:
-        return range(max(0, self.k - 1), min(self.end, self.k + self.LANDMARKS_AHEAD) + 1)
+        lo = max(0, self.k - self.LANDMARKS_BEHIND)
+        return range(lo, min(self.end, self.k + self.LANDMARKS_AHEAD) + 1)
 
     # ------------------------------------------------------------------ perception
-    def _reacquire(self, image: np.ndarray) -> bool:
-        """Match the frame's features to the window's landmarks; replace the tracks on success."""
+    def _reacquire(self, image: np.ndarray, gate: bool) -> bool:
+        """Match the frame's features to the window's landmarks; replace the tracks on success.
+        ``gate``: keep only the matches near the last pose's prediction."""
         feats = self.memory.query_features(image)
         if len(feats) < self.min_inliers:
             return False
@@ -228,7 +230,7 @@ class RouteFollower:
         X = self._points_in_k()
         self._lm_kf, self._lm_xyz = saved
         p = feats.points[qi]
-        if self.kMc is not None:  # gate by the last pose's prediction
+        if gate and self.kMc is not None:  # gate by the last pose's prediction
             cMk = np.linalg.inv(self.kMc)
             Xc = X @ cMk[:3, :3].T + cMk[:3, 3]
             with np.errstate(divide="ignore", invalid="ignore"):
@@ -273,7 +275,7 @@ class RouteFollower:
             if k >= self.end:
                 continue
             self.k, self.kMc = k, None
-            if self._reacquire(image):
+            if self._reacquire(image, gate=False):
                 self._prev = image
                 return k
         raise ValueError(
@@ -297,7 +299,7 @@ class RouteFollower:
         self._since_reacquire += 1
         thin = len(self._pts) < self.reacquire_below
         if not ok or (thin and self._since_reacquire >= self.reacquire_every):
-            reacquired = self._reacquire(image)
+            reacquired = self._reacquire(image, gate=ok)
             self._since_reacquire = 0
             ok = ok or reacquired
         self._prev = image
@@ -333,8 +335,9 @@ class RouteFollower:
             self.passed.extend(range(self.k + 1, passed + 1))
             self.k = passed
         status = FollowerStatus.FOLLOWING
-        if cmd.arrived:
+        if cmd.arrived:  # on the end key frame: it is passed too
             status = self._done = FollowerStatus.ARRIVED
+            self.passed.extend(range(self.k + 1, self.end + 1))
         return cmd, FollowerAnswer(
             status,
             v=0.0 if cmd.arrived else float(cmd.v),

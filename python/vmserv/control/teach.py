@@ -4,9 +4,11 @@ In the simulator (:func:`record_drive`) a person's steering is the route-followi
 base's true pose along the route file's waypoints (``vmserv._core.RouteFollowingLaw``, the law
 the repeat uses on the pose it measures); every frame is recorded with the base's odometry. From
 a recording (:func:`teach_from_recording`: the simulator's, or a video with its odometry), key
-frames are picked by tracked overlap (``vmserv.memory.image_sources.select_keyframes``), cut
-also after ``max_spacing`` metres or ``max_turn_deg`` degrees of odometry, so that a route's key
-frames stay close enough for the repeat to hand over from one to the next. Their memory is built
+frames are picked (:func:`taught_keyframes`) by odometry, every ``max_spacing`` metres or
+``max_turn_deg`` degrees, and sooner where the tracked overlap drops (the fraction of a key
+frame's corners still tracked: ``vmserv.memory.image_sources.OverlapTracker``; no one homography
+holds in a corridor), so that the key frames stay close enough for the repeat to hand over from
+one to the next. Their memory is built
 as any image folder's (``vmserv.memory.build``), and each key frame's landmarks are triangulated
 (``vmserv.memory.taught_route``). See docs/teach_repeat.md.
 """
@@ -18,7 +20,7 @@ import json
 import logging
 import math
 import shutil
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,12 +31,8 @@ import numpy as np
 from vmserv import _core
 from vmserv.geometry.camera import Camera
 from vmserv.memory.build import build_memory
-from vmserv.memory.image_sources import (
-    OverlapTracker,
-    SourceImage,
-    read_video,
-    select_keyframes,
-)
+from vmserv.memory.features import FeatureSettings
+from vmserv.memory.image_sources import OverlapTracker, SourceImage, read_video
 from vmserv.memory.taught_route import (
     Keyframe,
     TaughtRoute,
@@ -53,6 +51,7 @@ __all__ = [
     "DEFAULT_MAX_SPACING",
     "DEFAULT_MAX_TURN_DEG",
     "Recording",
+    "compute_landmarks",
     "record_drive",
     "teach",
     "teach_from_recording",
@@ -62,9 +61,13 @@ log = logging.getLogger(__name__)
 
 DEFAULT_MAX_SPACING = 0.5  # m of odometry between key frames at most
 DEFAULT_MAX_TURN_DEG = 15.0
-DEFAULT_KEYFRAME_OVERLAP = 0.7
+DEFAULT_KEYFRAME_OVERLAP = 0.4
 TEACH_LOOKAHEAD = 0.8  # m: the person's steering
 RECORDING_CODEC = "FFV1"  # lossless, in a Matroska file
+LANDMARK_NEIGHBOURS = 3  # key frames ahead and behind a key frame's landmarks are triangulated with
+#: A taught route's features: DoG/SIFT as every new memory's, twice as many points a key frame
+#: (its landmarks are the points that triangulate, a fraction of them).
+TAUGHT_FEATURES = FeatureSettings(detector="dog", max_points=1000)
 
 
 @dataclass
@@ -181,6 +184,39 @@ def _length(xy: np.ndarray) -> float:
     return float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1)))
 
 
+def taught_keyframes(
+    frames: Iterable[tuple[SourceImage, np.ndarray]],
+    odometry: np.ndarray,
+    overlap: float,
+    max_spacing: float,
+    max_turn: float,
+) -> Iterator[SourceImage]:
+    """The key frames of a drive: the first frame with corners to track, then each frame at
+    ``max_spacing`` metres or ``max_turn`` radians of odometry from the last key frame, or
+    whose tracked overlap with it (the fraction of its corners still tracked) dropped below
+    ``overlap`` after a quarter of that spacing at least; the last frame closes the drive."""
+    tracker = OverlapTracker(model="tracks")
+    key: SourceImage | None = None
+    last: SourceImage | None = None
+    for im, image in frames:
+        last = im
+        if key is None:
+            if tracker.reset(image):
+                key = im
+                yield im
+            continue
+        ov = tracker.update(image)
+        a, b = odometry[key.index], odometry[im.index]
+        dist = float(np.hypot(*(b[:2] - a[:2])))
+        turn = abs(math.remainder(b[2] - a[2], 2 * math.pi))
+        thin = ov < overlap and dist >= max_spacing / 4
+        if (dist >= max_spacing or turn >= max_turn or thin) and tracker.reset(image):
+            key = im
+            yield im
+    if last is not None and key is not None and last is not key:
+        yield last
+
+
 def teach_from_recording(
     recording: Recording,
     out: str | Path,
@@ -203,11 +239,6 @@ def teach_from_recording(
     eMc = np.array(info["eMc"], dtype=float)
     max_turn = math.radians(max_turn_deg)
 
-    def too_far(key: SourceImage, frame: SourceImage) -> bool:
-        a, b = odo[key.index], odo[frame.index]
-        turn = abs(math.remainder(b[2] - a[2], 2 * math.pi))
-        return bool(np.hypot(*(b[:2] - a[:2])) > max_spacing or turn > max_turn)
-
     def frames():
         for i, image in enumerate(read_video(recording.video)):
             if i >= len(odo):
@@ -225,7 +256,7 @@ def teach_from_recording(
     keyframes: list[Keyframe] = []
     with Progress(len(odo), "teach: key frames", "frames", enabled=progress, logger=log) as bar:
         last = 0
-        for im, _ in select_keyframes(frames(), keyframe_overlap, OverlapTracker(), too_far):
+        for im in taught_keyframes(frames(), odo, keyframe_overlap, max_spacing, max_turn):
             name = f"{len(keyframes):04d}.png"
             cv2.imwrite(str(images / name), im.image)
             keyframes.append(Keyframe(name, im.index, tuple(float(v) for v in odo[im.index])))
@@ -235,7 +266,12 @@ def teach_from_recording(
         raise ValueError(f"{recording.video}: fewer than two key frames (nothing to repeat)")
     log.info("teach: %d key frames of %d frames", len(keyframes), len(odo))
     build_memory(
-        folder / "keyframes", folder / "memory", pairs="shortlist", progress=progress, report=report
+        folder / "keyframes",
+        folder / "memory",
+        feature_settings=TAUGHT_FEATURES,
+        pairs="shortlist",
+        progress=progress,
+        report=report,
     )
     route = TaughtRoute(
         folder,
@@ -246,15 +282,7 @@ def teach_from_recording(
         [],
         {"recording": str(recording.folder.resolve())},
     )
-    with VisualMemory.open(folder / "memory") as vm:
-        for k in range(len(keyframes)):
-            estimates = []
-            for j in (k + 2, k + 1, k - 1, k - 2):
-                if 0 <= j < len(keyframes):
-                    aMb = np.linalg.inv(route.wMc(k)) @ route.wMc(j)
-                    fa, fb = vm.features(keyframes[k].name), vm.features(keyframes[j].name)
-                    estimates.append(triangulate_landmarks(fa, fb, aMb, route.camera))
-            route.landmarks.append(merge_landmarks(estimates))
+    compute_landmarks(route)
     counts = [len(lm.points) for lm in route.landmarks]
     log.info(
         "teach: landmarks per key frame: median %d, fewest %d (key frame %d)",
@@ -264,6 +292,26 @@ def teach_from_recording(
     )
     route.save()
     return route
+
+
+def compute_landmarks(route: TaughtRoute) -> None:
+    """Each key frame's landmarks (``route.landmarks``), from its features matched to those of
+    the key frames up to ``LANDMARK_NEIGHBOURS`` ahead and behind (the widest parallax kept)."""
+    route.landmarks = []
+    n = len(route)
+    with VisualMemory.open(route.memory_folder) as vm:
+        for k in range(n):
+            estimates = []
+            for d in range(1, LANDMARK_NEIGHBOURS + 1):
+                for j in (k + d, k - d):
+                    if 0 <= j < n:
+                        aMb = np.linalg.inv(route.wMc(k)) @ route.wMc(j)
+                        fa, fb = (
+                            vm.features(route.keyframes[k].name),
+                            vm.features(route.keyframes[j].name),
+                        )
+                        estimates.append(triangulate_landmarks(fa, fb, aMb, route.camera))
+            route.landmarks.append(merge_landmarks(estimates))
 
 
 def teach(

@@ -14,7 +14,7 @@ the threshold. The geometry runs on undistorted frames (the pinhole camera, see
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -358,11 +358,21 @@ class OverlapTracker:
         Corners detected on a key frame (Shi-Tomasi, ``cv2.goodFeaturesToTrack``).
     min_points : int
         Inlier tracks below which the homography is not trusted (overlap 0).
+    model : str
+        ``"homography"``: the fraction of the frame that the key frame sees through the tracks'
+        homography (a planar scene, or a distant one); ``"tracks"``: the fraction of the key
+        frame's corners still tracked (any scene: a corridor's walls at every depth, where no
+        one homography holds).
     """
 
-    def __init__(self, max_points: int = 400, min_points: int = 12) -> None:
+    def __init__(
+        self, max_points: int = 400, min_points: int = 12, model: str = "homography"
+    ) -> None:
         self.max_points = check_int(max_points, "max_points", 4)
         self.min_points = check_int(min_points, "min_points", 4)
+        if model not in ("homography", "tracks"):
+            raise ValueError(f"overlap model: expected homography or tracks, got {model!r}")
+        self.model = model
         self._key_pts = np.zeros((0, 2), np.float32)
         self._pts = self._key_pts
         self._prev: np.ndarray | None = None
@@ -373,6 +383,7 @@ class OverlapTracker:
         self._key_pts = np.zeros((0, 2), np.float32) if pts is None else pts.reshape(-1, 2)
         self._pts = self._key_pts.copy()
         self._prev = key
+        self._corners = len(self._key_pts)
         return len(self._key_pts) >= self.min_points
 
     def update(self, frame: np.ndarray) -> float:
@@ -391,6 +402,8 @@ class OverlapTracker:
         self._prev = frame
         if len(self._pts) < self.min_points:
             return 0.0
+        if self.model == "tracks":
+            return len(self._pts) / self._corners
         G, inliers = cv2.findHomography(self._key_pts, self._pts, cv2.RANSAC, 2.0)
         if G is None or int(inliers.sum()) < self.min_points:
             return 0.0
@@ -403,7 +416,6 @@ def select_keyframes(
     frames: Iterable[tuple[SourceImage, np.ndarray]],
     threshold: float,
     tracker: OverlapTracker | None = None,
-    too_far: Callable[[SourceImage, SourceImage], bool] | None = None,
 ) -> Iterator[tuple[SourceImage, float]]:
     """Key frames of a sequence: the first frame, then, each time a frame's overlap with the
     last key frame drops below ``threshold``, the frame before it (the last one still above);
@@ -418,10 +430,6 @@ def select_keyframes(
         In (0, 1): the fraction of a frame the last key frame must see.
     tracker : OverlapTracker, optional
         The overlap's measure (default ``OverlapTracker()``).
-    too_far : callable, optional
-        ``too_far(key, frame)``: true when ``frame`` is too far from the last key frame by
-        another measure (a taught route's odometry: distance driven, angle turned); such a
-        frame counts as one whose overlap dropped below ``threshold``.
 
     Yields
     ------
@@ -440,8 +448,6 @@ def select_keyframes(
                 yield im, 1.0
             continue
         ov = tr.update(img)
-        if too_far is not None and too_far(key[0], im):
-            ov = 0.0
         if ov >= threshold:
             prev, prev_overlap = (im, img), ov
             continue

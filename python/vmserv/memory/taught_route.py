@@ -12,7 +12,7 @@ A teach folder (``vmserv teach ... --out TEACH``)::
     TEACH/recording/            the drive: frames.mkv (every frame), odometry.csv (and, from the
                                 simulator, truth.npy: the true wMc of every frame)
 
-Landmarks: each key frame's features are matched to those of its neighbours two and one key
+Landmarks: each key frame's features are matched to those of its neighbours up to three key
 frames ahead and behind, triangulated with the odometry's relative pose (metric, so the repeat's
 lateral error is in metres), and kept where both reprojections fall within
 ``LANDMARK_REPROJECTION_PX``, in front of both cameras, with a parallax of at least
@@ -47,7 +47,7 @@ __all__ = [
 
 FORMAT = 1
 LANDMARK_REPROJECTION_PX = 1.5
-MIN_PARALLAX_DEG = 2.0
+MIN_PARALLAX_DEG = 1.5
 MATCH_RATIO = 0.8
 
 

@@ -87,36 +87,45 @@ textures:
   - {image: walls/wall.png, pose: [-1, 2, 0.6, 1.2092, 1.2092, 1.2092], width: 1.2}
   - {image: walls/wall.png, pose: [-1, 0.8, 0.6, 1.2092, 1.2092, 1.2092], width: 1.2}
   - {image: walls/wall.png, pose: [-1, -0.4, 0.6, 1.2092, 1.2092, 1.2092], width: 1.2}
-  - {image: posters/astronaut_l.png, pose: [1.6, 0.99, 0.55, 1.570796, 0, 0], width: 1.0}
-  - {image: posters/astronaut_r.png, pose: [4.1, 0.99, 0.55, 1.570796, 0, 0], width: 1.0}
-  - {image: posters/brick_l.png, pose: [6.6, 0.99, 0.55, 1.570796, 0, 0], width: 1.0}
-  - {image: posters/brick_r.png, pose: [9.1, 0.99, 0.55, 1.570796, 0, 0], width: 1.0}
-  - {image: posters/cell_l.png, pose: [2.85, -0.99, 0.55, 0, 2.221441, 2.221441], width: 1.0}
-  - {image: posters/cell_r.png, pose: [5.35, -0.99, 0.55, 0, 2.221441, 2.221441], width: 1.0}
-  - {image: posters/chelsea_l.png, pose: [7.85, -0.99, 0.55, 0, 2.221441, 2.221441], width: 1.0}
-  - {image: posters/chelsea_r.png, pose: [10.35, -0.99, 0.55, 0, 2.221441, 2.221441], width: 1.0}
-  - {image: posters/coffee_l.png, pose: [12.99, 0, 0.55, 1.2092, -1.2092, -1.2092], width: 1.0}
-  - {image: posters/coffee_r.png, pose: [11.01, 1.6, 0.55, 1.2092, 1.2092, 1.2092], width: 1.0}
-  - {image: posters/coins_l.png, pose: [11.01, 4.1, 0.55, 1.2092, 1.2092, 1.2092], width: 1.0}
-  - {image: posters/coins_r.png, pose: [12.99, 2.85, 0.55, 1.2092, -1.2092, -1.2092], width: 1.0}
-  - {image: posters/grass_l.png, pose: [12, 6.99, 0.55, 1.570796, 0, 0], width: 1.0}
-  - {image: posters/grass_r.png, pose: [10.4, 5.01, 0.55, 0, 2.221441, 2.221441], width: 1.0}
-  - {image: posters/gravel_l.png, pose: [7.01, 6, 0.55, 1.2092, 1.2092, 1.2092], width: 1.0}
-  - {image: posters/gravel_r.png, pose: [8, 10.99, 0.55, 1.570796, 0, 0], width: 1.0}
-  - {image: posters/hubble_top_l.png, pose: [6.4, 9.01, 0.55, 0, 2.221441, 2.221441], width: 1.0}
-  - {image: posters/hubble_top_r.png, pose: [3.9, 9.01, 0.55, 0, 2.221441, 2.221441], width: 1.0}
-  - {image: posters/hubble_bottom_l.png, pose: [5.15, 10.99, 0.55, 1.570796, 0, 0], width: 1.0}
-  - {image: posters/hubble_bottom_r.png, pose: [2.65, 10.99, 0.55, 1.570796, 0, 0], width: 1.0}
-  - {image: posters/ihc_l.png, pose: [-0.99, 10, 0.55, 1.2092, 1.2092, 1.2092], width: 1.0}
-  - {image: posters/ihc_r.png, pose: [0.99, 8.4, 0.55, 1.2092, -1.2092, -1.2092], width: 1.0}
-  - {image: posters/microaneurysms_l.png, pose: [0.99, 5.9, 0.55, 1.2092, -1.2092, -1.2092], width: 1.0}
-  - {image: posters/microaneurysms_r.png, pose: [0.99, 3.4, 0.55, 1.2092, -1.2092, -1.2092], width: 1.0}
-  - {image: posters/retina_l.png, pose: [-0.99, 7.15, 0.55, 1.2092, 1.2092, 1.2092], width: 1.0}
-  - {image: posters/retina_r.png, pose: [-0.99, 4.65, 0.55, 1.2092, 1.2092, 1.2092], width: 1.0}
-  - {image: posters/rocket_l.png, pose: [-0.99, 2.15, 0.55, 1.2092, 1.2092, 1.2092], width: 1.0}
-  - {image: posters/rocket_r.png, pose: [0, -0.99, 0.55, 0, 2.221441, 2.221441], width: 1.0}
-  - {image: posters/text_l.png, pose: [7.25, 7.99, 0.55, 1.570796, 0, 0], width: 0.5}
-  - {image: posters/text_r.png, pose: [8.75, 7.99, 0.55, 1.570796, 0, 0], width: 0.5}
+  - {image: posters/astronaut_tl.png, pose: [1.6, 0.99, 0.55, 1.570796, 0, 0], width: 1.0}
+  - {image: posters/astronaut_bl.png, pose: [3.6, 0.99, 0.55, 1.570796, 0, 0], width: 1.0}
+  - {image: posters/brick_tl.png, pose: [5.6, 0.99, 0.55, 1.570796, 0, 0], width: 1.0}
+  - {image: posters/brick_tr.png, pose: [7.6, 0.99, 0.55, 1.570796, 0, 0], width: 1.0}
+  - {image: posters/brick_bl.png, pose: [9.6, 0.99, 0.55, 1.570796, 0, 0], width: 1.0}
+  - {image: posters/cell_tl.png, pose: [1.6, -0.99, 0.55, 0, 2.221441, 2.221441], width: 1.0}
+  - {image: posters/cell_tr.png, pose: [3.6, -0.99, 0.55, 0, 2.221441, 2.221441], width: 1.0}
+  - {image: posters/cell_bl.png, pose: [5.6, -0.99, 0.55, 0, 2.221441, 2.221441], width: 1.0}
+  - {image: posters/cell_br.png, pose: [7.6, -0.99, 0.55, 0, 2.221441, 2.221441], width: 1.0}
+  - {image: posters/chelsea_tl.png, pose: [9.6, -0.99, 0.55, 0, 2.221441, 2.221441], width: 1.0}
+  - {image: posters/chelsea_tr.png, pose: [12.99, 0, 0.55, 1.2092, -1.2092, -1.2092], width: 1.0}
+  - {image: posters/chelsea_bl.png, pose: [11.01, 1.6, 0.55, 1.2092, 1.2092, 1.2092], width: 1.0}
+  - {image: posters/chelsea_br.png, pose: [11.01, 3.6, 0.55, 1.2092, 1.2092, 1.2092], width: 1.0}
+  - {image: posters/coffee_tl.png, pose: [12.99, 1.6, 0.55, 1.2092, -1.2092, -1.2092], width: 1.0}
+  - {image: posters/coffee_tr.png, pose: [12.99, 3.6, 0.55, 1.2092, -1.2092, -1.2092], width: 1.0}
+  - {image: posters/coffee_br.png, pose: [12, 6.99, 0.55, 1.570796, 0, 0], width: 1.0}
+  - {image: posters/coins_tr.png, pose: [10.4, 5.01, 0.55, 0, 2.221441, 2.221441], width: 1.0}
+  - {image: posters/coins_bl.png, pose: [10.4, 6.99, 0.55, 1.570796, 0, 0], width: 1.0}
+  - {image: posters/coins_br.png, pose: [7.01, 6, 0.55, 1.2092, 1.2092, 1.2092], width: 1.0}
+  - {image: posters/grass_tl.png, pose: [7.01, 6.6, 0.55, 1.2092, 1.2092, 1.2092], width: 1.0}
+  - {image: posters/grass_tr.png, pose: [8, 10.99, 0.55, 1.570796, 0, 0], width: 1.0}
+  - {image: posters/grass_bl.png, pose: [6.4, 9.01, 0.55, 0, 2.221441, 2.221441], width: 1.0}
+  - {image: posters/grass_br.png, pose: [4.4, 9.01, 0.55, 0, 2.221441, 2.221441], width: 1.0}
+  - {image: posters/gravel_tl.png, pose: [2.4, 9.01, 0.55, 0, 2.221441, 2.221441], width: 1.0}
+  - {image: posters/gravel_tr.png, pose: [6.4, 10.99, 0.55, 1.570796, 0, 0], width: 1.0}
+  - {image: posters/gravel_bl.png, pose: [4.4, 10.99, 0.55, 1.570796, 0, 0], width: 1.0}
+  - {image: posters/gravel_br.png, pose: [2.4, 10.99, 0.55, 1.570796, 0, 0], width: 1.0}
+  - {image: posters/ihc_tl.png, pose: [-0.99, 10, 0.55, 1.2092, 1.2092, 1.2092], width: 1.0}
+  - {image: posters/ihc_tr.png, pose: [0.99, 8.4, 0.55, 1.2092, -1.2092, -1.2092], width: 1.0}
+  - {image: posters/ihc_bl.png, pose: [0.99, 6.4, 0.55, 1.2092, -1.2092, -1.2092], width: 1.0}
+  - {image: posters/ihc_br.png, pose: [0.99, 4.4, 0.55, 1.2092, -1.2092, -1.2092], width: 1.0}
+  - {image: posters/microaneurysms_tl.png, pose: [0.99, 2.4, 0.55, 1.2092, -1.2092, -1.2092], width: 1.0}
+  - {image: posters/microaneurysms_tr.png, pose: [-0.99, 8.4, 0.55, 1.2092, 1.2092, 1.2092], width: 1.0}
+  - {image: posters/microaneurysms_bl.png, pose: [-0.99, 6.4, 0.55, 1.2092, 1.2092, 1.2092], width: 1.0}
+  - {image: posters/microaneurysms_br.png, pose: [-0.99, 4.4, 0.55, 1.2092, 1.2092, 1.2092], width: 1.0}
+  - {image: posters/retina_tl.png, pose: [-0.99, 2.4, 0.55, 1.2092, 1.2092, 1.2092], width: 1.0}
+  - {image: posters/retina_bl.png, pose: [0, -0.99, 0.55, 0, 2.221441, 2.221441], width: 1.0}
+  - {image: posters/retina_br.png, pose: [7.25, 7.99, 0.55, 1.570796, 0, 0], width: 0.5}
+  - {image: posters/text_tl.png, pose: [8.75, 7.99, 0.55, 1.570796, 0, 0], width: 0.5}
 acquisition:
   poses:
     - [2, 0, 0.3, -1.2092, 1.2092, -1.2092]

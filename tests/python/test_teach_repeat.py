@@ -1,0 +1,146 @@
+"""Teach and repeat in the building: a 6.5 m stretch with a left turn taught once (the base
+steered on its true pose), its key frames, memory and landmarks; then repeats from the taught
+start and from a start 0.3 m to the side turned 10 degrees, every figure checked against the
+simulator's truth (the teach's true path, the end key frame's true pose, the scene's walls)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from vmserv import cli
+from vmserv.control.repeat import repeat_route
+from vmserv.control.teach import teach
+from vmserv.memory.taught_route import TaughtRoute
+from vmserv.sim.route import Route, distance_to_polyline
+from vmserv.sim.scene import Scene
+
+# from the start of the first corridor to 2 m up the second, around the corner at (12, 0)
+WAYPOINTS = [[7.0, 0.0], [12.0, 0.0], [12.0, 2.0]]
+
+
+@pytest.fixture(scope="module")
+def building() -> Scene:
+    return Scene.load("building")
+
+
+@pytest.fixture(scope="module")
+def taught(building, tmp_path_factory) -> TaughtRoute:
+    out = tmp_path_factory.mktemp("teach") / "teach"
+    return teach(building, Route(np.array(WAYPOINTS), speed=0.5, height=0.3), out)
+
+
+def _truth(route: TaughtRoute) -> np.ndarray:
+    return np.load(route.folder / "recording" / "truth.npy")
+
+
+def test_building_is_a_loop_of_corridors_with_turns_both_ways(building):
+    route = Route.load(building.path.parent / "route.yaml")
+    assert route.length >= 40.0
+    assert np.allclose(route.waypoints[0], route.waypoints[-1])  # a loop
+    d = np.diff(route.waypoints, axis=0)
+    turns = np.degrees(np.diff(np.unwrap(np.arctan2(d[:, 1], d[:, 0]))))
+    assert np.any(np.isclose(turns, 90.0)) and np.any(np.isclose(turns, -90.0))
+    # the start view sees photographs (texture, not only walls and floor)
+    image = building.render(route.start_pose())
+    assert image.std() > 20.0
+
+
+def test_teach_keeps_key_frames_close_and_landmarks_on_the_walls(taught, building):
+    truth = _truth(taught)
+    odo = np.array([k.odometry for k in taught.keyframes])
+    steps = np.linalg.norm(np.diff(odo[:, :2], axis=0), axis=1)
+    assert len(taught) >= 10
+    assert steps.max() <= 0.5 + 0.021  # the odometry spacing, and one frame's 2 cm
+    # the odometry of each key frame is its true pose (the simulator's base integrates exactly)
+    for k in taught.keyframes:
+        assert np.allclose(taught.wMc(taught.index(k.name)), truth[k.frame], atol=1e-6)
+    # landmarks, moved into the world by the key frames' true poses, lie on the scene's
+    # surfaces: the walls 1 m each side of the corridors' centre lines, the corridors' end walls
+    on_wall = []
+    for i, lm in enumerate(taught.landmarks):
+        assert len(lm.points) >= 10, f"key frame {i}: {len(lm.points)} landmarks"  # PnP's least
+        M = truth[taught.keyframes[i].frame]
+        X = lm.xyz @ M[:3, :3].T + M[:3, 3]
+        walls = [X[:, 1] - 1.0, X[:, 1] + 1.0, X[:, 0] - 13.0, X[:, 0] - 11.0, X[:, 1] - 7.0]
+        near_wall = np.min(np.abs(walls), axis=0)
+        on_wall.append(near_wall < 0.05)
+    # the rest: T-junctions of edges at two depths (a wall's edge across another), no 3D point
+    assert np.mean(np.concatenate(on_wall)) > 0.9
+    assert np.median([len(lm.points) for lm in taught.landmarks]) >= 40
+
+
+def _deviation(route: TaughtRoute, run_dir) -> np.ndarray:
+    truth = _truth(route)
+    taught = np.array([(M @ np.linalg.inv(route.eMc))[:2, 3] for M in truth])
+    base = np.load(run_dir / "base.npy")[:, :2]
+    return distance_to_polyline(base, taught)
+
+
+def test_repeat_from_the_taught_start_arrives_on_the_last_key_frame(taught, building, tmp_path):
+    s = repeat_route(taught.folder, building, out=tmp_path / "run")
+    assert s["status"] == "ARRIVED"
+    assert s["final_error_m"] < 0.05 and s["final_error_deg"] < 2.0
+    d = _deviation(taught, tmp_path / "run")  # recomputed from the run's files
+    assert d.max() == pytest.approx(s["lateral_deviation_m"]["max"])
+    assert d.max() < 0.15 and np.sqrt(np.mean(d**2)) < 0.05
+    assert s["keyframes_passed"] == list(range(1, len(taught)))
+    poses = np.load(tmp_path / "run" / "poses.npy")
+    assert poses.shape == (s["steps"] + 1, 4, 4) and np.all(np.isfinite(poses))
+
+
+def test_repeat_from_an_offset_start_rejoins_the_route(taught, building, tmp_path):
+    x, y, th = taught.keyframes[0].odometry
+    start = (x - 0.3 * math.sin(th), y + 0.3 * math.cos(th), th - math.radians(10.0))
+    s = repeat_route(taught.folder, building, start=start, out=tmp_path / "run")
+    assert s["status"] == "ARRIVED"
+    assert s["final_error_m"] < 0.05 and s["final_error_deg"] < 2.0
+    d = s["lateral_deviation_m"]
+    assert d["start"] == pytest.approx(0.3, abs=0.01)
+    assert d["max"] <= d["start"] + 1e-9  # never farther than it started
+    assert d["max_after_rejoin"] < 0.15
+
+
+def test_repeat_to_a_key_frame_stops_there(taught, building, tmp_path):
+    to = len(taught) // 2
+    s = repeat_route(taught.folder, building, to=to, out=tmp_path / "run")
+    assert s["status"] == "ARRIVED" and s["end_keyframe"] == to
+    goal = _truth(taught)[taught.keyframes[to].frame]
+    final = np.load(tmp_path / "run" / "poses.npy")[-1]
+    assert np.linalg.norm(final[:2, 3] - goal[:2, 3]) < 0.05
+
+
+def test_cli_repeat_refuses_other_robots_and_bad_routes(taught, tmp_path, capsys):
+    cases = [
+        (["repeat", str(taught.folder), "--robot", "arm"], "mobile base"),
+        (["repeat", str(taught.folder), "--to", "100000"], "to: expected an integer"),
+        (["repeat", str(tmp_path / "none")], "teach.json not found"),
+        (["repeat", str(taught.folder), "--start", "1", "x", "0"], "--start"),
+    ]
+    bad = tmp_path / "route.yaml"
+    for text, fragment in (
+        ("speed: 0.5\nwaypoints:\n  - [0, 0]\n", "waypoints: expected a list of 2 to"),
+        ("speed: 5\nwaypoints: [[0, 0], [1, 0]]\n", "speed: expected a finite number"),
+        ("waypoints: [[0, 0], [0, 0]]\n", "waypoints[1]: the same point as waypoints[0]"),
+    ):
+        bad.write_text(text)
+        argv = ["teach", "building", "--route", str(bad), "--out", str(tmp_path / "t")]
+        assert cli.main(argv) == 2
+        err = capsys.readouterr().err
+        assert fragment in err and str(bad) in err and err.count("\n") == 1, err
+    for argv, fragment in cases:
+        assert cli.main([*argv, "--out", str(tmp_path / "r")]) == 2
+        out = capsys.readouterr()
+        assert fragment in out.err and out.out == "", (argv, out.err)
+    assert not (tmp_path / "t").exists() and not (tmp_path / "r").exists()
+
+
+def test_cli_repeat_json_is_one_object(taught, tmp_path, capsys):
+    assert (
+        cli.main(["repeat", str(taught.folder), "--to", "3", "--json", "--out", str(tmp_path)]) == 0
+    )
+    s = json.loads(capsys.readouterr().out)
+    assert s["status"] == "ARRIVED" and s["end_keyframe"] == 3
