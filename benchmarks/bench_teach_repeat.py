@@ -56,8 +56,12 @@ def main() -> None:
     teach_dir = out / "teach"
     if not (teach_dir / "teach.json").is_file():
         t0 = time.perf_counter()
-        teach(scene, Route.load(scene_path.parent / "route.yaml"), teach_dir,
-              max_spacing=a.max_spacing)
+        teach(
+            scene,
+            Route.load(scene_path.parent / "route.yaml"),
+            teach_dir,
+            max_spacing=a.max_spacing,
+        )
         print(f"teach: {time.perf_counter() - t0:.0f} s")
     route = TaughtRoute.load(teach_dir)
     print(f"taught route: {len(route)} key frames, {route.arc_length[-1]:.1f} m of odometry")
@@ -74,11 +78,28 @@ def main() -> None:
             )
             runs[label] = np.load(out / f"repeat-{start}-{cond}" / "base.npy")[:, :2]
             rows.append((label, s))
-            print(json.dumps({label: {k: s.get(k) for k in ("status", "final_error_m",
-                  "final_error_deg", "lateral_deviation_m", "steps", "step_ms")}}))
+            print(
+                json.dumps(
+                    {
+                        label: {
+                            k: s.get(k)
+                            for k in (
+                                "status",
+                                "final_error_m",
+                                "final_error_deg",
+                                "lateral_deviation_m",
+                                "steps",
+                                "step_ms",
+                            )
+                        }
+                    }
+                )
+            )
     print()
-    print("| start, conditions | status | final error | lateral max / RMS | after 3 m max / RMS "
-          "| steps | fewest tracked | re-acquisitions |")
+    print(
+        "| start, conditions | status | final error | lateral max / RMS | after 3 m max / RMS "
+        "| steps | fewest tracked | re-acquisitions |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for label, s in rows:
         d = s["lateral_deviation_m"]
@@ -94,8 +115,10 @@ def main() -> None:
     for k in ("10", "140"):
         if k in by_kf:
             print(f"step's median cost at key frame {k}: {by_kf[k]:.1f} ms")
-    print(f"the loop's rate (1 / mean step): {s['step_ms']['rate_hz']:.0f} Hz, "
-          f"median {s['step_ms']['median']:.1f} ms, p95 {s['step_ms']['p95']:.1f} ms")
+    print(
+        f"the loop's rate (1 / mean step): {s['step_ms']['rate_hz']:.0f} Hz, "
+        f"median {s['step_ms']['median']:.1f} ms, p95 {s['step_ms']['p95']:.1f} ms"
+    )
     truth = np.load(Path(route.extra["recording"]) / "truth.npy")
     taught = np.array([(M @ np.linalg.inv(route.eMc))[:2, 3] for M in truth])
     kf = np.array([k.odometry[:2] for k in route.keyframes])
