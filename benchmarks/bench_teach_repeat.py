@@ -1,12 +1,12 @@
-"""Teach and repeat on the building's 44 m loop: one teach (key frames every 0.3 m at most, 150 or
-more), then repeats from the taught start and from a start 0.3 m to the side turned 10 degrees,
+"""Teach and repeat on the building's 44 m loop: one teach (key frames every 0.28 m at most, 150
+or more), then repeats from the taught start and from a start 0.3 m to the side turned 10 degrees,
 with no conditions and under presets. Prints a markdown table of the runs (status, final error
 to the last key frame's true pose, lateral deviation from the taught path: max and RMS, after
 the first 3 m too, steps, the fewest tracked points, re-acquisitions), the step's median cost at
 key frames 10 and 140 and the loop's rate; draws the plan figure of the runs. Asserts nothing.
 
 python benchmarks/bench_teach_repeat.py [--out out/bench_teach_repeat] [--conditions none changed]
-    [--starts route offset] [--max-spacing 0.3] [--json FILE]
+    [--starts route offset] [--max-spacing 0.28] [--json FILE]
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ def main() -> None:
     ap.add_argument("--out", default="out/bench_teach_repeat")
     ap.add_argument("--conditions", nargs="+", default=["none", "changed"])
     ap.add_argument("--starts", nargs="+", default=["route", "offset"])
-    ap.add_argument("--max-spacing", type=float, default=0.3)
+    ap.add_argument("--max-spacing", type=float, default=0.28)
     ap.add_argument("--json")
     a = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
@@ -101,12 +101,16 @@ def main() -> None:
         "| steps | fewest tracked | re-acquisitions |"
     )
     print("|---|---|---|---|---|---|---|---|")
+
+    def cm(v: float | None) -> str:
+        return "-" if v is None else f"{100 * v:.1f}"
+
     for label, s in rows:
         d = s["lateral_deviation_m"]
         print(
             f"| {label} | {s['status']} | {100 * s['final_error_m']:.1f} cm, "
-            f"{s['final_error_deg']:.2f} deg | {100 * d['max']:.1f} / {100 * d['rms']:.1f} cm | "
-            f"{100 * d['max_after_rejoin']:.1f} / {100 * d['rms_after_rejoin']:.1f} cm | "
+            f"{s['final_error_deg']:.2f} deg | {cm(d['max'])} / {cm(d['rms'])} cm | "
+            f"{cm(d['max_after_rejoin'])} / {cm(d['rms_after_rejoin'])} cm | "
             f"{s['steps']} | {s['fewest_tracked']} | {s['reacquisitions']} |"
         )
     s = rows[0][1]

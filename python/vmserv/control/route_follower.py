@@ -39,7 +39,9 @@ from vmserv.memory.taught_route import Landmarks, TaughtRoute
 from vmserv.memory.visual_memory import VisualMemory
 from vmserv.schema import check_int, check_number
 
-__all__ = ["FollowerAnswer", "FollowerStatus", "RouteFollower"]
+__all__ = ["START_OVERLAP_SHARE", "FollowerAnswer", "FollowerStatus", "RouteFollower"]
+
+START_OVERLAP_SHARE = 0.5
 
 
 class FollowerStatus(enum.StrEnum):
@@ -97,6 +99,7 @@ class RouteFollower:
 
     WINDOW_BEHIND, WINDOW_AHEAD = 1, 4  # key frames of the law's polyline around k
     LANDMARKS_BEHIND, LANDMARKS_AHEAD = 2, 3  # landmarks of key frames k-2 .. k+3
+    GATE_PX, GATED_RATIO = 20.0, 0.9  # re-acquisition near the predicted positions
 
     def __init__(
         self,
@@ -200,49 +203,72 @@ class RouteFollower:
         return range(lo, min(self.end, self.k + self.LANDMARKS_AHEAD) + 1)
 
     # ------------------------------------------------------------------ perception
+    def _in_k(self, kfs: np.ndarray, xyz: np.ndarray) -> np.ndarray:
+        """Landmarks (their key frames, their points) in key frame k's camera frame."""
+        saved = (self._lm_kf, self._lm_xyz)
+        self._lm_kf, self._lm_xyz = kfs, xyz
+        try:
+            return self._points_in_k()
+        finally:
+            self._lm_kf, self._lm_xyz = saved
+
     def _reacquire(self, image: np.ndarray, gate: bool) -> bool:
         """Match the frame's features to the window's landmarks; replace the tracks on success.
-        ``gate``: keep only the matches near the last pose's prediction."""
-        feats = self.memory.query_features(image)
+
+        With ``gate`` (a pose this frame), each landmark is matched among the frame's points
+        within ``GATE_PX`` of its predicted position (the best two descriptors there, Lowe's
+        ratio ``GATED_RATIO``): far more matches than a ratio test over the whole frame when the
+        light has changed. Without, a ratio test over the whole frame. The frame's grey levels
+        are stretched to its 1st-99th percentiles first, so that a darker run finds as many
+        points as the bright teach did."""
+        lo, hi = np.percentile(image, (1, 99))
+        stretched = cv2.convertScaleAbs(
+            image, alpha=255.0 / max(hi - lo, 1.0), beta=-lo * 255.0 / max(hi - lo, 1.0)
+        )
+        feats = self.memory.query_features(stretched)
         if len(feats) < self.min_inliers:
             return False
-        lms: list[Landmarks] = [self.route.landmarks[j] for j in self._window()]
+        window = list(self._window())
+        lms: list[Landmarks] = [self.route.landmarks[j] for j in window]
         kfs = np.concatenate(
-            [np.full(len(lm.points), j, int) for j, lm in zip(self._window(), lms, strict=True)]
+            [np.full(len(lm.points), j, int) for j, lm in zip(window, lms, strict=True)]
         )
         if len(kfs) < self.min_inliers:
             return False
         xyz = np.concatenate([lm.xyz for lm in lms])
+        X = self._in_k(kfs, xyz)
         desc = np.ascontiguousarray(np.concatenate([lm.descriptors for lm in lms]), np.float32)
-        knn = cv2.BFMatcher(cv2.NORM_L2).knnMatch(
-            np.ascontiguousarray(feats.descriptors, np.float32), desc, k=2
-        )
-        pairs = [
-            (m[0].queryIdx, m[0].trainIdx)
-            for m in knn
-            if len(m) == 2 and m[0].distance < 0.8 * m[1].distance
-        ]
-        if len(pairs) < self.min_inliers:
-            return False
-        qi, li = np.array(pairs).T
-        saved = (self._lm_kf, self._lm_xyz)
-        self._lm_kf, self._lm_xyz = kfs[li], xyz[li]
-        X = self._points_in_k()
-        self._lm_kf, self._lm_xyz = saved
-        p = feats.points[qi]
-        if gate and self.kMc is not None:  # gate by the last pose's prediction
+        query = np.ascontiguousarray(feats.descriptors, np.float32)
+        matcher = cv2.BFMatcher(cv2.NORM_L2)
+        if gate and self.kMc is not None:
             cMk = np.linalg.inv(self.kMc)
             Xc = X @ cMk[:3, :3].T + cMk[:3, 3]
             with np.errstate(divide="ignore", invalid="ignore"):
                 q = Xc @ self.K.T
                 pred = q[:, :2] / q[:, 2:3]
-            near = (Xc[:, 2] > 0.05) & (np.linalg.norm(pred - p, axis=1) < 40.0)
-            qi, li, X, p = qi[near], li[near], X[near], p[near]
-        fit = self._pnp(X, p)
+            d2 = np.sum((pred[:, None, :] - feats.points[None, :, :]) ** 2, axis=2)
+            mask = ((d2 < self.GATE_PX**2) & (Xc[:, 2:3] > 0.05)).astype(np.uint8)
+            knn = matcher.knnMatch(desc, query, k=2, mask=mask)
+            pairs = [
+                (m[0].trainIdx, m[0].queryIdx)
+                for m in knn
+                if len(m) == 1 or (len(m) == 2 and m[0].distance < self.GATED_RATIO * m[1].distance)
+            ]
+        else:
+            knn = matcher.knnMatch(query, desc, k=2)
+            pairs = [
+                (m[0].queryIdx, m[0].trainIdx)
+                for m in knn
+                if len(m) == 2 and m[0].distance < 0.8 * m[1].distance
+            ]
+        if len(pairs) < self.min_inliers:
+            return False
+        qi, li = np.array(pairs).T
+        fit = self._pnp(X[li], feats.points[qi])
         if fit is None:
             return False
         self.kMc, mask = fit
-        self._pts = p[mask].astype(float)
+        self._pts = feats.points[qi[mask]].astype(float)
         self._lm_kf, self._lm_xyz = kfs[li[mask]], xyz[li[mask]]
         return True
 
@@ -270,7 +296,13 @@ class RouteFollower:
         loc = self.memory.locate(image)
         if not loc.located:
             raise ValueError("repeat: the start view is not located in the taught route's memory")
-        for name in loc.ranked_by_overlap():
+        # A loop passes twice by its start: of the key frames that see the view about as well
+        # as the best one, the earliest along the route (the repeat drives the whole route).
+        ranked = loc.ranked_by_overlap()
+        best = loc.overlap.get(ranked[0], 0.0)
+        near = [n for n in ranked if loc.overlap.get(n, 0.0) >= START_OVERLAP_SHARE * best]
+        order = sorted(near, key=self.route.index) + [n for n in ranked if n not in near]
+        for name in order:
             k = self.route.index(name)
             if k >= self.end:
                 continue
@@ -299,7 +331,10 @@ class RouteFollower:
         self._since_reacquire += 1
         thin = len(self._pts) < self.reacquire_below
         if not ok or (thin and self._since_reacquire >= self.reacquire_every):
-            reacquired = self._reacquire(image, gate=ok)
+            # gated by this frame's pose, or the last one's (the base held still since)
+            reacquired = self._reacquire(image, gate=True)
+            if not reacquired and not ok:
+                reacquired = self._reacquire(image, gate=False)
             self._since_reacquire = 0
             ok = ok or reacquired
         self._prev = image
