@@ -7,7 +7,9 @@ The stages of a step (:meth:`RouteFollower.step`):
    base, tracked by the core's KLT with its photometric check (``vmserv._core.FeatureTracker``);
 2. **pose**: the camera's pose in the frame of the current key frame k by robust PnP (OpenCV's
    ``solvePnPRansac`` on the landmarks' metric 3D points, moved into k's frame by the odometry
-   between neighbouring key frames), seeded by the last pose;
+   between neighbouring key frames), seeded by the last pose, and refused unless the base can be
+   there (on the floor at the camera's taught height and tilt, near k, within a frame's motion
+   of the last pose);
 3. **re-acquisition**, when the pose is lost, or when the tracks thin out (below
    ``reacquire_below``, at most every ``reacquire_every`` frames: a description costs tens of
    milliseconds):
@@ -100,6 +102,10 @@ class RouteFollower:
     WINDOW_BEHIND, WINDOW_AHEAD = 1, 4  # key frames of the law's polyline around k
     LANDMARKS_BEHIND, LANDMARKS_AHEAD = 2, 3  # landmarks of key frames k-2 .. k+3
     GATE_PX, GATED_RATIO = 20.0, 0.9  # re-acquisition near the predicted positions
+    # a measured pose is refused (see _plausible) off the floor by more than these...
+    MAX_HEIGHT_CHANGE_M, MAX_TILT_RAD = 0.05, math.radians(3.0)
+    # ... farther than this from key frame k, or farther than this from the last pose
+    MAX_KEYFRAME_DISTANCE_M, MAX_JUMP_M, MAX_JUMP_RAD = 3.0, 0.15, math.radians(10.0)
 
     def __init__(
         self,
@@ -140,6 +146,7 @@ class RouteFollower:
             [[cam["px"], 0.0, cam["u0"]], [0.0, cam["py"], cam["v0"]], [0.0, 0.0, 1.0]]
         )
         self.tracker = _core.FeatureTracker()
+        self._clahe = cv2.createCLAHE(clipLimit=3.0, tileGridSize=(8, 8))
         self.eMc = route.eMc
         self.cMe = np.linalg.inv(route.eMc)
         self.k = 0
@@ -196,7 +203,25 @@ class RouteFollower:
         cMk[:3, 3] = tvec.ravel()
         if not np.all(np.isfinite(cMk)):
             return None
-        return np.linalg.inv(cMk), mask
+        kMc = np.linalg.inv(cMk)
+        return (kMc, mask) if self._plausible(kMc) else None
+
+    def _plausible(self, kMc: np.ndarray) -> bool:
+        """Whether a measured pose is one the base can be at: on the floor (the camera at its
+        taught height and tilt, the base moving on a plane), near key frame k, and, when there
+        is a last pose, within one frame's motion of it. A pose that fails is not used: a wrong
+        PnP solution would otherwise steer the base."""
+        M = self.eMc @ kMc @ self.cMe  # the base in key frame k's base frame
+        if abs(M[2, 3]) > self.MAX_HEIGHT_CHANGE_M or M[2, 2] < math.cos(self.MAX_TILT_RAD):
+            return False
+        if np.hypot(M[0, 3], M[1, 3]) > self.MAX_KEYFRAME_DISTANCE_M:
+            return False
+        if self.kMc is not None:
+            D = np.linalg.inv(self.eMc @ self.kMc @ self.cMe) @ M
+            turn = abs(math.atan2(D[1, 0], D[0, 0]))
+            if np.hypot(D[0, 3], D[1, 3]) > self.MAX_JUMP_M or turn > self.MAX_JUMP_RAD:
+                return False
+        return True
 
     def _window(self) -> range:
         lo = max(0, self.k - self.LANDMARKS_BEHIND)
@@ -246,13 +271,28 @@ class RouteFollower:
             with np.errstate(divide="ignore", invalid="ignore"):
                 q = Xc @ self.K.T
                 pred = q[:, :2] / q[:, 2:3]
-            d2 = np.sum((pred[:, None, :] - feats.points[None, :, :]) ** 2, axis=2)
-            mask = ((d2 < self.GATE_PX**2) & (Xc[:, 2:3] > 0.05)).astype(np.uint8)
-            knn = matcher.knnMatch(desc, query, k=2, mask=mask)
+            w, h = self.route.camera["width"], self.route.camera["height"]
+            m = self.GATE_PX
+            seen = (Xc[:, 2] > 0.05) & np.all(np.isfinite(pred), axis=1)
+            seen &= (
+                (pred[:, 0] > -m) & (pred[:, 0] < w + m) & (pred[:, 1] > -m) & (pred[:, 1] < h + m)
+            )
+            rows = np.flatnonzero(seen)  # the landmarks in view
+            if len(rows) < self.min_inliers:
+                return False
+            d2 = np.sum((pred[rows, None, :] - feats.points[None, :, :]) ** 2, axis=2)
+            near = d2 < m**2
+            cols = np.flatnonzero(near.any(axis=0))  # the frame's points near one of them
+            if len(cols) < self.min_inliers:
+                return False
+            knn = matcher.knnMatch(
+                desc[rows], query[cols], k=2, mask=near[:, cols].astype(np.uint8)
+            )
             pairs = [
-                (m[0].trainIdx, m[0].queryIdx)
-                for m in knn
-                if len(m) == 1 or (len(m) == 2 and m[0].distance < self.GATED_RATIO * m[1].distance)
+                (int(cols[mm[0].trainIdx]), int(rows[mm[0].queryIdx]))
+                for mm in knn
+                if len(mm) == 1
+                or (len(mm) == 2 and mm[0].distance < self.GATED_RATIO * mm[1].distance)
             ]
         else:
             knn = matcher.knnMatch(query, desc, k=2)
@@ -307,13 +347,20 @@ class RouteFollower:
             if k >= self.end:
                 continue
             self.k, self.kMc = k, None
-            if self._reacquire(image, gate=False):
-                self._prev = image
+            if self._reacquire(self._normalised(image), gate=False):
+                self._prev = self._normalised(image)
                 return k
         raise ValueError(
             "repeat: the start view is located but its pose relative to the key frames cannot be "
             "measured (too few landmarks match)"
         )
+
+    def _normalised(self, image: np.ndarray) -> np.ndarray:
+        """The frame as perception sees it: contrast-limited adaptive histogram equalisation
+        (OpenCV's CLAHE, 8 x 8 tiles), so that a run under darker light, or light falling off
+        across the building, finds and tracks points as the teach did (docs/teach_repeat.md
+        measures it: 3 to 30 times the matches of the raw frame under ``changed``)."""
+        return self._clahe.apply(np.ascontiguousarray(image, dtype=np.uint8))
 
     def base_in_k(self) -> tuple[float, float, float]:
         """The base's (x, y, theta) in key frame k's base frame."""
@@ -326,6 +373,7 @@ class RouteFollower:
             return FollowerAnswer(self._done, keyframe=self.k)
         if self.kMc is None:
             raise RuntimeError("repeat: call start() with the first frame first")
+        image = self._normalised(image)
         ok = self._track(image)
         reacquired = False
         self._since_reacquire += 1
