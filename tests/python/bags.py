@@ -93,3 +93,58 @@ def write_bag(
             writer.write(cc, stamp, serialize(info, info_t))
             writer.write(ci, stamp, serialize(image, img_t))
     return path
+
+
+ODOM_TOPIC = "/odom"
+
+
+def write_drive_bag(
+    path: Path, frames: list[np.ndarray], camera: dict, odometry: np.ndarray
+) -> Path:
+    """A ROS 2 bag of a drive: ``frames`` (grey, 25 a second) with their camera_info, and the
+    base's odometry (``nav_msgs/Odometry`` in ``odom``, REP 105) at each frame's stamp and half
+    way between frames (``odometry`` (N, 3) x, y, theta of each frame)."""
+    from rosbags.rosbag2 import Writer
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+    Time, Header = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"]
+    Odometry = T["nav_msgs/msg/Odometry"]
+    Pose, PoseCov = T["geometry_msgs/msg/Pose"], T["geometry_msgs/msg/PoseWithCovariance"]
+    Twist, TwistCov = T["geometry_msgs/msg/Twist"], T["geometry_msgs/msg/TwistWithCovariance"]
+    Point, Quat, Vec = (
+        T["geometry_msgs/msg/Point"],
+        T["geometry_msgs/msg/Quaternion"],
+        T["geometry_msgs/msg/Vector3"],
+    )
+
+    def odom(stamp_ns: int, x: float, y: float, th: float):
+        time = Time(sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9)
+        q = Quat(x=0.0, y=0.0, z=float(np.sin(th / 2)), w=float(np.cos(th / 2)))
+        zero = Vec(x=0.0, y=0.0, z=0.0)
+        return Odometry(
+            header=Header(stamp=time, frame_id="odom"),
+            child_frame_id="base_link",
+            pose=PoseCov(
+                pose=Pose(position=Point(x=x, y=y, z=0.0), orientation=q), covariance=np.zeros(36)
+            ),
+            twist=TwistCov(twist=Twist(linear=zero, angular=zero), covariance=np.zeros(36)),
+        )
+
+    odo_t = "nav_msgs/msg/Odometry"
+    with Writer(path, version=9) as writer:
+        img_t, info_t = "sensor_msgs/msg/Image", "sensor_msgs/msg/CameraInfo"
+        ci = writer.add_connection(IMAGE_TOPIC, img_t, typestore=ts)
+        cc = writer.add_connection(INFO_TOPIC, info_t, typestore=ts)
+        co = writer.add_connection(ODOM_TOPIC, odo_t, typestore=ts)
+        msgs = _messages(ts, frames, camera, (0.0,) * 5, "mono8", False)
+        for k, (stamp, image, info) in enumerate(msgs):
+            x, y, th = odometry[k]
+            writer.write(co, stamp, ts.serialize_cdr(odom(stamp, x, y, th), odo_t))
+            if k + 1 < len(odometry):  # half way: the interpolation must land on the frames'
+                mid = (odometry[k] + odometry[k + 1]) / 2
+                s = stamp + 20_000_000
+                writer.write(co, s, ts.serialize_cdr(odom(s, *map(float, mid)), odo_t))
+            writer.write(cc, stamp, ts.serialize_cdr(info, info_t))
+            writer.write(ci, stamp, ts.serialize_cdr(image, img_t))
+    return path

@@ -14,7 +14,9 @@ import pytest
 from vmserv import cli
 from vmserv.control.repeat import repeat_route
 from vmserv.control.teach import teach
+from vmserv.geometry.poses import vector_from_pose
 from vmserv.memory.taught_route import TaughtRoute
+from vmserv.sim.conditions import Conditions
 from vmserv.sim.route import Route, distance_to_polyline
 from vmserv.sim.scene import Scene
 
@@ -144,3 +146,43 @@ def test_cli_repeat_json_is_one_object(taught, tmp_path, capsys):
     )
     s = json.loads(capsys.readouterr().out)
     assert s["status"] == "ARRIVED" and s["end_keyframe"] == 3
+
+
+def test_repeat_under_changed_conditions_arrives(taught, building, tmp_path):
+    """Darker light reached over 200 steps, light falling off across the building (down to a
+    fifth of it at the far end), sensor noise, people crossing the first and the last views."""
+    s = repeat_route(
+        taught.folder, building, conditions=Conditions.load("changed"), out=tmp_path / "run"
+    )
+    assert s["status"] == "ARRIVED"
+    assert s["conditions"]["name"] == "changed"
+    assert s["final_error_m"] < 0.05 and s["final_error_deg"] < 2.0
+    assert s["lateral_deviation_m"]["max"] < 0.15
+
+
+def test_teach_from_a_bag_of_the_drive_gives_the_same_route(taught, tmp_path):
+    """The simulator's drive written as a ROS bag (images, camera_info, nav_msgs/Odometry),
+    taught with `vmserv teach --bag`: the same key frames at the same odometry."""
+    from bags import IMAGE_TOPIC, ODOM_TOPIC, write_drive_bag
+
+    from vmserv.memory.image_sources import read_video
+
+    rec = taught.folder / "recording"
+    frames = list(read_video(rec / "frames.mkv"))
+    odometry = np.loadtxt(rec / "odometry.csv", delimiter=",", skiprows=1)[:, 2:5]
+    camera = json.loads((rec / "camera.json").read_text())
+    bag = write_drive_bag(tmp_path / "drive", frames, camera, odometry)
+    mount = " ".join(
+        f"{v:.12g}"
+        for v in vector_from_pose(np.array(json.loads((rec / "recording.json").read_text())["eMc"]))
+    )
+    argv = ["teach", "--bag", str(bag), "--topic", IMAGE_TOPIC, "--odom-topic", ODOM_TOPIC]
+    assert cli.main([*argv, "--mount", mount, "--out", str(tmp_path / "teach"), "--json"]) == 0
+    again = TaughtRoute.load(tmp_path / "teach")
+    assert [k.frame for k in again.keyframes] == [k.frame for k in taught.keyframes]
+    a = np.array([k.odometry for k in again.keyframes])
+    b = np.array([k.odometry for k in taught.keyframes])
+    assert np.allclose(a, b, atol=1e-9)
+    assert np.allclose(again.eMc, taught.eMc, atol=1e-9)
+    argv = ["teach", "--bag", str(bag), "--topic", IMAGE_TOPIC, "--odom-topic", "/nothing"]
+    assert cli.main([*argv, "--mount", mount, "--out", str(tmp_path / "t2")]) == 2

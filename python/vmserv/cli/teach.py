@@ -14,9 +14,12 @@ from vmserv.control.teach import (
     DEFAULT_MAX_SPACING,
     DEFAULT_MAX_TURN_DEG,
     Recording,
+    recording_from_bag,
     teach,
     teach_from_recording,
 )
+from vmserv.geometry.calibration import load_calibration
+from vmserv.geometry.poses import parse_pose
 from vmserv.memory.taught_route import TaughtRoute
 from vmserv.sim.conditions import PRESETS, Conditions
 from vmserv.sim.route import Route
@@ -40,7 +43,27 @@ def _cmd_teach(args: argparse.Namespace) -> int:
         "max_turn_deg": args.max_turn,
     }
     progress = not args.json
-    if args.recording is not None:
+    if args.bag is not None:
+        if args.scene is not None or args.route is not None or args.recording is not None:
+            raise ValueError("--bag teaches from a bag: drop SCENE, --route and --recording")
+        for given, what in (
+            (args.topic, "--topic"),
+            (args.odom_topic, "--odom-topic"),
+            (args.mount, "--mount"),
+        ):
+            if given is None:
+                raise ValueError(f"--bag needs {what}")
+        recording = recording_from_bag(
+            args.bag,
+            Path(args.out) / "recording",
+            topic=args.topic,
+            odometry_topic=args.odom_topic,
+            eMc=parse_pose(args.mount, "--mount"),
+            calibration=None if args.camera is None else load_calibration(args.camera),
+            camera_info_topic=args.camera_info_topic,
+        )
+        route = teach_from_recording(recording, args.out, progress=progress, **options)
+    elif args.recording is not None:
         if args.scene is not None or args.route is not None:
             raise ValueError("--recording teaches from a recording: drop SCENE and --route")
         route = teach_from_recording(
@@ -108,11 +131,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "true pose, as a person would), record every frame with its odometry, keep key frames "
         "by tracked overlap and odometry spacing, build their memory and landmarks in --out "
         "(docs/teach_repeat.md). Or teach from a recording folder (frames.mkv, odometry.csv, "
-        "camera.json, recording.json) with --recording.",
+        "camera.json, recording.json) with --recording, or from a ROS bag of a real drive "
+        "(its image and odometry topics, the camera's mount) with --bag.",
     )
     p.add_argument("scene", nargs="?", help="scene YAML file or a shipped scene's name")
     p.add_argument("--route", help="the route file (YAML: speed, height, waypoints)")
     p.add_argument("--recording", help="teach from this recording folder instead")
+    p.add_argument(
+        "--bag", help="teach from a ROS bag instead (with --topic, --odom-topic, --mount)"
+    )
+    p.add_argument("--topic", help="with --bag: the image topic")
+    p.add_argument(
+        "--odom-topic", help="with --bag: the base's odometry (nav_msgs/Odometry or PoseStamped)"
+    )
+    p.add_argument(
+        "--camera-info-topic", help="with --bag: the camera_info topic (default: beside --topic)"
+    )
+    p.add_argument("--camera", help="with --bag: a calibration file instead of the camera_info")
+    p.add_argument(
+        "--mount",
+        help='with --bag: the camera in base_link, "tx ty tz tux tuy tuz" (REP 103 optical frame)',
+    )
     p.add_argument("--robot", default="mobile", choices=["mobile"], help="the robot driven")
     p.add_argument("--out", required=True, help="teach folder to write")
     p.add_argument(

@@ -29,7 +29,14 @@ import cv2
 import numpy as np
 
 from vmserv import _core
+from vmserv.geometry.calibration import Calibration
 from vmserv.geometry.camera import Camera
+from vmserv.memory.bag_source import (
+    bag_camera_info,
+    bag_frames,
+    bag_odometry,
+    default_camera_info_topic,
+)
 from vmserv.memory.build import build_memory
 from vmserv.memory.features import FeatureSettings
 from vmserv.memory.image_sources import OverlapTracker, SourceImage, read_video
@@ -53,6 +60,7 @@ __all__ = [
     "Recording",
     "compute_landmarks",
     "record_drive",
+    "recording_from_bag",
     "teach",
     "teach_from_recording",
 ]
@@ -180,6 +188,81 @@ def record_drive(
     return Recording(folder)
 
 
+def recording_from_bag(
+    bag: str | Path,
+    out: str | Path,
+    *,
+    topic: str,
+    odometry_topic: str,
+    eMc: np.ndarray,
+    calibration: Calibration | None = None,
+    camera_info_topic: str | None = None,
+) -> Recording:
+    """A recording folder from a ROS bag: its frames on ``topic`` (undistorted by ``calibration``
+    or the bag's camera_info), each with the base's odometry on ``odometry_topic`` interpolated
+    at the frame's stamp (frames outside the odometry's time span are dropped), and the camera
+    mount ``eMc`` (the camera in ``base_link``, REP 103's optical frame)."""
+    eMc = np.asarray(eMc, dtype=float)
+    if eMc.shape != (4, 4) or not np.all(np.isfinite(eMc)):
+        raise ValueError("mount: expected a finite pose of the camera in the base frame")
+    calib = calibration or bag_camera_info(
+        bag, camera_info_topic or default_camera_info_topic(topic)
+    )
+    undistort = calib.undistorter(what=f"bag {bag}")
+    cam = undistort.target
+    t_odo, odo = bag_odometry(bag, odometry_topic)
+    heading = np.unwrap(odo[:, 2])
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    writer = cv2.VideoWriter(
+        str(folder / "frames.mkv"),
+        cv2.VideoWriter_fourcc(*RECORDING_CODEC),
+        25.0,
+        (cam.width, cam.height),
+        False,
+    )
+    rows, first = [], None
+    try:
+        for _, stamp, image in bag_frames(bag, topic):
+            if not t_odo[0] <= stamp <= t_odo[-1]:
+                continue
+            first = stamp if first is None else first
+            x, y = (float(np.interp(stamp, t_odo, odo[:, j])) for j in (0, 1))
+            th = float(math.remainder(np.interp(stamp, t_odo, heading), 2 * math.pi))
+            writer.write(undistort.image(image, f"bag {bag}, {topic}"))
+            rows.append((len(rows), (stamp - first) * 1e-9, x, y, th))
+    finally:
+        writer.release()
+    if len(rows) < 2:
+        raise ValueError(
+            f"bag {bag}: fewer than two frames of {topic} within {odometry_topic}'s time span"
+        )
+    with open(folder / "odometry.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["frame", "t", "x", "y", "theta"])
+        w.writerows([(r[0], f"{r[1]:.4f}", *(repr(float(v)) for v in r[2:])) for r in rows])
+    cam.save(folder / "camera.json")
+    info = {
+        "eMc": eMc.tolist(),
+        "frames": len(rows),
+        "bag": str(bag),
+        "topic": topic,
+        "odometry_topic": odometry_topic,
+    }
+    (folder / "recording.json").write_text(json.dumps(info, indent=1) + "\n")
+    log.info("teach: %d frames of %s with odometry from %s", len(rows), topic, odometry_topic)
+    return Recording(folder)
+
+
+def _taught_speed(info: dict[str, Any], odo: np.ndarray) -> float:
+    """The route file's speed, or the recording's mean speed (its length over its duration,
+    within 0.1 .. 1 m/s)."""
+    if "route" in info:
+        return float(info["route"]["speed"])
+    rate = float(info.get("rate", 25.0))
+    return float(np.clip(_length(odo[:, :2]) * rate / max(len(odo) - 1, 1), 0.1, 1.0))
+
+
 def _length(xy: np.ndarray) -> float:
     return float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1)))
 
@@ -278,7 +361,7 @@ def teach_from_recording(
         keyframes,
         eMc,
         camera.to_dict(),
-        speed if speed is not None else float(info.get("route", {}).get("speed", 0.5)),
+        speed if speed is not None else _taught_speed(info, odo),
         [],
         {"recording": str(recording.folder.resolve())},
     )

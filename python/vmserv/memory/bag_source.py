@@ -24,8 +24,10 @@ from vmserv.image_encodings import grey_image
 
 __all__ = [
     "IMAGE_TYPES",
+    "ODOMETRY_TYPES",
     "bag_camera_info",
     "bag_frames",
+    "bag_odometry",
     "bag_topics",
     "check_image_topic",
     "default_camera_info_topic",
@@ -34,6 +36,8 @@ __all__ = [
 
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
 CAMERA_INFO_TYPE = "sensor_msgs/msg/CameraInfo"
+#: a base's odometry (REP 105: the base's pose in its odom frame)
+ODOMETRY_TYPES = ("nav_msgs/msg/Odometry", "geometry_msgs/msg/PoseStamped")
 
 
 def is_bag(path: str | Path) -> bool:
@@ -138,3 +142,41 @@ def bag_camera_info(path: str | Path, topic: str) -> Calibration:
             msg = reader.deserialize(raw, conn.msgtype)
             return calibration_from_camera_info(msg, f"bag {path}, {topic}")
     raise ValueError(f"bag {path}: topic {topic!r} holds no message")
+
+
+def bag_odometry(path: str | Path, topic: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(stamps_ns (N,), xytheta (N, 3))`` of the base's poses on ``topic`` (``nav_msgs/Odometry``
+    or ``geometry_msgs/PoseStamped``, REP 105's odom frame), sorted by stamp: the position on the
+    floor and the heading (yaw) of the orientation.
+
+    Raises
+    ------
+    ValueError
+        Naming the bag and the topic: a missing topic (listing the odometry topics), another
+        type, no message, a non-finite or non-unit orientation.
+    """
+    stamps, poses = [], []
+    with _open(path) as reader:
+        conns = _connections(reader, path, topic, ODOMETRY_TYPES)
+        for k, (conn, _, raw) in enumerate(reader.messages(connections=conns)):
+            what = f"bag {path}, {topic} message {k}"
+            try:
+                msg = reader.deserialize(raw, conn.msgtype)
+            except Exception as exc:  # a damaged record
+                raise ValueError(f"{what}: cannot be deserialised ({exc})") from None
+            pose = msg.pose.pose if conn.msgtype.endswith("Odometry") else msg.pose
+            q = pose.orientation
+            qv = np.array([q.x, q.y, q.z, q.w], dtype=float)
+            xy = np.array([pose.position.x, pose.position.y], dtype=float)
+            norm = float(np.linalg.norm(qv)) if np.all(np.isfinite(qv)) else float("nan")
+            if not (np.all(np.isfinite(xy)) and abs(norm - 1.0) < 1e-3):
+                raise ValueError(f"{what}: the pose is not finite or its quaternion not unit")
+            yaw = float(
+                np.arctan2(2 * (qv[3] * qv[2] + qv[0] * qv[1]), 1 - 2 * (qv[1] ** 2 + qv[2] ** 2))
+            )
+            stamps.append(int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec))
+            poses.append((xy[0], xy[1], yaw))
+    if not stamps:
+        raise ValueError(f"bag {path}: topic {topic!r} holds no message")
+    order = np.argsort(np.array(stamps), kind="stable")
+    return np.array(stamps, dtype=np.int64)[order], np.array(poses)[order]
