@@ -158,6 +158,34 @@ def main() -> None:
         camera.apply_twist(twist, 0.01)
     print(f"SimulatedCamera.apply_twist: {(time.perf_counter() - t) / n * 1e6:.1f} us per call")
     bench_3d(args.repeat)
+    bench_building()
+
+
+def bench_building() -> None:
+    """The building's loop: every fifth frame of the taught route's drive, as a camera on the
+    base sees it (the route's waypoints, a view every 0.1 m, looking along the corridor)."""
+    from vmserv.sim.route import Route, forward_camera_pose
+
+    scene = Scene.load("building")
+    route = Route.load(Path(scene.path).parent / "route.yaml")
+    views = []
+    for a, b in zip(route.waypoints[:-1], route.waypoints[1:], strict=True):
+        d = b - a
+        heading = float(np.arctan2(d[1], d[0]))
+        for t in np.arange(0.0, 1.0, 0.1 / np.linalg.norm(d)):
+            x, y = a + t * d
+            views.append(forward_camera_pose(float(x), float(y), heading, route.height))
+    scene.render(views[0])
+    times = []
+    for wMc in views:
+        t0 = time.perf_counter()
+        scene.render(wMc)
+        times.append((time.perf_counter() - t0) * 1e3)
+    print(
+        f"building: {len(scene.textures)} textures, {len(views)} views along the loop: "
+        f"{statistics.median(times):.2f} ms median, {np.percentile(times, 95):.2f} ms p95, "
+        f"{max(times):.2f} ms max ({1e3 / statistics.mean(times):.0f} frames a second)"
+    )
 
 
 if __name__ == "__main__":
