@@ -7,7 +7,10 @@ builds the document from its events here, without recursion, under three rules:
   a document of 9^9 values from a few hundred bytes; an alias is refused where it appears;
 - **bounded**: at most :data:`MAX_YAML_BYTES` bytes, :data:`MAX_YAML_NODES` values and
   :data:`MAX_YAML_DEPTH` levels of nesting, checked on the event stream before anything is built
-  (a deep nesting would otherwise exhaust the stack);
+  (a deep nesting would otherwise exhaust the stack); a reader may bound the length of a list at
+  a given field too (``list_limits={"acquisition.poses": 10000}``), checked as its items are
+  read, so that a list too long is refused at its first item too many, not after the whole file
+  has been read;
 - **YAML 1.2's core schema**: ``1e-6``, ``1E+300``, ``-2e5`` are floats (YAML 1.1, which PyYAML
   follows, reads a float without a dot as a string); ``.inf`` and ``.nan`` stay floats, for the
   schema's range checks to refuse; booleans are ``true``/``false`` only; an integer is digits
@@ -22,6 +25,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -113,9 +117,23 @@ def _scalar(event: Any) -> Any:
     raise ValueError(f"{_where(event)}: the tag {tag} of {text!r} is not read")
 
 
-def _build(text: str) -> Any:
-    """The one document of ``text``, built from the parser's events without recursion."""
-    stack: list[list[Any]] = []  # [container, pending key, has a pending key]
+def _field(stack: list[list[Any]]) -> str:
+    """The dotted name of the node about to be added to the top of ``stack``
+    (``acquisition.poses``, ``textures[2].pose``)."""
+    name = ""
+    for container, key, _, _ in stack:
+        if isinstance(container, list):
+            name += f"[{len(container)}]"
+        else:
+            name += f".{key}" if name else str(key)
+    return name
+
+
+def _build(text: str, list_limits: Mapping[str, int] | None = None) -> Any:
+    """The one document of ``text``, built from the parser's events without recursion; a list at
+    a field of ``list_limits`` is refused at its first item beyond the limit."""
+    # [container, pending key, has a pending key, the most items (a list at a bounded field)]
+    stack: list[list[Any]] = []
     documents: list[Any] = []
     nodes = 0
     for event in yaml.parse(text, Loader=_Loader):
@@ -130,7 +148,12 @@ def _build(text: str) -> Any:
                 raise ValueError(f"{_where(event)}: the tag {event.tag} is not read")
             if len(stack) >= MAX_YAML_DEPTH:
                 raise ValueError(f"{_where(event)}: nested deeper than {MAX_YAML_DEPTH}")
-            stack.append([{} if mapping else [], None, False])
+            limit = None
+            if list_limits and not mapping:
+                field = _field(stack)
+                limit = list_limits.get(field)
+                limit = None if limit is None else (field, limit)
+            stack.append([{} if mapping else [], None, False, limit])
             nodes += 1
             continue
         if isinstance(event, yaml.ScalarEvent):
@@ -149,6 +172,12 @@ def _build(text: str) -> Any:
             continue
         top = stack[-1]
         if isinstance(top[0], list):
+            if top[3] is not None and len(top[0]) >= top[3][1]:
+                field, limit = top[3]
+                raise ValueError(
+                    f"{field}: more than {limit} entries (entry {limit + 1} at {_where(event)}); "
+                    f"at most {limit} are read"
+                )
             top[0].append(value)
         elif not top[2]:
             if isinstance(value, (list, dict)):
@@ -162,19 +191,21 @@ def _build(text: str) -> Any:
     return documents[0] if documents else None
 
 
-def parse_yaml(text: str, what: str = "YAML") -> Any:
+def parse_yaml(text: str, what: str = "YAML", list_limits: Mapping[str, int] | None = None) -> Any:
     """The document of ``text`` under the rules of the module; ``what`` names it in errors
-    (``""``: no name).
+    (``""``: no name); ``list_limits`` bounds the lists at some fields (dotted names from the top
+    of the document, ``acquisition.poses``; ``[i]`` for a list's items).
 
     Raises
     ------
     ValueError
-        Not YAML, an alias, too large or too deep (the message starts with ``what``).
+        Not YAML, an alias, too large, too deep, or a bounded list too long (the message starts
+        with ``what``).
     """
     if len(text) > MAX_YAML_BYTES:
         raise ValueError(_named(what, f"larger than {MAX_YAML_BYTES // 2**20} MB"))
     try:
-        return _build(text)
+        return _build(text, list_limits)
     except yaml.YAMLError as exc:
         problem = f"not valid YAML: {' '.join(str(exc).split())}"
         raise NotYamlError(_named(what, problem)) from None
@@ -182,16 +213,18 @@ def parse_yaml(text: str, what: str = "YAML") -> Any:
         raise ValueError(_named(what, str(exc))) from None
 
 
-def load_yaml(path: str | Path, what: str | None = None) -> Any:
+def load_yaml(
+    path: str | Path, what: str | None = None, list_limits: Mapping[str, int] | None = None
+) -> Any:
     """The document of the YAML file ``path`` (see the module); ``what`` names it in errors
-    (default: the path; ``""``: no name).
+    (default: the path; ``""``: no name); ``list_limits`` as in :func:`parse_yaml`.
 
     Raises
     ------
     FileNotFoundError
         When the file does not exist.
     ValueError
-        Not UTF-8, not YAML, an alias, too large or too deep.
+        Not UTF-8, not YAML, an alias, too large, too deep, or a bounded list too long.
     """
     path = Path(path)
     name = str(path) if what is None else what
@@ -204,4 +237,4 @@ def load_yaml(path: str | Path, what: str | None = None) -> Any:
         raise NotYamlError(
             _named(name, f"not UTF-8 text ({exc.reason} at byte {exc.start})")
         ) from None
-    return parse_yaml(text, name)
+    return parse_yaml(text, name, list_limits)

@@ -119,7 +119,7 @@ def write_hostile_scenes(folder: Path, photo: Path) -> dict[str, tuple[Path, str
     cases = {
         "100001 listed poses": (
             _scene(photo, extra="acquisition:\n  poses:\n" + poses),
-            "acquisition.poses: 100001 poses listed (at most 100000)",
+            "acquisition.poses: more than 10000 entries (entry 10001 at line 10006)",
         ),
         "an empty pose list": (
             _scene(photo, extra="acquisition: {poses: []}\n"), "acquisition.poses: an empty list"

@@ -10,7 +10,13 @@ import numpy as np
 import pytest
 
 from vmserv.geometry.camera import Camera
-from vmserv.sim.acquisition import AcquisitionSettings, acquire, load_poses, plan_views
+from vmserv.sim.acquisition import (
+    MAX_LISTED_POSES,
+    AcquisitionSettings,
+    acquire,
+    load_poses,
+    plan_views,
+)
 from vmserv.sim.scene import Scene
 
 
@@ -103,6 +109,12 @@ def test_settings_are_checked():
         AcquisitionSettings(seed=-1)
     with pytest.raises(ValueError, match="unknown field"):
         AcquisitionSettings.from_dict({"spacin": 0.2})
+    pose = [0.1, 0.2, 0.8, 3.14159, 0.0, 0.0]
+    assert len(AcquisitionSettings(poses=[pose] * MAX_LISTED_POSES).poses) == MAX_LISTED_POSES
+    with pytest.raises(
+        ValueError, match=r"acquisition\.poses: 10001 poses listed \(at most 10000\)"
+    ):
+        AcquisitionSettings(poses=[pose] * (MAX_LISTED_POSES + 1))
 
 
 def test_consecutive_views_overlap(base, scene):

@@ -14,7 +14,7 @@ from vmserv import cli
 
 #: the fragments of the errors of the scenes of hostile_files.write_hostile_scenes, in order
 HOSTILE_SCENE_ERRORS = [
-    "acquisition.poses: 100001 poses listed (at most 100000)",
+    "acquisition.poses: more than 10000 entries (entry 10001 at line 10006)",
     "acquisition.poses: an empty list",
     "textures[0].width: expected a finite number >= 1e-06",
     "acquisition.spacing: 1e-06 m asks for",

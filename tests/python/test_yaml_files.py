@@ -92,3 +92,22 @@ def test_files_beyond_the_size_cap_or_not_utf8_are_refused(tmp_path, monkeypatch
     g.write_bytes(b"a: caf\xe9\n")
     with pytest.raises(ValueError, match=rf"{g}: not UTF-8 text"):
         load_yaml(g)
+
+
+def test_a_bounded_list_is_refused_at_its_first_entry_too_many():
+    text = (
+        "a:\n  poses:\n" + "".join(f"    - [{i}, 0]\n" for i in range(6)) + "  other: [1, 2, 3]\n"
+    )
+    limits = {"a.poses": 5}
+    with pytest.raises(
+        ValueError, match=r"^s\.yaml: a\.poses: more than 5 entries \(entry 6 at line 8\)"
+    ):
+        parse_yaml(text, "s.yaml", list_limits=limits)
+    # up to the limit, the document as without one; other fields and nested lists not bounded
+    assert parse_yaml(text, list_limits={"a.poses": 6}) == parse_yaml(text)
+    assert parse_yaml(text, list_limits={"a.other": 3})["a"]["other"] == [1, 2, 3]
+    assert parse_yaml(text, list_limits={"a.poses[0]": 2})["a"]["poses"][0] == [0, 0]
+    with pytest.raises(ValueError, match=r"a\.poses\[2\]: more than 1 entries"):
+        parse_yaml(text, list_limits={"a.poses[2]": 1})
+    with pytest.raises(ValueError, match=r"^x: more than 2 entries"):
+        parse_yaml("x: [1, 2, 3]\n", "", list_limits={"x": 2})

@@ -50,9 +50,10 @@ def _pose_list(poses: Any) -> tuple[tuple[float, ...], ...]:
     """``poses`` as a tuple of 6-tuples of finite floats; ValueError naming the entry."""
     if not isinstance(poses, (list, tuple)):
         raise ValueError(f"acquisition.poses: expected a list of 6-vectors, got {poses!r:.80}")
-    if len(poses) > MAX_VIEWS:
+    if len(poses) > MAX_LISTED_POSES:
         raise ValueError(
-            f"acquisition.poses: {len(poses)} poses listed (at most {MAX_VIEWS}): split the base"
+            f"acquisition.poses: {len(poses)} poses listed (at most {MAX_LISTED_POSES}): split "
+            "the base"
         )
     out = []
     for i, p in enumerate(poses):
@@ -183,9 +184,14 @@ class AcquisitionResult:
     skipped: int
 
 
-#: The most poses an acquisition plans, on the grid or listed (1681 views take about 26 s): a
-#: finer spacing, or a longer list, is refused before anything is allocated or rendered.
+#: The most poses an acquisition plans on the grid (1681 views take about 26 s): a finer
+#: spacing is refused before anything is allocated or rendered.
 MAX_VIEWS = 100_000
+#: The most poses a scene file lists (``acquisition.poses``; about 2.5 minutes of rendering).
+#: A scene file is read with this bound on the list (``vmserv.yaml_files``'s ``list_limits``),
+#: so that a longer list is refused at its first pose too many: read whole, the 100 001 poses
+#: of a 4 MB file took 11-21 s of YAML parsing before the count could be checked.
+MAX_LISTED_POSES = 10_000
 #: the largest length or coordinate of the settings [m] (a scene file's bound, as
 #: vmserv.sim.scene.MAX_SCENE_COORDINATE)
 MAX_COORDINATE = 1e5

@@ -298,7 +298,10 @@ class Scene:
         path = resolve_scene_path(path)
         if not path.is_file():
             raise FileNotFoundError(f"scene file not found: {path}")
-        spec = load_yaml(path)
+        from vmserv.sim.acquisition import MAX_LISTED_POSES
+
+        # the listed poses bounded as they are read: a longer list is refused at once
+        spec = load_yaml(path, list_limits={"acquisition.poses": MAX_LISTED_POSES})
         try:
             return cls.from_dict(spec, base_dir=path.parent, path=path)
         except ValueError as exc:
