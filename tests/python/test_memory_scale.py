@@ -433,9 +433,10 @@ def _swap_pointers(p: np.ndarray) -> np.ndarray:
         ({"word_counts": lambda c: np.zeros_like(c)}, "the word counts are not all positive"),
         ({"word_indptr": _swap_pointers}, "the word counts' pointers decrease"),
         ({"level1": lambda lv: np.full_like(lv, np.nan)}, "level 1 holds non-finite centres"),
+        ({"names": lambda n: n[::-1].copy()}, "its 77 image names are not the store's 77"),
     ],
     ids=["direct_words 65535", "direct_words reversed", "word_images 2^30", "zero counts",
-         "pointers swapped", "NaN centres"],
+         "pointers swapped", "NaN centres", "names reversed"],
 )  # fmt: skip
 def test_a_damaged_index_array_is_reported_as_damaged(
     compact, default_base, tmp_path, capsys, changes, message
@@ -450,6 +451,36 @@ def test_a_damaged_index_array_is_reported_as_damaged(
     assert f"memory store {mem} is damaged: vocabulary index: " in err and message in err, err
     assert cli.main(["memory", "locate", str(compact), query]) == 0  # the intact store finds it
     assert "0000.png: located, best 0000.png" in capsys.readouterr().out
+
+
+def test_damaged_uint8_descriptor_parameters_are_reported(compact, default_base, tmp_path, capsys):
+    """The uint8 codec's (offset, step) rows of an image: a step of 0 (a descriptor row decoded
+    to its offset alone) and one NaN offset, through ``memory locate``: status 2, named."""
+    import shutil
+    import sqlite3
+
+    query = str(default_base / "images" / "0000.png")
+    for k, (column, value, message) in enumerate(
+        [(1, 0.0, "its descriptor parameters hold a step <= 0"),
+         (0, np.nan, "its descriptor parameters: non-finite values")]
+    ):  # fmt: skip
+        mem = shutil.copytree(compact, tmp_path / f"mem{k}")
+        with sqlite3.connect(mem / "memory.sqlite") as c:
+            (blob,) = c.execute(
+                "SELECT descriptor_params FROM images WHERE name = '0000.png'"
+            ).fetchone()
+            params = np.frombuffer(blob, "<f4").reshape(-1, 2).copy()
+            params[3, column] = value
+            c.execute(
+                "UPDATE images SET descriptor_params = ? WHERE name = '0000.png'",
+                (params.tobytes(),),
+            )
+        c.close()
+        assert cli.main(["memory", "locate", str(mem), query]) == 2
+        out, err = capsys.readouterr()
+        errors = [line for line in err.splitlines() if " error: " in line]
+        assert out == "" and len(errors) == 1 and "Traceback" not in err, err
+        assert f"memory store {mem} is damaged: image '0000.png': {message}" in errors[0], err
 
 
 def test_locate_reports_each_query_and_fails_when_one_cannot_be_read(

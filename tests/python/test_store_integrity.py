@@ -284,11 +284,169 @@ def test_damaged_feature_blobs_are_named(mem):
     with sqlite3.connect(mem / "memory.sqlite") as c:
         c.execute("UPDATE images SET descriptors = x'0102' WHERE name = '0003.png'")
     c.close()
+    damaged = f"memory store {mem} is damaged: image '0003.png': its descriptors: 2 bytes, "
     with MemoryStore(mem) as s:
-        with pytest.raises(StoreError, match="the features of '0003.png' do not have the"):
+        n = s.image_info("0003.png")["num_points"]
+        with pytest.raises(StoreError, match=f"^{damaged}{n * 128 * 4} expected for"):
             s.features("0003.png")
-        with pytest.raises(StoreError, match="the descriptors of '0003.png' do not have"):
+        with pytest.raises(StoreError, match=f"^{damaged}"):
             s.all_descriptors()
+
+
+# --- every array read back is checked: shape, dtype, finiteness, index ranges ----------------
+
+
+def _edit_rows(db: Path, table: str, columns: str, change, where: str = "1") -> None:
+    """``change(row)`` -> {column: value} applied to the rows of ``table`` ``where``."""
+    with sqlite3.connect(db) as c:
+        rows = c.execute(f"SELECT rowid, {columns} FROM {table} WHERE {where}").fetchall()
+        for rowid, *row in rows:
+            new = change(*row)
+            if new:
+                sets = ", ".join(f"{k} = ?" for k in new)
+                c.execute(f"UPDATE {table} SET {sets} WHERE rowid = ?", (*new.values(), rowid))
+    c.close()
+
+
+def _f64(a) -> bytes:
+    return np.asarray(a, "<f8").tobytes()
+
+
+def _points(blob: bytes, k: int, value: float) -> bytes:
+    p = np.frombuffer(blob, "<f8").copy()
+    p[k] = value
+    return p.tobytes()
+
+
+def _first_match(blob: bytes, index: int) -> bytes:
+    m = np.frombuffer(blob, "<i4").copy()
+    m[0] = index
+    return m.tobytes()
+
+
+#: name -> (table, columns, change(row) -> {column: value} or None, the message after
+#: "memory store M is damaged: "); images: the row of 0002.png (the query of ``memory locate``,
+#: its own best candidate), pairs: every matched pair's.
+#: The truth of each damage is its own construction (a NaN written, an index past the end).
+ARRAY_DAMAGES = {
+    "a point NaN": (
+        "images", "points", lambda p: {"points": _points(p, 1, np.nan)},
+        "image '0002.png': its points: non-finite values",
+    ),
+    "a point outside the image": (
+        "images", "points", lambda p: {"points": _points(p, 0, 1e6)},
+        "image '0002.png': its point 0 (1e+06, ",
+    ),
+    "a descriptor inf": (
+        "images", "descriptors",
+        lambda d: {"descriptors": b"\x00\x00\x80\x7f" + d[4:]},  # float32 +inf first
+        "image '0002.png': its descriptors: non-finite values",
+    ),
+    "num_points one more": (
+        "images", "num_points", lambda n: {"num_points": n + 1},
+        "image '0002.png': its descriptors: ",
+    ),
+    "descriptor_dim 64": (
+        "images", "descriptor_dim", lambda d: {"descriptor_dim": 64},
+        "image '0002.png': its descriptors: ",
+    ),
+    "num_points as text": (
+        "images", "num_points", lambda n: {"num_points": "many"},
+        "image '0002.png': num_points is 'many', not an integer",
+    ),
+    "points as text": (
+        "images", "points", lambda p: {"points": "0 0"},
+        "image '0002.png': its points: str, not a blob",
+    ),
+    "an unknown codec": (
+        "images", "descriptor_codec", lambda c: {"descriptor_codec": "float16"},
+        "image '0002.png': its descriptor codec is 'float16'",
+    ),
+    "a match past the points": (
+        "pairs", "matches, num_matches",
+        lambda m, n: {"matches": _first_match(m, 99_999)} if n else None,
+        "its matches name point 99999 of ",
+    ),
+    "a negative match": (
+        "pairs", "matches, num_matches",
+        lambda m, n: {"matches": _first_match(m, -1)} if n else None,
+        "its matches name point -1 of ",
+    ),
+    "matches cut short": (
+        "pairs", "matches, num_matches", lambda m, n: {"matches": m[:-8]} if n else None,
+        "its matches: ",
+    ),
+    "more matches than putative": (
+        "pairs", "num_putative, num_matches",
+        lambda p, n: {"num_putative": n - 1} if n else None,
+        "num_matches is ",
+    ),
+    "num_matches fractional": (
+        "pairs", "num_matches", lambda n: {"num_matches": n + 0.5} if n else None,
+        "num_matches is ",
+    ),
+    "G NaN": (
+        "pairs", "G", lambda g: {"G": _f64([np.nan] + [0.0] * 8)} if g else None,
+        "its G: non-finite values",
+    ),
+    "G singular": (
+        "pairs", "G", lambda g: {"G": _f64(np.ones(9))} if g else None,
+        "its G is singular (rank 1)",
+    ),
+    "G of 8 values": (
+        "pairs", "G", lambda g: {"G": _f64(np.ones(8))} if g else None,
+        "its G: 64 bytes, 72 expected for (3, 3) float64 values",
+    ),
+    "an unknown model": (
+        "pairs", "model, G", lambda m, g: {"model": "affine"} if g else None,
+        "its model is 'affine', not homography or fundamental",
+    ),
+    "fundamental without F": (
+        "pairs", "model, G", lambda m, g: {"model": "fundamental"} if g else None,
+        "its model is fundamental with no fundamental matrix",
+    ),
+    "a zero F": (
+        "pairs", "model, G",
+        lambda m, g: {"model": "fundamental", "fundamental": _f64(np.zeros(9))} if g else None,
+        "its fundamental matrix is zero",
+    ),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("damage", list(ARRAY_DAMAGES))
+def test_a_damaged_array_is_reported_as_damaged(mem, small_base, capsys, damage):
+    """Each damage, through the command that reads it (``memory locate`` reads every image's
+    descriptors and the candidates' points; ``plan`` the pairs along its route too): status 2,
+    one line naming the store, the row and what is wrong; the store left as it was."""
+    table, columns, change, message = ARRAY_DAMAGES[damage]
+    where = "name = '0002.png'" if table == "images" else "1"
+    _edit_rows(mem / "memory.sqlite", table, columns, change, where)
+    images = small_base / "images"
+    before = fingerprint(mem)
+    argv = (
+        locate_args(mem, small_base)
+        if table == "images"
+        else ["plan", str(mem), "--initial", str(images / "0000.png"), "--desired",
+              str(images / "0007.png"), "--out", str(mem.parent / "p")]
+    )  # fmt: skip
+    assert cli.main(argv) == 2
+    line = one_error_line(capsys, f"memory store {mem} is damaged: ")
+    assert message in line, line
+    if table == "pairs":
+        assert ": the pair '0" in line, line
+    assert fingerprint(mem) == before
+    assert not (mem.parent / "p").exists()
+
+
+def test_the_intact_memory_plans_through_the_same_commands(mem, small_base, capsys):
+    """The control of the damages above: the same commands on the undamaged copy succeed."""
+    images = small_base / "images"
+    assert cli.main(locate_args(mem, small_base)) == 0
+    argv = ["plan", str(mem), "--initial", str(images / "0000.png"), "--desired",
+            str(images / "0007.png"), "--out", str(mem.parent / "p")]  # fmt: skip
+    assert cli.main(argv) == 0
+    # the route crosses stored pairs (base images between the initial and desired ones)
+    assert ": 0001.png (base)" in capsys.readouterr().out
 
 
 def test_sqlite_errors_name_the_store(tmp_path):

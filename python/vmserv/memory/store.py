@@ -23,6 +23,14 @@ Tables (schema version 2, see docs/memory.md):
 - ``retrieval_index(name, fingerprint, data)``: a saved retrieval index (``data``, bytes of
   ``vmserv.memory.image_index``) and the fingerprint of the images it was made from.
 
+Every row read back is checked before it is used (:class:`StoreError` "memory store M is
+damaged: ..." otherwise): an image's sizes and codec, its points ((n, 2), finite, within a pixel
+of the image) and descriptors ((n, d) of the stored dimension, finite; the uint8 codec's
+offsets finite and steps positive), n the stored ``num_points``; a pair's counts (integers,
+0 <= matches <= putative), its matches ((m, 2), m the stored ``num_matches``, each index a
+point of its image), G and aFb ((3, 3), finite, G of rank 3, aFb not zero), its model one of
+the two, with aFb exactly when it is ``fundamental``.
+
 A build writes in WAL mode with ``synchronous=NORMAL`` and foreign keys on, holding the
 folder's lock file; its writes happen in explicit transactions that roll back on any error, so
 a killed build leaves only whole images and whole batches of pairs. At rest (a build closed)
@@ -124,6 +132,53 @@ def _blob(a: np.ndarray, dtype: str) -> bytes:
 def _array(b: bytes, dtype: str, cols: int) -> np.ndarray:
     a = np.frombuffer(b, dtype=np.dtype(dtype).newbyteorder("<")).astype(dtype)
     return a.reshape(-1, cols) if cols else a
+
+
+#: The largest descriptor dimension a stored image may declare (SIFT: 128).
+MAX_DESCRIPTOR_DIM = 4096
+#: How far (px) a stored point may lie outside its image (detectors keep them inside).
+POINT_MARGIN_PX = 1.0
+
+
+def _count(value: Any, what: str, low: int = 0, high: int | None = None) -> int:
+    """``value`` as an int in [low, high]; ValueError naming ``what`` (a damaged row)."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ValueError(f"{what} is {value!r}, not an integer")
+    if value < low or (high is not None and value > high):
+        bound = f">= {low}" if high is None else f"in [{low}, {high}]"
+        raise ValueError(f"{what} is {value}, expected {bound}")
+    return value
+
+
+def _sized(b: Any, dtype: str, shape: tuple[int, ...], what: str) -> np.ndarray:
+    """The little-endian blob ``b`` as an array of ``shape``; ValueError naming ``what`` unless
+    it holds exactly that many values (or a non-finite one, for floats)."""
+    if not isinstance(b, (bytes, bytearray, memoryview)):
+        raise ValueError(f"{what}: {type(b).__name__}, not a blob")
+    item = np.dtype(dtype).itemsize
+    expected = int(np.prod(shape)) * item
+    if len(b) != expected:
+        raise ValueError(f"{what}: {len(b)} bytes, {expected} expected for {shape} {dtype} values")
+    a = np.frombuffer(b, dtype=np.dtype(dtype).newbyteorder("<")).astype(dtype).reshape(shape)
+    if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
+        raise ValueError(f"{what}: non-finite values")
+    return a
+
+
+def _homography(b: Any, what: str) -> np.ndarray:
+    """A stored (3, 3) G: finite and of rank 3 (it is inverted to turn a pair around)."""
+    G = _sized(b, "float64", (3, 3), what)
+    if np.linalg.matrix_rank(G) < 3:
+        raise ValueError(f"{what} is singular (rank {np.linalg.matrix_rank(G)})")
+    return G
+
+
+def _fundamental(b: Any, what: str) -> np.ndarray:
+    """A stored (3, 3) aFb: finite, not zero."""
+    F = _sized(b, "float64", (3, 3), what)
+    if not np.any(F):
+        raise ValueError(f"{what} is zero")
+    return F
 
 
 def encode_descriptors(descriptors: np.ndarray, codec: str) -> tuple[bytes, bytes | None]:
@@ -475,6 +530,12 @@ class MemoryStore:
         if row is None:
             raise KeyError(f"memory: no image named {name!r}")
         keys = ("image_id", "source_path", "width", "height", "sha256", "num_points")
+        try:
+            for key, value in zip(keys[2:4], row[2:4]):
+                _count(value, f"its {key}", 1)
+            _count(row[5], "num_points")
+        except ValueError as exc:
+            raise self._damaged(f"image {name!r}: {exc}") from None
         return dict(zip(keys, row))
 
     @_sqlite_errors
@@ -518,14 +579,50 @@ class MemoryStore:
             return "descriptor_codec, descriptor_params"
         return "'float32', NULL"
 
-    def _decode(self, name: str, dim: int, blob: bytes, codec: str, params: bytes | None):
+    def _damaged(self, what: str) -> StoreError:
+        return StoreError(f"memory store {self.folder} is damaged: {what}")
+
+    #: The images table's columns :meth:`_checked_features` reads (before the codec's).
+    _FEATURE_COLUMNS = "num_points, descriptor_dim, width, height, points, descriptors"
+
+    def _checked_features(
+        self, name: str, row: tuple, with_points: bool = True
+    ) -> tuple[np.ndarray | None, np.ndarray]:
+        """(points (n, 2) float64 or None, descriptors (n, d) float32) of an image's row
+        (``_FEATURE_COLUMNS`` then the codec's two), each checked: :class:`StoreError` naming
+        the image and what is wrong."""
+        num_points, dim, width, height, points_blob, desc_blob, codec, params = row
         try:
-            return decode_descriptors(blob, params, codec, dim)
-        except (TypeError, ValueError):
-            raise StoreError(
-                f"memory store {self.folder} is damaged: the descriptors of {name!r} do not "
-                "have the stored size or codec"
-            ) from None
+            n = _count(num_points, "num_points")
+            d = _count(dim, "descriptor_dim", 1, MAX_DESCRIPTOR_DIM)
+            if codec not in CODECS:
+                raise ValueError(f"its descriptor codec is {codec!r}, not one of {CODECS}")
+            if codec == "float32":
+                desc = _sized(desc_blob, "float32", (n, d), "its descriptors")
+            else:
+                _sized(desc_blob, "uint8", (n, d), "its descriptors")
+                steps = _sized(params, "float32", (n, 2), "its descriptor parameters")[:, 1]
+                if n and not np.all(steps > 0):
+                    raise ValueError("its descriptor parameters hold a step <= 0")
+                desc = decode_descriptors(desc_blob, params, codec, d)
+                if not np.all(np.isfinite(desc)):
+                    raise ValueError("its descriptors decode to non-finite values")
+            points = None
+            if with_points:
+                w, h = _count(width, "its width", 1), _count(height, "its height", 1)
+                points = _sized(points_blob, points_dtype(codec), (n, 2), "its points")
+                points = points.astype(np.float64)
+                m = POINT_MARGIN_PX
+                out = (points < -m).any(axis=1) | (points[:, 0] > w + m) | (points[:, 1] > h + m)
+                if out.any():
+                    k = int(np.flatnonzero(out)[0])
+                    raise ValueError(
+                        f"its point {k} ({points[k, 0]:.6g}, {points[k, 1]:.6g}) lies outside "
+                        f"its {w}x{h} image"
+                    )
+        except ValueError as exc:
+            raise self._damaged(f"image {name!r}: {exc}") from None
+        return points, desc
 
     @_sqlite_errors
     def delete_image(self, name: str) -> None:
@@ -534,36 +631,26 @@ class MemoryStore:
 
     @_sqlite_errors
     def features(self, name: str) -> tuple[np.ndarray, np.ndarray]:
-        """(points (n, 2) float64 pixels (u, v), descriptors (n, d) float32) of an image."""
+        """(points (n, 2) float64 pixels (u, v), descriptors (n, d) float32) of an image, checked
+        (:class:`StoreError` when its row is damaged)."""
         row = self.conn.execute(
-            f"SELECT points, descriptors, descriptor_dim, {self._codec_columns} FROM images "
-            "WHERE name = ?",
+            f"SELECT {self._FEATURE_COLUMNS}, {self._codec_columns} FROM images WHERE name = ?",
             (name,),
         ).fetchone()
         if row is None:
             raise KeyError(f"memory: no image named {name!r}")
-        try:
-            points = _array(row[0], points_dtype(row[3]), 2).astype(np.float64)
-            desc = decode_descriptors(row[1], row[4], row[3], row[2])
-        except (TypeError, ValueError):
-            points = desc = None
-        if points is None or len(points) != len(desc):
-            raise StoreError(
-                f"memory store {self.folder} is damaged: the features of {name!r} do not "
-                "have the stored size"
-            )
-        return points, desc
+        return self._checked_features(name, row)  # type: ignore[return-value]
 
     @_sqlite_errors
     def iter_descriptors(self) -> Iterator[tuple[str, np.ndarray]]:
         """``(name, descriptors (n, d) float32)`` of every image, by name, one at a time (so
-        that a large memory is never held in memory whole)."""
+        that a large memory is never held in memory whole), each checked as in
+        :meth:`features`."""
         rows = self.conn.execute(
-            f"SELECT name, descriptors, descriptor_dim, {self._codec_columns} FROM images "
-            "ORDER BY name"
+            f"SELECT name, {self._FEATURE_COLUMNS}, {self._codec_columns} FROM images ORDER BY name"
         )
-        for name, blob, dim, codec, params in rows:
-            yield name, self._decode(name, dim, blob, codec, params)
+        for name, *row in rows:
+            yield name, self._checked_features(name, tuple(row), with_points=False)[1]
 
     @_sqlite_errors
     def codecs(self) -> dict[str, int]:
@@ -577,6 +664,11 @@ class MemoryStore:
         """(names, descriptors (N, d) float32, owner (N,) int32 index into names)."""
         names, blocks, owners = [], [], []
         for k, (name, d) in enumerate(self.iter_descriptors()):
+            if blocks and d.shape[1] != blocks[0].shape[1]:
+                raise self._damaged(
+                    f"image {name!r}: its descriptors have {d.shape[1]} dimensions, those of "
+                    f"{names[0]!r} {blocks[0].shape[1]}"
+                )
             names.append(name)
             blocks.append(d)
             owners.append(np.full(len(d), k, np.int32))
@@ -629,17 +721,32 @@ class MemoryStore:
     @_sqlite_errors
     def pair(self, name_a: str, name_b: str) -> tuple[int, np.ndarray, np.ndarray | None] | None:
         """(num_putative, matches (m, 2) int64 (in a, in b), aGb or None), or None when the pair
-        was not matched. Either order of the names is accepted; the result is oriented a to b."""
-        row, flip = self._pair_row(name_a, name_b, "p.num_putative, p.matches, p.G")
+        was not matched. Either order of the names is accepted; the result is oriented a to b.
+        The row is checked (:class:`StoreError` naming the pair when it is damaged)."""
+        row, flip = self._pair_row(
+            name_a, name_b, "p.num_putative, p.num_matches, p.matches, p.G, a.num_points, "
+            "b.num_points",
+        )  # fmt: skip
         if row is None:
             return None
-        matches = _array(row[1], "int32", 2).astype(np.int64)
-        G = None if row[2] is None else _array(row[2], "float64", 3)
+        a, b = sorted((name_a, name_b))
+        try:
+            putative = _count(row[0], "num_putative")
+            m = _count(row[1], "num_matches", 0, putative)
+            matches = _sized(row[2], "int32", (m, 2), "its matches").astype(np.int64)
+            for side, image, n in ((0, a, row[4]), (1, b, row[5])):
+                n = _count(n, f"the num_points of {image!r}")
+                if m and (matches[:, side].min() < 0 or matches[:, side].max() >= n):
+                    bad = matches[:, side][(matches[:, side] < 0) | (matches[:, side] >= n)][0]
+                    raise ValueError(f"its matches name point {bad} of {image!r}, which has {n}")
+            G = None if row[3] is None else _homography(row[3], "its G")
+        except ValueError as exc:
+            raise self._damaged(f"the pair {a!r} - {b!r}: {exc}") from None
         if flip:
             matches = matches[:, ::-1].copy()
             G = None if G is None else np.linalg.inv(G)
             G = None if G is None else G / np.linalg.norm(G)
-        return int(row[0]), matches, G
+        return putative, matches, G
 
     def _pair_row(self, name_a: str, name_b: str, columns: str) -> tuple[tuple | None, bool]:
         """(the ``columns`` of the pair's row or None, whether a and b are stored b, a)."""
@@ -656,24 +763,42 @@ class MemoryStore:
     @_sqlite_errors
     def pair_model(self, name_a: str, name_b: str) -> tuple[str, np.ndarray | None] | None:
         """(model, aFb or None) of a matched pair, oriented a to b (a version-1 store:
-        ("homography", None)); None when the pair was not matched."""
+        ("homography", None)); None when the pair was not matched. Checked: the model is one
+        of the two, with a finite, non-zero aFb exactly when it is ``fundamental``."""
         cols = "p.model, p.fundamental" if self.version >= 2 else "'homography', NULL"
         row, flip = self._pair_row(name_a, name_b, cols)
         if row is None:
             return None
-        F = None if row[1] is None else _array(row[1], "float64", 3)
-        return str(row[0]), (None if F is None else (F.T.copy() if flip else F))
+        model, blob = row
+        try:
+            if model not in ("homography", "fundamental"):
+                raise ValueError(f"its model is {model!r}, not homography or fundamental")
+            if (blob is None) != (model == "homography"):
+                have = "no" if blob is None else "a"
+                raise ValueError(f"its model is {model} with {have} fundamental matrix")
+            F = None if blob is None else _fundamental(blob, "its fundamental matrix")
+        except ValueError as exc:
+            a, b = sorted((name_a, name_b))
+            raise self._damaged(f"the pair {a!r} - {b!r}: {exc}") from None
+        return str(model), (None if F is None else (F.T.copy() if flip else F))
 
     @_sqlite_errors
     def edges(self, min_matches: int) -> dict[tuple[str, str], int]:
-        """``{(name_a, name_b): num_matches}`` of the pairs with a model and enough matches."""
+        """``{(name_a, name_b): num_matches}`` of the pairs with a model and enough matches
+        (each count checked to be an integer: :class:`StoreError` otherwise)."""
         rows = self.conn.execute(
             "SELECT a.name, b.name, p.num_matches FROM pairs p "
             "JOIN images a ON a.image_id = p.image_a JOIN images b ON b.image_id = p.image_b "
             "WHERE p.G IS NOT NULL AND p.num_matches >= ?",
             (int(min_matches),),
         )
-        return {(a, b): int(m) for a, b, m in rows}
+        out = {}
+        for a, b, m in rows:
+            try:
+                out[(a, b)] = _count(m, "num_matches")
+            except ValueError as exc:
+                raise self._damaged(f"the pair {a!r} - {b!r}: {exc}") from None
+        return out
 
     @_sqlite_errors
     def num_fundamental_edges(self, min_matches: int) -> int:

@@ -160,9 +160,15 @@ class VisualMemory:
             saved = self.store.get_index(INDEX_NAME)
             if saved is not None and saved[0] == self.store.images_fingerprint():
                 try:
-                    self._index = VocabularyTreeIndex.from_bytes(saved[1])
+                    index = VocabularyTreeIndex.from_bytes(saved[1])
+                    if index.names != self.names:
+                        raise ValueError(
+                            f"vocabulary index: its {len(index.names)} image names are not the "
+                            f"store's {len(self.names)}"
+                        )
                 except ValueError as exc:
                     raise StoreError(f"memory store {self.folder} is damaged: {exc}") from None
+                self._index = index
             else:
                 if saved is not None:
                     _log.warning(
