@@ -51,3 +51,54 @@ def test_mobile_base_converges_with_feasible_wheel_commands(scene):
     assert len(q) == len(run.steps)
     assert np.abs(q[:, 0]).max() <= robot.qdot_max[0] + 1e-12
     assert np.abs(q[:, 1]).max() <= robot.qdot_max[1] + 1e-12
+
+
+def _floor_scene_at(height: float, folder):
+    """The default scene's photographs with a base of seven views listed along its left arm,
+    looking straight down from ``height`` (a base whose camera is on a mast of that height)."""
+    from vmserv.sim.scene import Scene, default_scene_path
+
+    src = default_scene_path()
+    text = src.read_text().replace("image: photos/", f"image: {src.parent}/photos/")
+    text = text[: text.index("acquisition:")]
+    poses = "".join(
+        f"    - [0.26, {y:.2f}, {height}, 0, 3.14159265, 0]\n" for y in np.arange(0.3, 1.26, 0.15)
+    )
+    path = folder / "scene.yaml"
+    path.write_text(text + "acquisition:\n  poses:\n" + poses)
+    return Scene.load(path)
+
+
+def test_servo_mobile_on_a_floor_takes_the_plane_distance_from_the_camera_height(tmp_path):
+    """``vmserv servo FLOOR --robot mobile`` with the camera 1.2 m above the floor: the plane
+    distance is the camera's height, not the 0.8 m default (with it the 0.5 m forward task
+    stopped CONVERGED 5.5 mm from the goal, the controller's |t/d| d short by 1.2 / 0.8), and the
+    task ends within the mobile tolerance (5 mm, simulator truth)."""
+    import json
+    import subprocess
+    import sys
+
+    from vmserv.experiments.demo import MOBILE_TOLERANCES, prepare_memory, robot_controller_params
+    from vmserv.sim.scene import Scene
+
+    scene = _floor_scene_at(1.2, tmp_path)
+    start = "0.26 0.45 1.2 0 3.14159265 0"
+    _, memory, _ = prepare_memory(scene, cache_dir=tmp_path / "cache", progress=False)
+    res = subprocess.run(
+        [sys.executable, "-m", "vmserv.cli", "servo", str(scene.path), "--memory", str(memory),
+         "--robot", "mobile", "--start", start, "--goal", "0.26 0.95 1.2 0 3.14159265 0",
+         "--out", str(tmp_path / "run"), "--json", "--max-steps", "1500"],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    summary = json.loads(res.stdout)
+    assert summary["plane_distance"] == pytest.approx(1.2)
+    assert summary["status"] == "CONVERGED" and res.returncode == 0, summary
+    assert summary["final_translation_error_m"] < MOBILE_TOLERANCES["converged_translation"]
+    assert summary["path_length_m"] > 0.45, summary
+    # the same rule for the other scenes: the default floor's 0.8 m, none for a 3D room
+    default = Scene.default()
+    assert robot_controller_params("arm", default, default.demo["start"]) == {
+        "plane_distance": pytest.approx(0.8)
+    }
+    room = Scene.load("room")
+    assert "plane_distance" not in robot_controller_params("mobile", room, room.demo["start"])

@@ -9,10 +9,10 @@
 4. The controller (``vmserv.control.controller.make_controller``) drives the arm
    (``vmserv.robots.arm``), the free camera or the mobile base (``vmserv.robots.mobile_base``,
    on the ``ceiling`` scene unless another is given; its tolerances :data:`MOBILE_TOLERANCES`,
-   its ``plane_distance`` the ceiling's height above the camera): the eye-in-hand image is
-   rendered by the scene renderer from the robot's camera pose at each step. The video's left
-   half is the arm seen from outside, or the base on the scene's plan
-   (:class:`vmserv.experiments.floor_plan.FloorPlanView`).
+   its ``plane_distance`` the ceiling's height above the camera, or on a floor the camera's
+   height): the eye-in-hand image is rendered by the scene renderer from the robot's camera pose
+   at each step. The video's left half is the arm seen from outside, or the base on the scene's
+   plan (:class:`vmserv.experiments.floor_plan.FloorPlanView`).
 5. Written to the output folder: ``demo.mp4`` (or ``demo.gif``), the figures
    (``fig5_reprojection.png``, ``fig6_principal_point.png``, ``camera_path_3d.png``,
    ``trajectory_2d.png``), ``summary.json``, the run's log (``run/``) and the path
@@ -124,12 +124,18 @@ def prepare_memory(
 
 def robot_controller_params(robot: str, scene: Any, start: np.ndarray) -> dict[str, float]:
     """Controller parameters beyond the defaults: a mobile base's tolerances
-    (:data:`MOBILE_TOLERANCES`) and, under a ceiling, ``plane_distance`` = the ceiling's height
-    above the start camera (m)."""
+    (:data:`MOBILE_TOLERANCES`) and the plane's distance from the scene: under a ceiling,
+    ``plane_distance`` = the ceiling's height above the start camera (m); on a floor scene (every
+    photograph on z = 0, :attr:`Scene.is_planar`), the start camera's height above it (the
+    controller's default, 0.8 m, is the default scene's height only). A 3D scene keeps the
+    default (its paths carry their own depths where they are not planar)."""
     params: dict[str, float] = dict(MOBILE_TOLERANCES) if robot == "mobile" else {}
+    height = float(np.asarray(start, dtype=float)[2, 3])
     ceiling = scene.ceiling_height
     if ceiling is not None:
-        params["plane_distance"] = ceiling - float(np.asarray(start, dtype=float)[2, 3])
+        params["plane_distance"] = ceiling - height
+    elif scene.is_planar and height > 0.0:
+        params["plane_distance"] = height
     return params
 
 
