@@ -141,6 +141,12 @@ CASES: list[tuple[str, ...]] = [
     ("memory locate {mem} {file}", "image: cannot read {file} as an image"),
     ("memory locate {none} {img}", "memory store not found: {none}"),
     ("memory locate {tmp} {img}", "not a memory store (no memory.sqlite): {tmp}"),
+    # stores whose arrays were damaged (the fixture `damaged`)
+    (
+        "memory locate {damaged_descriptors} {img}",
+        "memory store {damaged_descriptors} is damaged: image '0002.png': its descriptors: "
+        "non-finite values",
+    ),
     # match
     ("match {img}", "the following arguments are required: b"),
     ("match {img} {none}.png", "image B: file not found: {none}.png"),
@@ -159,6 +165,12 @@ CASES: list[tuple[str, ...]] = [
     ("memory show {mem} --out {tmp}/g.png --path {none}.npz", "{none}.npz"),
     ("memory show {none} --out {tmp}/g.png", "memory store not found: {none}"),
     # plan
+    (
+        "plan {damaged_pairs} --initial {base}/images/0000.png --desired {base}/images/0007.png "
+        "--out {tmp}/p",
+        "memory store {damaged_pairs} is damaged: the pair '0001.png' - '0005.png': its matches "
+        "name point 99999 of '0001.png'",
+    ),
     ("plan {mem} --initial {img} --out {tmp}/p", "the following arguments are required: --desired"),
     (
         "plan {mem} --initial {img} --desired {img} --out {tmp}/p --k -3",
@@ -275,11 +287,49 @@ def hostile(tmp_path_factory) -> dict[str, str]:
     return {"bad": str(root / "calibrations"), "scenes": str(root / "scenes")}
 
 
+@pytest.fixture(scope="module")
+def damaged(small_memory, tmp_path_factory) -> dict[str, str]:
+    """Copies of the small memory damaged with SQLite: {descriptors}, an infinite descriptor
+    value of 0002.png; {pairs}, in every pair with matches a first match naming point 99 999 of
+    its first image."""
+    import shutil
+    import sqlite3
+
+    import numpy as np
+
+    root = tmp_path_factory.mktemp("damaged")
+    out = {}
+    for what in ("descriptors", "pairs"):
+        mem = shutil.copytree(small_memory, root / what)
+        with sqlite3.connect(mem / "memory.sqlite") as c:
+            if what == "descriptors":
+                (d,) = c.execute(
+                    "SELECT descriptors FROM images WHERE name = '0002.png'"
+                ).fetchone()
+                d = np.frombuffer(d, "<f4").copy()
+                d[5] = np.inf
+                c.execute(
+                    "UPDATE images SET descriptors = ? WHERE name = '0002.png'", (d.tobytes(),)
+                )
+            for rowid, matches in c.execute(
+                "SELECT rowid, matches FROM pairs WHERE num_matches > 0"
+            ).fetchall():
+                if what == "pairs":
+                    m = np.frombuffer(matches, "<i4").copy()
+                    m[0] = 99_999
+                    c.execute("UPDATE pairs SET matches = ? WHERE rowid = ?", (m.tobytes(), rowid))
+        c.close()
+        out[what] = str(mem)
+    return out
+
+
 @pytest.fixture
-def places(small_memory, small_base, hostile, tmp_path) -> dict[str, str]:
+def places(small_memory, small_base, hostile, damaged, tmp_path) -> dict[str, str]:
     (tmp_path / "plain.txt").write_text("a plain file")
     return {
         **hostile,
+        "damaged_descriptors": damaged["descriptors"],
+        "damaged_pairs": damaged["pairs"],
         "mem": str(small_memory),
         "img": str(small_base / "images" / "0002.png"),
         "base": str(small_base),
