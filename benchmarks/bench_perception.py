@@ -1,5 +1,6 @@
 """Perception beyond the base's viewpoint: retrieval against altitude and tilt, homography
-accuracy on real photographs, build and locate time. Prints figures; asserts nothing.
+accuracy on real photographs, build and locate time. Prints figures; asserts only that the
+``locate`` section's top-1 does not drop.
 
 Run (about 30 minutes on a shared 2-core machine; ``--sections`` picks some):
 ``nice -n 10 python benchmarks/bench_perception.py --json docs/perception/bench_perception.json
@@ -23,6 +24,10 @@ Run (about 30 minutes on a shared 2-core machine; ``--sections`` picks some):
    Baseline: OpenCV's SIFT + RANSAC (all SIFT points, ratio 0.75, findHomography RANSAC 3 px).
 4. **Estimators** on synthetic matches with a known truth (``estimators``), and on the real pair
    over 30 seeds (``seeds``): how often each lands near the truth.
+5. **Locate time on the generated planar floor** (``locate``; 1 681 or 10 201 views, built with
+   the defaults unless ``--detector``): today's rule against the query described from the image
+   doubled and against F beside H for every candidate, the rules in turn on each query; asserts
+   that today's top-1 is no lower than the full-pyramid query's.
 """
 
 from __future__ import annotations
@@ -558,13 +563,20 @@ def pair_models(work: Path, scenes: list[str], against: str) -> dict:
 # --- locate time on a planar floor by memory size --------------------------------------------
 
 
+#: The rules of the ``locate`` section: today's; the query described from the image doubled,
+#: as before the octave-0 description (``SCALE_QUERY_FIRST_OCTAVE = -1``); and the rule before
+#: that for a memory with one fundamental edge anywhere (F beside H for every candidate).
+LOCATE_RULES = ("today", "full_pyramid", "f_everywhere")
+
+
 def locate_floor(work: Path, side_m: float, n_queries: int, detector: str | None) -> dict:
     """The generated floor (``vmserv.sim.large_floor``) of side ``side_m`` acquired and built
     with the defaults (or ``detector``); held-out queries at the base's altitude, random
-    positions and yaws; locate time (wall and process CPU, medians) with today's rule and with
-    the previous one for a memory with one fundamental edge anywhere (a fundamental matrix
-    fitted beside the homography for every candidate), and top-1 (footprint overlap >= 0.5,
-    simulator truth)."""
+    positions and yaws; locate time (wall and process CPU, medians) with each rule of
+    :data:`LOCATE_RULES`, the rules in turn on each query (the order rotating, so that the
+    machine's load falls on all alike), and top-1 (footprint overlap >= 0.5, simulator truth).
+    Asserts that today's rule locates as many queries right as the full-pyramid query did."""
+    from vmserv.memory import visual_memory as vm
     from vmserv.sim.acquisition import acquire, load_poses
     from vmserv.sim.large_floor import large_floor_acquisition, large_floor_scene
 
@@ -582,32 +594,52 @@ def locate_floor(work: Path, side_m: float, n_queries: int, detector: str | None
     queries = random_queries(scene, rng, n_queries, BASE_HEIGHT, 0.0)
     images = [scene.render(q) for q in queries]
     res = {"side_m": side_m, "build_s": build_s, "rules": {}}
+    first_octave = vm.SCALE_QUERY_FIRST_OCTAVE
     with VisualMemory.open(mem_dir) as mem:
         res["images"] = len(mem.store.image_names())
         res["fundamental_edges"] = mem.store.num_fundamental_edges(12)
         res["edges"] = len(mem.store.edges(12))
+        res["detector"] = mem.feature_settings.detector
+        res["locates_at_scale"] = mem.locates_at_scale
         mem.locate(images[0])  # warm the index and the caches
+        fundamental = mem.fundamental_images
         everything = set(mem.store.image_names())
-        for rule in ("today", "previous"):
-            if rule == "previous":  # F beside H for every candidate: the previous rule for a
-                mem._fundamental_images = everything  # memory with one F edge anywhere
-            wall, cpu, hits, best = [], [], 0, []
-            for wMq, img in zip(queries, images):
-                t, c = time.perf_counter(), time.process_time()
-                loc = mem.locate(img)
-                wall.append(time.perf_counter() - t)
-                cpu.append(time.process_time() - c)
-                best.append(loc.best() if loc.located else None)
-                hits += loc.located and footprint_overlap(wMq, poses[loc.best()]) >= 0.5
-            r = res["rules"][rule] = {
-                "wall_ms": float(np.median(wall) * 1e3),
-                "cpu_ms": float(np.median(cpu) * 1e3),
-                "top1": hits / len(queries),
-                "best": best,
-            }
-            print(f"  floor {side_m} m, {res['images']} images ({res['fundamental_edges']} F "
-                  f"edges of {res['edges']}), rule {rule}: locate median {r['wall_ms']:.0f} ms "
-                  f"wall, {r['cpu_ms']:.0f} ms CPU, top-1 {100 * r['top1']:.0f}%")  # fmt: skip
+        runs = {r: {"wall": [], "cpu": [], "best": [], "verified": [], "hits": 0}
+                for r in LOCATE_RULES}  # fmt: skip
+        try:
+            for i, (wMq, img) in enumerate(zip(queries, images)):
+                order = LOCATE_RULES[i % 3 :] + LOCATE_RULES[: i % 3]
+                for rule in order:
+                    vm.SCALE_QUERY_FIRST_OCTAVE = first_octave if rule == "today" else -1
+                    mem._fundamental_images = everything if rule == "f_everywhere" else fundamental
+                    t, c = time.perf_counter(), time.process_time()
+                    loc = mem.locate(img)
+                    r = runs[rule]
+                    r["wall"].append(time.perf_counter() - t)
+                    r["cpu"].append(time.process_time() - c)
+                    r["verified"].append(len(loc.verified))
+                    best = loc.best() if loc.located else None
+                    r["best"].append(best)
+                    r["hits"] += best is not None and footprint_overlap(wMq, poses[best]) >= 0.5
+        finally:
+            vm.SCALE_QUERY_FIRST_OCTAVE = first_octave
+            mem._fundamental_images = fundamental
+    for rule, r in runs.items():
+        out = res["rules"][rule] = {
+            "wall_ms": float(np.median(r["wall"]) * 1e3),
+            "cpu_ms": float(np.median(r["cpu"]) * 1e3),
+            "verified_median": float(np.median(r["verified"])),
+            "top1": r["hits"] / len(queries),
+            "best": r["best"],
+        }
+        print(f"  floor {side_m} m, {res['images']} images ({res['detector']}, "
+              f"{res['fundamental_edges']} F edges of {res['edges']}), rule {rule}: locate "
+              f"median {out['wall_ms']:.0f} ms wall, {out['cpu_ms']:.0f} ms CPU, "
+              f"{out['verified_median']:.0f} verified, top-1 {100 * out['top1']:.0f}%")  # fmt: skip
+    same = sum(a == b for a, b in zip(runs["today"]["best"], runs["full_pyramid"]["best"]))
+    res["same_best_as_full_pyramid"] = same
+    print(f"  today's best image is the full-pyramid query's for {same} of {len(queries)} queries")
+    assert runs["today"]["hits"] >= runs["full_pyramid"]["hits"], "top-1 dropped"
     return res
 
 

@@ -20,6 +20,7 @@ from planar_views import (
 from vmserv import cli
 from vmserv.memory.build import build_memory
 from vmserv.memory.image_path import ImagePath
+from vmserv.memory.matching import pair_seed
 from vmserv.memory.planning import NoPathError, chain_point_ids, plan_path
 from vmserv.memory.visual_memory import NotLocatedError, VisualMemory
 
@@ -153,6 +154,44 @@ def test_plan_cli_writes_the_image_path(u_memory, tmp_path, capsys):
     assert cli.main(["memory", "show", str(root / "mem"), "--out", str(png), "--path",
                      str(out)]) == 0  # fmt: skip
     assert png.stat().st_size > 10_000
+
+
+def test_locate_verifies_the_candidates_that_can_win_at_every_size(u_memory):
+    """Below the scale too, locate verifies only the candidates with at least half the best
+    candidate's putative matches (counted here again, independently, by matching the query to
+    each candidate); with ``putative_share=0`` (the planner's, below the scale) every candidate
+    is verified, each as its own matches verify."""
+    from planar_views import overlap
+
+    from vmserv.memory.matching import match_descriptors, verify_matches
+    from vmserv.memory.visual_memory import PUTATIVE_SHARE
+
+    scene, poses, mem, _ = u_memory
+    assert not mem.locates_at_scale
+    wMq = down_pose(-0.3, -0.5, 0.8, 0.7)
+    img = scene.render(wMq, seed=103)
+    ruled, every = mem.locate(img), mem.locate(img, putative_share=0.0)
+    s = mem.match_settings
+    feats = mem.query_features(img)
+    counts = {
+        v.name: len(match_descriptors(feats.descriptors, mem.features(v.name).descriptors,
+                                      s.ratio, s.mutual))
+        for v in every.ranked[:16]
+    }  # fmt: skip
+    kept = {n for n, c in counts.items() if c >= PUTATIVE_SHARE * max(counts.values())}
+    assert set(ruled.verified) <= kept < set(counts)  # the rule dropped some candidates here
+    assert set(ruled.verified) < set(every.verified)
+    for n in every.verified:  # each verified candidate is the verification of its matches
+        pm = verify_matches(feats.points, mem.features(n).points,
+                            match_descriptors(feats.descriptors, mem.features(n).descriptors,
+                                              s.ratio, s.mutual),
+                            s, pair_seed("query", n), fundamental=False)  # fmt: skip
+        assert pm.num_matches == every.verified[n].num_matches
+    # the best of either is a view that really sees the query (simulator truth)
+    for loc in (ruled, every):
+        assert overlap(None, wMq, poses[loc.best()]) >= 0.5, loc.best()
+    with pytest.raises(ValueError, match="putative_share: expected a finite number"):
+        mem.locate(img, putative_share=1.5)
 
 
 def test_a_query_not_in_the_scene_is_not_located(u_memory):

@@ -3,6 +3,7 @@ store, locating several queries, routing a large graph, the large generated floo
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import networkx as nx
@@ -346,20 +347,25 @@ def test_locating_at_scale_finds_the_image_that_brute_force_matching_finds(compa
 
 
 def test_locating_at_scale_describes_a_query_image_at_its_strongest_points(compact, queries):
-    """A query image located at scale is described at the SCALE_QUERY_POINTS strongest of the
-    points the memory's settings give (Harris points come strongest first); a memory with a
-    fundamental-matrix edge is not planar."""
+    """A query image located at scale is described at the SCALE_QUERY_POINTS strongest points
+    (strongest first) of a DoG pyramid from octave 0, not from the image doubled as the
+    memory's own images are; a memory with a fundamental-matrix edge is not planar."""
+    from vmserv.memory.features import extract_features
     from vmserv.memory.visual_memory import SCALE_QUERY_POINTS
 
     img, _ = queries[0]
     with VisualMemory.open(compact) as mem:
+        assert mem.feature_settings.detector == "dog" and mem.locates_at_scale
         full = mem.query_features(img)
         assert len(full.points) > SCALE_QUERY_POINTS
+        octave0 = dataclasses.replace(mem.feature_settings, dog_first_octave=0)
+        quick = extract_features(img, dataclasses.replace(octave0, max_points=SCALE_QUERY_POINTS))
         loc = mem.locate(img)
-        np.testing.assert_array_equal(loc.features.points, full.points[:SCALE_QUERY_POINTS])
+        np.testing.assert_array_equal(loc.features.points, quick.points)
+        assert not np.array_equal(quick.points, full.points[:SCALE_QUERY_POINTS])
         assert loc.located
         fewer = mem.locate(img, query_points=120)
-        np.testing.assert_array_equal(fewer.features.points, full.points[:120])
+        np.testing.assert_array_equal(fewer.features.points, quick.points[:120])
         with pytest.raises(ValueError, match="query_points"):
             mem.locate(img, query_points=0)
     import shutil

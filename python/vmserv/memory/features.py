@@ -127,6 +127,10 @@ class FeatureSettings:
         The DoG detector's edge threshold (ratio of principal curvatures).
     dog_octave_layers : int
         Scale layers an octave of the DoG pyramid.
+    dog_first_octave : int
+        -1: the DoG pyramid starts from the image doubled (Lowe's, OpenCV's; a memory's images);
+        0: from the image itself, a quarter of the cost without the finest points (a query
+        located at scale, ``vmserv.memory.visual_memory``).
     """
 
     descriptor: str = "sift"
@@ -142,6 +146,7 @@ class FeatureSettings:
     dog_contrast_threshold: float = 0.04
     dog_edge_threshold: float = 10.0
     dog_octave_layers: int = 3
+    dog_first_octave: int = -1
 
     def __post_init__(self) -> None:
         if self.descriptor not in _DESCRIBERS:
@@ -168,6 +173,8 @@ class FeatureSettings:
             raise ValueError("feature settings: dog_edge_threshold must be above 1")
         if not 1 <= int(self.dog_octave_layers) <= 10:
             raise ValueError("feature settings: dog_octave_layers must lie in 1..10")
+        if isinstance(self.dog_first_octave, bool) or self.dog_first_octave not in (-1, 0):
+            raise ValueError("feature settings: dog_first_octave must be -1 or 0")
 
     def to_dict(self) -> dict:
         """The settings as stored in a memory; the fields added after the store's first version
@@ -188,7 +195,13 @@ class FeatureSettings:
         return cls(**d)
 
 
-_LATER_FIELDS = ("detector", "dog_contrast_threshold", "dog_edge_threshold", "dog_octave_layers")
+_LATER_FIELDS = (
+    "detector",
+    "dog_contrast_threshold",
+    "dog_edge_threshold",
+    "dog_octave_layers",
+    "dog_first_octave",
+)
 _DEFAULTS = {f.name: f.default for f in dataclasses.fields(FeatureSettings)}
 
 
@@ -579,8 +592,9 @@ register_descriptor(
 
 def _dog_features(grey: np.ndarray, s: FeatureSettings) -> Features:
     pts, desc = dog_sift_features(
-        grey, s.max_points, s.dog_octave_layers, s.dog_contrast_threshold, s.dog_edge_threshold
-    )
+        grey, s.max_points, s.dog_octave_layers, s.dog_contrast_threshold, s.dog_edge_threshold,
+        s.dog_first_octave,
+    )  # fmt: skip
     return Features(points=pts, descriptors=desc)
 
 

@@ -15,6 +15,7 @@ nothing. The default asks for 12 (see docs/memory.md); ``min_matches=4`` gives t
 from __future__ import annotations
 
 import dataclasses
+import functools
 import zlib
 from dataclasses import dataclass
 
@@ -423,15 +424,22 @@ def match_features(
     )
 
 
+@functools.lru_cache(maxsize=8)
+def _overlap_grid(width: int, height: int, step: int) -> np.ndarray:
+    """(3, n) homogeneous pixels of a's grid in :func:`homography_overlap` (read-only, kept)."""
+    u, v = np.meshgrid(np.arange(step / 2, width, step), np.arange(step / 2, height, step))
+    pa = np.stack([u.ravel(), v.ravel(), np.ones(u.size)])
+    pa.flags.writeable = False
+    return pa
+
+
 def homography_overlap(G: np.ndarray, width: int, height: int, step: int = 16) -> float:
     """Fraction of image a seen by image b, by the homography p_a ~ aGb p_b.
 
     A grid of pixels of a (every ``step`` pixels) is mapped to b by aGb^-1; the fraction that
     falls inside b's width x height frame (in front) is returned.
     """
-    u, v = np.meshgrid(np.arange(step / 2, width, step), np.arange(step / 2, height, step))
-    pa = np.stack([u.ravel(), v.ravel(), np.ones(u.size)])
-    pb = np.linalg.solve(G, pa)
+    pb = np.linalg.solve(G, _overlap_grid(int(width), int(height), int(step)))
     with np.errstate(divide="ignore", invalid="ignore"):
         ub, vb = pb[0] / pb[2], pb[1] / pb[2]
     inside = (ub >= 0) & (ub < width) & (vb >= 0) & (vb < height)

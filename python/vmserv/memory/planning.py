@@ -40,7 +40,7 @@ from vmserv.memory.matching import (
 )
 from vmserv.memory.path_structure import reconstruct_path_structure
 from vmserv.memory.two_view_geometry import fit_fundamental
-from vmserv.memory.visual_memory import NotLocatedError, VisualMemory
+from vmserv.memory.visual_memory import PUTATIVE_SHARE, NotLocatedError, VisualMemory
 
 
 class NoPathError(ValueError):
@@ -174,7 +174,10 @@ def plan_path(
     locations = {}
     for role, n in (("initial", initial_name), ("desired", desired_name)):
         t = time.perf_counter()
-        loc = memory.locate(feats[n], k=k, candidates=candidates, seed_name=n)
+        # every verified candidate is a join: below the scale all are verified (the half-the-best
+        # rule of locate dropped joins that vmserv reproduce's default path goes through)
+        share = PUTATIVE_SHARE if memory.locates_at_scale else 0.0
+        loc = memory.locate(feats[n], k=k, candidates=candidates, seed_name=n, putative_share=share)
         times[f"locate_{role}"] = 1e3 * (time.perf_counter() - t)
         locations[n] = loc
         if not loc.located:

@@ -32,7 +32,7 @@ from vmserv.memory.matching import (
 )
 from vmserv.memory.retrieval import MAX_VOTE_K, RetrievalIndex, Vote
 from vmserv.memory.store import MemoryStore, StoreError, copy_path
-from vmserv.schema import check_int
+from vmserv.schema import check_int, check_number
 
 __all__ = ["Location", "NotLocatedError", "VisualMemory"]
 
@@ -46,10 +46,15 @@ RANKED_KEPT = 64
 #: described at, and the share of the best candidate's putative matches a candidate needs to be
 #: verified.
 SCALE_QUERY_POINTS = 200
+#: Locating at scale with DoG points: the query's pyramid starts from the image itself, not from
+#: the image doubled (``FeatureSettings.dog_first_octave``): a quarter of the detector's cost,
+#: which was 85% of a locate on the 1 681-image floor (docs/perception.md).
+SCALE_QUERY_FIRST_OCTAVE = 0
 #: Base images whose features an opened memory keeps (a 10 000-image memory's would fill GBs).
 FEATURES_CACHED = 2048
 #: A candidate with fewer than this share of the best candidate's putative matches is not
-#: verified (:meth:`VisualMemory.locate`: it sees too little of the query to be the best).
+#: verified (:meth:`VisualMemory.locate`, at every size: it sees too little of the query to be
+#: the best).
 PUTATIVE_SHARE = 0.5
 SCALE_PUTATIVE_SHARE = PUTATIVE_SHARE
 
@@ -288,12 +293,17 @@ class VisualMemory:
                 f"{what}: the image is {size}, the memory's camera takes {w}x{h} images"
             )
 
-    def query_features(self, image: np.ndarray, max_points: int | None = None) -> Features:
+    def query_features(
+        self, image: np.ndarray, max_points: int | None = None, at_scale: bool = False
+    ) -> Features:
         """Features of a query image, with the memory's settings (at most ``max_points``
-        points, the strongest, when given)."""
+        points, the strongest, when given; ``at_scale``: as :meth:`locate` describes a query at
+        scale, a DoG pyramid from octave ``SCALE_QUERY_FIRST_OCTAVE``)."""
         settings = self.feature_settings
         if max_points is not None:
             settings = dataclasses.replace(settings, max_points=int(max_points))
+        if at_scale and settings.detector == "dog":
+            settings = dataclasses.replace(settings, dog_first_octave=SCALE_QUERY_FIRST_OCTAVE)
         return extract_features(as_grey(image), settings)
 
     @property
@@ -329,6 +339,7 @@ class VisualMemory:
         candidates: int = 16,
         seed_name: str = "query",
         query_points: int | None = None,
+        putative_share: float = PUTATIVE_SHARE,
     ) -> Location:
         """Rank the base images by k-NN votes, then verify the best ``candidates`` robustly.
 
@@ -337,13 +348,15 @@ class VisualMemory:
         a candidate are sought among the descriptors of a shared node (the words' parents), not
         among all pairs; a query given as an image is described there at its
         ``SCALE_QUERY_POINTS`` strongest points (``query_points``), measured on 10 000 images
-        (``docs/memory.md``), and a candidate with fewer than ``PUTATIVE_SHARE`` of the best
-        candidate's putative matches is not verified (it sees too little of the query to be the
-        best; a smaller memory verifies all its candidates, because the planner joins the query
-        to every verified image, and fewer change its paths). At every size a fundamental matrix
-        is fitted beside the homography only for a candidate with a fundamental-matrix edge in
-        the memory (:attr:`fundamental_images`: where its scene is not planar); the others, all
-        of a :attr:`planar` memory's, are verified by a homography alone (docs/perception.md).
+        (``docs/memory.md``), DoG points from the pyramid's octave 0
+        (``SCALE_QUERY_FIRST_OCTAVE``). At every size a candidate with fewer than
+        ``putative_share`` (``PUTATIVE_SHARE``) of the best candidate's putative matches is not
+        verified: it sees too little of the query to be the best (the planner, which joins the
+        query to every verified image, verifies all the candidates of a memory below the scale,
+        ``putative_share=0``: fewer joins change its paths), and a fundamental matrix is fitted
+        beside the homography only for a candidate with a fundamental-matrix edge in the memory
+        (:attr:`fundamental_images`: where its scene is not planar); the others, all of a
+        :attr:`planar` memory's, are verified by a homography alone (docs/perception.md).
 
         Parameters
         ----------
@@ -358,6 +371,9 @@ class VisualMemory:
         query_points : int, optional
             A query image is described at its ``query_points`` strongest points (default: the
             memory's count, ``SCALE_QUERY_POINTS`` at scale); features given are kept whole.
+        putative_share : float
+            In [0, 1]: the share of the best candidate's putative matches a candidate needs to be
+            verified (0: every candidate is).
 
         Returns
         -------
@@ -367,16 +383,16 @@ class VisualMemory:
         self.check_locate_options(k, candidates)
         if query_points is not None:
             check_int(query_points, "query_points", 1)
+        check_number(putative_share, "putative_share", 0.0, 1.0)
         if not isinstance(image, Features):
             self.check_image_size(image, "query image")
         s = self.match_settings
         if self.locates_at_scale:
             if not isinstance(image, Features):
-                image = self.query_features(image, query_points or SCALE_QUERY_POINTS)
+                image = self.query_features(
+                    image, query_points or SCALE_QUERY_POINTS, at_scale=True
+                )
             feats, ranked, putative = image, *self._rank_by_words(image, candidates)
-            best = max((len(p) for p in putative.values()), default=0)
-            putative = {n: p for n, p in putative.items() if len(p) >= PUTATIVE_SHARE * best}
-            best = max((len(p) for p in putative.values()), default=0)
         else:
             if not isinstance(image, Features):
                 image = self.query_features(image, query_points)
@@ -392,6 +408,8 @@ class VisualMemory:
                 )
                 for v in ranked[:candidates]
             }
+        best = max((len(p) for p in putative.values()), default=0)
+        putative = {n: p for n, p in putative.items() if len(p) >= putative_share * best}
         fundamental = self.fundamental_images
         verified: dict[str, PairMatch] = {}
         for name, pairs in putative.items():
