@@ -28,6 +28,8 @@ Run (about 30 minutes on a shared 2-core machine; ``--sections`` picks some):
    the defaults unless ``--detector``): today's rule against the query described from the image
    doubled and against F beside H for every candidate, the rules in turn on each query; asserts
    that today's top-1 is no lower than the full-pyramid query's.
+6. **The half-the-best rule below the scale** (``share``): the default scene's memory, queries
+   at 0.5x, 1x, 2x and 30 degrees, every candidate verified against the rule.
 """
 
 from __future__ import annotations
@@ -643,6 +645,43 @@ def locate_floor(work: Path, side_m: float, n_queries: int, detector: str | None
     return res
 
 
+def putative_share(n_queries: int) -> dict:
+    """The half-the-best rule below the scale: the default scene's default memory (the demo's,
+    cached), held-out queries at 0.5x, 1x and 2x the base's altitude and at 30 degrees of tilt,
+    each located with ``putative_share`` 0 (every candidate verified) and 0.5 (the rule): top-1
+    (footprint overlap >= 0.5, simulator truth), verified candidates (median), same best."""
+    from vmserv.experiments.demo import prepare_memory
+    from vmserv.sim.acquisition import load_poses
+
+    scene = Scene.default()
+    base, mem_dir, _ = prepare_memory(scene, progress=False)
+    poses = load_poses(base / "poses.json")
+    rng = np.random.default_rng(7)
+    out = {}
+    with VisualMemory.open(mem_dir) as mem:
+        for ratio, tilt in ((1.0, 0.0), (0.5, 0.0), (2.0, 0.0), (1.0, 30.0)):
+            queries = random_queries(scene, rng, n_queries, BASE_HEIGHT * ratio, tilt)
+            images = [scene.render(q) for q in queries]
+            row = {}
+            for share in (0.0, 0.5):
+                best, verified, hits = [], [], 0
+                for wMq, img in zip(queries, images):
+                    loc = mem.locate(img, putative_share=share)
+                    b = loc.best() if loc.located else None
+                    best.append(b)
+                    verified.append(len(loc.verified))
+                    hits += b is not None and footprint_overlap(wMq, poses[b]) >= 0.5
+                row[str(share)] = {"top1": hits / len(queries), "best": best,
+                                   "verified_median": float(np.median(verified))}  # fmt: skip
+            same = sum(a == b for a, b in zip(row["0.0"]["best"], row["0.5"]["best"]))
+            out[f"{ratio}x, tilt {tilt:g}"] = dict(row, same_best=same)
+            print(f"  {ratio}x, tilt {tilt:g}: top-1 {row['0.0']['top1']:.0%} / "
+                  f"{row['0.5']['top1']:.0%}, verified {row['0.0']['verified_median']:.0f} / "
+                  f"{row['0.5']['verified_median']:.0f} (every candidate / the rule), same best "
+                  f"{same} of {len(queries)}")  # fmt: skip
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--queries", type=int, default=30, help="queries a condition")
@@ -692,6 +731,9 @@ def main() -> None:
         print("locate time on the generated planar floor:")
         out["locate"] = [locate_floor(work, side, args.queries, args.detector)
                          for side in (float(x) for x in args.floor_sides.split(","))]  # fmt: skip
+    if "share" in sections:
+        print("the half-the-best rule on the default scene's memory:")
+        out["share"] = putative_share(args.queries)
     if "timing" in sections:
         print("build and locate time (interleaved):")
         if not (work / "base" / "poses.json").exists():
