@@ -438,6 +438,20 @@ def test_a_damaged_array_is_reported_as_damaged(mem, small_base, capsys, damage)
     assert not (mem.parent / "p").exists()
 
 
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [("feature_settings", '{"detector": "dog", "octaves": 9}'), ("match_settings", '"fast"')],
+)
+def test_damaged_settings_are_reported_as_damaged(mem, small_base, capsys, key, value):
+    """Settings JSON that is not the settings (an unknown field, not a mapping): status 2, not
+    an unexpected TypeError."""
+    with sqlite3.connect(mem / "memory.sqlite") as c:
+        c.execute("UPDATE meta SET value = ? WHERE key = ?", (value, key))
+    c.close()
+    assert cli.main(locate_args(mem, small_base)) == 2
+    one_error_line(capsys, f"memory store {mem} is damaged: its settings cannot be read (")
+
+
 def test_the_intact_memory_plans_through_the_same_commands(mem, small_base, capsys):
     """The control of the damages above: the same commands on the undamaged copy succeed."""
     images = small_base / "images"

@@ -122,8 +122,14 @@ class VisualMemory:
             self.camera: dict = Camera.from_dict(cam).to_dict()
         except ValueError as exc:
             raise StoreError(f"memory store {self.folder} is damaged: {exc}") from None
-        self.feature_settings = FeatureSettings.from_dict(store.get_meta("feature_settings"))
-        self.match_settings = MatchSettings.from_dict(store.get_meta("match_settings"))
+        try:
+            self.feature_settings = FeatureSettings.from_dict(store.get_meta("feature_settings"))
+            self.match_settings = MatchSettings.from_dict(store.get_meta("match_settings"))
+        except (TypeError, ValueError) as exc:
+            raise StoreError(
+                f"memory store {self.folder} is damaged: its settings cannot be read "
+                f"({' '.join(str(exc).split())})"
+            ) from None
         self.names: list[str] = store.image_names()
         #: "this memory's build is incomplete (...): resume it with ..." or None.
         self.incomplete: str | None = store.incomplete_message()
