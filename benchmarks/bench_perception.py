@@ -1,5 +1,6 @@
 """Perception beyond the base's viewpoint: retrieval against altitude and tilt, homography
-accuracy on real photographs, build and locate time. Prints figures; asserts nothing.
+accuracy on real photographs, build and locate time. Prints figures; asserts only that the
+``locate`` section's top-1 does not drop.
 
 Run (about 30 minutes on a shared 2-core machine; ``--sections`` picks some):
 ``nice -n 10 python benchmarks/bench_perception.py --json docs/perception/bench_perception.json
@@ -23,6 +24,12 @@ Run (about 30 minutes on a shared 2-core machine; ``--sections`` picks some):
    Baseline: OpenCV's SIFT + RANSAC (all SIFT points, ratio 0.75, findHomography RANSAC 3 px).
 4. **Estimators** on synthetic matches with a known truth (``estimators``), and on the real pair
    over 30 seeds (``seeds``): how often each lands near the truth.
+5. **Locate time on the generated planar floor** (``locate``; 1 681 or 10 201 views, built with
+   the defaults unless ``--detector``): today's rule against the query described from the image
+   doubled and against F beside H for every candidate, the rules in turn on each query; asserts
+   that today's top-1 is no lower than the full-pyramid query's.
+6. **The half-the-best rule below the scale** (``share``): the default scene's memory, queries
+   at 0.5x, 1x, 2x and 30 degrees, every candidate verified against the rule.
 """
 
 from __future__ import annotations
@@ -558,13 +565,20 @@ def pair_models(work: Path, scenes: list[str], against: str) -> dict:
 # --- locate time on a planar floor by memory size --------------------------------------------
 
 
+#: The rules of the ``locate`` section: today's; the query described from the image doubled,
+#: as before the octave-0 description (``SCALE_QUERY_FIRST_OCTAVE = -1``); and the rule before
+#: that for a memory with one fundamental edge anywhere (F beside H for every candidate).
+LOCATE_RULES = ("today", "full_pyramid", "f_everywhere")
+
+
 def locate_floor(work: Path, side_m: float, n_queries: int, detector: str | None) -> dict:
     """The generated floor (``vmserv.sim.large_floor``) of side ``side_m`` acquired and built
     with the defaults (or ``detector``); held-out queries at the base's altitude, random
-    positions and yaws; locate time (wall and process CPU, medians) with today's rule and with
-    the previous one for a memory with one fundamental edge anywhere (a fundamental matrix
-    fitted beside the homography for every candidate), and top-1 (footprint overlap >= 0.5,
-    simulator truth)."""
+    positions and yaws; locate time (wall and process CPU, medians) with each rule of
+    :data:`LOCATE_RULES`, the rules in turn on each query (the order rotating, so that the
+    machine's load falls on all alike), and top-1 (footprint overlap >= 0.5, simulator truth).
+    Asserts that today's rule locates as many queries right as the full-pyramid query did."""
+    from vmserv.memory import visual_memory as vm
     from vmserv.sim.acquisition import acquire, load_poses
     from vmserv.sim.large_floor import large_floor_acquisition, large_floor_scene
 
@@ -582,33 +596,90 @@ def locate_floor(work: Path, side_m: float, n_queries: int, detector: str | None
     queries = random_queries(scene, rng, n_queries, BASE_HEIGHT, 0.0)
     images = [scene.render(q) for q in queries]
     res = {"side_m": side_m, "build_s": build_s, "rules": {}}
+    first_octave = vm.SCALE_QUERY_FIRST_OCTAVE
     with VisualMemory.open(mem_dir) as mem:
         res["images"] = len(mem.store.image_names())
         res["fundamental_edges"] = mem.store.num_fundamental_edges(12)
         res["edges"] = len(mem.store.edges(12))
+        res["detector"] = mem.feature_settings.detector
+        res["locates_at_scale"] = mem.locates_at_scale
         mem.locate(images[0])  # warm the index and the caches
+        fundamental = mem.fundamental_images
         everything = set(mem.store.image_names())
-        for rule in ("today", "previous"):
-            if rule == "previous":  # F beside H for every candidate: the previous rule for a
-                mem._fundamental_images = everything  # memory with one F edge anywhere
-            wall, cpu, hits, best = [], [], 0, []
-            for wMq, img in zip(queries, images):
-                t, c = time.perf_counter(), time.process_time()
-                loc = mem.locate(img)
-                wall.append(time.perf_counter() - t)
-                cpu.append(time.process_time() - c)
-                best.append(loc.best() if loc.located else None)
-                hits += loc.located and footprint_overlap(wMq, poses[loc.best()]) >= 0.5
-            r = res["rules"][rule] = {
-                "wall_ms": float(np.median(wall) * 1e3),
-                "cpu_ms": float(np.median(cpu) * 1e3),
-                "top1": hits / len(queries),
-                "best": best,
-            }
-            print(f"  floor {side_m} m, {res['images']} images ({res['fundamental_edges']} F "
-                  f"edges of {res['edges']}), rule {rule}: locate median {r['wall_ms']:.0f} ms "
-                  f"wall, {r['cpu_ms']:.0f} ms CPU, top-1 {100 * r['top1']:.0f}%")  # fmt: skip
+        runs = {r: {"wall": [], "cpu": [], "best": [], "verified": [], "hits": 0}
+                for r in LOCATE_RULES}  # fmt: skip
+        try:
+            for i, (wMq, img) in enumerate(zip(queries, images)):
+                order = LOCATE_RULES[i % 3 :] + LOCATE_RULES[: i % 3]
+                for rule in order:
+                    vm.SCALE_QUERY_FIRST_OCTAVE = first_octave if rule == "today" else -1
+                    mem._fundamental_images = everything if rule == "f_everywhere" else fundamental
+                    t, c = time.perf_counter(), time.process_time()
+                    loc = mem.locate(img)
+                    r = runs[rule]
+                    r["wall"].append(time.perf_counter() - t)
+                    r["cpu"].append(time.process_time() - c)
+                    r["verified"].append(len(loc.verified))
+                    best = loc.best() if loc.located else None
+                    r["best"].append(best)
+                    r["hits"] += best is not None and footprint_overlap(wMq, poses[best]) >= 0.5
+        finally:
+            vm.SCALE_QUERY_FIRST_OCTAVE = first_octave
+            mem._fundamental_images = fundamental
+    for rule, r in runs.items():
+        out = res["rules"][rule] = {
+            "wall_ms": float(np.median(r["wall"]) * 1e3),
+            "cpu_ms": float(np.median(r["cpu"]) * 1e3),
+            "verified_median": float(np.median(r["verified"])),
+            "top1": r["hits"] / len(queries),
+            "best": r["best"],
+        }
+        print(f"  floor {side_m} m, {res['images']} images ({res['detector']}, "
+              f"{res['fundamental_edges']} F edges of {res['edges']}), rule {rule}: locate "
+              f"median {out['wall_ms']:.0f} ms wall, {out['cpu_ms']:.0f} ms CPU, "
+              f"{out['verified_median']:.0f} verified, top-1 {100 * out['top1']:.0f}%")  # fmt: skip
+    same = sum(a == b for a, b in zip(runs["today"]["best"], runs["full_pyramid"]["best"]))
+    res["same_best_as_full_pyramid"] = same
+    print(f"  today's best image is the full-pyramid query's for {same} of {len(queries)} queries")
+    assert runs["today"]["hits"] >= runs["full_pyramid"]["hits"], "top-1 dropped"
     return res
+
+
+def putative_share(n_queries: int) -> dict:
+    """The half-the-best rule below the scale: the default scene's default memory (the demo's,
+    cached), held-out queries at 0.5x, 1x and 2x the base's altitude and at 30 degrees of tilt,
+    each located with ``putative_share`` 0 (every candidate verified) and 0.5 (the rule): top-1
+    (footprint overlap >= 0.5, simulator truth), verified candidates (median), same best."""
+    from vmserv.experiments.demo import prepare_memory
+    from vmserv.sim.acquisition import load_poses
+
+    scene = Scene.default()
+    base, mem_dir, _ = prepare_memory(scene, progress=False)
+    poses = load_poses(base / "poses.json")
+    rng = np.random.default_rng(7)
+    out = {}
+    with VisualMemory.open(mem_dir) as mem:
+        for ratio, tilt in ((1.0, 0.0), (0.5, 0.0), (2.0, 0.0), (1.0, 30.0)):
+            queries = random_queries(scene, rng, n_queries, BASE_HEIGHT * ratio, tilt)
+            images = [scene.render(q) for q in queries]
+            row = {}
+            for share in (0.0, 0.5):
+                best, verified, hits = [], [], 0
+                for wMq, img in zip(queries, images):
+                    loc = mem.locate(img, putative_share=share)
+                    b = loc.best() if loc.located else None
+                    best.append(b)
+                    verified.append(len(loc.verified))
+                    hits += b is not None and footprint_overlap(wMq, poses[b]) >= 0.5
+                row[str(share)] = {"top1": hits / len(queries), "best": best,
+                                   "verified_median": float(np.median(verified))}  # fmt: skip
+            same = sum(a == b for a, b in zip(row["0.0"]["best"], row["0.5"]["best"]))
+            out[f"{ratio}x, tilt {tilt:g}"] = dict(row, same_best=same)
+            print(f"  {ratio}x, tilt {tilt:g}: top-1 {row['0.0']['top1']:.0%} / "
+                  f"{row['0.5']['top1']:.0%}, verified {row['0.0']['verified_median']:.0f} / "
+                  f"{row['0.5']['verified_median']:.0f} (every candidate / the rule), same best "
+                  f"{same} of {len(queries)}")  # fmt: skip
+    return out
 
 
 def main() -> None:
@@ -660,6 +731,9 @@ def main() -> None:
         print("locate time on the generated planar floor:")
         out["locate"] = [locate_floor(work, side, args.queries, args.detector)
                          for side in (float(x) for x in args.floor_sides.split(","))]  # fmt: skip
+    if "share" in sections:
+        print("the half-the-best rule on the default scene's memory:")
+        out["share"] = putative_share(args.queries)
     if "timing" in sections:
         print("build and locate time (interleaved):")
         if not (work / "base" / "poses.json").exists():
