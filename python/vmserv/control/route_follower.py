@@ -106,6 +106,7 @@ class RouteFollower:
     MAX_HEIGHT_CHANGE_M, MAX_TILT_RAD = 0.05, math.radians(3.0)
     # ... farther than this from key frame k, or farther than this from the last pose
     MAX_KEYFRAME_DISTANCE_M, MAX_JUMP_M, MAX_JUMP_RAD = 3.0, 0.15, math.radians(10.0)
+    JUMP_MEMORY_FRAMES = 5
 
     def __init__(
         self,
@@ -210,13 +211,15 @@ class RouteFollower:
         """Whether a measured pose is one the base can be at: on the floor (the camera at its
         taught height and tilt, the base moving on a plane), near key frame k, and, when there
         is a last pose, within one frame's motion of it. A pose that fails is not used: a wrong
-        PnP solution would otherwise steer the base."""
+        PnP solution would otherwise steer the base. After ``JUMP_MEMORY_FRAMES`` frames without
+        a pose (the base held still), the last pose is no longer the reference: it may be the
+        wrong one, and a pose that passes the other checks is taken."""
         M = self.eMc @ kMc @ self.cMe  # the base in key frame k's base frame
         if abs(M[2, 3]) > self.MAX_HEIGHT_CHANGE_M or M[2, 2] < math.cos(self.MAX_TILT_RAD):
             return False
         if np.hypot(M[0, 3], M[1, 3]) > self.MAX_KEYFRAME_DISTANCE_M:
             return False
-        if self.kMc is not None:
+        if self.kMc is not None and self._lost < self.JUMP_MEMORY_FRAMES:
             D = np.linalg.inv(self.eMc @ self.kMc @ self.cMe) @ M
             turn = abs(math.atan2(D[1, 0], D[0, 0]))
             if np.hypot(D[0, 3], D[1, 3]) > self.MAX_JUMP_M or turn > self.MAX_JUMP_RAD:

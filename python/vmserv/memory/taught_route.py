@@ -16,8 +16,9 @@ Landmarks: each key frame's features are matched to those of its neighbours up t
 frames ahead and behind, triangulated with the odometry's relative pose (metric, so the repeat's
 lateral error is in metres), and kept where both reprojections fall within
 ``LANDMARK_REPROJECTION_PX``, in front of both cameras, with a parallax of at least
-``MIN_PARALLAX_DEG``; a point seen from several neighbours keeps its widest-parallax estimate (a
-forward drive's baseline runs along the optical axis: the points ahead need the longer one).
+``MIN_PARALLAX_DEG``; a point is kept when two baselines at least triangulate it at the same
+place (:func:`merge_landmarks`), with its widest-parallax estimate (a forward drive's baseline
+runs along the optical axis: the points ahead need the longer one).
 Odometry is trusted only between neighbouring key frames (a few metres), never along the whole
 route: the repeat measures its pose relative to the key frame it is at.
 """
@@ -49,6 +50,7 @@ FORMAT = 1
 LANDMARK_REPROJECTION_PX = 1.5
 MIN_PARALLAX_DEG = 1.5
 MATCH_RATIO = 0.8
+AGREEMENT = 0.02  # two baselines' estimates of a landmark agree within this share of its depth
 
 
 def base_pose(x: float, y: float, theta: float) -> np.ndarray:
@@ -273,20 +275,37 @@ def triangulate_landmarks(
 
 
 def merge_landmarks(estimates: list[Landmarks]) -> Landmarks:
-    """One landmark a feature: of the estimates of one key frame's features (from several
-    neighbours), the one with the widest parallax."""
-    best: dict[int, tuple[float, Landmarks, int]] = {}
+    """One landmark a feature, from the estimates of one key frame's features with several
+    neighbours: a feature is kept when two estimates at least (two baselines) agree within
+    ``AGREEMENT`` of its depth (and 2 cm), with its widest-parallax estimate. A point where
+    two edges at different depths cross (a wall's edge over another wall) matches from view to
+    view as well as a real point, but it is not one: each baseline triangulates it elsewhere."""
+    found: dict[int, list[tuple[float, Landmarks, int]]] = {}
     for lm in estimates:
         for r, (i, par) in enumerate(zip(lm.index, lm.parallax, strict=True)):
-            if int(i) not in best or par > best[int(i)][0]:
-                best[int(i)] = (float(par), lm, r)
-    if not best:
-        return estimates[0]
-    rows = [best[i] for i in sorted(best)]
+            found.setdefault(int(i), []).append((float(par), lm, r))
+    rows = []
+    for i in sorted(found):
+        est = found[i]
+        if len(est) < 2:
+            continue
+        X = np.array([lm.xyz[r] for _, lm, r in est])
+        depth = float(np.median(X[:, 2]))
+        spread = float(np.max(np.linalg.norm(X - np.median(X, axis=0), axis=1)))
+        if spread <= max(0.02, AGREEMENT * depth):
+            rows.append((i, max(est, key=lambda e: e[0])))
+    if not rows:
+        return Landmarks(
+            np.zeros((0, 2)),
+            np.zeros((0, 3)),
+            np.zeros((0, estimates[0].descriptors.shape[1] if estimates else 128), np.float32),
+            np.zeros(0, int),
+            np.zeros(0),
+        )
     return Landmarks(
-        np.array([lm.points[r] for _, lm, r in rows]),
-        np.array([lm.xyz[r] for _, lm, r in rows]),
-        np.array([lm.descriptors[r] for _, lm, r in rows], dtype=np.float32),
-        np.array(sorted(best)),
-        np.array([p for p, _, _ in rows]),
+        np.array([lm.points[r] for _, (_, lm, r) in rows]),
+        np.array([lm.xyz[r] for _, (_, lm, r) in rows]),
+        np.array([lm.descriptors[r] for _, (_, lm, r) in rows], dtype=np.float32),
+        np.array([i for i, _ in rows]),
+        np.array([p for _, (p, _, _) in rows]),
     )
