@@ -106,15 +106,6 @@ def test_repeat_from_an_offset_start_rejoins_the_route(taught, building, tmp_pat
     assert d["max_after_rejoin"] < 0.15
 
 
-def test_repeat_to_a_key_frame_stops_there(taught, building, tmp_path):
-    to = len(taught) // 2
-    s = repeat_route(taught.folder, building, to=to, out=tmp_path / "run")
-    assert s["status"] == "ARRIVED" and s["end_keyframe"] == to
-    goal = _truth(taught)[taught.keyframes[to].frame]
-    final = np.load(tmp_path / "run" / "poses.npy")[-1]
-    assert np.linalg.norm(final[:2, 3] - goal[:2, 3]) < 0.05
-
-
 def test_cli_repeat_refuses_other_robots_and_bad_routes(taught, tmp_path, capsys):
     cases = [
         (["repeat", str(taught.folder), "--robot", "arm"], "mobile base"),
@@ -140,12 +131,16 @@ def test_cli_repeat_refuses_other_robots_and_bad_routes(taught, tmp_path, capsys
     assert not (tmp_path / "t").exists() and not (tmp_path / "r").exists()
 
 
-def test_cli_repeat_json_is_one_object(taught, tmp_path, capsys):
-    assert (
-        cli.main(["repeat", str(taught.folder), "--to", "3", "--json", "--out", str(tmp_path)]) == 0
-    )
+def test_cli_repeat_to_a_key_frame_stops_there_and_prints_one_json_object(taught, tmp_path, capsys):
+    to = len(taught) // 3
+    argv = ["repeat", str(taught.folder), "--to", str(to), "--json", "--out", str(tmp_path)]
+    assert cli.main(argv) == 0
     s = json.loads(capsys.readouterr().out)
-    assert s["status"] == "ARRIVED" and s["end_keyframe"] == 3
+    assert s["status"] == "ARRIVED" and s["end_keyframe"] == to
+    goal = _truth(taught)[taught.keyframes[to].frame]
+    final = np.load(tmp_path / "poses.npy")[-1]
+    assert np.linalg.norm(final[:2, 3] - goal[:2, 3]) < 0.05
+    assert s["keyframes_passed"] == list(range(1, to + 1))
 
 
 def test_repeat_under_changed_conditions_arrives(taught, building, tmp_path):
