@@ -67,7 +67,7 @@ def repeat_route(
     recording = Path(route.extra.get("recording", route.folder / "recording"))
     truth = np.load(recording / "truth.npy") if (recording / "truth.npy").is_file() else None
     with VisualMemory.open(route.memory_folder) as vm:
-        follower = RouteFollower(route, vm, to=to, speed=speed)
+        follower = RouteFollower(route, vm, to=to, speed=speed, dt=dt)
         end = follower.end
         goal_wMc = route.wMc(end)
         view = RunView(scene, conditions, start=start_wMc, goal=goal_wMc, seed=seed)

@@ -7,9 +7,10 @@ The stages of a step (:meth:`RouteFollower.step`):
    base, tracked by the core's KLT with its photometric check (``vmserv._core.FeatureTracker``);
 2. **pose**: the camera's pose in the frame of the current key frame k by robust PnP (OpenCV's
    ``solvePnPRansac`` on the landmarks' metric 3D points, moved into k's frame by the odometry
-   between neighbouring key frames), seeded by the last pose, and refused unless the base can be
-   there (on the floor at the camera's taught height and tilt, near k, within a frame's motion
-   of the last pose);
+   between neighbouring key frames), seeded by the last pose, then refined as the base's pose on
+   the floor (three unknowns) with the last pose moved by the last command as a prior, and
+   refused unless the base can be there (on the floor at the camera's taught height and tilt,
+   near k, within a frame's motion of the last pose);
 3. **re-acquisition**, when the pose is lost, or when the tracks thin out (below
    ``reacquire_below``, at most every ``reacquire_every`` frames: a description costs tens of
    milliseconds):
@@ -79,6 +80,14 @@ class FollowerAnswer:
         return d
 
 
+def _base(x: float, y: float, theta: float) -> np.ndarray:
+    c, s = math.cos(theta), math.sin(theta)
+    M = np.eye(4)
+    M[:2, :2] = [[c, -s], [s, c]]
+    M[:2, 3] = (x, y)
+    return M
+
+
 def _planar(M: np.ndarray) -> tuple[float, float, float]:
     return float(M[0, 3]), float(M[1, 3]), float(math.atan2(M[1, 0], M[0, 0]))
 
@@ -107,6 +116,7 @@ class RouteFollower:
     # ... farther than this from key frame k, or farther than this from the last pose
     MAX_KEYFRAME_DISTANCE_M, MAX_JUMP_M, MAX_JUMP_RAD = 3.0, 0.15, math.radians(10.0)
     JUMP_MEMORY_FRAMES = 5
+    PRIOR_SIGMA = np.array([0.02, 0.01, 0.01])  # m along, m across, rad: odometry over a frame
 
     def __init__(
         self,
@@ -122,6 +132,7 @@ class RouteFollower:
         max_lost_frames: int = 25,
         min_inliers: int = 10,
         reprojection_px: float = 2.0,
+        dt: float = 0.04,
     ) -> None:
         self.route = route
         self.memory = memory
@@ -142,6 +153,8 @@ class RouteFollower:
         self.max_lost_frames = check_int(max_lost_frames, "max_lost_frames", 1)
         self.min_inliers = check_int(min_inliers, "min_inliers", 6)
         self.reprojection_px = check_number(reprojection_px, "reprojection_px", 0.0, above=True)
+        self.dt = check_number(dt, "dt", 0.0, 1.0, above=True)
+        self._last_command = (0.0, 0.0)
         cam = route.camera
         self.K = np.array(
             [[cam["px"], 0.0, cam["u0"]], [0.0, cam["py"], cam["v0"]], [0.0, 0.0, 1.0]]
@@ -204,8 +217,65 @@ class RouteFollower:
         cMk[:3, 3] = tvec.ravel()
         if not np.all(np.isfinite(cMk)):
             return None
-        kMc = np.linalg.inv(cMk)
-        return (kMc, mask) if self._plausible(kMc) else None
+        kMc = self._planar_refinement(np.linalg.inv(cMk), X[mask], p[mask])
+        return (kMc, mask) if kMc is not None and self._plausible(kMc) else None
+
+    def _camera_of(self, q: np.ndarray) -> np.ndarray:
+        """kMc of the base at q = (x, y, theta) in key frame k's base frame."""
+        return self.cMe @ _base(*q) @ self.eMc
+
+    def _planar_refinement(
+        self, kMc: np.ndarray, X: np.ndarray, p: np.ndarray
+    ) -> np.ndarray | None:
+        """The base's pose on the floor (x, y, theta: three unknowns, not PnP's six) that best
+        reprojects the inliers, with the odometry's prediction as a prior when the last frame
+        had a pose: the last pose moved by the last command over a frame, within
+        ``PRIOR_SIGMA`` (along, across, heading). Far points seen over a narrow field leave a
+        lateral offset and a heading nearly interchangeable; the prior holds that valley where
+        the wheels put the base, the images fix the rest. Gauss-Newton, a few iterations."""
+        q = np.array(_planar(self.eMc @ kMc @ self.cMe))
+        prior = None
+        if self.kMc is not None and self._lost == 0:
+            x, y, th = _planar(self.eMc @ self.kMc @ self.cMe)
+            v, w = self._last_command
+            prior = np.array(
+                [x + v * self.dt * math.cos(th), y + v * self.dt * math.sin(th), th + w * self.dt]
+            )
+        sig_px = 1.0
+
+        def residuals(q: np.ndarray) -> np.ndarray:
+            cMk = np.linalg.inv(self._camera_of(q))
+            Xc = X @ cMk[:3, :3].T + cMk[:3, 3]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                uv = (Xc @ self.K.T)[:, :2] / Xc[:, 2:3]
+            r = ((uv - p) / sig_px).ravel()
+            if prior is not None:
+                d = q - prior
+                d[2] = math.remainder(d[2], 2 * math.pi)
+                c, sn = math.cos(prior[2]), math.sin(prior[2])
+                along, across = c * d[0] + sn * d[1], -sn * d[0] + c * d[1]
+                r = np.concatenate([r, np.array([along, across, d[2]]) / self.PRIOR_SIGMA])
+            return r
+
+        steps = np.array([1e-5, 1e-5, 1e-6])
+        for _ in range(6):
+            r0 = residuals(q)
+            if not np.all(np.isfinite(r0)):
+                return None
+            J = np.empty((len(r0), 3))
+            for i in range(3):
+                dq = np.zeros(3)
+                dq[i] = steps[i]
+                J[:, i] = (residuals(q + dq) - residuals(q - dq)) / (2 * steps[i])
+            try:
+                delta = np.linalg.lstsq(J, -r0, rcond=None)[0]
+            except np.linalg.LinAlgError:
+                return None
+            q = q + delta
+            if np.max(np.abs(delta)) < 1e-7:
+                break
+        out = self._camera_of(q)
+        return out if np.all(np.isfinite(out)) else None
 
     def _plausible(self, kMc: np.ndarray) -> bool:
         """Whether a measured pose is one the base can be at: on the floor (the camera at its
@@ -391,12 +461,14 @@ class RouteFollower:
         self._prev = image
         if not ok:
             self._lost += 1
+            self._last_command = (0.0, 0.0)
             status = FollowerStatus.HOLDING
             if self._lost >= self.max_lost_frames:
                 status = self._done = FollowerStatus.LOST
             return FollowerAnswer(status, keyframe=self.k, tracked=len(self._pts), step_ms=_ms(t0))
         self._lost = 0
         cmd, answer = self._command()
+        self._last_command = (answer.v, answer.omega)
         answer.reacquired = reacquired
         answer.tracked = len(self._pts)
         answer.step_ms = _ms(t0)
