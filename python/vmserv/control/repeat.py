@@ -80,19 +80,21 @@ def repeat_route(
             image = view(robot.pose())
             k0 = follower.start(image)
             status = FollowerStatus.FOLLOWING
+            odometry = (0.0, 0.0)  # the wheels' (v, omega) over the last period
             with Progress(
                 int(limit * rate), "repeat", "steps", enabled=progress, logger=log
             ) as bar:
                 for _ in range(int(limit * rate)):
                     poses.append(robot.pose())
                     bases.append(robot.base_state)
-                    a = follower.step(image)
+                    a = follower.step(image, odometry)
                     answers.append(a.record())
                     status = a.status
                     bar.update(1)
                     if status.done:
                         break
                     robot.apply_twist(J @ np.array([a.v, a.omega]), dt)
+                    odometry = tuple(float(u) for u in robot.last_step.executed)
                     image = view(robot.pose())
                     if len(answers) % 25 == 0:
                         bar.set_postfix_str(f"key frame {a.keyframe}/{end}, {a.tracked} tracked")

@@ -114,8 +114,7 @@ class RouteFollower:
     # a measured pose is refused (see _plausible) off the floor by more than these...
     MAX_HEIGHT_CHANGE_M, MAX_TILT_RAD = 0.05, math.radians(3.0)
     # ... farther than this from key frame k, or farther than this from the last pose
-    MAX_KEYFRAME_DISTANCE_M, MAX_JUMP_M, MAX_JUMP_RAD = 3.0, 0.15, math.radians(10.0)
-    JUMP_MEMORY_FRAMES = 5
+    MAX_KEYFRAME_DISTANCE_M, MAX_JUMP_M, MAX_JUMP_RAD = 3.0, 0.05, math.radians(3.0)
     PRIOR_SIGMA = np.array([0.02, 0.01, 0.01])  # m along, m across, rad: odometry over a frame
 
     def __init__(
@@ -129,7 +128,7 @@ class RouteFollower:
         max_angular_speed: float = 1.0,
         reacquire_below: int = 60,
         reacquire_every: int = 5,
-        max_lost_frames: int = 25,
+        max_lost_frames: int = 125,
         min_inliers: int = 10,
         reprojection_px: float = 2.0,
         dt: float = 0.04,
@@ -153,8 +152,8 @@ class RouteFollower:
         self.max_lost_frames = check_int(max_lost_frames, "max_lost_frames", 1)
         self.min_inliers = check_int(min_inliers, "min_inliers", 6)
         self.reprojection_px = check_number(reprojection_px, "reprojection_px", 0.0, above=True)
-        self.dt = check_number(dt, "dt", 0.0, 1.0, above=True)
         self._last_command = (0.0, 0.0)
+        self.dt = check_number(dt, "dt", 0.0, 1.0, above=True)
         cam = route.camera
         self.K = np.array(
             [[cam["px"], 0.0, cam["u0"]], [0.0, cam["py"], cam["v0"]], [0.0, 0.0, 1.0]]
@@ -220,6 +219,13 @@ class RouteFollower:
         kMc = self._planar_refinement(np.linalg.inv(cMk), X[mask], p[mask])
         return (kMc, mask) if kMc is not None and self._plausible(kMc) else None
 
+    def _predict(self, v: float, omega: float) -> None:
+        """The odometry's prediction of the next frame's pose: :attr:`kMc` moved by the command
+        over a period (the unicycle's integration)."""
+        x, y, th = _planar(self.eMc @ self.kMc @ self.cMe)
+        q = (x + v * self.dt * math.cos(th), y + v * self.dt * math.sin(th), th + omega * self.dt)
+        self.kMc = self._camera_of(np.array(q))
+
     def _camera_of(self, q: np.ndarray) -> np.ndarray:
         """kMc of the base at q = (x, y, theta) in key frame k's base frame."""
         return self.cMe @ _base(*q) @ self.eMc
@@ -228,19 +234,15 @@ class RouteFollower:
         self, kMc: np.ndarray, X: np.ndarray, p: np.ndarray
     ) -> np.ndarray | None:
         """The base's pose on the floor (x, y, theta: three unknowns, not PnP's six) that best
-        reprojects the inliers, with the odometry's prediction as a prior when the last frame
-        had a pose: the last pose moved by the last command over a frame, within
-        ``PRIOR_SIGMA`` (along, across, heading). Far points seen over a narrow field leave a
-        lateral offset and a heading nearly interchangeable; the prior holds that valley where
-        the wheels put the base, the images fix the rest. Gauss-Newton, a few iterations."""
+        reprojects the inliers, with the odometry's prediction (:attr:`kMc`, moved by each
+        command) as a prior within ``PRIOR_SIGMA`` (along, across, heading). Far points seen
+        over a narrow field leave a lateral offset and a heading nearly interchangeable; the
+        prior holds that valley where the wheels put the base, the images fix the rest.
+        Gauss-Newton, a few iterations."""
         q = np.array(_planar(self.eMc @ kMc @ self.cMe))
         prior = None
-        if self.kMc is not None and self._lost == 0:
-            x, y, th = _planar(self.eMc @ self.kMc @ self.cMe)
-            v, w = self._last_command
-            prior = np.array(
-                [x + v * self.dt * math.cos(th), y + v * self.dt * math.sin(th), th + w * self.dt]
-            )
+        if self.kMc is not None:
+            prior = np.array(_planar(self.eMc @ self.kMc @ self.cMe))
         sig_px = 1.0
 
         def residuals(q: np.ndarray) -> np.ndarray:
@@ -279,17 +281,17 @@ class RouteFollower:
 
     def _plausible(self, kMc: np.ndarray) -> bool:
         """Whether a measured pose is one the base can be at: on the floor (the camera at its
-        taught height and tilt, the base moving on a plane), near key frame k, and, when there
-        is a last pose, within one frame's motion of it. A pose that fails is not used: a wrong
-        PnP solution would otherwise steer the base. After ``JUMP_MEMORY_FRAMES`` frames without
-        a pose (the base held still), the last pose is no longer the reference: it may be the
-        wrong one, and a pose that passes the other checks is taken."""
+        taught height and tilt, the base moving on a plane), near key frame k, and within
+        ``MAX_JUMP_M`` and ``MAX_JUMP_RAD`` of the odometry's prediction (:attr:`kMc`: the last
+        measured pose moved by every command since, none while the base holds). A pose that
+        fails is not used: a wrong PnP solution would otherwise steer the base; a base whose
+        images keep disagreeing with its wheels stops (``LOST``)."""
         M = self.eMc @ kMc @ self.cMe  # the base in key frame k's base frame
         if abs(M[2, 3]) > self.MAX_HEIGHT_CHANGE_M or M[2, 2] < math.cos(self.MAX_TILT_RAD):
             return False
         if np.hypot(M[0, 3], M[1, 3]) > self.MAX_KEYFRAME_DISTANCE_M:
             return False
-        if self.kMc is not None and self._lost < self.JUMP_MEMORY_FRAMES:
+        if self.kMc is not None:
             D = np.linalg.inv(self.eMc @ self.kMc @ self.cMe) @ M
             turn = abs(math.atan2(D[1, 0], D[0, 0]))
             if np.hypot(D[0, 3], D[1, 3]) > self.MAX_JUMP_M or turn > self.MAX_JUMP_RAD:
@@ -439,13 +441,23 @@ class RouteFollower:
         """The base's (x, y, theta) in key frame k's base frame."""
         return _planar(self.eMc @ self.kMc @ self.cMe)
 
-    def step(self, image: np.ndarray) -> FollowerAnswer:
-        """The command for ``image``, the frame after the last one (see the module docstring)."""
+    def step(
+        self, image: np.ndarray, odometry: tuple[float, float] | None = None
+    ) -> FollowerAnswer:
+        """The command for ``image``, the frame after the last one (see the module docstring).
+
+        ``odometry``: the base's (v, omega) since the last frame as its wheels measured it;
+        default the last command. It moves the last pose to this frame's prediction (the PnP's
+        prior and the reference of its plausibility)."""
         t0 = time.perf_counter()
         if self._done is not None:
             return FollowerAnswer(self._done, keyframe=self.k)
         if self.kMc is None:
             raise RuntimeError("repeat: call start() with the first frame first")
+        v, w = self._last_command if odometry is None else odometry
+        check_number(v, "odometry v")
+        check_number(w, "odometry omega")
+        self._predict(float(v), float(w))
         image = self._normalised(image)
         ok = self._track(image)
         reacquired = False

@@ -394,7 +394,7 @@ def compute_landmarks(route: TaughtRoute) -> None:
                             vm.features(route.keyframes[j].name),
                         )
                         estimates.append(triangulate_landmarks(fa, fb, aMb, route.camera))
-            route.landmarks.append(merge_landmarks(estimates))
+            route.landmarks.append(merge_landmarks(estimates, route.camera))
 
 
 def teach(

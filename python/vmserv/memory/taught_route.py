@@ -16,8 +16,8 @@ Landmarks: each key frame's features are matched to those of its neighbours up t
 frames ahead and behind, triangulated with the odometry's relative pose (metric, so the repeat's
 lateral error is in metres), and kept where both reprojections fall within
 ``LANDMARK_REPROJECTION_PX``, in front of both cameras, with a parallax of at least
-``MIN_PARALLAX_DEG``; a point is kept when two baselines at least triangulate it at the same
-place (:func:`merge_landmarks`), with its widest-parallax estimate (a forward drive's baseline
+``MIN_PARALLAX_DEG``; a point is kept with its widest-parallax estimate when a third view
+sees it where that estimate puts it (:func:`merge_landmarks`) (a forward drive's baseline
 runs along the optical axis: the points ahead need the longer one).
 Odometry is trusted only between neighbouring key frames (a few metres), never along the whole
 route: the repeat measures its pose relative to the key frame it is at.
@@ -50,7 +50,7 @@ FORMAT = 1
 LANDMARK_REPROJECTION_PX = 1.5
 MIN_PARALLAX_DEG = 1.5
 MATCH_RATIO = 0.8
-AGREEMENT = 0.02  # two baselines' estimates of a landmark agree within this share of its depth
+SINGLE_VIEW_PARALLAX_DEG = 4.0  # a landmark one neighbour sees needs this parallax
 
 
 def base_pose(x: float, y: float, theta: float) -> np.ndarray:
@@ -78,6 +78,8 @@ class Landmarks:
     descriptors: np.ndarray  # (L, D) float32
     index: np.ndarray | None = None  # (L,) the features' rows (while teaching)
     parallax: np.ndarray | None = None  # (L,) degrees (while teaching)
+    seen: np.ndarray | None = None  # (L, 2) where the other key frame sees them (while teaching)
+    aMb: np.ndarray | None = None  # the other key frame's camera in this one's (while teaching)
 
 
 class TaughtRoute:
@@ -271,15 +273,20 @@ def triangulate_landmarks(
     ray_b /= np.linalg.norm(ray_b, axis=1, keepdims=True)
     parallax = np.degrees(np.arccos(np.clip(np.sum(ray_a * ray_b, axis=1), -1.0, 1.0)))
     ok &= parallax >= MIN_PARALLAX_DEG
-    return Landmarks(pa[ok].copy(), X[ok].copy(), da[ia[ok]].copy(), ia[ok], parallax[ok])
+    return Landmarks(
+        pa[ok].copy(), X[ok].copy(), da[ia[ok]].copy(), ia[ok], parallax[ok], pb[ok].copy(), aMb
+    )
 
 
-def merge_landmarks(estimates: list[Landmarks]) -> Landmarks:
+def merge_landmarks(estimates: list[Landmarks], camera: dict[str, Any]) -> Landmarks:
     """One landmark a feature, from the estimates of one key frame's features with several
-    neighbours: a feature is kept when two estimates at least (two baselines) agree within
-    ``AGREEMENT`` of its depth (and 2 cm), with its widest-parallax estimate. A point where
-    two edges at different depths cross (a wall's edge over another wall) matches from view to
-    view as well as a real point, but it is not one: each baseline triangulates it elsewhere."""
+    neighbours: its widest-parallax estimate, kept when it reprojects within
+    ``LANDMARK_REPROJECTION_PX`` into every other neighbour that matched the feature (a third
+    view at least), or, seen by one neighbour only, when its parallax reaches
+    ``SINGLE_VIEW_PARALLAX_DEG``. A point where two edges at different depths cross (a wall's
+    edge over another wall) matches from view to view as well as a real point, but it is not
+    one: it moves along the edges, and a third view does not see it where the first two put it."""
+    K = _camera_matrix(camera)
     found: dict[int, list[tuple[float, Landmarks, int]]] = {}
     for lm in estimates:
         for r, (i, par) in enumerate(zip(lm.index, lm.parallax, strict=True)):
@@ -287,13 +294,27 @@ def merge_landmarks(estimates: list[Landmarks]) -> Landmarks:
     rows = []
     for i in sorted(found):
         est = found[i]
-        if len(est) < 2:
+        best = max(est, key=lambda e: e[0])
+        X = best[1].xyz[best[2]]
+        if len(est) == 1:
+            if best[0] >= SINGLE_VIEW_PARALLAX_DEG:
+                rows.append((i, best))
             continue
-        X = np.array([lm.xyz[r] for _, lm, r in est])
-        depth = float(np.median(X[:, 2]))
-        spread = float(np.max(np.linalg.norm(X - np.median(X, axis=0), axis=1)))
-        if spread <= max(0.02, AGREEMENT * depth):
-            rows.append((i, max(est, key=lambda e: e[0])))
+        ok = True
+        for _, lm, r in est:
+            if lm is best[1]:
+                continue
+            bMa = np.linalg.inv(lm.aMb)
+            Xb = bMa[:3, :3] @ X + bMa[:3, 3]
+            if Xb[2] <= 0.05:
+                ok = False
+                break
+            q = K @ Xb
+            if np.linalg.norm(q[:2] / q[2] - lm.seen[r]) > LANDMARK_REPROJECTION_PX:
+                ok = False
+                break
+        if ok:
+            rows.append((i, best))
     if not rows:
         return Landmarks(
             np.zeros((0, 2)),
