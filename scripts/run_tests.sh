@@ -1,6 +1,14 @@
 #!/usr/bin/env bash
 # The whole test suite on a fresh machine: set-up, lint, C++ tests (ctest), Python tests (pytest).
+#   bash scripts/run_tests.sh            every test (what CI runs)
+#   bash scripts/run_tests.sh --fast     lint, ctest and the Python tests not marked slow
+# Other arguments go to pytest (bash scripts/run_tests.sh --fast -k store).
 set -euo pipefail
+fast=()
+if [[ ${1:-} == --fast ]]; then
+  fast=(-m "not slow")
+  shift
+fi
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 bash scripts/setup.sh
@@ -14,4 +22,4 @@ echo "== C++ tests (ctest)"
 build_dir=build/py  # pyproject.toml: tool.scikit-build.build-dir
 ctest --test-dir "$build_dir" --output-on-failure -j2
 echo "== Python tests (pytest)"
-python -m pytest -q "$@"
+python -m pytest -q "${fast[@]}" "$@"

@@ -117,6 +117,7 @@ def test_settings_are_checked():
         AcquisitionSettings(poses=[pose] * (MAX_LISTED_POSES + 1))
 
 
+@pytest.mark.slow
 def test_consecutive_views_overlap(base, scene):
     """Consecutive views that are grid neighbours share Harris points (transferred by the
     ground-truth homography onto Harris points of the next view); only the jumps across the empty

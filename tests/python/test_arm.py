@@ -113,6 +113,7 @@ def test_camera_jacobian_matches_finite_differences_and_camera_link(at_start):
     assert np.allclose(arm.eMc, pose_from_vector([0.05, 0, 0.09, 0, 0, 0]), atol=1e-9)
 
 
+@pytest.mark.slow
 def test_joint_limits_hold_under_adversarial_twists(at_start):
     arm = at_start
     rng = np.random.default_rng(7)

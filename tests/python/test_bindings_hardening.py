@@ -31,6 +31,7 @@ GRID = np.column_stack([RNG.uniform(0, 600, 20), RNG.uniform(0, 400, 20)])
     ],
 )
 @pytest.mark.parametrize(("nb", "na"), [(20, 0), (0, 20), (20, 19), (5, 20)])
+@pytest.mark.slow
 def test_two_point_sets_of_different_lengths_are_refused(call, nb, na):
     out = run_ok(
         f"""
@@ -69,6 +70,7 @@ def test_transfer_errors_are_never_nan():
         ((480, 640), (240, 320), "current: the image is 240x320, the reference 480x640"),
     ],
 )
+@pytest.mark.slow
 def test_the_tracker_refuses_empty_and_mismatched_images(reference, current, message):
     out = run_ok(
         f"""
@@ -130,6 +132,7 @@ THREADED = """
 """
 
 
+@pytest.mark.slow
 def test_one_controller_stepped_from_four_threads_runs_each_step_whole():
     body = "results.append(ctl.step(frames[k]))"
     out = run_ok(THREADED.format(route=BOTTOM_ROUTE, steps=25, body=body), timeout=300)
@@ -139,6 +142,7 @@ def test_one_controller_stepped_from_four_threads_runs_each_step_whole():
     assert "RUNNING" in statuses, out
 
 
+@pytest.mark.slow
 def test_reset_and_queries_from_other_threads_during_steps():
     body = (
         "results.append(ctl.step(frames[k])) if k < 2 else "
@@ -148,6 +152,7 @@ def test_reset_and_queries_from_other_threads_during_steps():
     assert out.split(" ")[2] == "True", out
 
 
+@pytest.mark.slow
 def test_one_tracker_from_four_threads():
     out = run_ok(
         """
@@ -369,6 +374,7 @@ def test_without_path_images_the_first_frame_is_taken_as_it_is(bottom):
     assert r["status"] is not ControllerStatus.INITIAL_VIEW_MISMATCH
 
 
+@pytest.mark.slow
 def test_a_texture_far_larger_than_the_view_is_drawn_or_refused_never_lost():
     # a texture 1e300 m wide would render as the background (one texel magnified past what the
     # simulator resolves): refused by name; one 1e5 m wide around the view is drawn whole

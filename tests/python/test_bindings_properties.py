@@ -12,6 +12,7 @@ from vmserv import _core
 
 
 @pytest.mark.parametrize("name", sorted(PROPERTIES))
+@pytest.mark.slow
 def test_property(name):
     out = run_ok(
         f"""

@@ -33,6 +33,7 @@ def base(small_base, tmp_path) -> Path:
     return Path(shutil.copytree(small_base, tmp_path / "base"))
 
 
+@pytest.mark.slow
 def test_folders_and_broken_links_named_like_images_are_skipped(base, tmp_path, capsys):
     images = base / "images"
     (images / "subdir.png").mkdir()

@@ -297,6 +297,7 @@ def test_opencv_file_missing_a_field_names_it(tmp_path):
         load_calibration(tmp_path / "none.xml")
 
 
+@pytest.mark.slow
 def test_hostile_calibration_files_are_refused_naming_file_and_field(tmp_path):
     """Files that hung (aliases), ran out of memory (100000 x 100000), ended as unexpected
     errors (OpenCV assertions, OverflowError, RecursionError) or were read with a lens model

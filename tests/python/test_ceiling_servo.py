@@ -81,6 +81,7 @@ def ceiling_memory(ceiling, tmp_path_factory):
 LEG = ([0.5, 3.0, 0.3, 0, 0, 0], [3.0, 4.0, 0.3, 0, 0, -np.pi / 2])
 
 
+@pytest.mark.slow
 def test_mobile_base_drives_the_end_of_the_l_under_the_ceiling(ceiling, ceiling_memory):
     pytest.importorskip("pybullet")
     from vmserv import ControllerStatus
@@ -151,6 +152,7 @@ def _vmserv(*argv: str) -> subprocess.CompletedProcess:
                           text=True, timeout=600, env=env)  # fmt: skip
 
 
+@pytest.mark.slow
 def test_servo_mobile_json_is_json_and_the_ceiling_task_converges(ceiling_memory, tmp_path):
     """``vmserv servo ceiling --robot mobile --json``: stdout is the one JSON object (pybullet's
     C-level lines, ``pybullet build time`` and a ``b3Warning`` a link without inertia, went to
@@ -171,6 +173,7 @@ def test_servo_mobile_json_is_json_and_the_ceiling_task_converges(ceiling_memory
     assert res.returncode == 0
 
 
+@pytest.mark.slow
 def test_the_stall_test_counts_seconds_of_the_controller_s_period(ceiling, ceiling_memory):
     """At dt = 1e-4 s a base driving toward its goal makes little progress a step: it stopped
     STALLED after 153 steps (0.16 mm); the stall time is seconds, 6 s at any period."""

@@ -345,7 +345,19 @@ def _argv(template: str, places: dict[str, str]) -> list[str]:
     return [w.format(**places) for w in shlex.split(template)]
 
 
-@pytest.mark.parametrize(("template", "expected"), CASES, ids=[c[0][:60] for c in CASES])
+#: cases that take seconds: 100 001 poses validated, a connection that must time out
+SLOW_CASES = {
+    "scene acquire {scenes}/scene0.yaml --out {tmp}/b",
+    "memory build {base} --out {tmp}/m --scheduler tcp://127.0.0.1:9",
+}
+
+
+def _case(template: str, expected: str):
+    marks = pytest.mark.slow if template in SLOW_CASES else ()
+    return pytest.param(template, expected, id=template[:60], marks=marks)
+
+
+@pytest.mark.parametrize(("template", "expected"), [_case(*c) for c in CASES])
 def test_bad_arguments_give_one_line_and_status_2(places, capsys, template, expected):
     Path(places["tmp"]).mkdir(exist_ok=True)
     code = cli.main(_argv(template, places))
@@ -364,6 +376,7 @@ def test_every_command_is_in_the_matrix():
     commands = set(sub.choices)
     covered = {c[0].split()[0] for c in CASES}
     assert commands <= covered, commands - covered
+    assert SLOW_CASES <= {c[0] for c in CASES}  # each slow case names a case of the matrix
     for group in ("scene", "memory", "ros"):
         inner = next(a for a in sub.choices[group]._actions if a.dest.endswith("_command"))
         covered_sub = {c[0].split()[1] for c in CASES if c[0].startswith(group + " ")}

@@ -25,6 +25,7 @@ def run_cli(*args):
     )
 
 
+@pytest.mark.slow
 def test_without_a_terminal_progress_is_a_few_log_lines(tmp_path):
     base, mem = tmp_path / "base", tmp_path / "mem"
     r = run_cli("scene", "acquire", "default", "--out", str(base), "--spacing", "0.6")
@@ -120,6 +121,7 @@ def test_robot_choices_come_from_the_registry(monkeypatch):
         register_robot_kind("", lambda wMc: None)
 
 
+@pytest.mark.slow
 def test_the_registry_does_not_load_pybullet():
     code = (
         "import sys, numpy as np; from vmserv.robots import make_robot, robot_kinds; "

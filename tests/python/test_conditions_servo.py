@@ -14,6 +14,9 @@ from vmserv.cli import main
 from vmserv.memory.build import build_memory
 from vmserv.sim.acquisition import AcquisitionSettings, acquire
 
+#: slow: closed loops under every condition preset
+pytestmark = pytest.mark.slow
+
 START = "0.26 1.30 0.8 3.14159265 0 0"
 GOAL = "0.30 0.40 0.8 3.14159265 0 0"
 

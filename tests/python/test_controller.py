@@ -54,6 +54,7 @@ def check_converged(run, n_m=6):
 
 
 @pytest.mark.parametrize("k", range(len(PAIRS)))
+@pytest.mark.slow
 def test_converges_between_views_that_share_no_point(scene, gt_path_cache, k):
     route, yaw = PAIRS[k]
     path, views = gt_path_cache(route, yaw)
@@ -61,6 +62,7 @@ def test_converges_between_views_that_share_no_point(scene, gt_path_cache, k):
     check_converged(servo(path, views, scene))
 
 
+@pytest.mark.slow
 def test_rotated_intermediate_images_leave_the_trajectory_unchanged(scene, gt_path_cache):
     path, views = gt_path_cache(U_ROUTE)
     rotated = [v.copy() for v in views]
@@ -75,6 +77,7 @@ def test_rotated_intermediate_images_leave_the_trajectory_unchanged(scene, gt_pa
     assert abs(a["total_rotation_deg"] - b["total_rotation_deg"]) < 2.0
 
 
+@pytest.mark.slow
 def test_paper_mode_stalls_at_the_start(scene, gt_path_cache):
     """The literal law: M_0 is already inside C_free, the potential is flat, the camera stays."""
     path, views = gt_path_cache(U_ROUTE)
@@ -87,11 +90,13 @@ def test_paper_mode_stalls_at_the_start(scene, gt_path_cache):
 
 
 @pytest.mark.parametrize("method", ["interpolation", "switching"])
+@pytest.mark.slow
 def test_comparison_methods_converge(scene, gt_path_cache, method):
     path, views = gt_path_cache(BOTTOM_ROUTE)
     check_converged(servo(path, views, scene, method=method))
 
 
+@pytest.mark.slow
 def test_occlusion_band_over_a_third_of_the_image(scene, gt_path_cache):
     path, views = gt_path_cache(BOTTOM_ROUTE)
 
@@ -104,11 +109,13 @@ def test_occlusion_band_over_a_third_of_the_image(scene, gt_path_cache):
     check_converged(servo(path, views, scene, frame_filter=band))
 
 
+@pytest.mark.slow
 def test_tracking_noise_of_two_pixels(scene, gt_path_cache):
     path, views = gt_path_cache(BOTTOM_ROUTE)
     check_converged(servo(path, views, scene, tracking_noise_px=2.0))
 
 
+@pytest.mark.slow
 def test_blank_frames_stop_the_camera_then_it_recovers(scene, gt_path_cache):
     path, views = gt_path_cache(BOTTOM_ROUTE)
 
@@ -127,11 +134,13 @@ def test_blank_frames_stop_the_camera_then_it_recovers(scene, gt_path_cache):
 
 
 @pytest.mark.parametrize("factor", [0.5, 2.0])
+@pytest.mark.slow
 def test_wrong_assumed_plane_distance_still_converges(scene, gt_path_cache, factor):
     path, views = gt_path_cache(BOTTOM_ROUTE)
     check_converged(servo(path, views, scene, plane_distance=0.8 * factor))
 
 
+@pytest.mark.slow
 def test_runs_are_repeatable(scene, gt_path_cache):
     path, views = gt_path_cache(BOTTOM_ROUTE)
     twists = []

@@ -15,6 +15,9 @@ from vmserv.memory.build import build_memory
 from vmserv.memory.distributed_build import build_memory_distributed, dask_client
 from vmserv.memory.store import MemoryStore
 
+#: slow: local Dask clusters of worker processes
+pytestmark = pytest.mark.slow
+
 pytest.importorskip("distributed")
 
 

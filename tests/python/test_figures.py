@@ -86,6 +86,7 @@ def test_reprojection_follows_the_ground_truth_homographies(scene, gt_path_cache
     assert 1000 < np.median(reprojected[-1][0][:, 0]) - np.median(path.points[-1][:, 0]) < 1300
 
 
+@pytest.mark.slow
 def test_principal_point_trajectory_follows_the_true_camera(scene, gt_path_cache):
     from vmserv.control.controller import make_controller
     from vmserv.control.servo import run_servo
@@ -196,6 +197,7 @@ class Spy:
         return spy
 
 
+@pytest.mark.slow
 def test_demo_and_reproduce_draw_with_the_same_figure_functions(
     tmp_path, scene, gt_path_cache, monkeypatch
 ):

@@ -130,6 +130,7 @@ GRAF = Path("/usr/share/doc/opencv-doc/examples/data")
     not (GRAF / "graf3.png").is_file(),
     reason="OpenCV's sample data absent (Debian package opencv-doc; scripts/setup.sh installs it)",
 )
+@pytest.mark.slow
 def test_real_pair_corner_error_against_ground_truth_and_opencv():
     a = cv2.imread(str(GRAF / "graf1.png"), cv2.IMREAD_GRAYSCALE)
     b = cv2.imread(str(GRAF / "graf3.png"), cv2.IMREAD_GRAYSCALE)

@@ -84,6 +84,7 @@ def test_a_memory_from_every_kth_frame(recording, tmp_path):
         assert mem.graph.number_of_edges() >= len(mem.names) - 1
 
 
+@pytest.mark.slow
 def test_a_memory_from_a_distorted_video_works_in_the_pinhole_camera(
     recording, scene, tmp_path, capsys
 ):

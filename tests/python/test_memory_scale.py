@@ -34,7 +34,8 @@ def default_base(scene, tmp_path_factory):
 @pytest.fixture(scope="module")
 def compact(default_base, tmp_path_factory):
     """The default scene's memory with uint8 descriptors and a saved vocabulary tree (pairs: a
-    short shortlist, the graph is not what is tested here)."""
+    short shortlist, the graph is not what is tested here). Its build takes 10-30 s: the tests
+    that use it are marked slow."""
     mem = tmp_path_factory.mktemp("compact") / "mem"
     build_memory(default_base, mem, descriptor_codec="uint8", index="vocabulary",
                  pairs="shortlist", shortlist_k=2)  # fmt: skip
@@ -77,6 +78,7 @@ def test_uint8_descriptors_of_every_kind_decode_within_half_a_step(default_base)
         assert np.mean(nn(back) == nn(d)) >= 0.97, kind
 
 
+@pytest.mark.slow
 def test_compact_descriptors_keep_top1_and_match_counts(compact, queries):
     """uint8 against float32 descriptors of the same base images (float32 recomputed from the
     memory's copies: what the build described), on the same queries: top-1 after re-ranking with
@@ -113,6 +115,7 @@ def test_compact_descriptors_keep_top1_and_match_counts(compact, queries):
     assert np.median(ratios) >= 0.98 and min(ratios) >= 0.9, ratios
 
 
+@pytest.mark.slow
 def test_the_saved_index_loads_and_ranks_the_base_images_themselves(compact):
     with MemoryStore(compact) as s:
         fp, data = s.get_index(INDEX_NAME)
@@ -142,6 +145,7 @@ def test_the_saved_index_loads_and_ranks_the_base_images_themselves(compact):
         VocabularyTreeIndex.from_bytes(buf.getvalue())
 
 
+@pytest.mark.slow
 def test_a_stale_index_falls_back_to_flann(compact, tmp_path, caplog):
     import shutil
 
@@ -173,6 +177,7 @@ def test_vocabulary_training_is_seeded_and_checks_its_input():
     assert index.rank(np.zeros((0, 16), np.float32)) == []
 
 
+@pytest.mark.slow
 def test_locate_several_queries_prints_one_json_object_each(compact, default_base, capsys):
     files = [str(default_base / "images" / f"00{i}.png") for i in (10, 33, 60)]
     assert cli.main(["memory", "locate", str(compact), *files, "--json"]) == 0
@@ -185,6 +190,7 @@ def test_locate_several_queries_prints_one_json_object_each(compact, default_bas
         assert isinstance(r["time_ms"], float) and 0 < r["time_ms"] < 60_000
 
 
+@pytest.mark.slow
 def test_the_large_graph_route_is_networkx_route(compact):
     """SciPy's Dijkstra (above 1000 images) and networkx's give routes of the same weight."""
     rng = np.random.default_rng(4)
@@ -227,6 +233,7 @@ def test_the_large_floor_has_no_repeated_tile():
         tile_texture(4, 0)
 
 
+@pytest.mark.slow
 def test_plan_reports_its_time(compact, default_base, tmp_path, capsys):
     from vmserv.memory.image_path import ImagePath
 
@@ -284,6 +291,7 @@ def test_node_matching_is_brute_force_matching_within_each_node():
         match_descriptors_by_node(da, na[:5], db, nb)
 
 
+@pytest.mark.slow
 def test_the_direct_index_holds_each_image_s_words_and_upgrades_a_format_1_index(compact):
     """The saved index keeps the words of every image's stored descriptors (the tree's descent
     of them); an index saved without them (format 1) loads, locates by brute-force matching, and
@@ -320,6 +328,7 @@ def test_the_direct_index_holds_each_image_s_words_and_upgrades_a_format_1_index
             old.with_direct_index(list(s.iter_descriptors())[1:])
 
 
+@pytest.mark.slow
 def test_locating_at_scale_finds_the_image_that_brute_force_matching_finds(compact, queries):
     """Locating through the direct index (putative matches within the words' parent nodes, only
     the candidates with half the best one's putative matches verified, a planar memory verified
@@ -346,6 +355,7 @@ def test_locating_at_scale_finds_the_image_that_brute_force_matching_finds(compa
     assert np.median(kept) >= 0.6
 
 
+@pytest.mark.slow
 def test_locating_at_scale_describes_a_query_image_at_its_strongest_points(compact, queries):
     """A query image located at scale is described at the SCALE_QUERY_POINTS strongest points
     (strongest first) of a DoG pyramid from octave 0, not from the image doubled as the
@@ -380,6 +390,7 @@ def test_locating_at_scale_describes_a_query_image_at_its_strongest_points(compa
             assert not mem.planar
 
 
+@pytest.mark.slow
 def test_a_damaged_direct_index_is_reported_not_used(compact, tmp_path):
     """Offsets of the direct index that do not fit the word counts: the memory says it is
     damaged (StoreError naming the index), it does not locate with wrong words."""
@@ -444,6 +455,7 @@ def _swap_pointers(p: np.ndarray) -> np.ndarray:
     ids=["direct_words 65535", "direct_words reversed", "word_images 2^30", "zero counts",
          "pointers swapped", "NaN centres", "names reversed"],
 )  # fmt: skip
+@pytest.mark.slow
 def test_a_damaged_index_array_is_reported_as_damaged(
     compact, default_base, tmp_path, capsys, changes, message
 ):
@@ -459,6 +471,7 @@ def test_a_damaged_index_array_is_reported_as_damaged(
     assert "0000.png: located, best 0000.png" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_damaged_uint8_descriptor_parameters_are_reported(compact, default_base, tmp_path, capsys):
     """The uint8 codec's (offset, step) rows of an image: a step of 0 (a descriptor row decoded
     to its offset alone) and one NaN offset, through ``memory locate``: status 2, named."""
@@ -489,6 +502,7 @@ def test_damaged_uint8_descriptor_parameters_are_reported(compact, default_base,
         assert f"memory store {mem} is damaged: image '0000.png': {message}" in errors[0], err
 
 
+@pytest.mark.slow
 def test_locate_reports_each_query_and_fails_when_one_cannot_be_read(
     compact, default_base, tmp_path, capsys
 ):

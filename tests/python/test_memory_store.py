@@ -103,6 +103,7 @@ def test_resume_after_an_exception_in_the_pair_loop(clean, dataset, tmp_path):
     assert_same_memory(snapshot(mem), clean[1])
 
 
+@pytest.mark.slow
 def test_resume_after_a_killed_process(clean, dataset, tmp_path):
     mem = tmp_path / "mem"
     script = textwrap.dedent(

@@ -152,6 +152,7 @@ def test_external_view_shows_a_ceiling_photo_from_below_and_the_base(quadrant_ph
         assert (np.abs(with_path.astype(int) - without).sum(axis=2) > 60).sum() >= 10
 
 
+@pytest.mark.slow
 def test_pybullet_writes_nothing_on_stdout():
     """pybullet prints at C level (``pybullet build time``, a ``b3Warning`` for every Husky link
     without inertia), where ``sys.stdout`` does not reach: a child's file descriptor 1 must hold

@@ -16,6 +16,9 @@ from vmserv.geometry.poses import look_down_pose  # noqa: E402
 from vmserv.robots import make_robot  # noqa: E402
 from vmserv.testing import ground_truth_path  # noqa: E402
 
+#: slow: a closed loop of the mobile base
+pytestmark = pytest.mark.slow
+
 # Along the left arm of the U, heading +y (yaw pi puts the camera's +y along world +y); the goal
 # view is turned by 0.25 rad: the base drives there, then turns in place.
 ROUTE = ((0.26, 0.3), (0.26, 0.7), (0.26, 1.1), (0.26, 1.35))

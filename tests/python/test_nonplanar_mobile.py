@@ -12,6 +12,9 @@ from recordings import base_motion_recorder
 from vmserv.geometry.poses import pose_distance
 from vmserv.sim.scene import Scene
 
+#: slow: a closed loop of the mobile base in the room
+pytestmark = pytest.mark.slow
+
 
 def test_forward_looking_base_converges_in_the_room(tmp_path):
     pytest.importorskip("pybullet")

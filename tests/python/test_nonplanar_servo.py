@@ -76,6 +76,7 @@ def test_corner_start_and_goal_share_nothing_a_quarter_turn_apart(corner):
         assert abs(np.degrees(np.arcsin(P[2, 2]))) < 15  # nearly horizontal
 
 
+@pytest.mark.slow
 def test_the_planned_path_is_non_planar_with_its_structure(corner_path):
     path = corner_path
     assert "fundamental" in path.edge_models, path.edge_models
@@ -86,6 +87,7 @@ def test_the_planned_path_is_non_planar_with_its_structure(corner_path):
     assert not make_controller(path, planar=True).has_structure
 
 
+@pytest.mark.slow
 def test_free_camera_converges_on_the_corner_with_the_non_planar_law(corner, corner_path):
     ctl, run, final = _run(corner, corner_path)
     s = run.summary()
@@ -101,6 +103,7 @@ def test_free_camera_converges_on_the_corner_with_the_non_planar_law(corner, cor
     assert np.degrees(np.arccos(np.clip((np.trace(cMd[:3, :3]) - 1) / 2, -1, 1))) < 0.5
 
 
+@pytest.mark.slow
 def test_the_planar_law_on_a_path_of_points_on_every_surface_stops_clearly(corner):
     # a path whose points lie on the walls, the floor and the box alike (truth structure): the
     # planar law's one-plane depth ratios are wrong for most of them; whatever it does, it says so
@@ -125,6 +128,7 @@ def _box_over_attracted_half(corner, path):
     return hide
 
 
+@pytest.mark.slow
 def test_a_box_hiding_half_the_attracted_points_gives_a_clear_status(corner, corner_path):
     # through the box and 60 steps past it (the whole run, to its outcome: docs/nonplanar.md)
     box = _box_over_attracted_half(corner, corner_path)
@@ -151,6 +155,7 @@ def test_a_box_hiding_half_the_attracted_points_gives_a_clear_status(corner, cor
     assert min(st["num_tracked"] for st in run.steps) >= N_M
 
 
+@pytest.mark.slow
 def test_two_pixel_tracking_noise_gives_a_clear_status(corner, corner_path):
     # through the first attracted sets (the whole run, to its outcome: docs/nonplanar.md)
     _, run, _ = _run(corner, corner_path, tracking_noise_px=2.0, max_steps=150)

@@ -160,6 +160,7 @@ def _check_against_truth(S: PathStructure, points, wMc: list[np.ndarray], skip=(
     return scale
 
 
+@pytest.mark.slow
 def test_structure_along_the_rooms_base_views_matches_the_truth():
     wMc = list(rv.base_poses())
     points, ids, matches = _chain(wMc)
@@ -243,6 +244,7 @@ def room_memory(tmp_path_factory):
     return VisualMemory.open(root / "mem")
 
 
+@pytest.mark.slow
 def test_the_planner_records_the_edge_models_and_reconstructs_a_non_planar_path(
     room_memory, tmp_path
 ):

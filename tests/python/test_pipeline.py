@@ -15,6 +15,9 @@ from vmserv.memory.planning import plan_path
 from vmserv.memory.visual_memory import VisualMemory
 from vmserv.sim.acquisition import AcquisitionSettings, acquire
 
+#: slow: the memory of the default scene built, then a closed loop
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def memory_dir(scene, tmp_path_factory):

@@ -146,6 +146,7 @@ def test_theta_u_near_zero_and_pi_is_exact():
     np.testing.assert_allclose(np.abs(theta_u_from_rotation(R)), [0, 0, math.pi], atol=1e-12)
 
 
+@pytest.mark.slow
 def test_se3_exp_and_log_match_the_matrix_exponential():
     rng = np.random.default_rng(4)
     for v in random_twists(rng, 100):

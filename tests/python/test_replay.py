@@ -17,6 +17,9 @@ from vmserv.geometry.camera import Camera
 from vmserv.geometry.poses import look_down_pose, rotation_angle
 from vmserv.memory.build import build_memory
 
+#: slow: a video recorded and built into a memory, then replayed
+pytestmark = pytest.mark.slow
+
 N = 40
 
 

@@ -279,6 +279,7 @@ def test_live_servo_checks_its_options(live):
         LiveServo(mem, img[:100])
 
 
+@pytest.mark.slow
 def test_live_servo_converges_as_the_loop_does_then_holds_still(live):
     from planar_views import CAMERA, default_scene
 

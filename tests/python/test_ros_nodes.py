@@ -20,6 +20,9 @@ from vmserv.memory.visual_memory import VisualMemory
 from vmserv.robots.registry import make_robot
 from vmserv.sim.acquisition import AcquisitionSettings, acquire
 
+#: slow: ROS 2 nodes as processes in private network namespaces
+pytestmark = pytest.mark.slow
+
 START = look_down_pose(0.26, 1.30, 0.8)
 GOAL = look_down_pose(0.30, 0.95, 0.8, yaw=0.15)
 

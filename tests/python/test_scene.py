@@ -385,6 +385,7 @@ def run_cli(*args):
     )
 
 
+@pytest.mark.slow
 def test_cli_render_matches_the_api(tmp_path, default_scene):
     out = tmp_path / "view.png"
     pose = "0.26 1.30 0.8 3.14159265 0 0"
@@ -394,6 +395,7 @@ def test_cli_render_matches_the_api(tmp_path, default_scene):
     np.testing.assert_array_equal(saved, default_scene.render(parse_pose(pose)))
 
 
+@pytest.mark.slow
 def test_cli_errors_and_help(tmp_path):
     r = run_cli("scene", "render", "default", "--pose", "1 2 3", "--out", str(tmp_path / "x.png"))
     assert r.returncode == 2 and "--pose: expected 6 numbers" in r.stderr

@@ -156,6 +156,7 @@ def test_base_views_listed_explicitly_are_acquired_in_order(tmp_path):
     assert saved[240, 320] == 200 and scene.coverage(listed[0]) > 0.1
 
 
+@pytest.mark.slow
 def test_cli_top_draws_a_3d_scene_as_a_figure(tmp_path):
     out = tmp_path / "room.png"
     r = subprocess.run(

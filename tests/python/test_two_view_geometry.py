@@ -33,6 +33,7 @@ def _verify(fa, fb, seed=7, **kw):
     return verify_matches(fa.points, fb.points, put, MS, seed, **kw)
 
 
+@pytest.mark.slow
 def test_planar_pairs_keep_their_homography_verification_exactly(scene):
     """Every pair of ten overlapping views of the planar default scene: the same edges, the
     same matches and the same homography as the homography-only verification."""
@@ -186,6 +187,7 @@ GRAF = Path("/usr/share/doc/opencv-doc/examples/data")
     not (GRAF / "graf3.png").is_file(),
     reason="OpenCV's sample data absent (Debian package opencv-doc; scripts/setup.sh installs it)",
 )
+@pytest.mark.slow
 def test_a_real_planar_pair_keeps_its_homography_under_model_selection():
     """graf1 -> graf3 (a painted wall under a strong change of viewpoint): a fundamental matrix
     collects more matches than the homography (a plane's degenerate F through wrong matches),

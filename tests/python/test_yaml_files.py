@@ -41,6 +41,7 @@ def test_an_alias_chain_is_refused_where_it_appears():
         parse_yaml("a: &x 1\nb: *x\n")
 
 
+@pytest.mark.slow
 def test_deep_nesting_is_refused_without_recursion():
     # libyaml's own composer recurses in C and kills the process on this: a child interpreter
     out = run_ok(
