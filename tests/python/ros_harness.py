@@ -23,8 +23,23 @@ from pathlib import Path
 import pytest
 
 HERE = Path(__file__).resolve().parent
-#: a domain id a scenario: distinct within a run, and between two runs at once on one machine
-_DOMAINS = itertools.count(1 + (os.getpid() % 20) * 10)
+
+
+def _domain_ids() -> itertools.count:
+    """The domain ids of this process's scenarios: distinct within a run, between the workers of
+    a run under pytest-xdist (worker k of n takes every n-th id from k), and between two runs at
+    once on one machine (a block of 10 ids a run, by its pid or its xdist run id). The network
+    namespaces do not separate /dev/shm, where Fast DDS keeps its shared-memory transport:
+    distinct ids keep two scenarios apart whatever transport it uses."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER")  # "gw0", "gw1", ... under pytest -n N
+    if worker is None:
+        return itertools.count(1 + (os.getpid() % 20) * 10)
+    run = int(os.environ.get("PYTEST_XDIST_TESTRUNUID", "0"), 16) % 20
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    return itertools.count(1 + run * 10 + int(worker[2:]), workers)
+
+
+_DOMAINS = _domain_ids()
 
 
 @functools.cache
