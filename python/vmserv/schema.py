@@ -27,6 +27,7 @@ __all__ = [
     "PositiveFloat",
     "PositiveInt",
     "check_int",
+    "check_registration",
     "check_number",
     "float_list",
     "validate",
@@ -137,6 +138,17 @@ def check_number(
         problem = f"expected a finite number{' ' + bounds if bounds else ''}, got {value!r}"
         raise ValueError(_named(name, problem))
     return float(value)
+
+
+def check_registration(kind: Any, what: str, function: Any, role: str) -> str:
+    """The one check of a registry's new entry (the robot, descriptor and detector kinds):
+    ``kind`` a non-empty name without whitespace (a command-line choice), ``function`` callable;
+    ``ValueError`` naming ``what`` (``"robot kind"``) and the ``role`` of the function otherwise."""
+    if not isinstance(kind, str) or not kind or any(c.isspace() for c in kind):
+        raise ValueError(f"{what}: expected a non-empty name without spaces, got {kind!r}")
+    if not callable(function):
+        raise ValueError(f"{what} {kind!r}: the {role} must be callable, got {function!r}")
+    return kind
 
 
 FiniteFloat = Annotated[float, BeforeValidator(_number)]

@@ -12,7 +12,13 @@ import numpy as np
 import pytest
 
 from vmserv.cli import build_parser, main
-from vmserv.memory.features import FeatureSettings, descriptor_kinds, register_descriptor
+from vmserv.memory.features import (
+    FeatureSettings,
+    descriptor_kinds,
+    detector_kinds,
+    register_descriptor,
+    register_detector,
+)
 from vmserv.progress import Progress, track
 from vmserv.robots.free_camera import FreeFlyingCamera
 from vmserv.robots.registry import _KINDS, make_robot, register_robot_kind, robot_kinds
@@ -119,6 +125,31 @@ def test_robot_choices_come_from_the_registry(monkeypatch):
         make_robot("tank", start)
     with pytest.raises(ValueError, match="robot kind"):
         register_robot_kind("", lambda wMc: None)
+
+
+REGISTRIES = {
+    "robot kind": (register_robot_kind, robot_kinds),
+    "descriptor kind": (register_descriptor, descriptor_kinds),
+    "detector kind": (register_detector, detector_kinds),
+}
+
+
+@pytest.mark.parametrize("what", sorted(REGISTRIES))
+@pytest.mark.parametrize("kind", ["", " lead", "trail ", "two words", "tab\there", 3, None])
+def test_every_registry_refuses_a_name_that_is_not_a_choice(what, kind):
+    register, kinds = REGISTRIES[what]
+    before = kinds()
+    with pytest.raises(ValueError, match=f"^{what}: expected a non-empty name without spaces"):
+        register(kind, lambda *a: None)
+    assert kinds() == before
+
+
+@pytest.mark.parametrize("what", sorted(REGISTRIES))
+def test_every_registry_refuses_what_cannot_be_called(what):
+    register, kinds = REGISTRIES[what]
+    with pytest.raises(ValueError, match=f"^{what} 'fine': the .* must be callable, got 42"):
+        register("fine", 42)
+    assert "fine" not in kinds()
 
 
 @pytest.mark.slow

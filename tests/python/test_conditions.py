@@ -148,7 +148,7 @@ def test_removed_texture_is_absent(scene):
     assert not (labels == 0).any()
     gone = cv2.erode(((before == 0) & (labels == -1)).astype(np.uint8), np.ones((5, 5))) > 0
     assert gone.mean() > 0.2 and np.all(image[gone] == scene.background)
-    # the textures not removed are drawn as before (same texels; the edges may differ by a level)
+    # the textures not removed are drawn as in the scene (same texels; edges may differ by a level)
     kept = (before > 0) & (labels == before)
     assert np.abs(image[kept].astype(int) - scene.render(wMc)[kept]).mean() < 1.0
 

@@ -80,7 +80,7 @@ def test_a_memory_from_every_kth_frame(recording, tmp_path):
     assert rep.num_images == N_FRAMES // 8 and not rep.failures
     with VisualMemory.open(tmp_path / "m") as mem:
         assert mem.names == [f"walk_{i:06d}.png" for i in range(0, N_FRAMES, 8)]
-        assert mem.store.get_meta("calibration") is None  # a pinhole store, as before
+        assert mem.store.get_meta("calibration") is None  # pinhole: the intrinsics alone
         assert mem.graph.number_of_edges() >= len(mem.names) - 1
 
 

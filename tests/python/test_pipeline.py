@@ -38,9 +38,14 @@ def test_planned_path_goes_around_the_empty_area(scene, memory_dir):
     from vmserv.geometry.poses import pose_from_vector
 
     # the intermediate images' ground-truth positions go down the left arm and up the right one:
-    # at least one is over the bottom row (y < 0.6), none over the empty area's top
-    ys = [pose_from_vector(poses[n])[1, 3] for n in path.names[1:-1]]
-    assert min(ys) < 0.6
+    # at least one is over the bottom row (y < 0.6), and none over the gap between the arms (the
+    # empty area: 0.52 < x < 1.605 in scenes/default/scene.yaml; 0.1 m inside it, so that a view
+    # over an arm's edge is not counted) is over its upper half (y > 1.055, the arms' tops at
+    # 1.59), where the straight route from start to goal runs (y = 1.30)
+    xys = [pose_from_vector(poses[n])[:2, 3] for n in path.names[1:-1]]
+    assert min(y for _, y in xys) < 0.6
+    over_the_gap = [(x, y) for x, y in xys if 0.62 < x < 1.505]
+    assert over_the_gap and all(y < 1.055 for _, y in over_the_gap), xys
 
 
 def test_servo_cli_converges_on_the_demo_pair(scene, memory_dir, capsys):

@@ -28,7 +28,7 @@ from vmserv.memory.image_sources import DEFAULT_KEYFRAME_OVERLAP
 from vmserv.memory.matching import MatchSettings
 from vmserv.memory.retrieval import MAX_VOTE_K
 from vmserv.memory.store import CODECS
-from vmserv.memory.visual_memory import VisualMemory
+from vmserv.memory.visual_memory import SCALE_QUERY_POINTS, VisualMemory
 from vmserv.sim.scene import load_grey_image
 
 __all__ = ["register"]
@@ -321,7 +321,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=integer(1),
         default=None,
         help="describe each query at its N strongest points (default: the memory's count, "
-        "200 for a memory located at scale)",
+        f"{SCALE_QUERY_POINTS} for a memory located at scale)",
     )
     loc.add_argument("--top", type=integer(0), default=10, help="ranked images printed")
     loc.set_defaults(func=_cmd_locate)

@@ -1,8 +1,9 @@
 """Offline construction of a visual memory: features of every image, robust pairwise matches.
 
 ``build_memory(source, out)`` extracts the features of every image, matches pairs of images
-robustly and stores the verified matches and the homography of each pair (see
-``vmserv.memory.store`` for the folder). It is resumable: each image is committed with its
+robustly and stores the verified matches of each pair and the two-view model that verified them
+(a homography, or a fundamental matrix where GRIC prefers it; see ``vmserv.memory.store`` for the
+folder). It is resumable: each image is committed with its
 features, pairs in small batches, and a re-run skips what is done.
 
 The pipeline has three stages: the features of each image (a task an image), the retrieval index
@@ -40,7 +41,7 @@ from vmserv.memory.image_sources import (
     read_grey,
 )
 from vmserv.memory.matching import MatchSettings, PairMatch, match_features, pair_seed
-from vmserv.memory.retrieval import RetrievalIndex
+from vmserv.memory.retrieval import RetrievalIndex, Vote
 from vmserv.memory.store import CODECS, MemoryStore, copy_path
 from vmserv.progress import track
 from vmserv.schema import check_int
@@ -67,8 +68,10 @@ _log = logging.getLogger(__name__)
 # Above this many images, "auto" pairs switches from all pairs to the retrieval shortlist.
 AUTO_SHORTLIST_ABOVE = 150
 # Above this many images, "auto" stores descriptors as uint8 (store.CODECS) and saves a
-# vocabulary-tree index; at or below it, float32 descriptors and FLANN votes built on demand, as
-# before (docs/memory.md: the measured choice).
+# vocabulary-tree index; at or below it, float32 descriptors and FLANN votes built on demand
+# (docs/memory.md: the measured choice). 500 keeps the demo's and vmserv reproduce's memories
+# (77 images and fewer) on float32 and FLANN, so that their matches, paths and results are those
+# committed under docs/reproduce/.
 AUTO_COMPACT_ABOVE = 500
 AUTO_INDEX_ABOVE = 500
 #: Retrieval indexes a build can save: ``vocabulary`` (a vocabulary tree saved in the store) or
@@ -320,7 +323,8 @@ def build_memory(
                     )
                 elif key == "descriptor_codec":
                     store.set_meta(key, value)
-            # The calibration is kept only with distortion (a pinhole store reads as before).
+            # The calibration is kept only with distortion: a pinhole camera is the store's
+            # "camera" intrinsics alone.
             cal = calibration.to_dict() if calibration.has_distortion else None
             old = store.get_meta("calibration")
             if old != cal and (old is not None or not fresh):
@@ -532,14 +536,9 @@ def _index_stage(
 
 
 def _index_shortlist(index: VocabularyTreeIndex, k: int) -> list[tuple[str, str]]:
-    """Pairs (a < b by name) of each image with its k best-scored other images in the saved
-    index: n queries of the inverted file, O(n k) pairs."""
-    out: set[tuple[str, str]] = set()
-    for i, n in enumerate(index.names):
-        ranked = [v for v in index.rank_image(i, top=k + 1) if v.index != i][:k]
-        for v in ranked:
-            out.add((min(n, v.name), max(n, v.name)))
-    return sorted(out)
+    """Pairs of each image with its k best-scored other images in the saved index: n queries of
+    the inverted file, O(n k) pairs."""
+    return _shortlist_pairs(index.names, lambda i: index.rank_image(i, top=k + 1), k)
 
 
 def _camera_info_topic(src: ImageSource, camera_info_topic: str | None) -> str:
@@ -579,13 +578,20 @@ def _calibration_name(camera: Any, src: ImageSource, camera_info_topic: str | No
 
 
 def _shortlist(store: MemoryStore, k: int) -> list[tuple[str, str]]:
-    """Pairs (a < b by name) of each image with its k most voted other images (the FLANN
-    index is seeded, so that the shortlist, hence the memory, is repeatable)."""
+    """Pairs of each image with its k most voted other images (the FLANN index is seeded, so
+    that the shortlist, hence the memory, is repeatable)."""
     names, desc, owners = store.all_descriptors()
     index = RetrievalIndex(names, desc, owners, backend="flann")
+    return _shortlist_pairs(names, lambda i: index.rank(desc[owners == i], k=6), k)
+
+
+def _shortlist_pairs(
+    names: list[str], ranked: Callable[[int], list[Vote]], k: int
+) -> list[tuple[str, str]]:
+    """The pairs (a < b by name, sorted) of each image ``names[i]`` with the first ``k`` other
+    images of ``ranked(i)`` (its ranking, in which it may appear itself)."""
     out: set[tuple[str, str]] = set()
     for i, n in enumerate(names):
-        ranked = [v for v in index.rank(desc[owners == i], k=6) if v.index != i][:k]
-        for v in ranked:
+        for v in [v for v in ranked(i) if v.index != i][:k]:
             out.add((min(n, v.name), max(n, v.name)))
     return sorted(out)

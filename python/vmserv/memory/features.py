@@ -35,6 +35,7 @@ import cv2
 import numpy as np
 
 from vmserv.memory.scale_invariant_features import dog_sift_features
+from vmserv.schema import check_registration
 
 #: ``describer(grey (H, W) uint8, points (n, 2) pixels (u, v), settings) -> (n, d) float32``
 Describer = Callable[[np.ndarray, np.ndarray, "FeatureSettings"], np.ndarray]
@@ -46,11 +47,7 @@ def register_descriptor(kind: str, describer: Describer) -> None:
 
     Registering a kind again replaces it; the kinds keep their first registration order.
     """
-    if not isinstance(kind, str) or not kind or kind.strip() != kind:
-        raise ValueError(f"descriptor kind: expected a non-empty name without spaces, got {kind!r}")
-    if not callable(describer):
-        raise ValueError(f"descriptor kind {kind!r}: the describer must be callable")
-    _DESCRIBERS[kind] = describer
+    _DESCRIBERS[check_registration(kind, "descriptor kind", describer, "describer")] = describer
 
 
 def descriptor_kinds() -> list[str]:
@@ -80,10 +77,7 @@ def register_detector(
         one of them); None: any registered descriptor (the extractor then describes its points
         with :func:`describe`).
     """
-    if not isinstance(kind, str) or not kind or kind.strip() != kind:
-        raise ValueError(f"detector kind: expected a non-empty name without spaces, got {kind!r}")
-    if not callable(extractor):
-        raise ValueError(f"detector kind {kind!r}: the extractor must be callable")
+    check_registration(kind, "detector kind", extractor, "extractor")
     _DETECTORS[kind] = (extractor, None if descriptors is None else tuple(descriptors))
 
 

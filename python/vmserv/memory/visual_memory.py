@@ -42,21 +42,20 @@ _log = logging.getLogger(__name__)
 ROUTE_NETWORKX_UP_TO = 1000
 #: Base images a vocabulary-tree index ranks for a query (at least the candidates verified).
 RANKED_KEPT = 64
+#: Base images whose features an opened memory keeps (a 10 000-image memory's would fill GBs).
+FEATURES_CACHED = 2048
 #: Locating at scale (:meth:`VisualMemory.locate`): the strongest points a query image is
-#: described at, and the share of the best candidate's putative matches a candidate needs to be
-#: verified.
+#: described at (on the 10 000-image memory: top-1 60 of 60 from 300 down to 150 points; 200
+#: keep four times the matches an edge needs at the least, docs/memory.md).
 SCALE_QUERY_POINTS = 200
 #: Locating at scale with DoG points: the query's pyramid starts from the image itself, not from
 #: the image doubled (``FeatureSettings.dog_first_octave``): a quarter of the detector's cost,
 #: which was 85% of a locate on the 1 681-image floor (docs/perception.md).
 SCALE_QUERY_FIRST_OCTAVE = 0
-#: Base images whose features an opened memory keeps (a 10 000-image memory's would fill GBs).
-FEATURES_CACHED = 2048
 #: A candidate with fewer than this share of the best candidate's putative matches is not
 #: verified (:meth:`VisualMemory.locate`, at every size: it sees too little of the query to be
 #: the best).
 PUTATIVE_SHARE = 0.5
-SCALE_PUTATIVE_SHARE = PUTATIVE_SHARE
 
 
 class NotLocatedError(ValueError):
@@ -199,7 +198,7 @@ class VisualMemory:
         added in their order), and its weight.
 
         Up to ``ROUTE_NETWORKX_UP_TO`` base images: networkx's Dijkstra on a copy of the graph
-        (as it always was, ties included). Above: SciPy's Dijkstra (``scipy.sparse.csgraph``,
+        (ties broken as networkx breaks them). Above: SciPy's Dijkstra (``scipy.sparse.csgraph``,
         compiled) on the graph's sparse matrix, kept between calls, with the few new nodes
         appended: the same shortest routes, without copying a graph of thousands of nodes.
 
@@ -403,8 +402,8 @@ class VisualMemory:
             if not isinstance(image, Features):
                 image = self.query_features(image, query_points)
             feats = image
-            # FLANN votes rank every voted image (as always); a vocabulary tree without its
-            # direct index (format 1) ranks thousands, of which the best few are kept.
+            # FLANN votes rank every voted image; a vocabulary tree without its direct index
+            # (format 1) ranks thousands, of which the best few are kept.
             index = self.index
             top = None if isinstance(index, RetrievalIndex) else max(candidates, RANKED_KEPT)
             ranked = index.rank(feats.descriptors, k=k, top=top)

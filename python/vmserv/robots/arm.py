@@ -260,12 +260,6 @@ class PybulletArm(ArmExternalView):
         """``wMc`` (4, 4): the camera's pose in the world frame."""
         return self._link_pose(self._cam)
 
-    camera_pose = pose
-
-    def flange_pose(self) -> np.ndarray:
-        """``wMe`` (4, 4): the flange (link 7) pose in the world frame."""
-        return self._link_pose(self._ee)
-
     def set_joint_positions(self, q: np.ndarray) -> None:
         """Put the joints at ``q`` (n,) (clipped into the limits minus the margin)."""
         q = np.asarray(q, dtype=float)

@@ -1,13 +1,18 @@
 """The robot kinds: where a new kind of robot plugs in, and the factory that builds one by name.
 
-A kind is a name and a factory ``factory(start_wMc, **options) -> Robot``. The factory of the
-arm imports :mod:`vmserv.robots.arm` (hence pybullet) only when an arm is asked for, so that the
-free camera, the command line and the tests of other areas never load pybullet.
+A kind is a name and a factory ``factory(start_wMc, **options) -> Robot``. The factories of the
+arm and of the mobile base import :mod:`vmserv.robots.arm` / :mod:`vmserv.robots.mobile_base`
+(hence pybullet) only when such a robot is asked for, so that the free camera, the command line
+and the tests of other areas never load pybullet.
 
-To add a kind::
+To add a kind (``MyRobot`` a class implementing :class:`vmserv.robots.robot.Robot`)::
 
     from vmserv.robots.registry import register_robot_kind
-    register_robot_kind("base", make_mobile_base, "a unicycle base with a rigid camera mount")
+
+    def make_my_robot(start_wMc, **options):
+        return MyRobot(start_wMc, **options)
+
+    register_robot_kind("mine", make_my_robot, "my robot, its camera on a pan-tilt head")
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ import numpy as np
 
 from vmserv.robots.free_camera import FreeFlyingCamera
 from vmserv.robots.robot import Robot, check_pose
+from vmserv.schema import check_registration
 
 __all__ = ["RobotFactory", "make_robot", "register_robot_kind", "robot_kind_help", "robot_kinds"]
 
@@ -47,11 +53,7 @@ def register_robot_kind(kind: str, factory: RobotFactory, description: str = "")
     description : str
         One line for help texts.
     """
-    if not isinstance(kind, str) or not kind or kind.strip() != kind:
-        raise ValueError(f"robot kind: expected a non-empty name without spaces, got {kind!r}")
-    if not callable(factory):
-        raise ValueError(f"robot kind {kind!r}: the factory must be callable, got {factory!r}")
-    _KINDS[kind] = _Kind(factory, description)
+    _KINDS[check_registration(kind, "robot kind", factory, "factory")] = _Kind(factory, description)
 
 
 def robot_kinds() -> list[str]:

@@ -8,7 +8,9 @@ cannot (a joint limit, a singularity) moves less, along the same direction, and 
 returned :class:`RobotStatus`.
 
 Implementations: :class:`vmserv.robots.arm.PybulletArm` (a KUKA iiwa on an XY gantry, simulated in
-pybullet) and :class:`vmserv.robots.free_camera.FreeFlyingCamera`; build one by kind with
+pybullet), :class:`vmserv.robots.mobile_base.MobileBase` (a differential-drive base with a rigid
+camera, simulated in pybullet; its camera moves with 2 DOF, docs/mobile.md) and
+:class:`vmserv.robots.free_camera.FreeFlyingCamera`; build one by kind with
 :func:`vmserv.robots.registry.make_robot`.
 """
 
@@ -41,10 +43,6 @@ class RobotStatus(enum.StrEnum):
     SINGULARITY_HALT = "SINGULARITY_HALT"
     WHEEL_LIMIT = "WHEEL_LIMIT"
     BLOCKED = "BLOCKED"
-
-    @property
-    def moved_as_commanded(self) -> bool:
-        return self is RobotStatus.OK
 
 
 @runtime_checkable

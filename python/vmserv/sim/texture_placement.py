@@ -55,8 +55,8 @@ def texture_corners(pose: Sequence[float], width: float, height: float) -> np.nd
     pose ``wMt``.
 
     A floor pose gives exactly the corners of the equivalent ``center``/``yaw_deg`` placement
-    (so that such scenes render as before, bit for bit); any other pose goes through the C++
-    core's ``texture_corners_from_pose``.
+    (so that the two ways of placing a floor texture render bit for bit alike); any other pose
+    goes through the C++ core's ``texture_corners_from_pose``.
 
     Raises
     ------

@@ -99,8 +99,6 @@ public:
                         const Eigen::VectorXd &qdotMax);
   /** \brief Back to 6-DOF camera twists. */
   void clearRobotJacobian();
-  /** \brief The robot Jacobian, if one is set. */
-  const std::optional<RobotJacobian> &robotJacobian() const { return m_robot; }
   /** \brief The free area. */
   const VisibilityPotential &freeArea() const { return m_potential; }
 

@@ -2,8 +2,10 @@
 /** \file view_geometry.hpp
  *  \brief The geometry between the current frame and the images of the path, as the stages and
  *  the laws use it: where a path image's points lie now, which tracks disagree, the depth ratios
- *  of points and the partial pose X = [t/d, theta u] to an image. The planar implementation
- *  (current collineations tG_i) is HomographyViewGeometry; a non-planar one plugs in beside it.
+ *  of points and the partial pose X = [t/d, theta u] to an image. Two implementations:
+ *  HomographyViewGeometry (a planar path: the current collineations tG_i) and
+ *  StructureViewGeometry (a path with local 3D structure: the current pose by robust PnP on the
+ *  path's points); the controller picks one from the path.
  */
 #include "vmserv/control/track_set.hpp"
 #include "vmserv/types.hpp"
