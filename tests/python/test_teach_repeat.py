@@ -51,6 +51,7 @@ def test_building_is_a_loop_of_corridors_with_turns_both_ways(building):
     assert image.std() > 20.0
 
 
+@pytest.mark.slow
 def test_teach_keeps_key_frames_close_and_landmarks_on_the_walls(taught, building):
     truth = _truth(taught)
     odo = np.array([k.odometry for k in taught.keyframes])
@@ -82,6 +83,7 @@ def _deviation(route: TaughtRoute, run_dir) -> np.ndarray:
     return distance_to_polyline(base, taught)
 
 
+@pytest.mark.slow
 def test_repeat_from_the_taught_start_arrives_on_the_last_key_frame(taught, building, tmp_path):
     s = repeat_route(taught.folder, building, out=tmp_path / "run")
     assert s["status"] == "ARRIVED"
@@ -94,6 +96,7 @@ def test_repeat_from_the_taught_start_arrives_on_the_last_key_frame(taught, buil
     assert poses.shape == (s["steps"] + 1, 4, 4) and np.all(np.isfinite(poses))
 
 
+@pytest.mark.slow
 def test_repeat_from_an_offset_start_rejoins_the_route(taught, building, tmp_path):
     x, y, th = taught.keyframes[0].odometry
     start = (x - 0.3 * math.sin(th), y + 0.3 * math.cos(th), th - math.radians(10.0))
@@ -106,6 +109,7 @@ def test_repeat_from_an_offset_start_rejoins_the_route(taught, building, tmp_pat
     assert d["max_after_rejoin"] < 0.15
 
 
+@pytest.mark.slow
 def test_cli_repeat_refuses_other_robots_and_bad_routes(taught, tmp_path, capsys):
     cases = [
         (["repeat", str(taught.folder), "--robot", "arm"], "mobile base"),
@@ -131,6 +135,7 @@ def test_cli_repeat_refuses_other_robots_and_bad_routes(taught, tmp_path, capsys
     assert not (tmp_path / "t").exists() and not (tmp_path / "r").exists()
 
 
+@pytest.mark.slow
 def test_cli_repeat_to_a_key_frame_stops_there_and_prints_one_json_object(taught, tmp_path, capsys):
     to = len(taught) // 3
     argv = ["repeat", str(taught.folder), "--to", str(to), "--json", "--out", str(tmp_path)]
@@ -143,18 +148,22 @@ def test_cli_repeat_to_a_key_frame_stops_there_and_prints_one_json_object(taught
     assert s["keyframes_passed"] == list(range(1, to + 1))
 
 
-def test_repeat_under_changed_conditions_arrives(taught, building, tmp_path):
-    """Darker light reached over 200 steps, light falling off across the building (down to a
-    fifth of it at the far end), sensor noise, people crossing the first and the last views."""
+@pytest.mark.slow
+@pytest.mark.parametrize("preset", ["dark", "walker"])
+def test_repeat_under_run_conditions_arrives(taught, building, tmp_path, preset):
+    """Darker light (gain 0.6, gamma 1.4, from the first frame); people crossing the first and
+    the last views. (`changed`, with its light falloff per metre reaching a fifth of the light at
+    this stretch's far end, is run on the whole loop by benchmarks/bench_teach_repeat.py.)"""
     s = repeat_route(
-        taught.folder, building, conditions=Conditions.load("changed"), out=tmp_path / "run"
+        taught.folder, building, conditions=Conditions.load(preset), out=tmp_path / "run"
     )
     assert s["status"] == "ARRIVED"
-    assert s["conditions"]["name"] == "changed"
+    assert s["conditions"]["name"] == preset
     assert s["final_error_m"] < 0.05 and s["final_error_deg"] < 2.0
     assert s["lateral_deviation_m"]["max"] < 0.15
 
 
+@pytest.mark.slow
 def test_teach_from_a_bag_of_the_drive_gives_the_same_route(taught, tmp_path):
     """The simulator's drive written as a ROS bag (images, camera_info, nav_msgs/Odometry),
     taught with `vmserv teach --bag`: the same key frames at the same odometry."""

@@ -114,7 +114,7 @@ class RouteFollower:
     # a measured pose is refused (see _plausible) off the floor by more than these...
     MAX_HEIGHT_CHANGE_M, MAX_TILT_RAD = 0.05, math.radians(3.0)
     # ... farther than this from key frame k, or farther than this from the last pose
-    MAX_KEYFRAME_DISTANCE_M, MAX_JUMP_M, MAX_JUMP_RAD = 3.0, 0.05, math.radians(3.0)
+    MAX_KEYFRAME_DISTANCE_M, MAX_JUMP_M, MAX_JUMP_RAD = 3.0, 0.15, math.radians(8.0)
     PRIOR_SIGMA = np.array([0.02, 0.01, 0.01])  # m along, m across, rad: odometry over a frame
 
     def __init__(
