@@ -51,7 +51,7 @@ def run_one(setup: str, condition: str, seed: int, out: Path) -> dict:
         "final_rotation_error_deg": r_err,
         "path_length_m": s["path_length_m"],
         "steps": s["iterations"],
-        "replans": None,  # replanning is not built (docs/conditions.md)
+        "replans": s["replans"],
         "min_tracked": s["min_visible_points"],
         "within_tolerance": s["status"] == "CONVERGED" and t_err <= t_tol and r_err <= r_tol,
         "wall_s": time.perf_counter() - t0,

@@ -230,10 +230,25 @@ CASES: list[tuple[str, ...]] = [
         "--conditions dark",
         "--replay runs no scene: drop --conditions",
     ),
+    (
+        "servo default --memory {mem} --start '0 0 1 3.14 0 0' --goal '0 0 1 3.14 0 0' "
+        "--out {tmp}/s --max-replans -1",
+        "argument --max-replans: expected an integer >= 0, got -1",
+    ),
+    (
+        "servo default --memory {mem} --start '0 0 1 3.14 0 0' --goal '0 0 1 3.14 0 0' "
+        "--out {tmp}/s --max-replans two",
+        "argument --max-replans: expected an integer, got 'two'",
+    ),
+    (
+        "servo --memory {mem} --replay {base} --desired-image {img} --out {tmp}/s --max-replans 1",
+        "--max-replans is for a closed loop: drop it with --replay",
+    ),
     # demo
     ("demo --robot tank", "argument --robot: invalid choice: 'tank'"),
     ("demo --out {tmp}/d --conditions {none}.yaml", "conditions: file not found: {none}.yaml"),
     ("demo --out {file}/demo", "{file}"),
+    ("demo --out {tmp}/d --max-replans -3", "argument --max-replans: expected an integer >= 0"),
     # reproduce
     (
         "reproduce --max-steps -5 --out {tmp}/r",

@@ -177,3 +177,28 @@ def test_no_path_between_two_islands_names_both_images(tmp_path):
         b = scene.render(down_pose(1.2, -0.05, 0.8), seed=2)
         with pytest.raises(NoPathError, match=r"'left end'.*'right end'"):
             plan_path(mem, a, b, initial_name="left end", desired_name="right end")
+
+
+def test_excluded_edges_are_not_taken_and_both_routers_agree(u_memory, u_path, monkeypatch):
+    from vmserv.memory import visual_memory
+
+    path, _ = u_path
+    mem = u_memory[2]
+    initial, desired = path.images[0], path.images[-1]
+    a, b = path.names[1], path.names[2]  # the route's first base edge
+    assert mem.graph.has_edge(a, b)
+    new = plan_path(mem, initial, desired, excluded_edges=[(b, a)])
+    pairs = {frozenset(p) for p in zip(new.names[:-1], new.names[1:])}
+    assert frozenset((a, b)) not in pairs
+    assert new.meta["excluded_edges"] == [sorted((a, b))]
+    for p, q in zip(new.names[1:-2], new.names[2:-1]):  # base to base: edges of the graph
+        assert mem.graph.has_edge(p, q), (p, q)
+    # SciPy's router (memories above ROUTE_NETWORKX_UP_TO images) excludes the same edges
+    monkeypatch.setattr(visual_memory, "ROUTE_NETWORKX_UP_TO", 0)
+    mem._csr = None
+    assert plan_path(mem, initial, desired, excluded_edges=[(a, b)]).names == new.names
+    # the initial image's joins excluded (they are named by the query's name): no path is left
+    cut = [("initial", n) for n in path.meta["links"]["initial"]] + [("initial", "desired")]
+    with pytest.raises(NoPathError, match=rf"\({len(cut)} edges excluded\)"):
+        plan_path(mem, initial, desired, excluded_edges=cut)
+    mem._csr = None

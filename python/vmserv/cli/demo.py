@@ -6,6 +6,8 @@ import argparse
 import json
 import logging
 
+from vmserv.cli.arguments import integer
+from vmserv.control.replanning import DEFAULT_MAX_REPLANS
 from vmserv.experiments.demo import run_demo
 from vmserv.robots.registry import robot_kinds
 from vmserv.sim.conditions import PRESETS
@@ -24,6 +26,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         video=not args.no_video,
         conditions=args.conditions,
+        max_replans=args.max_replans,
     )
     print(json.dumps(summary, indent=2))
     ok = summary["status"] == "CONVERGED"
@@ -61,6 +64,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="FILE_OR_PRESET",
         help="run conditions of the robot's camera: a YAML file or a preset "
         f"({', '.join(PRESETS)}); docs/conditions.md",
+    )
+    p.add_argument(
+        "--max-replans",
+        type=integer(0),
+        default=DEFAULT_MAX_REPLANS,
+        help="replans when the controller stalls or loses its path (default "
+        f"{DEFAULT_MAX_REPLANS}; 0: none; docs/conditions.md)",
     )
     p.add_argument("--no-video", action="store_true", help="skip the video")
     p.add_argument("--quiet", action="store_true", help="no progress bars")

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
+from functools import partial
 from pathlib import Path
 
 from vmserv.cli.arguments import integer, number
 from vmserv.control.controller import METHODS, MODES, make_controller
+from vmserv.control.replanning import DEFAULT_MAX_REPLANS, Replanner
 from vmserv.control.replay import replay_recording
 from vmserv.control.servo import ServoRun, run_servo
 from vmserv.experiments.demo import robot_controller_params
@@ -57,6 +59,8 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     for given, what in (*given_args, (args.conditions, "--conditions")):
         if given is not None:
             raise ValueError(f"--replay runs no scene: drop {what} (give --desired-image)")
+    if args.max_replans is not None:
+        raise ValueError("--max-replans is for a closed loop: drop it with --replay")
     desired = load_grey_image(Path(args.desired_image), "--desired-image")
     calibration = load_calibration(args.camera) if args.camera else None
     path, run = replay_recording(
@@ -105,8 +109,13 @@ def _cmd_servo(args: argparse.Namespace) -> int:
     # the loop's period, and the plane's distance from the scene (a ceiling's height above the
     # camera) rather than the default that fits the floor
     params = robot_controller_params(args.robot, scene, start)
-    ctl = make_controller(
-        path, mode=args.mode, method=args.method, seed=args.seed, dt=args.dt, **params
+    controller_for = partial(
+        make_controller, mode=args.mode, method=args.method, seed=args.seed, dt=args.dt, **params
+    )
+    ctl = controller_for(path)
+    max_replans = DEFAULT_MAX_REPLANS if args.max_replans is None else args.max_replans
+    replanner = Replanner(
+        args.memory, desired, controller_for, path, max_replans=max_replans, dt=args.dt
     )
     robot_opts = {}
     if args.robot == "arm":
@@ -116,12 +125,14 @@ def _cmd_servo(args: argparse.Namespace) -> int:
     try:
         run = run_servo(
             ctl, robot, view, dt=args.dt, max_steps=args.max_steps, goal=goal,
-            progress=not args.json,
+            progress=not args.json, replanner=replanner,
         )  # fmt: skip
     finally:
         close = getattr(robot, "close", None)
         if close is not None:
             close()
+    for n, replanned in enumerate(replanner.paths[1:], start=1):
+        replanned.save(out / f"image_path_replan{n}.npz")
     settings = {"method": args.method, "mode": args.mode, "robot": args.robot}
     extra = {"plane_distance": ctl.params.plane_distance, "conditions": conditions.to_dict()}
     s = _report(args, out, run, path, {**settings, **extra})
@@ -179,6 +190,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="FILE_OR_PRESET",
         help="run conditions of the camera's world (lighting, noise, removed textures, "
         f"occluders): a YAML file or a preset ({', '.join(PRESETS)}); docs/conditions.md",
+    )
+    p.add_argument(
+        "--max-replans",
+        type=integer(0),
+        default=None,
+        help="replans when the controller stalls or loses its path: the current image located "
+        "again, the edges that failed dropped, a new path to the same desired image (default "
+        f"{DEFAULT_MAX_REPLANS}; 0: none; docs/conditions.md)",
     )
     p.add_argument("--seed", type=integer(0), default=1, help="seed of the random estimators")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from vmserv._core import ControllerStatus
+from vmserv.control.replanning import PATH_LOST, Replanner
 from vmserv.geometry.poses import pose_distance, rotation_angle
 from vmserv.progress import Progress
 from vmserv.robots.robot import Robot
@@ -55,6 +56,9 @@ class ServoRun:
     poses: list[np.ndarray] = field(default_factory=list)
     goal: np.ndarray | None = None
     wall_time_s: float = 0.0
+    #: the replans' record (:meth:`vmserv.control.replanning.Replanner.summary`), None when the
+    #: run was not given a replanner
+    replanning: dict | None = None
 
     def summary(self) -> dict:
         poses = np.array(self.poses) if self.poses else np.zeros((0, 4, 4))
@@ -77,6 +81,8 @@ class ServoRun:
             t_err, r_err = pose_distance(poses[-1], self.goal)
             out["final_translation_error_m"] = t_err
             out["final_rotation_error_deg"] = r_err
+        if self.replanning is not None:
+            out.update(self.replanning)
         return out
 
     def save(self, out_dir: str | Path) -> Path:
@@ -116,6 +122,8 @@ def run_servo(
     frame_filter: Callable[[int, np.ndarray], np.ndarray] | None = None,
     on_step: Callable[[int, dict, np.ndarray, np.ndarray], None] | None = None,
     progress: bool = False,
+    replanner: Replanner | None = None,
+    on_replan: Callable[[int, Any], None] | None = None,
 ) -> ServoRun:
     """Run the loop until CONVERGED, STALLED, too long a hold, or ``max_steps``.
 
@@ -131,6 +139,14 @@ def run_servo(
         Optional (step, image) -> image, to inject faults (occlusion, noise, blank frames).
     on_step
         Optional callback (step, result, wMc, image), e.g. to write video frames.
+    replanner
+        Optional :class:`~vmserv.control.replanning.Replanner`: where the loop would stop with
+        STALLED or after too long a hold, or when the path is lost (``PATH_LOST``, see that
+        module), and while it has replans left, it plans again from the current frame; the
+        loop goes on from the robot's pose with the new controller (that step's twist is not
+        applied). Without one, or with none left, the loop is exactly the loop without.
+    on_replan
+        Optional callback (step, new controller) after each replan that gave a new path.
 
     A robot with ``robot_jacobian() -> (cVe, eJe, qdot_max)`` (a mobile base) has it passed to the
     controller (``set_robot_jacobian``): every twist is then one the robot can execute.
@@ -148,6 +164,7 @@ def run_servo(
         controller.set_robot_jacobian(*robot_jacobian())
     run = ServoRun(status="RUNNING", goal=goal)
     holding = 0
+    lost = 0  # steps on end of a lost path (with a replanner)
     t0 = time.perf_counter()
     bar = Progress(max_steps, "servo", "steps", enabled=progress, logger=_log)
     try:
@@ -167,11 +184,27 @@ def run_servo(
             status = res["status"]
             bar.update(1)
             bar.set_postfix_str(f"{status.name} a={res['attracted']} tracked={res['num_tracked']}")
-            if status in TERMINAL:
-                run.status = status.name
-                break
-            holding = holding + 1 if status in HOLDING else 0
-            if holding > max_holding_steps:
+            if replanner is not None:
+                lost = lost + 1 if replanner.observe(res) else 0
+            stop = status in TERMINAL
+            if not stop:
+                holding = holding + 1 if status in HOLDING else 0
+                stop = holding > max_holding_steps
+            lost_path = replanner is not None and lost >= replanner.lost_steps
+            if status != ControllerStatus.CONVERGED and (stop or lost_path):
+                if replanner is not None and replanner.can_replan:
+                    reason = status.name if stop else PATH_LOST
+                    new = replanner.replan(k, image, controller, res, reason)
+                    lost = 0
+                    if new is not None:
+                        controller = new
+                        if robot_jacobian is not None:
+                            controller.set_robot_jacobian(*robot_jacobian())
+                        holding = 0
+                        if on_replan is not None:
+                            on_replan(k, controller)
+                        continue  # the next frame from the same pose, to the new controller
+            if stop:
                 run.status = status.name
                 break
             robot.apply_twist(twist, dt)
@@ -179,5 +212,7 @@ def run_servo(
             run.status = "MAX_STEPS"
     finally:
         bar.close()
+        if replanner is not None:
+            run.replanning = replanner.summary()
     run.wall_time_s = time.perf_counter() - t0
     return run

@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from vmserv.control.replanning import DEFAULT_MAX_REPLANS, Replanner
 from vmserv.control.servo import TERMINAL
 
 __all__ = [
@@ -168,6 +169,8 @@ class DemoRecorder:
         self.external_view: dict[str, Any] = {}
         #: robot -> (H, W, 3) RGB external view, in place of the robot's ``render_external``
         self.external: Any = None
+        #: whether the controller still follows the first path (tG_0 is recorded only then)
+        self.first_path = True
 
     def eye_in_hand(self, k: int, result: dict, image: np.ndarray) -> np.ndarray:
         from vmserv.experiments.video import draw_eye_in_hand
@@ -211,7 +214,7 @@ class DemoRecorder:
         return side_by_side(left, right)
 
     def __call__(self, k: int, result: dict, wMc: np.ndarray, image: np.ndarray) -> None:
-        G = self.controller.current_homography(0)
+        G = self.controller.current_homography(0) if self.first_path else None
         self.homographies.append(None if G is None else np.array(G, dtype=float))
         last = getattr(self.robot, "last_step", None)
         st = getattr(last, "status", None)
@@ -265,6 +268,7 @@ def run_demo(
     cache_dir: str | Path | None = None,
     conditions: str | Path | None = None,
     seed: int | None = None,
+    max_replans: int = DEFAULT_MAX_REPLANS,
 ) -> dict:
     """Run the demonstration; returns the summary (also written to ``out_dir/summary.json``).
 
@@ -284,6 +288,10 @@ def run_demo(
         :mod:`vmserv.sim.conditions`); the image base is acquired without them
     seed : the seed of the controller's random estimators and of the conditions' noise (None:
         the controller's default, and noise seed 1)
+    max_replans : replans when the controller stalls or loses its path, as ``vmserv servo``
+        (:mod:`vmserv.control.replanning`); 0: none. Figures 5 and 6 and the path images drawn
+        on the trajectories are the first path's; the summary's ``replanning`` names each new
+        path
 
     The summary's ``status`` is the run's final status (``CONVERGED`` on success).
     """
@@ -342,6 +350,8 @@ def run_demo(
     if seed is not None:
         ctl_params["seed"] = seed
     ctl = make_controller(path, **ctl_params)
+    replan_with = partial(make_controller, **ctl_params)
+    replanner = Replanner(mem_dir, desired, replan_with, path, max_replans=max_replans, dt=DT)
     if robot == "arm":
         xmin, ymin, xmax, ymax = sc.bounds()
         rob = make_robot("arm", start, base_xy=((xmin + xmax) / 2, (ymin + ymax) / 2))
@@ -389,6 +399,10 @@ def run_demo(
         render_times.append(time.perf_counter() - t)
         return image
 
+    def on_replan(k: int, new: Any) -> None:
+        recorder.controller = new
+        recorder.first_path = False
+
     try:
         run = run_servo(
             ctl,
@@ -399,6 +413,8 @@ def run_demo(
             goal=goal,
             on_step=on_step,
             progress=progress,
+            replanner=replanner,
+            on_replan=on_replan,
         )
         final_wMc = rob.base_pose() @ rob.eMc if robot == "mobile" else rob.pose()
         wheel_limit = getattr(rob, "max_wheel_speed", None)
@@ -415,6 +431,8 @@ def run_demo(
     for k, f in sorted(recorder.frame_at.items()):
         cv2.imwrite(str(out / f"frame_{k:04d}.png"), f[..., ::-1])
     np.save(out / "run" / "homographies_0.npy", _stack(recorder.homographies))
+    for n, replanned in enumerate(replanner.paths[1:], start=1):
+        replanned.save(out / f"image_path_replan{n}.npz")
 
     # Ground truth of the path images, for the figures only.
     view_poses = [start] + [gt[n] for n in path.names[1:-1] if n in gt] + [goal]

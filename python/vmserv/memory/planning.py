@@ -23,6 +23,7 @@ all-homography path has no structure, and is exactly the planar path.
 from __future__ import annotations
 
 import time
+from collections.abc import Collection
 
 import networkx as nx
 import numpy as np
@@ -125,6 +126,7 @@ def plan_path(
     k: int = 5,
     candidates: int = 16,
     include_images: bool = True,
+    excluded_edges: Collection[tuple[str, str]] = (),
 ) -> ImagePath:
     """Plan the image path from an initial to a desired image through the memory.
 
@@ -140,6 +142,10 @@ def plan_path(
         k-NN votes a descriptor, and top-voted base images verified for each query.
     include_images : bool
         Put the grey images in ``ImagePath.images``.
+    excluded_edges : collection of (str, str)
+        Edges the route may not take (pairs of names, either order): edges of the memory's
+        graph, or joins of the two query images by their names (``(initial_name, base)``,
+        ``(base, desired_name)``); a run that replans passes the edges that failed.
 
     Returns
     -------
@@ -194,8 +200,11 @@ def plan_path(
         links[(initial_name, desired_name)] = direct
     t = time.perf_counter()
     try:
-        route, route_weight = memory.shortest_route(initial_name, desired_name, joins)
+        route, route_weight = memory.shortest_route(
+            initial_name, desired_name, joins, excluded_edges
+        )
     except nx.NetworkXNoPath:
+        without = f" ({len(excluded_edges)} edges excluded)" if excluded_edges else ""
         if memory.incomplete:
             raise NoPathError(
                 f"plan: no image path between the initial image {initial_name!r} and the "
@@ -204,7 +213,7 @@ def plan_path(
         raise NoPathError(
             f"plan: no image path between the initial image {initial_name!r} and the desired "
             f"image {desired_name!r}: they are joined to parts of the memory's graph that no "
-            "chain of matched images connects"
+            f"chain of matched images connects{without}"
         ) from None
     times["route"] = 1e3 * (time.perf_counter() - t)
 
@@ -267,6 +276,8 @@ def plan_path(
         # Milliseconds: each query's locate, the route (Dijkstra), the whole plan.
         "time_ms": {**times, "total": 1e3 * (time.perf_counter() - start)},
     }
+    if excluded_edges:
+        meta["excluded_edges"] = sorted(sorted(e) for e in excluded_edges)
     return ImagePath(
         names=list(route),
         points=points,

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+from collections.abc import Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -175,11 +176,16 @@ class VisualMemory:
         return self._index
 
     def shortest_route(
-        self, source: str, target: str, joins: list[tuple[str, str, int]]
+        self,
+        source: str,
+        target: str,
+        joins: list[tuple[str, str, int]],
+        excluded: Collection[tuple[str, str]] = (),
     ) -> tuple[list[str], float]:
         """The lightest route from ``source`` to ``target`` through the base graph completed by
         ``joins`` (``(new node or base image, other, matches)`` edges, weight 1 / matches,
-        added in their order), and its weight.
+        added in their order), and its weight; without the ``excluded`` edges (pairs of names,
+        either order: base edges or joins), as when a run replans around the edges that failed.
 
         Up to ``ROUTE_NETWORKX_UP_TO`` base images: networkx's Dijkstra on a copy of the graph
         (as it always was, ties included). Above: SciPy's Dijkstra (``scipy.sparse.csgraph``,
@@ -191,17 +197,24 @@ class VisualMemory:
         networkx.NetworkXNoPath
             No route joins them.
         """
+        drop = {frozenset(e) for e in excluded}
+        joins = [j for j in joins if frozenset(j[:2]) not in drop]
         if len(self.names) <= ROUTE_NETWORKX_UP_TO:
             graph = self.graph.copy()
+            graph.remove_edges_from(tuple(e) for e in drop if len(e) == 2)
             for a, b, m in joins:
                 graph.add_edge(a, b, weight=1.0 / m, matches=m)
             graph.add_nodes_from((source, target))
             route = nx.dijkstra_path(graph, source, target, weight="weight")
             return route, float(nx.path_weight(graph, route, weight="weight"))
-        return self._csgraph_route(source, target, joins)
+        return self._csgraph_route(source, target, joins, drop)
 
     def _csgraph_route(
-        self, source: str, target: str, joins: list[tuple[str, str, int]]
+        self,
+        source: str,
+        target: str,
+        joins: list[tuple[str, str, int]],
+        drop: set[frozenset[str]] = frozenset(),
     ) -> tuple[list[str], float]:
         from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import dijkstra
@@ -213,6 +226,12 @@ class VisualMemory:
             ]
             self._csr = (order, np.array(e, np.float64).reshape(-1, 3))
         order, base = self._csr
+        if drop:
+            pairs = {frozenset(e) for e in drop if len(e) == 2 and all(n in order for n in e)}
+            if pairs:
+                index = {frozenset((order[a], order[b])) for a, b in map(tuple, pairs)}
+                keep = [frozenset((int(r[0]), int(r[1]))) not in index for r in base]
+                base = base[np.asarray(keep, bool)]
         nodes = dict(order)
         for a, b, _ in joins:
             for n in (a, b):
