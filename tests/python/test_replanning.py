@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 
 from vmserv.cli import main
-from vmserv.geometry.poses import vector_from_pose
 from vmserv.memory.build import build_memory
 from vmserv.sim.acquisition import AcquisitionSettings, acquire, load_poses
 from vmserv.sim.conditions import Conditions
@@ -23,8 +22,9 @@ from vmserv.sim.scene import Scene
 COINS = 5
 
 
-def _pose_text(pose: np.ndarray) -> str:
-    return " ".join(f"{v:.12g}" for v in vector_from_pose(pose))
+#: the scene's demo poses as its file writes them (the demo runs from these very numbers)
+START = "0.32 1.02 0.8 3.141592653589793 0 0"
+GOAL = "1.68 0.98 0.8 3.141592653589793 0 0"
 
 
 @pytest.fixture(scope="module")
@@ -46,10 +46,9 @@ def ring(tmp_path_factory):
 
 
 def _servo(ring, out, capsys, *extra: str) -> tuple[int, dict]:
-    scene = ring["scene"]
     code = main(
         ["servo", "ring", "--memory", str(ring["root"] / "mem"),
-         "--start", _pose_text(scene.demo["start"]), "--goal", _pose_text(scene.demo["goal"]),
+         "--start", START, "--goal", GOAL,
          "--conditions", str(ring["conditions"]), "--out", str(out), "--json",
          *extra]
     )  # fmt: skip
@@ -87,12 +86,13 @@ def test_replans_around_the_removed_photograph_and_converges(ring, capsys):
     assert np.linalg.norm(poses[-1][:3, 3] - goal[:3, 3]) < 0.01
     cos = (np.trace(poses[-1][:3, :3].T @ goal[:3, :3]) - 1) / 2
     assert np.degrees(np.arccos(np.clip(cos, -1, 1))) < 1.0
-    # ... having gone round by the bottom row (y = 0.3) after the replan, never over the gap the
-    # coins left in the top row (x in [0.56, 1.44] at y = 1.7)
-    after = poses[event["step"] :, :2, 3]
-    assert after[:, 1].min() < 0.6
-    top = poses[:, 1, 3] > 1.3
-    assert poses[top, 0, 3].max() < 1.0
+    # ... having gone round below the empty square: the camera crossed the ring's middle column
+    # (x = 1) after the replan only, and only below the square's centre (y < 1), never over
+    # the gap the coins left in the top row (y = 1.7)
+    xy = poses[:, :2, 3]
+    crossing = np.abs(xy[:, 0] - 1.0) < 0.05
+    assert crossing.any() and np.flatnonzero(crossing).min() > event["step"]
+    assert xy[crossing, 1].max() < 1.0, xy[crossing]
 
 
 def test_without_replanning_the_same_run_stops_short(ring, capsys):

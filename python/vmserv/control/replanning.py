@@ -294,8 +294,12 @@ class Replanner:
                 pair = memory.pair(v, b)
                 if pair is None or pair.G is None or pair.model != "homography":
                     continue
+                H = located.G @ pair.G
+                if abs(H[2, 2]) < 1e-12:
+                    continue
+                H = H / H[2, 2]  # its sign: in front of the camera where w > 0
                 q = np.asarray(memory.features(b).points, dtype=float)
-                q = np.c_[q, np.ones(len(q))] @ (located.G @ pair.G).T
+                q = np.c_[q, np.ones(len(q))] @ H.T
                 with np.errstate(divide="ignore", invalid="ignore"):
                     u, vv = q[:, 0] / q[:, 2], q[:, 1] / q[:, 2]
                 inside = int(np.count_nonzero((q[:, 2] > 0) & (u >= 0) & (u < w) & (vv >= 0)
