@@ -18,6 +18,7 @@ import statistics
 import time
 from pathlib import Path
 
+from vmserv.control.replanning import DEFAULT_MAX_REPLANS
 from vmserv.experiments.demo import run_demo
 from vmserv.sim.conditions import PRESETS
 
@@ -29,23 +30,43 @@ SETUPS = {
 }
 
 
-def run_one(setup: str, condition: str, seed: int, out: Path) -> dict:
+def run_one(
+    setup: str, condition: str, seed: int, out: Path, max_replans: int = DEFAULT_MAX_REPLANS
+) -> dict:
+    """One run's row; a run that raises is a row with status ``ERROR`` and the exception (the
+    table goes on)."""
     robot, scene, (t_tol, r_tol) = SETUPS[setup]
     t0 = time.perf_counter()
-    s = run_demo(
-        out / f"{setup}-{condition}-{seed}",
-        robot=robot,
-        scene=scene,
-        progress=False,
-        video=False,
-        conditions=None if condition == "none" else condition,
-        seed=seed,
-    )
+    row: dict = {"setup": setup, "conditions": condition, "seed": seed}
+    try:
+        s = run_demo(
+            out / f"{setup}-{condition}-{seed}",
+            robot=robot,
+            scene=scene,
+            progress=False,
+            video=False,
+            conditions=None if condition == "none" else condition,
+            seed=seed,
+            max_replans=max_replans,
+        )
+    except Exception as exc:  # a failure of the run is a result of the table
+        nan = float("nan")
+        return {
+            **row,
+            "status": "ERROR",
+            "error": f"{type(exc).__name__}: {exc}",
+            "final_translation_error_m": nan,
+            "final_rotation_error_deg": nan,
+            "path_length_m": nan,
+            "steps": None,
+            "replans": None,
+            "min_tracked": None,
+            "within_tolerance": False,
+            "wall_s": time.perf_counter() - t0,
+        }
     t_err, r_err = s["final_translation_error_m"], s["final_rotation_error_deg"]
     return {
-        "setup": setup,
-        "conditions": condition,
-        "seed": seed,
+        **row,
         "status": s["status"],
         "final_translation_error_m": t_err,
         "final_rotation_error_deg": r_err,
@@ -90,6 +111,12 @@ def table(rows: list[dict]) -> str:
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
+        if r["status"] == "ERROR":
+            lines.append(
+                f"| {r['setup']} | {r['conditions']} | {r['seed']} | ERROR ({r['error']}) | - | "
+                "- | - | - | - | NO |"
+            )
+            continue
         replans = "-" if r["replans"] is None else r["replans"]
         lines.append(
             f"| {r['setup']} | {r['conditions']} | {r['seed']} | {r['status']} | "
@@ -109,6 +136,12 @@ def main() -> None:
     )
     ap.add_argument("--out", type=Path, default=Path("out/bench_conditions"))
     ap.add_argument("--json", type=Path, help="also write the rows to this JSON file")
+    ap.add_argument(
+        "--max-replans",
+        type=int,
+        default=DEFAULT_MAX_REPLANS,
+        help=f"replans a run may make (default {DEFAULT_MAX_REPLANS}; 0: none)",
+    )
     ap.add_argument("--render-only", action="store_true", help="only the render times")
     args = ap.parse_args()
     print("render time of a 640x480 frame from the start pose, median [ms]")
@@ -119,12 +152,13 @@ def main() -> None:
     for setup in args.setups:
         for condition in args.conditions:
             for seed in args.seeds:
-                r = run_one(setup, condition, seed, args.out)
+                r = run_one(setup, condition, seed, args.out, args.max_replans)
                 rows.append(r)
                 print(
                     f"# {setup} {condition} seed {seed}: {r['status']} "
                     f"{1e3 * r['final_translation_error_m']:.2f} mm "
-                    f"{r['final_rotation_error_deg']:.3f} deg ({r['wall_s']:.0f} s)",
+                    f"{r['final_rotation_error_deg']:.3f} deg ({r['wall_s']:.0f} s)"
+                    + (f" {r['error']}" if "error" in r else ""),
                     flush=True,
                 )
     print(table(rows))

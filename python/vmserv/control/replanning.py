@@ -23,21 +23,22 @@ What is dropped, at each replan. The current image is located in the memory firs
 images it matches robustly now, in the changed world: *verified*); then the *missing* images
 are those the run's geometry places in the current view and the view does not show:
 
-- a path image ahead (from the attracted set's image psi_a on) of which the controller's
-  current geometry places at least :data:`MISSING_MIN_PREDICTED` points in the free area, of
-  which it tracks at most :data:`MISSING_MAX_FOUND`, and which the current image does not match
-  robustly either;
+- a path image ahead (from the attracted set's image psi_a on, the desired image excepted) of
+  which the controller's current geometry places at least :data:`MISSING_MIN_PREDICTED` points
+  in the free area, of which it tracks at most a share :data:`MISSING_MAX_FOUND`, and which the
+  current image does not match robustly either;
 - a graph neighbour B of a verified base image V, of which the homographies current-V (the
   location's) and V-B (the memory's edge) place at least :data:`MEMORY_MIN_PREDICTED` points
   in the current frame, and which the current image does not match robustly (fewer verified
   matches than the memory's ``min_matches``); homography edges only.
 
 Each missing image leaves the graph: every one of its edges in the memory's graph is dropped,
-and its joins to the query images (``(initial, image)``, ``(image, desired)``); a missing
-desired image drops every join of the desired image, and no path is left (an honest stop).
-When no image is missing (a stall or a hold without that evidence), the path edge from psi_a to
-psi_{a+1} is dropped, a being the last attracted set of the controller (clamped to [0, N - 1]).
-The dropped edges stay dropped for the rest of the run.
+and its joins to the query images (``(initial, image)``, ``(image, desired)``). The desired
+image is never judged missing: it is the goal, without it no path is left (a person standing in
+the goal view hides its points; the run may still get there). When no image is missing (a
+stall or a hold without that evidence), the path edge from psi_a to psi_{a+1} is dropped, a
+being the last attracted set of the controller (clamped to [0, N - 1]). The dropped edges stay
+dropped for the rest of the run.
 
 Each plan names its initial image ``initial`` (the current image at that replan) and its
 desired image ``desired``: an edge dropped with one of those names applies to the query images
@@ -255,16 +256,16 @@ class Replanner:
     # ----------------------------------------------------------------- the evidence
 
     def missing_images(self, controller: Any, result: dict, first: int) -> list[str]:
-        """The path images from ``first`` on that the controller places in its free area
-        (at least :data:`MISSING_MIN_PREDICTED` points) and does not find there (at most
-        :data:`MISSING_MAX_FOUND` of them tracked), by name."""
+        """The path images from ``first`` on, the desired image excepted, that the controller
+        places in its free area (at least :data:`MISSING_MIN_PREDICTED` points) and does not
+        find there (at most :data:`MISSING_MAX_FOUND` of them tracked), by name."""
         visible = list(result.get("visible_per_image") or [])
         path = self.path
         if len(visible) != path.num_images:
             return []
         u0, v0, u1, v1 = controller.free_area
         out = []
-        for i in range(max(first, 1), path.num_images):
+        for i in range(max(first, 1), path.num_images - 1):  # never the desired image
             p = np.asarray(controller.reprojected(i), dtype=float).reshape(-1, 2)
             inside = int(np.count_nonzero((p[:, 0] >= u0) & (p[:, 0] <= u1) & (p[:, 1] >= v0)
                                           & (p[:, 1] <= v1)))  # fmt: skip
@@ -319,17 +320,12 @@ class Replanner:
         return out
 
     def _edges_of(self, names: list[str]) -> list[tuple[str, str]]:
-        """Every edge of these images: in the memory's graph, and their joins to the query
-        images (all the desired image's joins for ``desired``)."""
+        """Every edge of these base images: in the memory's graph, and their joins to the
+        query images."""
         assert self.memory is not None
         graph = self.memory.graph
-        links = self.path.meta.get("links", {}) if isinstance(self.path.meta, dict) else {}
         out: list[tuple[str, str]] = []
         for n in names:
-            if n == DESIRED:
-                out.extend(_edge(b, DESIRED) for b in links.get(DESIRED, []))
-                out.append(_edge(INITIAL, DESIRED))
-                continue
             if n in graph:
                 out.extend(sorted(_edge(n, m) for m in graph.neighbors(n)))
             out.extend((_edge(INITIAL, n), _edge(n, DESIRED)))
