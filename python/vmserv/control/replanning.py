@@ -16,8 +16,8 @@ What triggers a replan (the *reason* recorded):
   no patch like theirs: ``num_rejected``) than are tracked, and at least
   :data:`MISSING_MIN_PREDICTED` of them: the world is not what the memory holds (a path image's
   photograph taken away, an occluder that stays in the way). A person walking through the view
-  of the shipped ``walker`` presets kept that up for at most 28 steps (1.1 s) in the 21 runs of
-  the conditions benchmark.
+  of the shipped ``walker`` presets kept that up for at most 47 steps (1.9 s) in the 63 runs of
+  the conditions benchmark, but once, standing in the mobile base's goal view, for 3 s.
 
 What is dropped, at each replan. The current image is located in the memory first (the base
 images it matches robustly now, in the changed world: *verified*); then the *missing* images
