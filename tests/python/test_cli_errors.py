@@ -256,6 +256,16 @@ CASES: list[tuple[str, ...]] = [
         "servo --memory {mem} --replay {base} --desired-image {img} --out {tmp}/s --max-replans 1",
         "--max-replans is for a closed loop: drop it with --replay",
     ),
+    # teach, repeat
+    ("teach --out {tmp}/t", "give SCENE and --route ROUTE.yaml (or --recording DIR)"),
+    ("teach building --route {none}.yaml --out {tmp}/t", "route: file not found: {none}.yaml"),
+    ("teach building --route {none}.yaml --out {tmp}/t --max-spacing 0", "--max-spacing"),
+    ("teach --bag {none} --topic /c --odom-topic /o --out {tmp}/t", "--bag needs --mount"),
+    ("teach --recording {none} --out {tmp}/t", "{none}"),
+    ("repeat {none} --out {tmp}/r", "teach.json not found"),
+    ("repeat {none} --robot arm --out {tmp}/r", "the mobile base repeats a taught route"),
+    ("repeat {none} --start 1 2 --out {tmp}/r", "argument --start: expected 3 arguments"),
+    ("repeat {none} --speed 5 --out {tmp}/r", "--speed"),
     # demo
     ("demo --robot tank", "argument --robot: invalid choice: 'tank'"),
     ("demo --out {tmp}/d --conditions {none}.yaml", "conditions: file not found: {none}.yaml"),
