@@ -574,6 +574,30 @@ def velocity_twist_matrix(aMb):
         assert V.shape == (6, 6)
 
 
+@SETTINGS
+@given(
+    st.tuples(*[mostly(number(st.floats(0.01, 2.0)), OVERFLOWING) for _ in range(3)]),
+    st.one_of(
+        arrays_like((-1, 2)),
+        st.lists(st.tuples(number(st.floats(-5.0, 5.0)), number(st.floats(-5.0, 5.0))),
+                 min_size=0, max_size=6).map(lambda r: np.array(r, float).reshape(-1, 2)),
+    ),
+    st.tuples(*[mostly(number(st.floats(-5.0, 5.0)), OVERFLOWING) for _ in range(3)]),
+    mostly(st.integers(0, 3), st.integers(-3, 10)),
+    mostly(number(st.floats(0.0, 10.0)), OVERFLOWING),
+    st.one_of(st.none(), FLOATS),
+)  # fmt: skip
+def route_following_law(params, route, pose, hint, beyond, end_heading):
+    law = call_checked(_core.RouteFollowingLaw, *params)
+    law = law if law is not None else _core.RouteFollowingLaw()
+    cmd = call_checked(law.compute, route, *pose, hint=hint, beyond=beyond, end_heading=end_heading)
+    if cmd is not None:  # a command: finite, within the speed and turn-rate bounds
+        for name in ("v", "omega", "lateral", "heading", "along", "remaining"):
+            check_finite(getattr(cmd, name), f"RouteFollowingCommand.{name}")
+        assert 0.0 <= cmd.v <= law.speed + 1e-12
+        assert not cmd.arrived or (cmd.v == 0.0 and cmd.omega == 0.0)
+
+
 # ---- the controller --------------------------------------------------------------------------
 
 PARAM_NAMES = [n for n in dir(_core.ControllerParams) if not n.startswith("_") and n != "validate"]
@@ -707,6 +731,10 @@ PROPERTIES: dict[str, tuple[Callable, tuple[str, ...]]] = {
     "simulated_camera": (simulated_camera, ("SimulatedCamera",)),
     "unicycle_base": (unicycle_base, ("UnicycleBase",)),
     "velocity_twist_matrix": (velocity_twist_matrix, ("velocity_twist_matrix",)),
+    "route_following_law": (
+        route_following_law,
+        ("RouteFollowingLaw", "RouteFollowingCommand"),
+    ),
     "scene3d_renderer": (scene3d_renderer, ("Scene3dRenderer", "texture_corners_from_pose")),
     "controller_params": (controller_params, ("ControllerParams", "Method", "ControlMode")),
     "controller": (controller, ("Controller", "ControllerStatus")),
