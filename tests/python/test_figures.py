@@ -254,7 +254,11 @@ def test_demo_and_reproduce_draw_with_the_same_figure_functions(
     monkeypatch.setattr(Scene, "load", staticmethod(lambda name: on_route))
     monkeypatch.setattr(demo, "prepare_memory", lambda sc, **kw: (base, tmp_path, True))
     monkeypatch.setattr(vmserv.memory.visual_memory.VisualMemory, "open", lambda d: NoMemory())
-    monkeypatch.setattr(vmserv.memory.planning, "plan_path", lambda mem, a, b: path)
+    # as the planner names a path's ends (the replanner locates the run's view against them)
+    import dataclasses
+
+    planned = dataclasses.replace(path, names=["initial", *path.names[1:-1], "desired"])
+    monkeypatch.setattr(vmserv.memory.planning, "plan_path", lambda mem, a, b: planned)
     spy.calls.clear()
     summary = demo.run_demo(
         tmp_path / "demo", robot="camera", progress=False, video=False, max_steps=20
