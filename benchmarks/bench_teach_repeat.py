@@ -123,8 +123,7 @@ def main() -> None:
         f"the loop's rate (1 / mean step): {s['step_ms']['rate_hz']:.0f} Hz, "
         f"median {s['step_ms']['median']:.1f} ms, p95 {s['step_ms']['p95']:.1f} ms"
     )
-    truth = np.load(Path(route.extra["recording"]) / "truth.npy")
-    taught = np.array([(M @ np.linalg.inv(route.eMc))[:2, 3] for M in truth])
+    taught = route.true_base_path()
     kf = np.array([k.odometry[:2] for k in route.keyframes])
     plan_figure(scene, taught, kf, runs, out / "plan.png")
     print(f"plan figure: {out / 'plan.png'}")

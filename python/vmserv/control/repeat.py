@@ -154,9 +154,7 @@ def _summary(route, truth, end, k0, status, poses, bases, answers, conditions) -
         s["final_error_m"] = float(np.linalg.norm(final[:2, 3] - goal[:2, 3]))
         cam_heading = math.atan2(final[1, 2], final[0, 2]) - math.atan2(goal[1, 2], goal[0, 2])
         s["final_error_deg"] = abs(math.degrees(math.remainder(cam_heading, 2 * math.pi)))
-        first = route.keyframes[0].frame
-        taught = np.array([(M @ np.linalg.inv(route.eMc))[:2, 3] for M in truth[first : frame + 1]])
-        d = distance_to_polyline(B[:, :2], taught)
+        d = distance_to_polyline(B[:, :2], route.true_base_path(0, end))
         travelled = np.concatenate(
             [[0.0], np.cumsum(np.linalg.norm(np.diff(B[:, :2], axis=0), axis=1))]
         )

@@ -38,7 +38,7 @@ import cv2
 import numpy as np
 
 from vmserv import _core
-from vmserv.memory.taught_route import Landmarks, TaughtRoute
+from vmserv.memory.taught_route import Landmarks, TaughtRoute, base_pose, camera_matrix
 from vmserv.memory.visual_memory import VisualMemory
 from vmserv.schema import check_int, check_number
 
@@ -78,14 +78,6 @@ class FollowerAnswer:
         d = asdict(self)
         d["status"] = str(self.status)
         return d
-
-
-def _base(x: float, y: float, theta: float) -> np.ndarray:
-    c, s = math.cos(theta), math.sin(theta)
-    M = np.eye(4)
-    M[:2, :2] = [[c, -s], [s, c]]
-    M[:2, 3] = (x, y)
-    return M
 
 
 def _planar(M: np.ndarray) -> tuple[float, float, float]:
@@ -154,10 +146,7 @@ class RouteFollower:
         self.reprojection_px = check_number(reprojection_px, "reprojection_px", 0.0, above=True)
         self._last_command = (0.0, 0.0)
         self.dt = check_number(dt, "dt", 0.0, 1.0, above=True)
-        cam = route.camera
-        self.K = np.array(
-            [[cam["px"], 0.0, cam["u0"]], [0.0, cam["py"], cam["v0"]], [0.0, 0.0, 1.0]]
-        )
+        self.K = camera_matrix(route.camera)
         self.tracker = _core.FeatureTracker()
         self._clahe = cv2.createCLAHE(clipLimit=3.0, tileGridSize=(8, 8))
         self.eMc = route.eMc
@@ -228,7 +217,7 @@ class RouteFollower:
 
     def _camera_of(self, q: np.ndarray) -> np.ndarray:
         """kMc of the base at q = (x, y, theta) in key frame k's base frame."""
-        return self.cMe @ _base(*q) @ self.eMc
+        return self.cMe @ base_pose(*q) @ self.eMc
 
     def _planar_refinement(
         self, kMc: np.ndarray, X: np.ndarray, p: np.ndarray

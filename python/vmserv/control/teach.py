@@ -169,10 +169,7 @@ def record_drive(
     finally:
         writer.release()
         robot.close()
-    with open(folder / "odometry.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["frame", "t", "x", "y", "theta"])
-        w.writerows([(r[0], f"{r[1]:.4f}", *(repr(float(v)) for v in r[2:])) for r in rows])
+    _write_odometry(folder, rows)
     np.save(folder / "truth.npy", np.array(truth))
     Camera.from_intrinsics(cam).save(folder / "camera.json")
     info = {
@@ -237,10 +234,7 @@ def recording_from_bag(
         raise ValueError(
             f"bag {bag}: fewer than two frames of {topic} within {odometry_topic}'s time span"
         )
-    with open(folder / "odometry.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["frame", "t", "x", "y", "theta"])
-        w.writerows([(r[0], f"{r[1]:.4f}", *(repr(float(v)) for v in r[2:])) for r in rows])
+    _write_odometry(folder, rows)
     cam.save(folder / "camera.json")
     info = {
         "eMc": eMc.tolist(),
@@ -252,6 +246,14 @@ def recording_from_bag(
     (folder / "recording.json").write_text(json.dumps(info, indent=1) + "\n")
     log.info("teach: %d frames of %s with odometry from %s", len(rows), topic, odometry_topic)
     return Recording(folder)
+
+
+def _write_odometry(folder: Path, rows: list[tuple]) -> None:
+    """``folder/odometry.csv``: a row a frame (frame, t, x, y, theta), the header first."""
+    with open(folder / "odometry.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["frame", "t", "x", "y", "theta"])
+        w.writerows([(r[0], f"{r[1]:.4f}", *(repr(float(v)) for v in r[2:])) for r in rows])
 
 
 def _taught_speed(info: dict[str, Any], odo: np.ndarray) -> float:

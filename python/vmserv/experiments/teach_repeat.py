@@ -99,8 +99,7 @@ def run_teach_repeat_demo(
     summary = repeat_route(
         teach_dir, scene, conditions=conditions, out=out / "repeat", progress=progress
     )
-    truth = np.load(Path(route.extra["recording"]) / "truth.npy")
-    taught = np.array([(M @ np.linalg.inv(route.eMc))[:2, 3] for M in truth])
+    taught = route.true_base_path()
     kf = np.array([k.odometry[:2] for k in route.keyframes])
     base = np.load(out / "repeat" / "base.npy")[:, :2]
     plan_figure(scene, taught, kf, {"from the taught start": base}, out / "plan.png")

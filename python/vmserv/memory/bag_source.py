@@ -101,6 +101,18 @@ def _connections(reader: Any, path: Any, topic: str, types: tuple[str, ...]) -> 
     return conns
 
 
+def _deserialised(reader: Any, conns: list[Any], path: Any, topic: str) -> Iterator[tuple]:
+    """``(connection, message, what)`` of each message on ``conns`` in the bag's order, ``what``
+    naming it for errors; a record that cannot be deserialised raises ``ValueError`` naming it."""
+    for k, (conn, _, raw) in enumerate(reader.messages(connections=conns)):
+        what = f"bag {path}, {topic} message {k}"
+        try:
+            msg = reader.deserialize(raw, conn.msgtype)
+        except Exception as exc:  # a damaged record
+            raise ValueError(f"{what}: cannot be deserialised ({exc})") from None
+        yield conn, msg, what
+
+
 def _decode(msg: Any, msgtype: str, what: str) -> np.ndarray:
     if msgtype.endswith("CompressedImage"):
         data = np.frombuffer(msg.data, dtype=np.uint8)
@@ -124,12 +136,7 @@ def bag_frames(path: str | Path, topic: str) -> Iterator[tuple[int, int, np.ndar
     """
     with _open(path) as reader:
         conns = _connections(reader, path, topic, IMAGE_TYPES)
-        for k, (conn, _, raw) in enumerate(reader.messages(connections=conns)):
-            what = f"bag {path}, {topic} message {k}"
-            try:
-                msg = reader.deserialize(raw, conn.msgtype)
-            except Exception as exc:  # a damaged record
-                raise ValueError(f"{what}: cannot be deserialised ({exc})") from None
+        for k, (conn, msg, what) in enumerate(_deserialised(reader, conns, path, topic)):
             stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
             yield k, stamp, _decode(msg, conn.msgtype, what)
 
@@ -158,12 +165,7 @@ def bag_odometry(path: str | Path, topic: str) -> tuple[np.ndarray, np.ndarray]:
     stamps, poses = [], []
     with _open(path) as reader:
         conns = _connections(reader, path, topic, ODOMETRY_TYPES)
-        for k, (conn, _, raw) in enumerate(reader.messages(connections=conns)):
-            what = f"bag {path}, {topic} message {k}"
-            try:
-                msg = reader.deserialize(raw, conn.msgtype)
-            except Exception as exc:  # a damaged record
-                raise ValueError(f"{what}: cannot be deserialised ({exc})") from None
+        for conn, msg, what in _deserialised(reader, conns, path, topic):
             pose = msg.pose.pose if conn.msgtype.endswith("Odometry") else msg.pose
             q = pose.orientation
             qv = np.array([q.x, q.y, q.z, q.w], dtype=float)

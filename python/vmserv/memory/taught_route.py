@@ -42,6 +42,7 @@ __all__ = [
     "Keyframe",
     "TaughtRoute",
     "base_pose",
+    "camera_matrix",
     "merge_landmarks",
     "triangulate_landmarks",
 ]
@@ -123,6 +124,19 @@ class TaughtRoute:
 
     def __len__(self) -> int:
         return len(self.keyframes)
+
+    def true_base_path(self, first: int = 0, last: int | None = None) -> np.ndarray | None:
+        """(M, 2) the base's true positions while teaching, from key frame ``first``'s frame to
+        ``last``'s (default the last), from the recording's ``truth.npy`` (the simulator's);
+        None for a recording without truth."""
+        path = Path(self.extra.get("recording", self.folder / "recording")) / "truth.npy"
+        if not path.is_file():
+            return None
+        truth = np.load(path)
+        a = self.keyframes[first].frame
+        b = self.keyframes[-1 if last is None else last].frame
+        eMc_inv = np.linalg.inv(self.eMc)
+        return np.array([(M @ eMc_inv)[:2, 3] for M in truth[a : b + 1]])
 
     @property
     def memory_folder(self) -> Path:
@@ -210,7 +224,8 @@ class TaughtRoute:
         return cls(folder, kfs, eMc, camera, speed, landmarks, extra)
 
 
-def _camera_matrix(camera: dict[str, Any]) -> np.ndarray:
+def camera_matrix(camera: dict[str, Any]) -> np.ndarray:
+    """K (3, 3) of a camera record (px, py, u0, v0)."""
     return np.array(
         [[camera["px"], 0.0, camera["u0"]], [0.0, camera["py"], camera["v0"]], [0.0, 0.0, 1.0]]
     )
@@ -226,7 +241,7 @@ def triangulate_landmarks(
 
     SIFT-style matching (mutual nearest neighbours passing Lowe's ratio), triangulation (OpenCV's
     DLT), then the checks of the module docstring."""
-    K = _camera_matrix(camera)
+    K = camera_matrix(camera)
     empty = Landmarks(
         np.zeros((0, 2)),
         np.zeros((0, 3)),
@@ -286,7 +301,7 @@ def merge_landmarks(estimates: list[Landmarks], camera: dict[str, Any]) -> Landm
     ``SINGLE_VIEW_PARALLAX_DEG``. A point where two edges at different depths cross (a wall's
     edge over another wall) matches from view to view as well as a real point, but it is not
     one: it moves along the edges, and a third view does not see it where the first two put it."""
-    K = _camera_matrix(camera)
+    K = camera_matrix(camera)
     found: dict[int, list[tuple[float, Landmarks, int]]] = {}
     for lm in estimates:
         for r, (i, par) in enumerate(zip(lm.index, lm.parallax, strict=True)):
