@@ -67,6 +67,7 @@ const std::vector<Expectation> &expectations() {
       {"max_angular_speed", {0.0, -1.0}, 1e-6},
       {"hold_gain", {0.0, kNaN}, 1e-6},
       {"final_gain", {0.0, kInf}, 1e-6},
+      {"final_max_jump", {-1e-9, kNaN, kInf}, 0.0},
       {"final_min_points", {3.0}, 4.0},
       {"converged_translation", {0.0, kNaN}, 1e-9},
       {"converged_rotation_deg", {0.0, -0.1}, 1e-9},
@@ -182,7 +183,7 @@ TEST(ControllerParams, PythonNamesAreUniqueAndSnakeCase) {
       EXPECT_TRUE((c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_') << n;
     EXPECT_GT(std::string(info.doc).size(), 0u) << n;
   });
-  EXPECT_EQ(names.size(), 34u);
+  EXPECT_EQ(names.size(), 35u);
 }
 
 TEST(ControllerStatus, NamesAreUpperSnakeCase) {

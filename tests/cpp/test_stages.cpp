@@ -369,6 +369,75 @@ TEST(Visibility, RemeasureMovesEveryTrackOfTheImageOntoItsTruePixel) {
     EXPECT_EQ(few.points[k], t.points[k]) << "track " << k;
 }
 
+TEST(Visibility, RemeasureDropsTheTracksAnOccluderHidesOnlyWhenItHidesMany) {
+  // the path image's texture, seen shifted in the frame; a flat grey quad over columns >= x0
+  cv::RNG rng(9);
+  const cv::Mat grey = blurredNoise(rng, 2.0);
+  const double sx = 1.4, sy = 0.8;
+  const cv::Mat shift = (cv::Mat_<double>(2, 3) << 1, 0, sx, 0, 1, sy);
+  const int n = 100;
+  std::vector<PathImage> images(2);
+  for (PathImage &im : images) {
+    im.pixels.resize(n, 2);
+    im.ids.resize(n);
+  }
+  for (int k = 0; k < n; ++k) {
+    const double u = 40.0 + 560.0 * ((k * 37) % n) / n, v = 40.0 + 400.0 * ((k * 53) % n) / n;
+    for (PathImage &im : images) {
+      im.pixels.row(k) << u, v;
+      im.ids[k] = 500 + k;
+    }
+  }
+  images[1].grey = grey;
+  const ImagePathData path(images, {Eigen::Matrix3d::Identity()}, test::PlanarScene{}.cam);
+  const Visibility vis(path, VisibilityPotential::freeArea(640, 480, 20.0), VisibilityParams{});
+  Eigen::Matrix3d G = Eigen::Matrix3d::Identity();
+  G(0, 2) = sx;
+  G(1, 2) = sy;
+  const ShiftedImageGeometry geometry(G);
+  auto tracksAtTruth = [&] {
+    TrackSet t;
+    for (int k = 0; k < n; ++k)
+      t.add(
+          500 + k,
+          {static_cast<float>(images[1].pixels(k, 0) + sx), static_cast<float>(images[1].pixels(k, 1) + sy)},
+          1);
+    return t;
+  };
+  for (const int x0 : {420, 610}) {
+    cv::Mat frame;
+    cv::warpAffine(grey, frame, shift, grey.size(), cv::INTER_LINEAR);
+    frame.colRange(x0, frame.cols).setTo(90);
+    // hidden: the point's true pixel is under the quad (half its 15 x 15 patch or more); clear:
+    // its patch, searched 3 px around, does not reach the quad
+    std::vector<long> hidden, clear;
+    for (int k = 0; k < n; ++k) {
+      const double u = images[1].pixels(k, 0) + sx;
+      if (u >= x0)
+        hidden.push_back(500 + k);
+      else if (u + 7 + 3 + 1 < x0)
+        clear.push_back(500 + k);
+    }
+    TrackSet t = tracksAtTruth();
+    const std::vector<long> dropped = vis.remeasure(1, t, geometry, frame);
+    const bool many = hidden.size() >= static_cast<std::size_t>(0.1 * n);
+    SCOPED_TRACE(x0);
+    if (!many) { // a few hidden points: the view's own change, nothing dropped
+      EXPECT_TRUE(dropped.empty());
+      EXPECT_EQ(t.size(), static_cast<std::size_t>(n));
+      continue;
+    }
+    for (long id : hidden) // every point of the quad's area is dropped ...
+      EXPECT_NE(std::find(dropped.begin(), dropped.end(), id), dropped.end()) << id;
+    for (long id : clear) // ... and none clear of it
+      EXPECT_EQ(std::find(dropped.begin(), dropped.end(), id), dropped.end()) << id;
+    EXPECT_EQ(t.size() + dropped.size(), static_cast<std::size_t>(n));
+    for (long id : dropped)
+      EXPECT_EQ(std::find(t.ids.begin(), t.ids.end(), id), t.ids.end()) << id;
+    EXPECT_TRUE(std::is_sorted(t.ids.begin(), t.ids.end())); // the survivors in their order
+  }
+}
+
 TEST(MatchingSetSelection, IStarAndTheAttractedSetOnConstructedVisibility) {
   const test::SyntheticPath sp = makePath();
   const ImagePathData &path = sp.path;

@@ -1,5 +1,6 @@
 #include "vmserv/control/controller.hpp"
 
+#include "vmserv/control/estimate_gate.hpp"
 #include "vmserv/control/feature_tracker.hpp"
 #include "vmserv/control/final_servo.hpp"
 #include "vmserv/control/guided_matching.hpp"
@@ -149,6 +150,9 @@ struct Controller::Impl {
   StructureFinalServo structureFinal;        // the final stage's law on a path with structure
   const std::optional<RobotJacobian> &robot; // the laws solve on qdot when set
   UnicycleFinalLaw unicycleFinal;
+  EstimateGate gate; // the final stage's test of each X against the motion commanded
+  std::unique_ptr<ViewGeometry::State> accepted; // the geometry of the gate's last accepted X
+  std::pair<int, double> finalProgress{0, 0.0};  // the final stage's last record of progress
   InterpolationLaw interpolation;
   SwitchingLaw switching;
   ProgressMonitor progress;
@@ -181,6 +185,7 @@ struct Controller::Impl {
       , structureFinal({cp.finalGain, cp.planeDistance})
       , robot(rj)
       , unicycleFinal(unicycleFinalParams(cp))
+      , gate({cp.mode == ControlMode::Default ? cp.finalMaxJump : 0.0, cp.planeDistance})
       , interpolation(p, cp)
       , switching(p, cp)
       , noise(cp.seed) {}
@@ -216,14 +221,20 @@ struct Controller::Impl {
     if (static_cast<int>(current.size()) < params.minTracked) {
       if (early.done) // not this frame's geometry after all
         geometry.restore(*early.before);
+      early.done = false;
+    }
+    if (static_cast<int>(current.size()) < params.minTracked && !reacquire(frame, current)) {
       std::ostringstream os;
       os << "only " << current.size() << " points tracked (minimum " << params.minTracked
          << "): stopped, waiting for them";
       res = stopStep(res, ControllerStatus::FeaturesLost, os.str(), numTracks());
       return false;
     }
-    if (remeasuresDesired() && params.trackingNoisePx > 0.0) // the noisy tracks, once drawn
-      visibility.remeasure(path.last(), current, geometry, frame);
+    if (remeasuresDesired() && params.trackingNoisePx > 0.0) { // the noisy tracks, once drawn
+      const int hidden = static_cast<int>(visibility.remeasure(path.last(), current, geometry, frame).size());
+      res.numLost += hidden;
+      res.numRemoved += hidden;
+    }
     const GeometryUpdate g = early.done ? std::move(early.update) : geometry.update(current, first, last);
     res.numDirect = g.numDirect;
     if (g.numDirect == 0) {
@@ -234,6 +245,18 @@ struct Controller::Impl {
     res.numOutliers = current.removeIf([&](std::size_t k) { return g.outlier[k] != 0; });
     res.numRemoved += res.numOutliers;
     return true;
+  }
+
+  /** With too few tracks left, while the robot holds still: the points of the path images that
+   *  the last geometry places in C_free, found again by guided matching (an occluder that hid
+   *  them, and took the KLT's tracks with it, has moved on). True when enough are found. */
+  bool reacquire(const cv::Mat &frame, TrackSet &current) {
+    if (!finalStage)
+      return false;
+    const int N = path.last();
+    VisibilityChanges changes;
+    visibility.addEntering(current, geometry, frame, N, N - 1, changes);
+    return static_cast<int>(current.size()) >= params.minTracked;
   }
 
   /** Whether the first frame shows psi_0: at least min_tracked points of path image 0 in C_free
@@ -285,7 +308,8 @@ struct Controller::Impl {
     const bool noisy = params.trackingNoisePx > 0.0;
     const bool remeasure = remeasuresDesired() && !noisy;
     std::unique_ptr<ViewGeometry::State> before = noisy ? nullptr : geometry.save();
-    TrackSet measured; // the tracks before the check
+    TrackSet measured;        // the tracks before the check
+    std::vector<long> hidden; // the desired image's tracks not found against it, when dropped
     FeatureTracker::Alongside alongside = [&](const std::vector<long> &ids,
                                               const std::vector<cv::Point2f> &points) {
       keepFrame(frame);
@@ -294,7 +318,7 @@ struct Controller::Impl {
         measured.points = points;
         findSources(measured);
         if (remeasure)
-          visibility.remeasure(path.last(), measured, geometry, frame);
+          hidden = visibility.remeasure(path.last(), measured, geometry, frame);
         if (before) {
           early.update = geometry.update(measured, first, last);
           early.done = true;
@@ -304,6 +328,18 @@ struct Controller::Impl {
       }
     };
     tracker.track(lastImage, tracks.points, tracks.ids, frame, current.ids, current.points, alongside);
+    if (!hidden.empty()) { // dropped by the re-measurement: from the check's survivors too
+      std::sort(hidden.begin(), hidden.end());
+      std::size_t kept = 0;
+      for (std::size_t k = 0; k < current.ids.size(); ++k) {
+        if (std::binary_search(hidden.begin(), hidden.end(), current.ids[k]))
+          continue;
+        current.ids[kept] = current.ids[k];
+        current.points[kept++] = current.points[k];
+      }
+      current.ids.resize(kept); // no sources yet: they are found below
+      current.points.resize(kept);
+    }
     if (early.done && current.size() == measured.size()) { // none dropped: the frame's tracks
       current = std::move(measured);
       early.before = std::move(before);
@@ -382,6 +418,16 @@ struct Controller::Impl {
     res.errorNorm = X.norm();
     res.attracted = N;
     focus = {N, N - 1, true};
+    if (!gate.accept(X)) { // the view changed, not the camera: still, no progress meanwhile
+      if (accepted)        // and the geometry of the last accepted X, for the next frame
+        geometry.restore(*accepted);
+      progress.record(finalProgress.first, finalProgress.second, params.dt, params.stallTime);
+      std::ostringstream os;
+      os << "final stage: holding still, the estimate of X moved by " << gate.lastJump()
+         << " where the motion commanded allows " << gate.lastBound() << " (the view is occluded?)";
+      return stopStep(res, ControllerStatus::FinalApproach, os.str(), numTracks());
+    }
+    accepted = geometry.save();
     if (finalServo.converges(X))
       return stopStep(res, ControllerStatus::Converged, "", numTracks());
     if (view->centroid) { // local 3D structure: 2.5D visual servoing
@@ -403,15 +449,17 @@ struct Controller::Impl {
       // a unicycle's progress: the distance to the goal's position while it drives there (its
       // heading error may grow meanwhile, and so may ||X||), then its heading error
       const BaseGoal g = unicycleFinal.goal(X, robot->cMe());
-      if (unicycleFinal.turningInPlace())
-        progress.record(2 * N + 2, std::abs(g.heading), params.dt, params.stallTime);
-      else
-        progress.record(2 * N + 1, std::hypot(g.x, g.y), params.dt, params.stallTime);
+      finalProgress = unicycleFinal.turningInPlace() ? std::make_pair(2 * N + 2, std::abs(g.heading))
+                                                     : std::make_pair(2 * N + 1, std::hypot(g.x, g.y));
     } else {
-      progress.record(2 * N + 1, X.norm(), params.dt, params.stallTime);
+      finalProgress = {2 * N + 1, X.norm()};
     }
+    progress.record(finalProgress.first, finalProgress.second, params.dt, params.stallTime);
     res.conditionNumber = 1.0;
-    return finishStep(res, ControllerStatus::FinalApproach, ctx.params, progress.stalled, numTracks());
+    StepResult out =
+        finishStep(res, ControllerStatus::FinalApproach, ctx.params, progress.stalled, numTracks());
+    gate.commanded(out.twist, params.dt);
+    return out;
   }
 
   /** 5-6. The attracted set and the visibility-potential law, with the stall breaker. */

@@ -13,6 +13,11 @@ namespace vmserv {
 namespace {
 // Below this many points, spreading the re-measurement over threads costs more than it saves.
 constexpr std::size_t kParallelMinPoints = 32;
+// A re-measured track whose patch is not found near it is dropped when this share of them or
+// more is not found: something covers part of the view (an occluder; the KLT may follow its edge).
+// Fewer misses are viewpoint changes of a patch that the KLT still follows (at most 6 % a step
+// on the mobile base's and the arm's runs, 1-3 % typically), kept as they are.
+constexpr double kOccludedShare = 0.1;
 } // namespace
 
 int VisibleSet::count(const std::vector<long> &ids) const {
@@ -28,11 +33,11 @@ Visibility::Visibility(const ImagePathData &path, const VisibilityPotential &fre
     , m_free(freeArea)
     , m_params(params) {}
 
-void Visibility::remeasure(int image, TrackSet &tracks, const ViewGeometry &geometry,
-                           const cv::Mat &frame) const {
+std::vector<long> Visibility::remeasure(int image, TrackSet &tracks, const ViewGeometry &geometry,
+                                        const cv::Mat &frame) const {
   const PathImage &im = m_path.image(image);
   if (im.grey.empty() || m_params.refineRadius <= 0)
-    return;
+    return {};
   struct Job {
     std::size_t track;
     int row;
@@ -64,9 +69,22 @@ void Visibility::remeasure(int image, TrackSet &tracks, const ViewGeometry &geom
     cv::parallel_for_(all, search);
   else
     search(all);
-  for (const Job &job : jobs)
+  std::vector<char> failed(tracks.size(), 0);
+  std::size_t numFailed = 0;
+  for (const Job &job : jobs) {
     if (job.found)
       tracks.points[job.track] = job.at;
+    else
+      numFailed += failed[job.track] = 1;
+  }
+  std::vector<long> dropped;
+  if (jobs.empty() || static_cast<double>(numFailed) < kOccludedShare * static_cast<double>(jobs.size()))
+    return dropped;
+  for (std::size_t k = 0; k < tracks.size(); ++k)
+    if (failed[k])
+      dropped.push_back(tracks.ids[k]);
+  tracks.removeIf([&](std::size_t k) { return failed[k] != 0; });
+  return dropped;
 }
 
 int Visibility::removeLeaving(TrackSet &tracks, int behind) const {

@@ -175,6 +175,9 @@ struct ParamInfo {
     "default mode: gain holding (vz, wx, wy)")                                                               \
   X(bool, potentialYaw, "potential_yaw", false, ParamRule::none(), "",                                       \
     "default mode: the potential also drives wz (else wz = 0 until the final stage; see docs/method.md)")    \
+  X(double, finalMaxJump, "final_max_jump", 0.02, ParamRule::nonNegative(), "",                              \
+    "default mode, final stage: an estimate of X farther from the last one than the motion commanded "       \
+    "since allows, plus this, holds the robot still (an occluded view); 0: no test")                         \
   X(double, finalGain, "final_gain", 1.0, ParamRule::positive(), "1/s", "gain of the final hybrid servo")    \
   X(int, finalMinPoints, "final_min_points", 25, ParamRule::atLeast(4), "points",                            \
     "tracked points of the desired image to start the final stage")                                          \

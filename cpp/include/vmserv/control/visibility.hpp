@@ -55,8 +55,11 @@ public:
   Visibility(const ImagePathData &path, const VisibilityPotential &freeArea, const VisibilityParams &params);
 
   /** \brief Re-measures the tracks of path image \p image against the image itself (guided
-   *  matching from their tracked position, radius 3 px), so that tracking drift does not bias them. */
-  void remeasure(int image, TrackSet &tracks, const ViewGeometry &geometry, const cv::Mat &frame) const;
+   *  matching from their tracked position, radius 3 px), so that tracking drift does not bias them.
+   *  When a tenth of them or more is not found there, something covers the view: those are
+   *  removed from \p tracks, and their ids returned (else none is removed). */
+  std::vector<long> remeasure(int image, TrackSet &tracks, const ViewGeometry &geometry,
+                              const cv::Mat &frame) const;
   /** \brief Removes the tracks outside C_free (hysteresis: half the margin) and, when the tracker is
    *  over 3/4 full, those of points no path image from \p behind on holds. */
   int removeLeaving(TrackSet &tracks, int behind) const;
