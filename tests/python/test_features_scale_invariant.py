@@ -87,31 +87,39 @@ def test_default_settings_are_stored_as_before_and_read_back():
     assert MatchSettings.from_dict(refined.to_dict()) == refined
 
 
-def test_the_pyramid_from_octave_0_finds_the_full_pyramid_s_points_where_it_puts_them(scene):
+@pytest.mark.parametrize("octave", [0, 1])
+def test_a_pyramid_from_octave_0_or_1_finds_the_full_pyramid_s_points_where_it_puts_them(
+    scene, octave
+):
     """A query described at scale (``dog_first_octave=0``: the pyramid from the image itself,
-    not doubled): its points are the full pyramid's own points (OpenCV's, from the doubled
-    image) at the same pixels, and they match another view's full-pyramid points by the
-    simulator's true homography."""
+    not doubled; 1: from the image halved): its points are the full pyramid's own points
+    (OpenCV's, from the doubled image) at the same pixels, and they match another view's
+    full-pyramid points by the simulator's true homography."""
     wMa, wMb = down_pose(0.1, 0.05, 0.8, 0.3), down_pose(0.2, 0.0, 0.8, -0.2)
     a, b = scene.render(wMa, seed=1), scene.render(wMb, seed=2)
-    full = extract_features(a, FeatureSettings(detector="dog", max_points=500))
-    quick_settings = FeatureSettings(detector="dog", max_points=200, dog_first_octave=0)
+    full = extract_features(a, FeatureSettings(detector="dog", max_points=1000))
+    quick_settings = FeatureSettings(detector="dog", max_points=200, dog_first_octave=octave)
     quick = extract_features(a, quick_settings)
-    assert len(quick) == 200 and quick.descriptors.shape == (200, 128)
+    # from the image halved, the coarser octaves alone hold fewer points than the cap here
+    assert len(quick) == 200 if octave == 0 else 100 <= len(quick) < 200, len(quick)
+    assert quick.descriptors.shape == (len(quick), 128)
     # the same points: mutual nearest descriptors a few pixels apart, at the same position
     pairs = match_features(quick, full, MatchSettings(), 0, fundamental=False).pairs
     d = quick.points[pairs[:, 0]] - full.points[pairs[:, 1]]
     same = np.linalg.norm(d, axis=1) < 1.0
-    assert same.sum() >= 80, same.sum()
-    assert np.all(np.abs(np.median(d[same], axis=0)) < 0.05), np.median(d[same], axis=0)
+    # (the coarser octaves hold fewer points, localised less finely: a median offset of 0.26 px
+    # from octave 1, 0.09 px from octave 0; no bias beyond the median's own spread)
+    assert same.sum() >= (80, 45)[octave], same.sum()
+    bias = np.median(d[same], axis=0)
+    assert np.all(np.abs(bias) < (0.05, 0.1)[octave]), bias
     # and they match another view's memory points (the full pyramid) by the true homography
     pm = match_features(quick, extract_features(b, DOG), MatchSettings(), 3, fundamental=False)
-    assert pm.num_matches >= 40 and _corner_error(pm.G, wMa, wMb) < 2.0
-    # the setting: -1 or 0, stored only when not the default
+    assert pm.num_matches >= (40, 25)[octave] and _corner_error(pm.G, wMa, wMb) < 2.0
+    # the setting: -1, 0 or 1, stored only when not the default
     assert "dog_first_octave" not in DOG.to_dict()
     assert FeatureSettings.from_dict(quick_settings.to_dict()) == quick_settings
-    with pytest.raises(ValueError, match="dog_first_octave must be -1 or 0"):
-        FeatureSettings(detector="dog", dog_first_octave=1)
+    with pytest.raises(ValueError, match="dog_first_octave must be -1, 0 or 1"):
+        FeatureSettings(detector="dog", dog_first_octave=2)
 
 
 def test_a_dog_memory_builds_stores_and_locates_a_view_from_half_the_altitude(small_base, tmp_path):

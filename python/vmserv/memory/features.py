@@ -167,8 +167,8 @@ class FeatureSettings:
             raise ValueError("feature settings: dog_edge_threshold must be above 1")
         if not 1 <= int(self.dog_octave_layers) <= 10:
             raise ValueError("feature settings: dog_octave_layers must lie in 1..10")
-        if isinstance(self.dog_first_octave, bool) or self.dog_first_octave not in (-1, 0):
-            raise ValueError("feature settings: dog_first_octave must be -1 or 0")
+        if isinstance(self.dog_first_octave, bool) or self.dog_first_octave not in (-1, 0, 1):
+            raise ValueError("feature settings: dog_first_octave must be -1, 0 or 1")
 
     def to_dict(self) -> dict:
         """The settings as stored in a memory; the fields added after the store's first version

@@ -56,7 +56,8 @@ def dog_sift_features(
     first_octave : int
         -1 (OpenCV's, Lowe's): the pyramid starts from the image doubled; 0: from the image
         itself, without the doubled octave, whose finest points it does not find (a third of
-        the strongest on the generated floor) for a quarter of the cost. The pyramid from octave
+        the strongest on the generated floor) for a quarter of the cost; 1: from the image
+        halved, for a sixteenth. The pyramid from octave
         0 is OpenCV's own from the image blurred to SIFT's input blur and decimated by 2, its
         coordinates mapped back (x 2, and the quarter pixel by which OpenCV's doubling shifts
         every point of the full pyramid), so that its points are where the full pyramid puts the
@@ -69,16 +70,20 @@ def dog_sift_features(
     descriptors : ndarray
         (n, 128) float32, each row of unit norm.
     """
-    if first_octave not in (-1, 0):
-        raise ValueError(f"first_octave: expected -1 or 0, got {first_octave!r}")
+    if isinstance(first_octave, bool) or first_octave not in (-1, 0, 1):
+        raise ValueError(f"first_octave: expected -1, 0 or 1, got {first_octave!r}")
     sift = _sift(max_points, octave_layers, contrast_threshold, edge_threshold)
     image, scale, shift = grey, 1.0, 0.0
-    if first_octave == 0:
-        # blurred from SIFT's input blur to twice it (the decimated image's pixels then carry
-        # SIFT's input blur), every second pixel kept: pixel j is pixel 2 j of the image
-        sigma = float(np.sqrt((2 * _INPUT_SIGMA) ** 2 - _INPUT_SIGMA**2))
+    if first_octave >= 0:
+        # decimated by f = 2^(o + 1), blurred first from SIFT's input blur to f times it (the
+        # decimated image's pixels then carry SIFT's input blur): pixel j is pixel f j of the
+        # image; OpenCV doubles it, so that its pyramid starts at octave o
+        f = 2 ** (first_octave + 1)
+        sigma = float(np.sqrt((f * _INPUT_SIGMA) ** 2 - _INPUT_SIGMA**2))
         blurred = cv2.GaussianBlur(grey, (0, 0), sigma, borderType=cv2.BORDER_REFLECT_101)
-        image, scale, shift = np.ascontiguousarray(blurred[::2, ::2]), 2.0, -0.25
+        # OpenCV's points lie a quarter of its pixel off; the full pyramid's a quarter of the
+        # image's pixel: both kept as the full pyramid has them
+        image, scale, shift = np.ascontiguousarray(blurred[::f, ::f]), float(f), 0.25 - 0.25 * f
     kps, desc = sift.detectAndCompute(image, None)
     if desc is None or not kps:
         return np.zeros((0, 2)), np.zeros((0, 128), np.float32)
