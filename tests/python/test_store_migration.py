@@ -78,6 +78,17 @@ def test_a_version_1_store_is_read_as_it_is(v2, tmp_path):
     with MemoryStore(mem) as s:
         assert s.version == 1 and s.get_index("vocabulary_tree") is None
         assert s.codecs() == {"float32": 8}
+        # its edges are homographies, read through the current schema's columns
+        assert s.num_fundamental_edges(0) == 0 and s.fundamental_images(0) == set()
+        (a, b), _ = next(iter(s.edges(0).items()))
+        assert s.pair_model(a, b) == ("homography", None)
+        sizes = s.size_bytes()
+    with MemoryStore(v2[0]) as ref:
+        assert ref.num_fundamental_edges(0) == 0
+        ref_sizes = ref.size_bytes()
+    assert sizes["index"] == 0
+    for part in ("descriptors", "points", "matches"):
+        assert sizes[part] == ref_sizes[part] > 0
     assert_same_memory(snapshot(mem), v2[1])  # features, pairs, matches, G
     with VisualMemory.open(mem) as m, VisualMemory.open(v2[0]) as ref:
         img = m.image(m.names[3])

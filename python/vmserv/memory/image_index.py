@@ -32,14 +32,16 @@ import numpy as np
 import scipy.sparse as sp
 
 from vmserv.memory.retrieval import Vote
+from vmserv.memory.store_formats import OLD_INDEX_FORMATS, word_counts_of_old_index
 
 __all__ = ["INDEX_NAME", "VocabularyTreeIndex", "train_vocabulary"]
 
 #: The name the index is saved under in the store.
 INDEX_NAME = "vocabulary_tree"
-#: 2 adds the direct index; an index of format 1 is read without it.
+#: The format of a saved index: 2 keeps the direct index and the word counts word by word (the
+#: older ones are read by ``vmserv.memory.store_formats``, without a direct index).
 _FORMAT = 2
-_READABLE = (1, 2)
+_READABLE = (*OLD_INDEX_FORMATS, _FORMAT)
 #: Coordinate of the padding centres of a node with fewer points than ``branching``: never the
 #: nearest child of a real descriptor.
 _FAR = 1e4
@@ -377,10 +379,8 @@ class VocabularyTreeIndex:
             levels = [z[f"level{i}"] for i in range(sum(k.startswith("level") for k in z))]
             names = [str(n) for n in z["names"]]
             words = levels[0].shape[1] ** len(levels)
-            direct = None
-            if version == 1:
-                by_image = (z["counts"], z["indices"], z["indptr"])
-                counts = sp.csr_matrix(by_image, shape=(len(names), words)).T.tocsr()
+            if version in OLD_INDEX_FORMATS:
+                counts, direct = word_counts_of_old_index(z, len(names), words), None
             else:
                 by_word = (z["word_counts"], z["word_images"], z["word_indptr"])
                 counts = sp.csr_matrix(by_word, shape=(words, len(names)))
