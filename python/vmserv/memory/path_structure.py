@@ -2,185 +2,26 @@
 
 For a path whose scene is not planar, the planner reconstructs, up to one global scale, the pose
 of each path image's camera and the 3D position of the points the path images share
-(docs/nonplanar.md). This module holds the result, ``PathStructure``, and its reconstruction,
-``reconstruct_path_structure``.
-
-Frames follow ViSP's notation: ``poses[i]`` is iM0, the pose of path image 0's camera frame in
-path image i's camera frame, so that a point X0 of frame 0 is ``X_i = iM0 @ [X0, 1]`` in image
-i's frame. Translations are in the path's global scale: the baseline of the first reconstructed
-edge (edge 0, between psi_0 and psi_1, unless that edge has too little parallax) is 1.
+(docs/nonplanar.md). This module holds the reconstruction, ``reconstruct_path_structure``, and
+its settings; the result, ``PathStructure`` (its frames and scale), is the record of
+:mod:`vmserv.memory.path_structure_record`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from vmserv.geometry.poses import invert_pose
+from vmserv.memory.path_structure_record import STATUS_OK, PathStructure
 from vmserv.memory.two_view_geometry import (
     RelativePose,
     camera_matrix,
     normalized,
     relative_pose,
 )
-
-STATUS_OK = "ok"
-
-
-@dataclass
-class PathStructure:
-    """The reconstructed poses and depths of the N + 1 images of a path.
-
-    Attributes
-    ----------
-    poses : list of ndarray
-        N + 1 (4, 4) float64 poses iM0 (image 0's camera frame in image i's camera frame).
-        An image the reconstruction could not place (``reconstructed[i]`` False) has an
-        all-NaN pose.
-    depths : list of ndarray
-        Per image, (n_i,) float64 depth Z of each of its points in its own camera frame (same
-        order as ``ImagePath.points[i]``), in the path's scale; NaN where not reconstructed.
-    reprojection_rms_px : list of float
-        N values: per edge (i, i + 1), the RMS reprojection error (pixels) of the reconstructed
-        points the two images share, in both images (NaN when the edge has none).
-    status : str
-        ``"ok"``, or a sentence saying where the chain broke and why.
-    point_ids : ndarray
-        (m,) int64 global point ids (``ImagePath.point_ids``) of the reconstructed points.
-    points_frame0 : ndarray
-        (m, 3) float64 their positions in path frame 0 (path scale).
-    reconstructed : list of bool
-        N + 1 flags: the image's pose is known.
-    edge_notes : list of str
-        N notes: how each edge's far image was placed (essential matrix, PnP, broken).
-    """
-
-    poses: list[np.ndarray]
-    depths: list[np.ndarray]
-    reprojection_rms_px: list[float]
-    status: str = STATUS_OK
-    point_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    points_frame0: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-    reconstructed: list[bool] = field(default_factory=list)
-    edge_notes: list[str] = field(default_factory=list)
-
-    def __post_init__(self) -> None:
-        self.poses = [np.asarray(M, dtype=np.float64) for M in self.poses]
-        self.depths = [np.asarray(d, dtype=np.float64).ravel() for d in self.depths]
-        self.reprojection_rms_px = [float(r) for r in self.reprojection_rms_px]
-        self.point_ids = np.asarray(self.point_ids, dtype=np.int64).ravel()
-        self.points_frame0 = np.asarray(self.points_frame0, dtype=np.float64).reshape(-1, 3)
-        if not self.reconstructed:
-            self.reconstructed = [bool(np.all(np.isfinite(M))) for M in self.poses]
-        self.reconstructed = [bool(r) for r in self.reconstructed]
-        if not self.edge_notes:
-            self.edge_notes = [""] * max(len(self.poses) - 1, 0)
-        self.edge_notes = [str(t) for t in self.edge_notes]
-        self._index = {int(k): j for j, k in enumerate(self.point_ids)}
-        self.validate()
-
-    @property
-    def ok(self) -> bool:
-        """The whole path is reconstructed."""
-        return self.status == STATUS_OK
-
-    def validate(self, num_points: list[int] | None = None) -> None:
-        """Raise ValueError naming the first inconsistency (``num_points``: n_i per image)."""
-        n = len(self.poses)
-        if n < 2:
-            raise ValueError(f"path structure: needs at least 2 poses, got {n}")
-        if len(self.depths) != n or len(self.reconstructed) != n:
-            raise ValueError(
-                f"path structure: {n} poses but {len(self.depths)} depth arrays and "
-                f"{len(self.reconstructed)} reconstructed flags"
-            )
-        if len(self.reprojection_rms_px) != n - 1:
-            raise ValueError(
-                f"path structure: {n} images need {n - 1} reprojection errors, got "
-                f"{len(self.reprojection_rms_px)}"
-            )
-        if len(self.edge_notes) != n - 1:
-            raise ValueError(
-                f"path structure: {n} images need {n - 1} edge notes, got {len(self.edge_notes)}"
-            )
-        for i, (M, done) in enumerate(zip(self.poses, self.reconstructed)):
-            if M.shape != (4, 4):
-                raise ValueError(f"path structure: pose {i} has shape {M.shape}, not (4, 4)")
-            if done and not np.all(np.isfinite(M)):
-                raise ValueError(f"path structure: pose {i} is marked reconstructed but not finite")
-            if done and not np.allclose(M[3], [0, 0, 0, 1]):
-                raise ValueError(f"path structure: pose {i} is not a rigid transformation")
-        if num_points is not None:
-            if len(num_points) != n:
-                raise ValueError(f"path structure: {n} images, but the path has {len(num_points)}")
-            for i, (d, m) in enumerate(zip(self.depths, num_points)):
-                if len(d) != m:
-                    raise ValueError(f"path structure: image {i} has {m} points, {len(d)} depths")
-        if len(self.point_ids) != len(self.points_frame0):
-            raise ValueError(
-                f"path structure: {len(self.point_ids)} point ids but "
-                f"{len(self.points_frame0)} 3D points"
-            )
-        if not np.all(np.isfinite(self.points_frame0)):
-            raise ValueError("path structure: non-finite 3D points")
-        if not self.status:
-            raise ValueError("path structure: empty status")
-
-    def point_in_frame0(self, point_id: int) -> np.ndarray:
-        """(3,) position in path frame 0 of the reconstructed point of global id ``point_id``.
-
-        Raises
-        ------
-        KeyError
-            The point was not reconstructed.
-        """
-        j = self._index.get(int(point_id))
-        if j is None:
-            raise KeyError(f"path structure: point id {point_id} was not reconstructed")
-        return self.points_frame0[j].copy()
-
-    def points_in_frame0(self, point_ids: np.ndarray) -> np.ndarray:
-        """(k, 3) positions in frame 0 of the given ids; NaN rows for ids not reconstructed."""
-        ids = np.asarray(point_ids, np.int64).ravel()
-        out = np.full((len(ids), 3), np.nan)
-        for r, k in enumerate(ids):
-            j = self._index.get(int(k))
-            if j is not None:
-                out[r] = self.points_frame0[j]
-        return out
-
-    def to_arrays(self) -> tuple[dict, dict[str, np.ndarray]]:
-        """(JSON header, arrays) for a file; inverse of :meth:`from_arrays`."""
-        arrays = {f"S_pose_{i}": M for i, M in enumerate(self.poses)}
-        arrays.update({f"S_depth_{i}": d for i, d in enumerate(self.depths)})
-        arrays["S_point_ids"] = self.point_ids
-        arrays["S_points_frame0"] = self.points_frame0
-        header = {
-            "status": self.status,
-            "reprojection_rms_px": [
-                None if not np.isfinite(r) else r for r in self.reprojection_rms_px
-            ],
-            "reconstructed": self.reconstructed,
-            "edge_notes": self.edge_notes,
-        }
-        return header, arrays
-
-    @classmethod
-    def from_arrays(cls, header: dict, arrays, num_images: int) -> PathStructure:
-        return cls(
-            poses=[arrays[f"S_pose_{i}"] for i in range(num_images)],
-            depths=[arrays[f"S_depth_{i}"] for i in range(num_images)],
-            reprojection_rms_px=[
-                float("nan") if r is None else float(r) for r in header["reprojection_rms_px"]
-            ],
-            status=str(header["status"]),
-            point_ids=arrays["S_point_ids"],
-            points_frame0=arrays["S_points_frame0"],
-            reconstructed=list(header["reconstructed"]),
-            edge_notes=list(header.get("edge_notes", [])),
-        )
 
 
 @dataclass(frozen=True)
@@ -499,6 +340,36 @@ def reconstruct_path_structure(
         ``edge_notes`` says, per edge, how its far image was placed.
     """
     s = settings or ReconstructionSettings()
+    points, point_ids, matches, names = _checked_path(points, point_ids, matches, names)
+    r = _Reconstruction(points, point_ids, matches, camera, names, s)
+    rel = _edge_poses(points, matches, camera, s)
+    seed_edge = next((i for i, p in enumerate(rel) if not p.degenerate), None)
+    if seed_edge is None:
+        why = "; ".join(f"{r.edge(i)}: {p.status}" for i, p in enumerate(rel))
+        return _unreconstructed(
+            points, f"no edge of the path gives a relative pose from its essential matrix ({why})"
+        )
+    notes = ["" for _ in rel]
+    _place_seed_edge(r, rel, seed_edge, notes)
+    status = _place_forward(r, rel, seed_edge, notes)
+    broken = _place_backward(r, rel, seed_edge, notes)
+    if broken is not None:
+        return _unreconstructed(points, broken, notes)
+    r.refine_points()
+    r.bundle_adjust(fixed=seed_edge)
+    _restore_unit_baseline(r, seed_edge)
+    return _structure_in_frame0(r, status, notes)
+
+
+def _checked_path(
+    points: list[np.ndarray],
+    point_ids: list[np.ndarray],
+    matches: list[np.ndarray],
+    names: list[str] | None,
+) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray], list[str]]:
+    """The path's arrays as (n_i, 2) float64, (n_i,) int64 and (m_i, 2) int64, and its names
+    (``psi_i`` when not given); ValueError when their numbers disagree or a match indexes no
+    point."""
     n = len(points)
     if n < 2 or len(point_ids) != n or len(matches) != n - 1:
         raise ValueError(
@@ -514,31 +385,41 @@ def reconstruct_path_structure(
             m.min() < 0 or m[:, 0].max() >= len(points[i]) or m[:, 1].max() >= len(points[i + 1])
         ):
             raise ValueError(f"reconstruct_path_structure: edge {i}'s matches index no point")
-    r = _Reconstruction(points, point_ids, matches, camera, names, s)
-    rel = [
+    return points, point_ids, matches, names
+
+
+def _edge_poses(
+    points: list[np.ndarray], matches: list[np.ndarray], camera: dict, s: ReconstructionSettings
+) -> list[RelativePose]:
+    """Each edge's relative pose from the essential matrix of its matches."""
+    return [
         relative_pose(
             points[i][matches[i][:, 0]], points[i + 1][matches[i][:, 1]], camera,
             threshold_px=s.threshold_px, min_inliers=s.min_points,
             min_parallax_deg=s.min_parallax_deg, seed=s.seed,
         )
-        for i in range(n - 1)
+        for i in range(len(matches))
     ]  # fmt: skip
-    notes = ["" for _ in range(n - 1)]
-    status = STATUS_OK
-    seed_edge = next((i for i, p in enumerate(rel) if not p.degenerate), None)
-    if seed_edge is None:
-        why = "; ".join(f"{r.edge(i)}: {p.status}" for i, p in enumerate(rel))
-        return _unreconstructed(
-            points, f"no edge of the path gives a relative pose from its essential matrix ({why})"
-        )
-    k = seed_edge
+
+
+def _place_seed_edge(r: _Reconstruction, rel: list[RelativePose], k: int, notes: list[str]) -> None:
+    """The seed edge k fixes the frame (image k's) and the scale (its baseline is 1); its
+    matches are triangulated."""
     r.M[k] = np.eye(4)
     r.M[k + 1] = rel[k].bMa.copy()
     r.triangulate_edge(k, rel[k].inliers)
     notes[k] = (
         f"essential matrix (median parallax {rel[k].median_parallax_deg:.1f} deg), baseline 1"
     )
-    for i in range(k + 1, n - 1):  # forward along the path
+
+
+def _place_forward(r: _Reconstruction, rel: list[RelativePose], k: int, notes: list[str]) -> str:
+    """Place the images after the seed edge k, edge by edge: from the edge's essential matrix,
+    its baseline scaled by the shared points, or else by PnP on the points reconstructed so
+    far; then triangulate the edge's new points. The status: ``STATUS_OK``, or where the chain
+    broke (the images beyond it stay unplaced)."""
+    n = len(r.M)
+    for i in range(k + 1, n - 1):
         p = rel[i]
         placed = None
         why = p.status
@@ -555,7 +436,8 @@ def reconstruct_path_structure(
         if placed is None:
             placed, why_pnp = r.pnp(i + 1)
             if placed is None:
-                status = (
+                notes[i] = "chain broken"
+                return (
                     f"the chain breaks at {r.edge(i)}: no pose from its essential matrix "
                     f"({why}) and none from the points reconstructed so far ({why_pnp}); "
                     + (
@@ -564,34 +446,43 @@ def reconstruct_path_structure(
                         else f"images {i + 1} to {n - 1} are not reconstructed"
                     )
                 )
-                notes[i] = "chain broken"
-                break
             notes[i] = f"{why}: the pose of image {i + 1} from its reconstructed points (PnP)"
         r.M[i + 1] = placed
         if not p.degenerate:
             r.triangulate_edge(i, p.inliers)
-    for i in range(k - 1, -1, -1):  # images before the first usable edge
+    return STATUS_OK
+
+
+def _place_backward(
+    r: _Reconstruction, rel: list[RelativePose], k: int, notes: list[str]
+) -> str | None:
+    """Place the images before the seed edge k by PnP on the points reconstructed after them;
+    None, or the status saying where the chain broke (then no pose can be expressed in image
+    0's frame)."""
+    for i in range(k - 1, -1, -1):
         placed, why_pnp = r.pnp(i)
         if placed is None:
-            status = (
+            notes[i] = "chain broken"
+            return (
                 f"the chain breaks at {r.edge(i)}: {rel[i].status}, and image {i} cannot be "
                 f"placed from the points reconstructed after it ({why_pnp}); no pose is "
                 f"expressed in image 0's frame"
             )
-            notes[i] = "chain broken"
-            return _unreconstructed(points, status, notes)
         r.M[i] = placed
         notes[i] = f"{rel[i].status}: the pose of image {i} from its reconstructed points (PnP)"
-    r.refine_points()
-    r.bundle_adjust(fixed=k)
+    return None
+
+
+def _restore_unit_baseline(r: _Reconstruction, k: int) -> None:
+    """Scale the poses and the points so that the seed edge k's baseline is 1 again (the bundle
+    adjustment may have changed it)."""
     base = np.linalg.norm((r.M[k + 1] @ invert_pose(r.M[k]))[:3, 3])
-    if np.isfinite(base) and base > 0:  # the seed edge's baseline stays the unit
+    if np.isfinite(base) and base > 0:
         for i, M in enumerate(r.M):
             if M is not None:
                 r.M[i] = M.copy()
                 r.M[i][:3, 3] /= base
         r.X = {key: X / base for key, X in r.X.items()}
-    return _structure_in_frame0(r, status, notes)
 
 
 def _unreconstructed(points, status: str, notes: list[str] | None = None) -> PathStructure:
