@@ -54,61 +54,61 @@ TWISTS = {
 @pytest.mark.parametrize("twist", list(TWISTS.values()), ids=list(TWISTS))
 def test_twist_moves_camera_as_the_exponential_map(at_start, twist):
     arm, v = at_start, np.array(twist, dtype=float)
-    w_m_c0 = arm.pose()
+    wMc0 = arm.pose()
     dt, steps = 0.04, 13  # 0.52 s
     statuses = {arm.apply_twist(v, dt) for _ in range(steps)}
     assert statuses == {RobotStatus.OK}
-    expected = w_m_c0 @ se3_exp(v * dt * steps)
+    expected = wMc0 @ se3_exp(v * dt * steps)
     err_m, err_deg = pose_distance(arm.pose(), expected)
     assert err_m < 1e-3 and err_deg < 0.1
     # The motion itself is large compared with the tolerance (a moving arm, not a frozen one).
-    moved_m, moved_deg = pose_distance(w_m_c0, arm.pose())
+    moved_m, moved_deg = pose_distance(wMc0, arm.pose())
     assert moved_m > 0.02 or moved_deg > 5.0
 
 
 def test_one_long_step_follows_the_exponential_map(at_start):
     arm, v = at_start, np.array([0.04, -0.03, 0.02, 0.05, 0.05, 0.2])
-    w_m_c0 = arm.pose()
+    wMc0 = arm.pose()
     assert arm.apply_twist(v, 0.5) is RobotStatus.OK
     assert arm.last_step.substeps >= 50
-    err_m, err_deg = pose_distance(arm.pose(), w_m_c0 @ se3_exp(v * 0.5))
+    err_m, err_deg = pose_distance(arm.pose(), wMc0 @ se3_exp(v * 0.5))
     assert err_m < 1e-3 and err_deg < 0.1
 
 
 def test_velocity_twist_matrix_is_the_adjoint():
     rng = np.random.default_rng(1)
-    a_m_b = pose_from_vector(rng.normal(size=6))
+    aMb = pose_from_vector(rng.normal(size=6))
     xi_b = rng.normal(size=6) * 0.3
-    a_v_b = velocity_twist_matrix(a_m_b)
+    aVb = velocity_twist_matrix(aMb)
     # A motion exp(xi_b) of frame b, seen in frame a: aMb exp(xi_b) bMa = exp(aVb xi_b).
-    lhs = a_m_b @ se3_exp(xi_b) @ invert_pose(a_m_b)
-    assert np.allclose(lhs, se3_exp(a_v_b @ xi_b), atol=1e-12)
-    assert np.allclose(a_v_b @ velocity_twist_matrix(invert_pose(a_m_b)), np.eye(6), atol=1e-12)
+    lhs = aMb @ se3_exp(xi_b) @ invert_pose(aMb)
+    assert np.allclose(lhs, se3_exp(aVb @ xi_b), atol=1e-12)
+    assert np.allclose(aVb @ velocity_twist_matrix(invert_pose(aMb)), np.eye(6), atol=1e-12)
 
 
 def test_camera_jacobian_matches_finite_differences_and_camera_link(at_start):
     arm = at_start
     arm.apply_twist([0.02, 0.01, 0.0, 0.1, -0.2, 0.3], 1.0)  # a generic configuration
     q0 = arm.joint_positions
-    c_j_c = arm.camera_jacobian()  # cVe eJe, the hand-eye route
-    w_m_c0 = arm.pose()
-    fd = np.zeros_like(c_j_c)
+    cJc = arm.camera_jacobian()  # cVe eJe, the hand-eye route
+    wMc0 = arm.pose()
+    fd = np.zeros_like(cJc)
     h = 1e-3  # pybullet's link poses are accurate to about 1e-7: a larger step
     for j in range(len(q0)):
         q = q0.copy()
         q[j] += h
         arm.set_joint_positions(q)
-        plus = se3_log(invert_pose(w_m_c0) @ arm.pose())
+        plus = se3_log(invert_pose(wMc0) @ arm.pose())
         q[j] -= 2 * h
         arm.set_joint_positions(q)
-        minus = se3_log(invert_pose(w_m_c0) @ arm.pose())
+        minus = se3_log(invert_pose(wMc0) @ arm.pose())
         fd[:, j] = (plus - minus) / (2 * h)
     arm.set_joint_positions(q0)
-    assert np.allclose(c_j_c, fd, atol=5e-4)
+    assert np.allclose(cJc, fd, atol=5e-4)
     # pybullet's Jacobian of the camera link itself, rotated into the camera frame.
-    c_r_w = w_m_c0[:3, :3].T
+    cRw = wMc0[:3, :3].T
     jw = arm._world_jacobian(arm._cam, q0)
-    assert np.allclose(c_j_c, np.vstack([c_r_w @ jw[:3], c_r_w @ jw[3:]]), atol=1e-6)
+    assert np.allclose(cJc, np.vstack([cRw @ jw[:3], cRw @ jw[3:]]), atol=1e-6)
     # The hand-eye transform is the URDF's camera_joint: 5 cm off axis, 9 cm along it.
     assert np.allclose(arm.eMc, pose_from_vector([0.05, 0, 0.09, 0, 0, 0]), atol=1e-9)
 
@@ -134,11 +134,11 @@ def test_joint_limits_hold_under_adversarial_twists(at_start):
 def test_scaled_motion_keeps_the_commanded_direction(at_start):
     arm = at_start
     v = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 8.0])  # beyond the wrist's 2.36 rad/s
-    w_m_c0 = arm.pose()
+    wMc0 = arm.pose()
     assert arm.apply_twist(v, 0.04) is RobotStatus.JOINT_LIMIT
     s = arm.last_step.scale
     assert 0.0 < s < 1.0
-    err_m, err_deg = pose_distance(arm.pose(), w_m_c0 @ se3_exp(v * s * 0.04))
+    err_m, err_deg = pose_distance(arm.pose(), wMc0 @ se3_exp(v * s * 0.04))
     assert err_m < 1e-4 and err_deg < 0.01
 
 
@@ -147,14 +147,14 @@ def test_stretched_arm_halts_with_its_status(arm):
     # The iiwa almost straight down (camera 0.6 m above the plane): nearly singular.
     q[2:] = [0.0, 0.06, 0.0, 0.12, 0.0, 0.06, 0.0]
     arm.set_joint_positions(q)
-    w_m_c0 = arm.pose()
+    wMc0 = arm.pose()
     assert arm._sigma_min(q) < 0.04
     # Down the optical axis, toward the singularity: no motion.
     assert arm.apply_twist([0, 0, 0.05, 0, 0, 0], 0.04) is RobotStatus.SINGULARITY_HALT
-    assert np.array_equal(arm.pose(), w_m_c0) and arm.last_step.scale == 0.0
+    assert np.array_equal(arm.pose(), wMc0) and arm.last_step.scale == 0.0
     # Up, away from it: the arm moves.
     assert arm.apply_twist([0, 0, -0.05, 0, 0, 0], 0.04) is not RobotStatus.SINGULARITY_HALT
-    assert arm.pose()[2, 3] > w_m_c0[2, 3] + 1e-4
+    assert arm.pose()[2, 3] > wMc0[2, 3] + 1e-4
 
 
 def test_approaching_a_singularity_slows_then_halts(arm):
@@ -216,10 +216,10 @@ def test_unreachable_start_pose_is_a_clear_error(arm, pose):
     ],
 )
 def test_invalid_input_raises_naming_the_argument(at_start, twist, dt, name):
-    w_m_c0 = at_start.pose()
+    wMc0 = at_start.pose()
     with pytest.raises(ValueError, match=name):
         at_start.apply_twist(twist, dt)
-    assert np.array_equal(at_start.pose(), w_m_c0)
+    assert np.array_equal(at_start.pose(), wMc0)
 
 
 def test_make_robot_arm():
@@ -233,6 +233,26 @@ def test_make_robot_arm():
         make_robot("hexapod", START)
     with pytest.raises(ValueError, match="start_wMc"):
         make_robot("arm", np.eye(3))
+
+
+def test_make_robot_for_a_scene_centres_the_gantry_and_shows_the_photographs():
+    from vmserv.sim.scene import Scene
+
+    scene = Scene.load("default")
+    xmin, ymin, xmax, ymax = scene.bounds()
+    bx, by = (xmin + xmax) / 2, (ymin + ymax) / 2
+    assert PybulletArm.options_for_scene(scene) == {"base_xy": (bx, by)}
+    start = scene.demo["start"]
+    view = {"eye": [bx + 0.3, by - 2.6, 2.4], "target": [bx, by + 0.2, 0.6], "fov_deg": 58.0}
+    with make_robot("arm", start, scene=scene) as robot:
+        assert pose_distance(robot.pose(), start)[0] < 0.5e-3
+        assert robot.last_status() is RobotStatus.OK
+        assert np.array_equal(robot.true_pose(), robot.pose()) and robot.simulator_truth() == {}
+        seen = robot.external_view(160, 120, plan=lambda r: 1 / 0)  # a fixed view: no plan
+        assert np.array_equal(seen, robot.render_external(160, 120, **view))
+    with make_robot("arm", start, base_xy=(bx, by)) as bare:  # the same arm, no photographs
+        unseen = bare.render_external(160, 120, **view)
+    assert (np.abs(seen.astype(int) - unseen).max(axis=2) > 40).mean() > 0.1
 
 
 def test_external_view_shows_the_photo_not_mirrored(arm, quadrant_photo):

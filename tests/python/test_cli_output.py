@@ -21,7 +21,14 @@ from vmserv.memory.features import (
 )
 from vmserv.progress import Progress, track
 from vmserv.robots.free_camera import FreeFlyingCamera
-from vmserv.robots.registry import _KINDS, make_robot, register_robot_kind, robot_kinds
+from vmserv.robots.registry import (
+    _KINDS,
+    MOBILE_TOLERANCES,
+    make_robot,
+    register_robot_kind,
+    robot_kind_tolerances,
+    robot_kinds,
+)
 
 
 def run_cli(*args):
@@ -125,6 +132,55 @@ def test_robot_choices_come_from_the_registry(monkeypatch):
         make_robot("tank", start)
     with pytest.raises(ValueError, match="robot kind"):
         register_robot_kind("", lambda wMc: None)
+
+
+def test_a_kind_is_placed_for_a_scene_and_shows_it():
+    made = []
+
+    class Placed(FreeFlyingCamera):
+        def __init__(self, start, **options):
+            super().__init__(start)
+            self.options, self.shown, self.closed = options, None, False
+            made.append(self)
+
+        def show_scene(self, scene):
+            if scene == "dark":
+                raise ValueError("scene 'dark': no photographs")
+            self.shown = scene
+
+        def close(self):
+            self.closed = True
+
+    register_robot_kind(
+        "placed", Placed, "test", scene_options=lambda s: {"near": s, "height": 1},
+        tolerances={"converged_translation": 0.01},
+    )  # fmt: skip
+    try:
+        robot = make_robot("placed", np.eye(4), scene="hall", height=2)
+        assert robot.options == {"near": "hall", "height": 2} and robot.shown == "hall"
+        robot = make_robot("placed", np.eye(4))
+        assert robot.options == {} and robot.shown is None
+        with pytest.raises(ValueError, match="no photographs"):
+            make_robot("placed", np.eye(4), scene="dark")
+        assert made[-1].closed  # a robot that cannot show its scene is released
+        assert robot_kind_tolerances("placed") == {"converged_translation": 0.01}
+        with pytest.raises(ValueError, match="scene_options must be callable"):
+            register_robot_kind("placed", Placed, scene_options=3)
+    finally:
+        _KINDS.pop("placed")
+    assert robot_kind_tolerances("mobile") == MOBILE_TOLERANCES
+    assert robot_kind_tolerances("camera") == {} == robot_kind_tolerances("arm")
+    with pytest.raises(ValueError, match="unknown robot kind 'tank'"):
+        robot_kind_tolerances("tank")
+
+
+def test_the_free_camera_has_nothing_to_show():
+    camera = make_robot("camera", np.eye(4), scene="any scene")
+    camera.apply_twist(np.full(6, 0.1), 0.5)
+    assert camera.last_status() is None and camera.simulator_truth() == {}
+    assert np.array_equal(camera.true_pose(), camera.pose())
+    view = camera.external_view(64, 48, plan=lambda r: 1 / 0)
+    assert view.shape == (48, 64, 3) and view.dtype == np.uint8 and (view == 60).all()
 
 
 REGISTRIES = {

@@ -121,8 +121,22 @@ class FakeController:
 
 
 class FakeRobot:
-    def render_external(self, w, h, trajectory=True, **view):
-        return np.full((h, w, 3), 90, np.uint8)
+    """What DemoRecorder asks of the robot: its external view (the plan drawn in its corner)
+    and its last status (JOINT_LIMIT at step 4)."""
+
+    def __init__(self):
+        self.k = -1
+
+    def external_view(self, w, h, plan=None):
+        view = np.full((h, w, 3), 90, np.uint8)
+        view[:2, :2] = plan(self)
+        return view
+
+    def last_status(self):
+        from vmserv.robots.robot import RobotStatus
+
+        self.k += 1
+        return RobotStatus.JOINT_LIMIT if self.k == 4 else RobotStatus.OK
 
 
 def test_recorder_writes_every_third_step_and_records_the_homographies(tmp_path):
@@ -131,7 +145,12 @@ def test_recorder_writes_every_third_step_and_records_the_homographies(tmp_path)
     from vmserv.experiments.demo import DemoRecorder
 
     writer = FrameWriter(tmp_path / "d.mp4", fps=10)
-    rec = DemoRecorder(FakeController(), FakeRobot(), writer, frame_every=3)
+    robot = FakeRobot()
+    plans = []
+    rec = DemoRecorder(
+        FakeController(), robot, writer, frame_every=3,
+        plan=lambda r: plans.append(r) or np.full((2, 2, 3), 250, np.uint8),
+    )  # fmt: skip
     rec.keep_frames = {3}
     image = np.full((480, 640), 128, np.uint8)
     for k in range(8):
@@ -141,13 +160,15 @@ def test_recorder_writes_every_third_step_and_records_the_homographies(tmp_path)
     assert writer.close().suffix == ".mp4"
     assert rec.frames_drawn == [0, 3, 6, 7]  # every third step and the last one
     assert len(rec.homographies) == 8 and rec.homographies[1] is None
+    assert rec.robot_statuses == {"OK": 7, "JOINT_LIMIT": 1}
+    assert plans == [robot] * 4  # the plan, asked of by the robot's view, once a frame
     assert set(rec.frame_at) == {3} and rec.frame_at[3].shape == (240, 644, 3)
     with iio.get_reader(writer.path, format="FFMPEG") as reader:
         assert sum(1 for _ in reader.iter_data()) == 4
     # The left half is the external view, the right half the eye-in-hand view; the point of
     # image 1 (the attracted one, u = 620: outside the free area) shows in red.
     f = rec.frame_at[3]
-    assert abs(int(f[120, 100, 0]) - 90) < 3
+    assert abs(int(f[120, 100, 0]) - 90) < 3 and f[0, 0, 0] == 250
     right = f[:, 324:].reshape(-1, 3).astype(int)
     assert (np.abs(right - RED).max(axis=1) < 40).any()
 

@@ -152,6 +152,35 @@ def test_external_view_shows_a_ceiling_photo_from_below_and_the_base(quadrant_ph
         assert (np.abs(with_path.astype(int) - without).sum(axis=2) > 60).sum() >= 10
 
 
+def test_what_an_experiment_asks_of_the_base(quadrant_photo):
+    """The truth beside the model (pose, wheels, lateral speed), the status, the external view
+    with the plan inset in its corner."""
+    with MobileBase(UP, max_wheel_acceleration=1e6) as base:
+        assert base.last_status() is RobotStatus.OK
+        base.apply_twist(base.cVe @ base.eJe @ np.array([0.3, 0.2]), 0.04)
+        np.testing.assert_array_equal(base.true_pose(), base.base_pose() @ base.eMc)
+        assert np.abs(base.true_pose() - base.pose()).max() < 1e-9
+        truth = base.simulator_truth()
+        assert list(truth) == [
+            "max_wheel_speed_rad_s", "wheel_speed_limit_rad_s", "max_lateral_speed_m_s"
+        ]  # fmt: skip
+        assert truth["max_wheel_speed_rad_s"] == np.abs(base.simulator_wheel_speeds()).max() > 0
+        assert truth["wheel_speed_limit_rad_s"] == base.max_wheel_speed == 4.0
+        assert truth["max_lateral_speed_m_s"] < 1e-9
+        base.apply_twist(base.cVe @ base.eJe @ np.array([10.0, 0.0]), 0.04)
+        assert base.last_status() is RobotStatus.WHEEL_LIMIT
+        seen = []
+
+        def plan(robot):
+            seen.append(robot)
+            return np.full((20, 30, 3), 250, np.uint8)
+
+        view = base.external_view(160, 120, plan=plan)
+        assert seen == [base] and view.shape == (120, 160, 3)
+        assert (view[2:22, 2:32] == 250).all() and not (view[22:, 32:] == 250).all()
+        np.testing.assert_array_equal(view[30:], base.render_external(160, 120)[30:])
+
+
 @pytest.mark.slow
 def test_pybullet_writes_nothing_on_stdout():
     """pybullet prints at C level (``pybullet build time``, a ``b3Warning`` for every Husky link

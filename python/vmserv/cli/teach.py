@@ -124,6 +124,11 @@ def _cmd_repeat(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``vmserv teach`` and ``vmserv repeat``."""
+    _add_teach(subparsers)
+    _add_repeat(subparsers)
+
+
+def _add_teach(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "teach",
         help="drive a route once with the mobile base and build its memory (teach and repeat)",
@@ -137,6 +142,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("scene", nargs="?", help="scene YAML file or a shipped scene's name")
     p.add_argument("--route", help="the route file (YAML: speed, height, waypoints)")
     p.add_argument("--recording", help="teach from this recording folder instead")
+    _add_bag_options(p)
+    p.add_argument("--robot", default="mobile", choices=["mobile"], help="the robot driven")
+    p.add_argument("--out", required=True, help="teach folder to write")
+    p.add_argument(
+        "--rate", type=number(1.0, 1000.0), default=25.0, help="frames a second (default 25)"
+    )
+    _add_keyframe_options(p)
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.set_defaults(func=_cmd_teach)
+
+
+def _add_bag_options(p: argparse.ArgumentParser) -> None:
+    """``vmserv teach --bag`` and the bag's topics, calibration and camera mount."""
     p.add_argument(
         "--bag", help="teach from a ROS bag instead (with --topic, --odom-topic, --mount)"
     )
@@ -152,11 +170,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--mount",
         help='with --bag: the camera in base_link, "tx ty tz tux tuy tuz" (REP 103 optical frame)',
     )
-    p.add_argument("--robot", default="mobile", choices=["mobile"], help="the robot driven")
-    p.add_argument("--out", required=True, help="teach folder to write")
-    p.add_argument(
-        "--rate", type=number(1.0, 1000.0), default=25.0, help="frames a second (default 25)"
-    )
+
+
+def _add_keyframe_options(p: argparse.ArgumentParser) -> None:
+    """When ``vmserv teach`` keeps a key frame: overlap, spacing, turn."""
     p.add_argument(
         "--keyframe-overlap",
         type=number(0.0, 1.0, above=True),
@@ -175,9 +192,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=DEFAULT_MAX_TURN_DEG,
         help=f"... or this many degrees turned (default {DEFAULT_MAX_TURN_DEG})",
     )
-    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-    p.set_defaults(func=_cmd_teach)
 
+
+def _add_repeat(subparsers: argparse._SubParsersAction) -> None:
     r = subparsers.add_parser(
         "repeat",
         help="repeat a taught route with the mobile base from its images",

@@ -11,8 +11,10 @@
    on the ``ceiling`` scene unless another is given; its tolerances :data:`MOBILE_TOLERANCES`,
    its ``plane_distance`` the ceiling's height above the camera, or on a floor the camera's
    height): the eye-in-hand image is rendered by the scene renderer from the robot's camera pose
-   at each step. The video's left half is the arm seen from outside, or the base on the scene's
-   plan (:class:`vmserv.experiments.floor_plan.FloorPlanView`).
+   at each step. The video's left half is the robot's external view
+   (:meth:`vmserv.robots.robot.Robot.external_view`): the arm seen from outside, or the base
+   followed, with its place on the scene's plan
+   (:class:`vmserv.experiments.floor_plan.FloorPlanView`).
 5. Written to the output folder: ``demo.mp4`` (or ``demo.gif``), the figures
    (``fig5_reprojection.png``, ``fig6_principal_point.png``, ``camera_path_3d.png``,
    ``trajectory_2d.png``), ``summary.json``, the run's log (``run/``) and the path
@@ -30,6 +32,8 @@ import logging
 import os
 import shutil
 import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -38,6 +42,7 @@ import numpy as np
 
 from vmserv.control.replanning import DEFAULT_MAX_REPLANS, Replanner
 from vmserv.control.servo import TERMINAL
+from vmserv.robots.registry import MOBILE_TOLERANCES, robot_kind_tolerances
 
 __all__ = [
     "DEFAULT_SCENES",
@@ -67,9 +72,6 @@ DT = 0.04
 MAX_STEPS = 4000
 #: the scene of each robot when none is given
 DEFAULT_SCENES = {"arm": "default", "camera": "default", "mobile": "ceiling"}
-#: the mobile base's convergence tolerances (docs/mobile.md): a base's wheels and its unicycle
-#: final law do not reach the free camera's 1 mm and 0.1 degree in a reasonable time
-MOBILE_TOLERANCES = {"converged_translation": 0.005, "converged_rotation_deg": 0.5}
 
 
 def cache_root() -> Path:
@@ -124,13 +126,14 @@ def prepare_memory(
 
 
 def robot_controller_params(robot: str, scene: Any, start: np.ndarray) -> dict[str, float]:
-    """Controller parameters beyond the defaults: a mobile base's tolerances
-    (:data:`MOBILE_TOLERANCES`) and the plane's distance from the scene: under a ceiling,
+    """Controller parameters beyond the defaults: the robot kind's tolerances (a mobile base's
+    :data:`MOBILE_TOLERANCES`, ``vmserv.robots.registry.robot_kind_tolerances``) and the plane's
+    distance from the scene: under a ceiling,
     ``plane_distance`` = the ceiling's height above the start camera (m); on a floor scene (every
     photograph on z = 0, :attr:`Scene.is_planar`), the start camera's height above it (the
     controller's default, 0.8 m, is the default scene's height only). A 3D scene keeps the
     default (its paths carry their own depths where they are not planar)."""
-    params: dict[str, float] = dict(MOBILE_TOLERANCES) if robot == "mobile" else {}
+    params: dict[str, float] = robot_kind_tolerances(robot)
     height = float(np.asarray(start, dtype=float)[2, 3])
     ceiling = scene.ceiling_height
     if ceiling is not None:
@@ -151,19 +154,26 @@ class DemoRecorder:
     Parameters
     ----------
     controller : the bound controller
-    robot : the robot; the left half shows ``external(robot)`` if set, else the robot's own
-        ``render_external`` if it has one, else a blank
+    robot : the robot (a :class:`vmserv.robots.robot.Robot`); the left half of a frame is its
+        ``external_view``
     writer : :class:`vmserv.experiments.video.FrameWriter`, or None for no video
     frame_every : write a frame every this many steps (and at the last step)
+    plan : ``plan(robot) -> RGB``, the map a following external view insets, or None
     """
 
     def __init__(
-        self, controller: Any, robot: Any, writer: Any = None, frame_every: int = FRAME_EVERY
+        self,
+        controller: Any,
+        robot: Any,
+        writer: Any = None,
+        frame_every: int = FRAME_EVERY,
+        plan: Callable[[Any], np.ndarray] | None = None,
     ) -> None:
         self.controller = controller
         self.robot = robot
         self.writer = writer
         self.frame_every = max(1, int(frame_every))
+        self.plan = plan
         self.homographies: list[np.ndarray | None] = []
         self.robot_statuses: dict[str, int] = {}
         self.last_frame: np.ndarray | None = None
@@ -171,10 +181,6 @@ class DemoRecorder:
         self.frames_drawn: list[int] = []
         self.keep_frames: set[int] = set()
         self.render_ms = 0.0
-        #: keywords of ``render_external`` (eye, target, fov_deg)
-        self.external_view: dict[str, Any] = {}
-        #: robot -> (H, W, 3) RGB external view, in place of the robot's ``render_external``
-        self.external: Any = None
         #: whether the controller still follows the first path (tG_0 is recorded only then)
         self.first_path = True
 
@@ -210,23 +216,16 @@ class DemoRecorder:
 
         t0 = time.perf_counter()
         right = self.eye_in_hand(k, result, image)
-        if self.external is not None:
-            left = self.external(self.robot)
-        elif hasattr(self.robot, "render_external"):
-            left = self.robot.render_external(*HALF_SIZE, trajectory=True, **self.external_view)
-        else:
-            left = np.full((HALF_SIZE[1], HALF_SIZE[0], 3), 60, np.uint8)
+        left = self.robot.external_view(*HALF_SIZE, plan=self.plan)
         self.render_ms += 1e3 * (time.perf_counter() - t0)
         return side_by_side(left, right)
 
     def __call__(self, k: int, result: dict, wMc: np.ndarray, image: np.ndarray) -> None:
         G = self.controller.current_homography(0) if self.first_path else None
         self.homographies.append(None if G is None else np.array(G, dtype=float))
-        last = getattr(self.robot, "last_step", None)
-        st = getattr(last, "status", None)
+        st = self.robot.last_status()
         if st is not None:
-            name = getattr(st, "value", str(st))
-            self.robot_statuses[name] = self.robot_statuses.get(name, 0) + 1
+            self.robot_statuses[st.value] = self.robot_statuses.get(st.value, 0) + 1
         terminal = result["status"] in TERMINAL
         if self.writer is None and k not in self.keep_frames and not terminal:
             return
@@ -240,26 +239,41 @@ class DemoRecorder:
                 self.writer.append(f)
 
 
-def _external_view(scene: Any) -> dict[str, Any]:
-    """Viewpoint of the external view: in front of the scene, high enough to see the arm."""
-    xmin, ymin, xmax, ymax = scene.bounds()
-    bx, by = (xmin + xmax) / 2, (ymin + ymax) / 2
-    return {"eye": [bx + 0.3, by - 2.6, 2.4], "target": [bx, by + 0.2, 0.6], "fov_deg": 58.0}
+@dataclass
+class _Prepared:
+    """The demo's inputs: the scene, the run conditions' view of it, the memory, the path."""
+
+    robot: str
+    scene: Any
+    start: np.ndarray
+    goal: np.ndarray
+    conditions: Any
+    view: Any
+    base: Path
+    #: the base views' ground-truth poses (``poses.json``), for the figures and the plan only
+    ground_truth: dict[str, np.ndarray]
+    memory: Path
+    reused: bool
+    memory_time_s: float
+    desired: np.ndarray
+    path: Any
+    planning_time_s: float
+    matches: list[int]
 
 
-def _external_view_setup(robot: Any, scene: Any) -> None:
-    for t in scene.textures:
-        robot.add_textured_quad(t.image_path, t.corners)
+@dataclass
+class _Ran:
+    """What the run gives the figures and the summary."""
 
-
-def _external_with_plan(robot: Any, plan: Any) -> np.ndarray:
-    """A mobile robot's external view (the viewpoint following it) with the plan in its
-    top-left corner."""
-    left = robot.render_external(*HALF_SIZE, trajectory=True)
-    small = plan.render(robot)
-    h, w = small.shape[:2]
-    left[2 : 2 + h, 2 : 2 + w] = small
-    return left
+    run: Any
+    recorder: DemoRecorder
+    writer: Any
+    video_path: Path | None
+    controller_params: dict[str, Any]
+    replanner: Any
+    final_wMc: np.ndarray
+    truth: dict[str, float]
+    render_times: list[float] = field(default_factory=list)
 
 
 def run_demo(
@@ -301,23 +315,39 @@ def run_demo(
 
     The summary's ``status`` is the run's final status (``CONVERGED`` on success).
     """
-    from vmserv.control.controller import make_controller
-    from vmserv.control.servo import run_servo
-    from vmserv.experiments import figures
-    from vmserv.experiments.video import FrameWriter
-    from vmserv.geometry.poses import pose_distance
+    t_start = time.perf_counter()
+    out = Path(out_dir)
+    prep = _prepare(robot, scene, out, fresh, progress, cache_dir, conditions, seed)
+    ran = _run(prep, out, video, max_steps, seed, max_replans, progress)
+    _write_outputs(prep, ran, out)
+    _write_figures(prep, ran, out)
+    summary = _summary(prep, ran, time.perf_counter() - t_start)
+    with open(out / "summary.json", "w") as f:
+        json.dump(summary, f, indent=2)
+    return summary
+
+
+def _prepare(
+    robot: str,
+    scene: str | None,
+    out: Path,
+    fresh: bool,
+    progress: bool,
+    cache_dir: str | Path | None,
+    conditions: str | Path | None,
+    seed: int | None,
+) -> _Prepared:
+    """The scene and its conditions, the cached memory, the initial and desired images and the
+    path planned between them (saved as ``image_path.npz``)."""
     from vmserv.memory.planning import plan_path
     from vmserv.memory.visual_memory import VisualMemory
-    from vmserv.robots.registry import make_robot
     from vmserv.sim.acquisition import load_poses
     from vmserv.sim.conditions import Conditions
     from vmserv.sim.scene import Scene
 
-    t_start = time.perf_counter()
     if robot not in DEFAULT_SCENES:
         raise ValueError(f"--robot: expected one of {sorted(DEFAULT_SCENES)}, got {robot!r}")
     scene = DEFAULT_SCENES[robot] if scene is None else scene
-    out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     sc = Scene.load(scene)
     if "start" not in sc.demo or "goal" not in sc.demo:
@@ -351,57 +381,52 @@ def run_demo(
         progress,
     )
     path.save(out / "image_path.npz")
+    gt = load_poses(base / "poses.json")
+    return _Prepared(
+        robot, sc, start, goal, cond, view, base, gt, mem_dir, reused, t_memory, desired, path,
+        t_plan, matches,
+    )  # fmt: skip
 
-    ctl_params = robot_controller_params(robot, sc, start)
+
+def _run(
+    prep: _Prepared,
+    out: Path,
+    video: bool,
+    max_steps: int,
+    seed: int | None,
+    max_replans: int,
+    progress: bool,
+) -> _Ran:
+    """The closed loop: the controller, the replanner and the robot (placed for the scene, its
+    photographs in its external view), the video and the simulator's truth recorded a step."""
+    from vmserv.control.controller import make_controller
+    from vmserv.control.servo import run_servo
+    from vmserv.experiments.video import FrameWriter
+    from vmserv.robots.registry import make_robot
+
+    ctl_params: dict[str, Any] = robot_controller_params(prep.robot, prep.scene, prep.start)
     if seed is not None:
         ctl_params["seed"] = seed
-    ctl = make_controller(path, **ctl_params)
+    ctl = make_controller(prep.path, **ctl_params)
     replan_with = partial(make_controller, **ctl_params)
-    replanner = Replanner(mem_dir, desired, replan_with, path, max_replans=max_replans, dt=DT)
-    if robot == "arm":
-        xmin, ymin, xmax, ymax = sc.bounds()
-        rob = make_robot("arm", start, base_xy=((xmin + xmax) / 2, (ymin + ymax) / 2))
-        try:
-            _external_view_setup(rob, sc)
-        except Exception:
-            rob.close()
-            raise
-    else:
-        rob = make_robot(robot, start)
-        if hasattr(rob, "add_textured_quad"):
-            try:
-                _external_view_setup(rob, sc)
-            except Exception:
-                rob.close()
-                raise
-
+    replanner = Replanner(
+        prep.memory, prep.desired, replan_with, prep.path, max_replans=max_replans, dt=DT
+    )
+    rob = make_robot(prep.robot, prep.start, scene=prep.scene)
     writer = FrameWriter(out / "demo.mp4", fps=VIDEO_FPS) if video else None
-    recorder = DemoRecorder(ctl, rob, writer)
+    recorder = DemoRecorder(ctl, rob, writer, plan=_PlanInset(prep))
     recorder.keep_frames = set(range(0, max_steps, KEEP_FRAME_EVERY))
-    if robot == "arm":
-        recorder.external_view = _external_view(sc)
-    gt = load_poses(base / "poses.json")
-    if robot == "mobile":
-        from vmserv.experiments.floor_plan import FloorPlanView
-
-        inset = (HALF_SIZE[0] * 2 // 5, HALF_SIZE[1] * 2 // 5)
-        plan = FloorPlanView(sc, views=list(gt.values()), goal=goal, size=inset)
-        recorder.external = partial(_external_with_plan, plan=plan)
-    wheel_speeds: list[np.ndarray] = []
-    lateral_speeds: list[float] = []
+    truth: dict[str, float] = {}
+    render_times: list[float] = []
 
     def on_step(k: int, result: dict, wMc: np.ndarray, image: np.ndarray) -> None:
         recorder(k, result, wMc, image)
-        if robot == "mobile":  # the simulator's truth: wheel joints and the base's velocity
-            wheel_speeds.append(rob.simulator_wheel_speeds())
-            lin, _ = rob.simulator_velocity()
-            lateral_speeds.append(abs(float(rob.base_pose()[:2, 1] @ lin[:2])))
-
-    render_times: list[float] = []
+        for name, value in rob.simulator_truth().items():
+            truth[name] = max(truth.get(name, value), value)
 
     def render(wMc: np.ndarray) -> np.ndarray:
         t = time.perf_counter()
-        image = view(wMc)
+        image = prep.view(wMc)
         render_times.append(time.perf_counter() - t)
         return image
 
@@ -411,47 +436,70 @@ def run_demo(
 
     try:
         run = run_servo(
-            ctl,
-            rob,
-            render,
-            dt=DT,
-            max_steps=max_steps,
-            goal=goal,
-            on_step=on_step,
-            progress=progress,
-            replanner=replanner,
-            on_replan=on_replan,
-        )
-        final_wMc = rob.base_pose() @ rob.eMc if robot == "mobile" else rob.pose()
-        wheel_limit = getattr(rob, "max_wheel_speed", None)
+            ctl, rob, render, dt=DT, max_steps=max_steps, goal=prep.goal, on_step=on_step,
+            progress=progress, replanner=replanner, on_replan=on_replan,
+        )  # fmt: skip
+        final_wMc = rob.true_pose()
     finally:
         video_path = writer.close() if writer is not None else None
-        if hasattr(rob, "close"):
-            rob.close()
-    run.save(out / "run")
+        rob.close()
+    return _Ran(
+        run, recorder, writer, video_path, ctl_params, replanner, final_wMc, truth, render_times
+    )
 
+
+class _PlanInset:
+    """``plan(robot)``: the robot on the scene's plan with the base views and the goal
+    (:class:`vmserv.experiments.floor_plan.FloorPlanView`, two fifths of a video half), made
+    when a view first draws it (a view that follows the robot: the mobile base's)."""
+
+    def __init__(self, prep: _Prepared) -> None:
+        self._prep = prep
+        self._view: Any = None
+
+    def __call__(self, robot: Any) -> np.ndarray:
+        if self._view is None:
+            from vmserv.experiments.floor_plan import FloorPlanView
+
+            p = self._prep
+            inset = (HALF_SIZE[0] * 2 // 5, HALF_SIZE[1] * 2 // 5)
+            views = list(p.ground_truth.values())
+            self._view = FloorPlanView(p.scene, views=views, goal=p.goal, size=inset)
+        return self._view.render(robot)
+
+
+def _write_outputs(prep: _Prepared, ran: _Ran, out: Path) -> None:
+    """The run's log (``run/``), its kept frames, tG_0 a step and the paths of its replans."""
     import cv2
 
+    ran.run.save(out / "run")
+    recorder = ran.recorder
     if recorder.last_frame is not None:
         cv2.imwrite(str(out / "frame_last.png"), recorder.last_frame[..., ::-1])
     for k, f in sorted(recorder.frame_at.items()):
         cv2.imwrite(str(out / f"frame_{k:04d}.png"), f[..., ::-1])
     np.save(out / "run" / "homographies_0.npy", _stack(recorder.homographies))
-    for n, replanned in enumerate(replanner.paths[1:], start=1):
+    for n, replanned in enumerate(ran.replanner.paths[1:], start=1):
         replanned.save(out / f"image_path_replan{n}.npz")
 
-    # Ground truth of the path images, for the figures only.
-    view_poses = [start] + [gt[n] for n in path.names[1:-1] if n in gt] + [goal]
-    poses = np.array(run.poses)
+
+def _write_figures(prep: _Prepared, ran: _Ran, out: Path) -> None:
+    """Figures 5 and 6 of the first path, the camera's path in 3D and seen from above (the path
+    images placed by the base's ground truth, for the figures only)."""
+    from vmserv.experiments import figures
+
+    gt, path, sc = prep.ground_truth, prep.path, prep.scene
+    view_poses = [prep.start] + [gt[n] for n in path.names[1:-1] if n in gt] + [prep.goal]
+    poses = np.array(ran.run.poses)
     figures.plot_reprojection_on_first_image(path, out / "fig5_reprojection.png")
     figures.plot_principal_point_trajectory(
-        path, recorder.homographies, out / "fig6_principal_point.png"
+        path, ran.recorder.homographies, out / "fig6_principal_point.png"
     )
     figures.plot_camera_path_3d(
-        poses, out / "camera_path_3d.png", sc, view_poses=view_poses, goal=goal
+        poses, out / "camera_path_3d.png", sc, view_poses=view_poses, goal=prep.goal
     )
     figures.plot_trajectories_2d(
-        {f"{robot} (proposed)": poses},
+        {f"{prep.robot} (proposed)": poses},
         out / "trajectory_2d.png",
         scene=sc,
         views=view_poses,
@@ -459,35 +507,35 @@ def run_demo(
         base_views=list(gt.values()),
     )
 
-    summary = run.summary()
-    t_err, r_err = pose_distance(final_wMc, goal)
+
+def _summary(prep: _Prepared, ran: _Ran, wall_time_s: float) -> dict:
+    """The run's summary, its final error from the simulator's truth, the path, the times, and
+    the largest of each of the robot's figures of the simulator's truth."""
+    from vmserv.geometry.poses import pose_distance
+
+    summary = ran.run.summary()
+    t_err, r_err = pose_distance(ran.final_wMc, prep.goal)
+    recorder, writer, times = ran.recorder, ran.writer, ran.render_times
     summary.update(
         final_translation_error_m=t_err,
         final_rotation_error_deg=r_err,
-        robot=robot,
-        scene=str(sc.path),
-        conditions=cond.to_dict(),
-        controller_params=ctl_params,
+        robot=prep.robot,
+        scene=str(prep.scene.path),
+        conditions=prep.conditions.to_dict(),
+        controller_params=ran.controller_params,
         robot_statuses=recorder.robot_statuses,
-        path_images=list(path.names),
-        path_matches=matches,
-        memory_reused=reused,
-        memory_time_s=t_memory,
-        planning_time_s=t_plan,
-        video=str(video_path.name) if video_path else None,
+        path_images=list(prep.path.names),
+        path_matches=prep.matches,
+        memory_reused=prep.reused,
+        memory_time_s=prep.memory_time_s,
+        planning_time_s=prep.planning_time_s,
+        video=str(ran.video_path.name) if ran.video_path else None,
         video_frames=writer.frames_written if writer is not None else 0,
-        eye_in_hand_render_ms_median=1e3 * float(np.median(render_times)) if render_times else 0,
+        eye_in_hand_render_ms_median=1e3 * float(np.median(times)) if times else 0,
         video_frame_ms_mean=recorder.render_ms / max(len(recorder.frames_drawn), 1),
-        total_wall_time_s=time.perf_counter() - t_start,
+        total_wall_time_s=wall_time_s,
     )
-    if robot == "mobile":
-        summary.update(
-            max_wheel_speed_rad_s=float(np.abs(wheel_speeds).max()) if wheel_speeds else 0.0,
-            wheel_speed_limit_rad_s=wheel_limit,
-            max_lateral_speed_m_s=max(lateral_speeds, default=0.0),
-        )
-    with open(out / "summary.json", "w") as f:
-        json.dump(summary, f, indent=2)
+    summary.update(ran.truth)
     return summary
 
 

@@ -78,61 +78,17 @@ def compare_laws(
 ) -> dict[str, Any]:
     """Run the comparison on ``scene`` (a scene with a ``demo`` block); returns the summaries
     (also written to ``out_dir/comparison.json``) with the figure ``comparison_top.png``."""
-    from vmserv.control.controller import make_controller
-    from vmserv.control.servo import run_servo
     from vmserv.experiments import figures
-    from vmserv.experiments.demo import prepare_memory
-    from vmserv.memory.planning import plan_path
-    from vmserv.memory.visual_memory import VisualMemory
-    from vmserv.robots.registry import make_robot
-    from vmserv.sim.acquisition import load_poses
     from vmserv.sim.scene import Scene
-    from vmserv.testing import ground_truth_path_3d
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     sc = Scene.load(scene)
-    start, goal = sc.demo["start"], sc.demo["goal"]
-    base, mem_dir, _ = prepare_memory(
-        sc, cache_dir=Path(cache_dir) if cache_dir else None, progress=progress
-    )
-    with VisualMemory.open(mem_dir) as memory:
-        planned = plan_path(memory, sc.render(start), sc.render(goal))
-    planned.save(out / "image_path.npz")
-    gt = load_poses(base / "poses.json")
-    views = [start] + [gt[n] for n in planned.names[1:-1]] + [goal]
-    every = ground_truth_path_3d(sc, views)
-
-    def run(path: Any, planar: bool, **kw: Any) -> tuple[dict, np.ndarray]:
-        frame_filter = kw.pop("frame_filter", None)
-        ctl = make_controller(path, planar=planar, **kw)
-        robot = make_robot("camera", start)
-        r = run_servo(
-            ctl, robot, sc.render, goal=goal, max_steps=max_steps, frame_filter=frame_filter
-        )
-        return _summary(r, robot.pose(), goal), np.array(r.poses)
-
-    jobs: dict[str, tuple[Any, bool, dict]] = {
-        "non-planar law, planned path": (planned, False, {}),
-        "planar law, planned path": (planned, True, {}),
-        "non-planar law, points on every surface": (every, False, {}),
-        "planar law, points on every surface": (every, True, {}),
-    }
-    if faults:
-        jobs["non-planar law, box over half the image"] = (
-            planned,
-            False,
-            {"frame_filter": hide_right_half},
-        )
-        jobs[f"non-planar law, {NOISE_PX:g} px tracking noise"] = (
-            planned,
-            False,
-            {"tracking_noise_px": NOISE_PX},
-        )
+    planned, every, views = _paths(sc, out, cache_dir, progress)
     results: dict[str, Any] = {}
     trajectories: dict[str, np.ndarray] = {}
-    for name, (path, planar, kw) in jobs.items():
-        summary, poses = run(path, planar, **kw)
+    for name, (path, planar, kw) in _jobs(planned, every, faults).items():
+        summary, poses = _run_law(sc, path, planar, max_steps, **kw)
         results[name] = summary
         trajectories[name] = poses
         _log.info(
@@ -152,18 +108,82 @@ def compare_laws(
         views=views,
         title="the corner: the two laws from the same start (top view)",
     )
-    report = {
-        "scene": str(sc.path),
-        "path": {
-            "names": planned.names,
-            "edge_models": planned.edge_models,
-            "structure_status": planned.structure.status if planned.structure else None,
-            "matches": [len(planned.matching_set(i)) for i in range(planned.num_images - 1)],
-            "points_every_surface": [len(p) for p in every.points],
-            "points_planned": [len(p) for p in planned.points],
-        },
-        "runs": results,
-    }
+    report = {"scene": str(sc.path), "path": _path_report(planned, every), "runs": results}
     with open(out / "comparison.json", "w") as f:
         json.dump(report, f, indent=2)
     return report
+
+
+def _paths(
+    sc: Any, out: Path, cache_dir: str | Path | None, progress: bool
+) -> tuple[Any, Any, list[np.ndarray]]:
+    """(the path planned through the scene's cached memory (saved as ``image_path.npz``), the
+    path through the same views with the points of every surface (simulator truth), the views'
+    poses)."""
+    from vmserv.experiments.demo import prepare_memory
+    from vmserv.memory.planning import plan_path
+    from vmserv.memory.visual_memory import VisualMemory
+    from vmserv.sim.acquisition import load_poses
+    from vmserv.testing import ground_truth_path_3d
+
+    start, goal = sc.demo["start"], sc.demo["goal"]
+    base, mem_dir, _ = prepare_memory(
+        sc, cache_dir=Path(cache_dir) if cache_dir else None, progress=progress
+    )
+    with VisualMemory.open(mem_dir) as memory:
+        planned = plan_path(memory, sc.render(start), sc.render(goal))
+    planned.save(out / "image_path.npz")
+    gt = load_poses(base / "poses.json")
+    views = [start] + [gt[n] for n in planned.names[1:-1]] + [goal]
+    return planned, ground_truth_path_3d(sc, views), views
+
+
+def _jobs(planned: Any, every: Any, faults: bool) -> dict[str, tuple[Any, bool, dict]]:
+    """``{name: (path, planar law?, controller options)}`` of the runs compared."""
+    jobs: dict[str, tuple[Any, bool, dict]] = {
+        "non-planar law, planned path": (planned, False, {}),
+        "planar law, planned path": (planned, True, {}),
+        "non-planar law, points on every surface": (every, False, {}),
+        "planar law, points on every surface": (every, True, {}),
+    }
+    if faults:
+        jobs["non-planar law, box over half the image"] = (
+            planned,
+            False,
+            {"frame_filter": hide_right_half},
+        )
+        jobs[f"non-planar law, {NOISE_PX:g} px tracking noise"] = (
+            planned,
+            False,
+            {"tracking_noise_px": NOISE_PX},
+        )
+    return jobs
+
+
+def _run_law(
+    sc: Any, path: Any, planar: bool, max_steps: int, **kw: Any
+) -> tuple[dict, np.ndarray]:
+    """One run of the free camera from the scene's demo start: its summary and poses (N, 4, 4)
+    (``kw``: the controller's options, and a ``frame_filter``)."""
+    from vmserv.control.controller import make_controller
+    from vmserv.control.servo import run_servo
+    from vmserv.robots.registry import make_robot
+
+    start, goal = sc.demo["start"], sc.demo["goal"]
+    frame_filter = kw.pop("frame_filter", None)
+    ctl = make_controller(path, planar=planar, **kw)
+    robot = make_robot("camera", start)
+    r = run_servo(ctl, robot, sc.render, goal=goal, max_steps=max_steps, frame_filter=frame_filter)
+    return _summary(r, robot.pose(), goal), np.array(r.poses)
+
+
+def _path_report(planned: Any, every: Any) -> dict[str, Any]:
+    """The planned path's images, models, structure and matches, and the points of both paths."""
+    return {
+        "names": planned.names,
+        "edge_models": planned.edge_models,
+        "structure_status": planned.structure.status if planned.structure else None,
+        "matches": [len(planned.matching_set(i)) for i in range(planned.num_images - 1)],
+        "points_every_surface": [len(p) for p in every.points],
+        "points_planned": [len(p) for p in planned.points],
+    }

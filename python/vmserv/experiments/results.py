@@ -82,21 +82,12 @@ def evaluate_targets(results: dict) -> dict:
     s_plain = [s for s in scenes if ok(s, methods, (False,))]
     s_both = [s for s in scenes if ok(s, methods, (False, True))]
     s_prop = [s for s in scenes if ok(s, ["proposed"], (False, True))]
-    converged = {
-        m: {
-            case: sum(
-                1 for s in scenes if (r := find_run(runs, s, m, rot)) is not None and r["converged"]
-            )
-            for rot, case in ((False, "plain"), (True, "rotated"))
-        }
-        for m in methods
-    }
     out: dict[str, Any] = {
         "num_scenes": len(scenes),
         "scenes_plain": s_plain,
         "scenes_both": s_both,
         "scenes_proposed": s_prop,
-        "converged": converged,
+        "converged": _converged_counts(runs, scenes, methods),
         "means_plain": {m: _means(runs, s_plain, m, False) for m in methods},
         "means_rotated": {
             m: {"plain": _means(runs, s_prop, m, False), "rotated": _means(runs, s_prop, m, True)}
@@ -106,69 +97,106 @@ def evaluate_targets(results: dict) -> dict:
     }
     if "proposed" not in methods:
         return out
-
-    def ratio(a: float, b: float) -> float:
-        return a / b if b > 0 else float("nan")
-
-    def change(a: float, b: float) -> float:
-        return (a - b) / b if b > 0 else float("nan")
-
     t = out["targets"]
-    mp = out["means_plain"]
-    if s_plain and "interpolation" in methods:
-        r = ratio(mp["proposed"]["path_length_m"], mp["interpolation"]["path_length_m"])
+    if s_plain:
+        t.update(_path_targets(out["means_plain"], methods))
+    if s_prop:
+        t["rotated_invariance"] = _rotated_invariance(runs, s_prop)
+        factors, met = _rotation_factors(out["means_rotated"], methods)
+        if factors:
+            t["baselines_rotate_more"] = {
+                "text": (
+                    f"with rotated b, f, (a) and (b) rotate >= {TARGET_ROTATION_FACTOR:g} x "
+                    "proposed (and more than unrotated; stopped runs as lower bounds)"
+                ),
+                "factors": factors,
+                "met": bool(met),
+            }
+    return out
+
+
+def _converged_counts(
+    runs: list[dict], scenes: list[str], methods: list[str]
+) -> dict[str, dict[str, int]]:
+    """``{method: {"plain": n, "rotated": n}}``: the scenes on which each method converged."""
+
+    def count(m: str, rot: bool) -> int:
+        return sum(
+            1 for s in scenes if (r := find_run(runs, s, m, rot)) is not None and r["converged"]
+        )
+
+    return {m: {"plain": count(m, False), "rotated": count(m, True)} for m in methods}
+
+
+def _ratio(a: float, b: float) -> float:
+    return a / b if b > 0 else float("nan")
+
+
+def _change(a: float, b: float) -> float:
+    return (a - b) / b if b > 0 else float("nan")
+
+
+def _path_targets(means_plain: dict, methods: list[str]) -> dict[str, dict]:
+    """``path_vs_a`` and ``path_vs_b`` of the plain paths' means (for the baselines run)."""
+    t = {}
+    proposed = means_plain["proposed"]["path_length_m"]
+    if "interpolation" in methods:
+        r = _ratio(proposed, means_plain["interpolation"]["path_length_m"])
         t["path_vs_a"] = {
             "text": f"mean proposed path <= {TARGET_RATIO_A} x (a)",
             "value": r,
             "met": bool(r <= TARGET_RATIO_A),
         }
-    if s_plain and "switching" in methods:
-        r = ratio(mp["proposed"]["path_length_m"], mp["switching"]["path_length_m"])
+    if "switching" in methods:
+        r = _ratio(proposed, means_plain["switching"]["path_length_m"])
         t["path_vs_b"] = {"text": "mean proposed path < (b)", "value": r, "met": bool(r < 1.0)}
-    if s_prop:
-        a, b = _means(runs, s_prop, "proposed", False), _means(runs, s_prop, "proposed", True)
-        dp = change(b["path_length_m"], a["path_length_m"])
-        dr = change(b["total_rotation_deg"], a["total_rotation_deg"])
-        per_scene = []
-        for s in s_prop:
-            ra, rb = find_run(runs, s, "proposed", False), find_run(runs, s, "proposed", True)
-            per_scene.append(
-                max(
-                    abs(change(rb["path_length_m"], ra["path_length_m"])),
-                    abs(change(rb["total_rotation_deg"], ra["total_rotation_deg"])),
-                )
+    return t
+
+
+def _rotated_invariance(runs: list[dict], s_prop: list[str]) -> dict:
+    """``rotated_invariance``: the proposed method's mean path and rotation with b and f rotated
+    against plain, over the scenes ``s_prop``, and the worst scene's change."""
+    a, b = _means(runs, s_prop, "proposed", False), _means(runs, s_prop, "proposed", True)
+    dp = _change(b["path_length_m"], a["path_length_m"])
+    dr = _change(b["total_rotation_deg"], a["total_rotation_deg"])
+    per_scene = []
+    for s in s_prop:
+        ra, rb = find_run(runs, s, "proposed", False), find_run(runs, s, "proposed", True)
+        per_scene.append(
+            max(
+                abs(_change(rb["path_length_m"], ra["path_length_m"])),
+                abs(_change(rb["total_rotation_deg"], ra["total_rotation_deg"])),
             )
-        t["rotated_invariance"] = {
-            "text": (
-                f"proposed path and rotation with rotated b, f within {TARGET_ROTATED_CHANGE:.0%}"
-            ),
-            "path_change": dp,
-            "rotation_change": dr,
-            "path_change_m": b["path_length_m"] - a["path_length_m"],
-            "rotation_change_deg": b["total_rotation_deg"] - a["total_rotation_deg"],
-            "worst_scene_change": float(max(per_scene)),
-            "met": bool(abs(dp) <= TARGET_ROTATED_CHANGE and abs(dr) <= TARGET_ROTATED_CHANGE),
-        }
+        )
+    return {
+        "text": f"proposed path and rotation with rotated b, f within {TARGET_ROTATED_CHANGE:.0%}",
+        "path_change": dp,
+        "rotation_change": dr,
+        "path_change_m": b["path_length_m"] - a["path_length_m"],
+        "rotation_change_deg": b["total_rotation_deg"] - a["total_rotation_deg"],
+        "worst_scene_change": float(max(per_scene)),
+        "met": bool(abs(dp) <= TARGET_ROTATED_CHANGE and abs(dr) <= TARGET_ROTATED_CHANGE),
+    }
+
+
+def _rotation_factors(means_rotated: dict, methods: list[str]) -> tuple[dict[str, float], bool]:
+    """Each baseline's mean rotation with b and f rotated over the proposed method's, and
+    whether every one is at least :data:`TARGET_ROTATION_FACTOR` and above its own plain mean."""
     factors = {}
     met = True
-    mb = out["means_rotated"]
+    proposed = means_rotated["proposed"]["rotated"]["total_rotation_deg"]
     for m in ("interpolation", "switching"):
-        if m not in methods or not s_prop:
+        if m not in methods:
             continue
-        rot_m = mb[m]["rotated"]["total_rotation_deg"]
-        f = ratio(rot_m, mb["proposed"]["rotated"]["total_rotation_deg"])
+        rot_m = means_rotated[m]["rotated"]["total_rotation_deg"]
+        f = _ratio(rot_m, proposed)
         factors[m] = f
-        met = met and f >= TARGET_ROTATION_FACTOR and rot_m > mb[m]["plain"]["total_rotation_deg"]
-    if factors:
-        t["baselines_rotate_more"] = {
-            "text": (
-                f"with rotated b, f, (a) and (b) rotate >= {TARGET_ROTATION_FACTOR:g} x proposed "
-                "(and more than unrotated; stopped runs as lower bounds)"
-            ),
-            "factors": factors,
-            "met": bool(met),
-        }
-    return out
+        met = (
+            met
+            and f >= TARGET_ROTATION_FACTOR
+            and rot_m > means_rotated[m]["plain"]["total_rotation_deg"]
+        )
+    return factors, met
 
 
 def _fmt(x: Any, digits: int = 2) -> str:
@@ -184,24 +212,41 @@ def write_results_markdown(results: dict, out_path: str | Path | None = None) ->
     runs = results["runs"]
     methods = [m for m in METHODS if any(r["method"] == m for r in runs)]
     lines = ["# Results of `vmserv reproduce`", ""]
-    st = results.get("settings", {})
-    if st:
-        lines += [
-            f"Scenes: {ev['num_scenes']} (the default and seeds {st.get('seeds')}); robot: "
-            f"{st.get('robot', 'free-flying camera')}; dt = {st.get('dt', DT)} s; at most "
-            f"{st.get('max_steps', MAX_STEPS)} steps a run; controller: "
-            f"{st.get('controller', 'defaults')}.",
-            "",
-        ]
-    lines += [
+    lines += _settings_lines(results.get("settings", {}), ev)
+    lines += _runs_table(results["scenes"], runs, methods)
+    lines += _means_tables(ev, methods)
+    lines += _targets_table(ev["targets"])
+    lines.append("")
+    text = "\n".join(lines)
+    if out_path is not None:
+        Path(out_path).write_text(text, encoding="utf-8")
+    return text
+
+
+def _settings_lines(st: dict, ev: dict) -> list[str]:
+    """The study's scenes, robot, step and controller in a sentence (none without settings)."""
+    if not st:
+        return []
+    return [
+        f"Scenes: {ev['num_scenes']} (the default and seeds {st.get('seeds')}); robot: "
+        f"{st.get('robot', 'free-flying camera')}; dt = {st.get('dt', DT)} s; at most "
+        f"{st.get('max_steps', MAX_STEPS)} steps a run; controller: "
+        f"{st.get('controller', 'defaults')}.",
+        "",
+    ]
+
+
+def _runs_table(scenes: list[dict], runs: list[dict], methods: list[str]) -> list[str]:
+    """ "Every run": a row a scene, method and case."""
+    lines = [
         "## Every run",
         "",
         "| scene | images | method | b, f rotated | status | final error (mm, deg) | "
         "path (m) | rotation (deg) | min visible points | iterations |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    n_images = {s["scene"]: s.get("num_images", "-") for s in results["scenes"]}
-    for s in results["scenes"]:
+    n_images = {s["scene"]: s.get("num_images", "-") for s in scenes}
+    for s in scenes:
         for m in methods:
             for rot in (False, True):
                 r = find_run(runs, s["scene"], m, rot)
@@ -219,7 +264,12 @@ def write_results_markdown(results: dict, out_path: str | Path | None = None) ->
                     f"{_fmt(r['path_length_m'])} | {_fmt(r['total_rotation_deg'], 1)} | "
                     f"{r['min_visible_points']} | {r['iterations']} |"
                 )
-    lines += [
+    return lines
+
+
+def _means_tables(ev: dict, methods: list[str]) -> list[str]:
+    """ "Means over scenes": the plain paths' means, then plain and rotated side by side."""
+    lines = [
         "",
         "## Means over scenes",
         "",
@@ -257,43 +307,38 @@ def write_results_markdown(results: dict, out_path: str | Path | None = None) ->
             f"| {METHOD_LABELS[m]} | {_fmt(mp['path_length_m'])} | {_fmt(mr['path_length_m'])} | "
             f"{_fmt(mp['total_rotation_deg'], 1)} | {_fmt(mr['total_rotation_deg'], 1)} |"
         )
-    t = ev["targets"]
-    lines += ["", "## Targets", ""]
+    return lines
+
+
+def _targets_table(t: dict) -> list[str]:
+    """ "Targets": a row a target evaluated, what was measured and whether it is met."""
+    lines = ["", "## Targets", ""]
     if not t:
-        lines.append("No target can be evaluated (no scene on which the runs converged).")
-    else:
-        lines += ["| target | measured | met |", "|---|---|---|"]
+        return [*lines, "No target can be evaluated (no scene on which the runs converged)."]
+    lines += ["| target | measured | met |", "|---|---|---|"]
 
-        def yes(x: dict) -> str:
-            return "**met**" if x["met"] else "**not met**"
+    def yes(x: dict) -> str:
+        return "**met**" if x["met"] else "**not met**"
 
-        if "path_vs_a" in t:
+    for key, side in (("path_vs_a", "(a)"), ("path_vs_b", "(b)")):
+        if key in t:
             lines.append(
-                f"| {t['path_vs_a']['text']} | proposed / (a) = {_fmt(t['path_vs_a']['value'])} "
-                f"| {yes(t['path_vs_a'])} |"
+                f"| {t[key]['text']} | proposed / {side} = {_fmt(t[key]['value'])} "
+                f"| {yes(t[key])} |"
             )
-        if "path_vs_b" in t:
-            lines.append(
-                f"| {t['path_vs_b']['text']} | proposed / (b) = {_fmt(t['path_vs_b']['value'])} "
-                f"| {yes(t['path_vs_b'])} |"
-            )
-        ri = t.get("rotated_invariance")
-        if ri:
-            lines.append(
-                f"| {ri['text']} | path {100 * ri['path_change']:+.1f}% "
-                f"({ri['path_change_m']:+.3f} m), rotation {100 * ri['rotation_change']:+.1f}% "
-                f"({ri['rotation_change_deg']:+.2f} deg) "
-                f"(worst scene {100 * ri['worst_scene_change']:.1f}%) | {yes(ri)} |"
-            )
-        if "baselines_rotate_more" in t:
-            br = t["baselines_rotate_more"]
-            fs = ", ".join(
-                f"{'(a)' if k == 'interpolation' else '(b)'} {_fmt(v, 1)}x"
-                for k, v in br["factors"].items()
-            )
-            lines.append(f"| {br['text']} | {fs} | {yes(br)} |")
-    lines.append("")
-    text = "\n".join(lines)
-    if out_path is not None:
-        Path(out_path).write_text(text, encoding="utf-8")
-    return text
+    ri = t.get("rotated_invariance")
+    if ri:
+        lines.append(
+            f"| {ri['text']} | path {100 * ri['path_change']:+.1f}% "
+            f"({ri['path_change_m']:+.3f} m), rotation {100 * ri['rotation_change']:+.1f}% "
+            f"({ri['rotation_change_deg']:+.2f} deg) "
+            f"(worst scene {100 * ri['worst_scene_change']:.1f}%) | {yes(ri)} |"
+        )
+    if "baselines_rotate_more" in t:
+        br = t["baselines_rotate_more"]
+        fs = ", ".join(
+            f"{'(a)' if k == 'interpolation' else '(b)'} {_fmt(v, 1)}x"
+            for k, v in br["factors"].items()
+        )
+        lines.append(f"| {br['text']} | {fs} | {yes(br)} |")
+    return lines

@@ -16,6 +16,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -232,29 +233,7 @@ def run_experiments(
                 logger=_log,
             )
         )
-        run_jobs = []
-        order = {"interpolation": 0, "switching": 1, "proposed": 2}  # longest runs first
-        for m in sorted(methods, key=lambda m: order.get(m, 3)):
-            for job, info in zip(jobs, scenes):
-                for rotated in (False, True):
-                    if rotated and not info["rotated_images"]:
-                        continue
-                    run_jobs.append(
-                        _RunJob(
-                            job.name, job.spec, job.base_dir, job.out_dir, m, rotated, max_steps
-                        )
-                    )
-        runs = []
-        bar = Progress(len(run_jobs), "servo runs", "runs", enabled=progress, logger=_log)
-        for rec in pool.imap_unordered(_run_one, run_jobs):
-            runs.append(rec)
-            bar.set_postfix_str(f"{rec['scene']} {rec['method']} {rec['status']}")
-            bar.update(1)
-        bar.close()
-    key = {(j.name, m, r): k for k, (j, m, r) in enumerate(
-        (j, m, r) for j in jobs for m in methods for r in (False, True)
-    )}  # fmt: skip
-    runs.sort(key=lambda r: key[(r["scene"], r["method"], r["rotated"])])
+        runs = _servo_runs(pool, _run_jobs(jobs, scenes, methods, max_steps), progress)
     results = {
         "settings": {
             "seeds": list(seeds),
@@ -266,14 +245,58 @@ def run_experiments(
             "robot": "free-flying camera",
         },
         "scenes": scenes,
-        "runs": runs,
+        "runs": _in_study_order(runs, jobs, methods),
     }
+    _write_results(out, results, figures, t0)
+    return results
+
+
+def _run_jobs(
+    jobs: list[_SceneJob], scenes: list[dict], methods: Sequence[str], max_steps: int
+) -> list[_RunJob]:
+    """A run a method, scene and case (rotated only where the path has images to rotate), the
+    longest methods first."""
+    run_jobs = []
+    order = {"interpolation": 0, "switching": 1, "proposed": 2}  # longest runs first
+    for m in sorted(methods, key=lambda m: order.get(m, 3)):
+        for job, info in zip(jobs, scenes):
+            for rotated in (False, True):
+                if rotated and not info["rotated_images"]:
+                    continue
+                run_jobs.append(
+                    _RunJob(job.name, job.spec, job.base_dir, job.out_dir, m, rotated, max_steps)
+                )
+    return run_jobs
+
+
+def _servo_runs(pool: Any, run_jobs: list[_RunJob], progress: bool) -> list[dict]:
+    """The records of the runs, as the workers of ``pool`` finish them."""
+    runs = []
+    bar = Progress(len(run_jobs), "servo runs", "runs", enabled=progress, logger=_log)
+    for rec in pool.imap_unordered(_run_one, run_jobs):
+        runs.append(rec)
+        bar.set_postfix_str(f"{rec['scene']} {rec['method']} {rec['status']}")
+        bar.update(1)
+    bar.close()
+    return runs
+
+
+def _in_study_order(runs: list[dict], jobs: list[_SceneJob], methods: Sequence[str]) -> list:
+    """``runs`` sorted by scene, then method as given, then case (plain first)."""
+    key = {(j.name, m, r): k for k, (j, m, r) in enumerate(
+        (j, m, r) for j in jobs for m in methods for r in (False, True)
+    )}  # fmt: skip
+    return sorted(runs, key=lambda r: key[(r["scene"], r["method"], r["rotated"])])
+
+
+def _write_results(out: Path, results: dict, figures: bool, t0: float) -> None:
+    """The targets into ``results``, then ``results.json``, the figures (for a study with the
+    default scene) and ``results.md``; the wall time since ``t0`` in the settings."""
     results["targets"] = evaluate_targets(results)
     results["settings"]["wall_time_s"] = time.perf_counter() - t0
     (out / "results.json").write_text(json.dumps(results, indent=1) + "\n", encoding="utf-8")
-    if figures and "default" in [s["scene"] for s in scenes]:
+    if figures and "default" in [s["scene"] for s in results["scenes"]]:
         results["figures"] = write_figures(out, results)
     results["settings"]["wall_time_s"] = time.perf_counter() - t0
     (out / "results.json").write_text(json.dumps(results, indent=1) + "\n", encoding="utf-8")
     write_results_markdown(results, out / "results.md")
-    return results

@@ -138,14 +138,14 @@ class MemoryStore:
     def _open_read_only(self) -> None:
         uri = f"file:{urllib.parse.quote(str(check_readable(self.folder).resolve()))}?mode=ro"
         self.conn = sqlite3.connect(uri, uri=True, isolation_level=None)
-        _, self.version = check_database(self.conn, self.folder, full=False, new_allowed=False)
+        self._check(full=False)
         if self.version != SCHEMA_VERSION:
             store_formats.read_as_current(self.conn, self.version)
 
     def _open_for_writing(self) -> None:
         self._lock = lock_for_writing(self.folder, self.image_dir)
         self.conn = sqlite3.connect(str(self.db_path), isolation_level=None)
-        tables, self.version = check_database(self.conn, self.folder, full=True, new_allowed=True)
+        tables = self._check(full=True)
         c = self.conn
         c.execute("PRAGMA foreign_keys = ON")
         c.execute("PRAGMA journal_mode = WAL")
@@ -160,6 +160,12 @@ class MemoryStore:
             with self.transaction() as c:
                 store_formats.migrate(c, self.version)
             self.version = SCHEMA_VERSION
+
+    def _check(self, full: bool) -> set[str]:
+        """:func:`~vmserv.memory.store_file.check_database` of the open database (a new file
+        allowed for a writer): the tables found; the schema version in :attr:`version`."""
+        tables, self.version = check_database(self.conn, self.folder, full, self.writable)
+        return tables
 
     @property
     def image_dir(self) -> Path:

@@ -23,6 +23,7 @@ import shutil
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pybullet_data
@@ -136,6 +137,8 @@ class PybulletArm(ArmExternalView):
             raise
         self._quads: list[int] = []
         self._decor: list[int] = []
+        #: keywords of :meth:`render_external` for :meth:`external_view` (set by ``show_scene``)
+        self._scene_view: dict[str, Any] = {}
         self._trail: list[np.ndarray] = []
         self._last = ArmStepReport(RobotStatus.OK, 1.0, self._sigma_min(self._q), None, 0)
 
@@ -194,9 +197,9 @@ class PybulletArm(ArmExternalView):
         self._bound_hi = self._upper - self._margin
         self._q = np.clip(self._rest.copy(), self._bound_lo, self._bound_hi)
         self._set_q(self._q)
-        w_m_e, w_m_c = self._link_pose(self._ee), self._link_pose(self._cam)
-        self._e_m_c = invert_pose(w_m_e) @ w_m_c
-        self._e_v_c = velocity_twist_matrix(self._e_m_c)
+        wMe, wMc = self._link_pose(self._ee), self._link_pose(self._cam)
+        self._eMc = invert_pose(wMe) @ wMc
+        self._eVc = velocity_twist_matrix(self._eMc)
 
     def close(self) -> None:
         """Disconnect from pybullet and delete the temporary files (idempotent)."""
@@ -225,7 +228,7 @@ class PybulletArm(ArmExternalView):
     @property
     def eMc(self) -> np.ndarray:
         """Hand-eye transform (4, 4): the camera frame in the flange (link 7) frame."""
-        return self._e_m_c.copy()
+        return self._eMc.copy()
 
     @property
     def joint_positions(self) -> np.ndarray:
@@ -250,6 +253,25 @@ class PybulletArm(ArmExternalView):
     def last_step(self) -> ArmStepReport:
         """Figures of the last :meth:`apply_twist`."""
         return self._last
+
+    def last_status(self) -> RobotStatus:
+        """The status of the last :meth:`apply_twist` (``OK`` after a reset)."""
+        return self._last.status
+
+    def true_pose(self) -> np.ndarray:
+        """``wMc`` (4, 4): the arm's forward kinematics in pybullet, as :meth:`pose`."""
+        return self.pose()
+
+    def simulator_truth(self) -> dict[str, float]:
+        """None beyond the pose: the arm's motion is kinematic (docs/robot.md)."""
+        return {}
+
+    @staticmethod
+    def options_for_scene(scene: Any) -> dict[str, Any]:
+        """The keyword arguments that put the arm where it reaches ``scene``: its gantry centred
+        on the scene's photographs (``base_xy``)."""
+        xmin, ymin, xmax, ymax = scene.bounds()
+        return {"base_xy": ((xmin + xmax) / 2, (ymin + ymax) / 2)}
 
     @property
     def trajectory(self) -> np.ndarray:
@@ -294,13 +316,13 @@ class PybulletArm(ArmExternalView):
 
     def flange_jacobian(self) -> np.ndarray:
         """``eJe`` (6, n): flange twist (flange frame) per joint velocity, at the current joints."""
-        e_r_w = self._link_pose(self._ee)[:3, :3].T
+        eRw = self._link_pose(self._ee)[:3, :3].T
         jw = self._world_jacobian(self._ee, self._q)
-        return np.vstack([e_r_w @ jw[:3], e_r_w @ jw[3:]])
+        return np.vstack([eRw @ jw[:3], eRw @ jw[3:]])
 
     def camera_jacobian(self) -> np.ndarray:
         """``cJc`` (6, n) = cVe eJe: camera twist (camera frame) per joint velocity."""
-        return velocity_twist_matrix(invert_pose(self._e_m_c)) @ self.flange_jacobian()
+        return velocity_twist_matrix(invert_pose(self._eMc)) @ self.flange_jacobian()
 
     def _sigma_min(self, q: np.ndarray) -> float:
         # Singular values are unchanged by the rotation world -> flange frame.
@@ -318,13 +340,13 @@ class PybulletArm(ArmExternalView):
         u, dq = u_svd[:, -1], vt[-1]  # jw @ dq = sigma * u
         plus, minus = self._sigma_min(self._q + 0.01 * dq), self._sigma_min(self._q - 0.01 * dq)
         toward = u if plus < minus else -u
-        w_r_e = self._link_pose(self._ee)[:3, :3]
-        v_w = np.concatenate([w_r_e @ v_e[:3], w_r_e @ v_e[3:]])
+        wRe = self._link_pose(self._ee)[:3, :3]
+        v_w = np.concatenate([wRe @ v_e[:3], wRe @ v_e[3:]])
         return float(toward @ v_w) > 0.0
 
     # ------------------------------------------------------------------ twist -> joints
     def _joint_velocity(
-        self, e_j_e: np.ndarray, v_e: np.ndarray, sigma: float, posture: bool = True
+        self, eJe: np.ndarray, v_e: np.ndarray, sigma: float, posture: bool = True
     ) -> np.ndarray:
         """Weighted damped least squares plus the null-space posture term: qdot (n,)."""
         eps = self._sigma_slow
@@ -332,14 +354,14 @@ class PybulletArm(ArmExternalView):
         w = self._base_weight.copy()
         qdot = np.zeros(self._n)
         for _ in range(2):  # second pass: fade the joints heading into their soft zone
-            jw = e_j_e * w
-            jwj = jw @ e_j_e.T
+            jw = eJe * w
+            jwj = jw @ eJe.T
             qdot_task = jw.T @ np.linalg.solve(jwj + (lam2 + 1e-12) * np.eye(6), v_e)
             z = self._limit_repulsion()
             if posture:
                 z = z + self._posture_gain * self._null_gain * (self._rest - self._q)
             # Undamped projector: the posture term must not leak into the task near singularities.
-            proj = np.eye(self._n) - jw.T @ np.linalg.solve(jwj + 1e-12 * np.eye(6), e_j_e)
+            proj = np.eye(self._n) - jw.T @ np.linalg.solve(jwj + 1e-12 * np.eye(6), eJe)
             qdot = qdot_task + proj @ z
             fade = self._fade(qdot)
             if np.all(fade >= 1.0):
@@ -378,18 +400,18 @@ class PybulletArm(ArmExternalView):
         ends at ``wMc @ expmap(s * twist * dt)`` with ``s`` = ``last_step.scale`` (1 when OK).
         """
         v_c, dt = check_twist(twist, dt)
-        w_m_c0 = self.pose()
-        e_j_e = self.flange_jacobian()
+        wMc0 = self.pose()
+        eJe = self.flange_jacobian()
         sigma = self._sigma_min(self._q)
-        qdot0 = self._joint_velocity(e_j_e, self._e_v_c @ v_c, sigma)
+        qdot0 = self._joint_velocity(eJe, self._eVc @ v_c, sigma)
 
         status, scale, who = RobotStatus.OK, 1.0, None
         # Singularity: slow down (linearly in sigma) and halt, only when approaching it.
         if sigma < self._sigma_slow and np.any(v_c):
-            if self._approaching_singularity(self._e_v_c @ v_c, sigma):
+            if self._approaching_singularity(self._eVc @ v_c, sigma):
                 if sigma <= self._sigma_halt:
                     self._last = ArmStepReport(RobotStatus.SINGULARITY_HALT, 0.0, sigma, None, 0)
-                    self._trail.append(w_m_c0[:3, 3])
+                    self._trail.append(wMc0[:3, 3])
                     return RobotStatus.SINGULARITY_HALT
                 # From 1 at sigma_slowdown to 0.1 at sigma_halt, so that the halt is reached.
                 frac = (sigma - self._sigma_halt) / (self._sigma_slow - self._sigma_halt)
@@ -405,14 +427,14 @@ class PybulletArm(ArmExternalView):
         v_scaled = v_c * scale
         clipped = False
         for k in range(1, n_sub + 1):
-            target = w_m_c0 @ se3_exp(v_scaled * (k * h))
+            target = wMc0 @ se3_exp(v_scaled * (k * h))
             xi = se3_log(invert_pose(self.pose()) @ target) / h  # camera twist to reach the target
             if k > 1:
-                e_j_e = self.flange_jacobian()
+                eJe = self.flange_jacobian()
                 sigma_k = self._sigma_min(self._q)
             else:
                 sigma_k = sigma
-            qdot = self._joint_velocity(e_j_e, self._e_v_c @ xi, sigma_k)
+            qdot = self._joint_velocity(eJe, self._eVc @ xi, sigma_k)
             s_k, who_k = self._limit_scale(qdot, h)
             if s_k < 1.0 - 1e-9:
                 qdot = qdot * s_k
@@ -463,8 +485,8 @@ class PybulletArm(ArmExternalView):
         # Seed 1: rest posture, joint 7 turned to the target's yaw, gantry under the target.
         q = self._rest.copy()
         self._set_q(q)
-        w_m_c = self.pose()
-        yaw = _yaw_about_z(invert_pose(w_m_c) @ target)
+        wMc = self.pose()
+        yaw = _yaw_about_z(invert_pose(wMc) @ target)
         q[-1] = np.clip(q[-1] + yaw, self._bound_lo[-1], self._bound_hi[-1])
         self._set_q(q)
         shift = target[:2, 3] - self.pose()[:2, 3]
@@ -497,10 +519,10 @@ class PybulletArm(ArmExternalView):
             err = se3_log(invert_pose(self.pose()) @ target)  # camera-frame twist for unit time
             if np.linalg.norm(err[:3]) < 1e-7 and np.linalg.norm(err[3:]) < 1e-7:
                 break
-            e_j_e = self.flange_jacobian()
+            eJe = self.flange_jacobian()
             sigma = self._sigma_min(self._q)
             far = np.linalg.norm(err[:3]) > 0.01 or np.linalg.norm(err[3:]) > 0.02
-            step = self._joint_velocity(e_j_e, self._e_v_c @ err, sigma, posture=far)
+            step = self._joint_velocity(eJe, self._eVc @ err, sigma, posture=far)
             big = np.max(np.abs(step)) / 0.3  # at most 0.3 (m or rad) a Gauss-Newton step
             if big > 1.0:
                 step /= big

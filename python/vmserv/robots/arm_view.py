@@ -10,6 +10,7 @@ external view (TinyRenderer) of the video's left half. It uses the arm's pybulle
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -25,9 +26,17 @@ from vmserv.robots.pybullet_scene import (
 
 __all__ = ["ArmExternalView"]
 
+#: The viewpoint of a scene's external view, from the centre of its photographs (m): ``eye`` and
+#: ``target`` offsets in x and y, their heights in z; the field of view (degrees).
+SCENE_EYE = (0.3, -2.6, 2.4)
+SCENE_TARGET = (0.0, 0.2, 0.6)
+SCENE_FOV_DEG = 58.0
+
 
 class ArmExternalView:
     """The external view of a :class:`~vmserv.robots.arm.PybulletArm` (a base class of it)."""
+
+    _scene_view: dict[str, Any]
 
     def add_textured_quad(
         self, image_file: str | os.PathLike[str], corners: np.ndarray, *, z_offset: float = 1e-3
@@ -51,6 +60,28 @@ class ArmExternalView:
         )
         self._quads.append(body)
         return body
+
+    def show_scene(self, scene: Any) -> None:
+        """Show the photographs of ``scene`` (a :class:`vmserv.sim.scene.Scene`) on quads and
+        look at them from in front of the scene, high enough to see the arm, in
+        :meth:`external_view`."""
+        for t in scene.textures:
+            self.add_textured_quad(t.image_path, t.corners)
+        xmin, ymin, xmax, ymax = scene.bounds()
+        bx, by = (xmin + xmax) / 2, (ymin + ymax) / 2
+        self._scene_view = {
+            "eye": [bx + SCENE_EYE[0], by + SCENE_EYE[1], SCENE_EYE[2]],
+            "target": [bx + SCENE_TARGET[0], by + SCENE_TARGET[1], SCENE_TARGET[2]],
+            "fov_deg": SCENE_FOV_DEG,
+        }
+
+    def external_view(
+        self, width: int, height: int, plan: Callable[[Any], np.ndarray] | None = None
+    ) -> np.ndarray:
+        """:meth:`render_external` with the camera's path, from the viewpoint of the scene shown
+        (:meth:`show_scene`; the default one otherwise). The view is fixed over the whole scene:
+        ``plan`` is not drawn."""
+        return self.render_external(width, height, trajectory=True, **self._scene_view)
 
     def _add_decor(self) -> None:
         """Ground plane, rails and posts of the gantry, sized to the current travel."""

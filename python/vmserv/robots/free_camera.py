@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
 
 from vmserv import _core
 from vmserv.robots.robot import RobotStatus, check_pose, check_twist
 
 __all__ = ["FreeFlyingCamera"]
+
+#: The grey level of the free camera's external view.
+BLANK_GREY = 60
 
 
 class FreeFlyingCamera:
@@ -38,3 +44,24 @@ class FreeFlyingCamera:
 
     def close(self) -> None:
         """Nothing to release (for symmetry with the arm)."""
+
+    def last_status(self) -> RobotStatus | None:
+        """None: the free camera keeps no status (it follows every twist)."""
+        return None
+
+    def true_pose(self) -> np.ndarray:
+        """``wMc`` (4, 4): the camera's pose is its model's."""
+        return self.pose()
+
+    def simulator_truth(self) -> dict[str, float]:
+        """None: the camera moves exactly as its model says."""
+        return {}
+
+    def show_scene(self, scene: Any) -> None:
+        """Nothing to show: the camera has no external view."""
+
+    def external_view(
+        self, width: int, height: int, plan: Callable[[Any], np.ndarray] | None = None
+    ) -> np.ndarray:
+        """A uniform grey (height, width, 3) uint8 image: the camera has no body to see."""
+        return np.full((int(height), int(width), 3), BLANK_GREY, np.uint8)

@@ -203,6 +203,25 @@ class MobileBase(MobileExternalView):
     def last_step(self) -> MobileStepReport:
         return self._last
 
+    def last_status(self) -> RobotStatus:
+        """The status of the last :meth:`apply_twist` (``OK`` after a reset)."""
+        return self._last.status
+
+    def true_pose(self) -> np.ndarray:
+        """``wMc`` (4, 4) as pybullet has it: the simulator's base pose and the camera mount
+        (:meth:`pose` is the kinematic model's)."""
+        return self.base_pose() @ self.eMc
+
+    def simulator_truth(self) -> dict[str, float]:
+        """The largest of the four wheels' joint speeds (rad/s) and the base's lateral speed
+        (m/s, zero for wheels that do not slip) as pybullet has them, and the wheel speed limit."""
+        lin, _ = self.simulator_velocity()
+        return {
+            "max_wheel_speed_rad_s": float(np.abs(self.simulator_wheel_speeds()).max()),
+            "wheel_speed_limit_rad_s": self.max_wheel_speed,
+            "max_lateral_speed_m_s": abs(float(self.base_pose()[:2, 1] @ lin[:2])),
+        }
+
     @property
     def base_state(self) -> tuple[float, float, float]:
         """(x, y, theta) of the axle's centre and heading (m, m, rad)."""

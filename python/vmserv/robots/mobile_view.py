@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -122,6 +123,25 @@ class MobileExternalView:
             pts3 = np.column_stack([trail, np.full(len(trail), 0.01)])
             draw_path(rgb, self.project_external(pts3, width, height, **view))
         return rgb
+
+    def show_scene(self, scene: Any) -> None:
+        """Show the photographs of ``scene`` (a :class:`vmserv.sim.scene.Scene`) on quads, for
+        :meth:`external_view`."""
+        for t in scene.textures:
+            self.add_textured_quad(t.image_path, t.corners)
+
+    def external_view(
+        self, width: int, height: int, plan: Callable[[Any], np.ndarray] | None = None
+    ) -> np.ndarray:
+        """:meth:`render_external` with the axle's path, from the viewpoint that follows the
+        base, and ``plan(self)`` (an RGB map of where the base is, smaller than the view) in its
+        top-left corner, 2 px in."""
+        view = self.render_external(width, height, trajectory=True)
+        if plan is not None:
+            small = plan(self)
+            h, w = small.shape[:2]
+            view[2 : 2 + h, 2 : 2 + w] = small
+        return view
 
     def _close_view(self) -> None:
         if self._view_workdir is not None:

@@ -17,6 +17,7 @@ camera, simulated in pybullet; its camera moves with 2 DOF, docs/mobile.md) and
 from __future__ import annotations
 
 import enum
+from collections.abc import Callable
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -47,7 +48,7 @@ class RobotStatus(enum.StrEnum):
 
 @runtime_checkable
 class Robot(Protocol):
-    """The interface the servo loop drives.
+    """The interface the servo loop drives, and what an experiment asks of a simulated robot.
 
     Methods
     -------
@@ -57,6 +58,26 @@ class Robot(Protocol):
         Move the camera by ``twist`` (6,) (camera frame, m/s and rad/s) for ``dt`` seconds.
     reset(wMc) -> None
         Put the camera at the pose ``wMc`` (4, 4); ``ValueError`` if the robot cannot reach it.
+    close() -> None
+        Release the robot (its simulator); the robot is not used afterwards.
+    last_status() -> RobotStatus or None
+        The status of the last :meth:`apply_twist` (or of the reset before it); None for a
+        robot that keeps none (the free camera, which always follows).
+    true_pose() -> (4, 4) float64
+        ``wMc`` as the simulator has it, for evaluation only (a mobile base's :meth:`pose` is
+        its model's; the controller never sees this one).
+    simulator_truth() -> dict
+        Figures of the simulator's truth now (for example a base's wheel speeds), by name; a
+        run's summary reports each one's largest value over the run. Empty for a robot whose
+        motion is exactly its model's.
+    show_scene(scene) -> None
+        Show the photographs of ``scene`` (a :class:`vmserv.sim.scene.Scene`) in the external
+        view, seen from where the view of that scene looks (nothing for the free camera).
+    external_view(width, height, plan=None) -> (height, width, 3) uint8
+        The robot seen from outside (RGB), the camera's path drawn on it: the arm from a fixed
+        viewpoint over the scene, the mobile base from a viewpoint that follows it and insets
+        ``plan(robot)`` (an RGB map of where the robot is) in its top-left corner; the free
+        camera, which has no body, a uniform grey image. A fixed view ignores ``plan``.
     """
 
     def pose(self) -> np.ndarray: ...
@@ -64,6 +85,20 @@ class Robot(Protocol):
     def apply_twist(self, twist: np.ndarray, dt: float) -> RobotStatus: ...
 
     def reset(self, wMc: np.ndarray) -> None: ...
+
+    def close(self) -> None: ...
+
+    def last_status(self) -> RobotStatus | None: ...
+
+    def true_pose(self) -> np.ndarray: ...
+
+    def simulator_truth(self) -> dict[str, float]: ...
+
+    def show_scene(self, scene: Any) -> None: ...
+
+    def external_view(
+        self, width: int, height: int, plan: Callable[[Any], np.ndarray] | None = None
+    ) -> np.ndarray: ...
 
 
 def check_twist(twist: Any, dt: Any) -> tuple[np.ndarray, float]:
