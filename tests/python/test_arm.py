@@ -250,9 +250,14 @@ def test_make_robot_for_a_scene_centres_the_gantry_and_shows_the_photographs():
         assert np.array_equal(robot.true_pose(), robot.pose()) and robot.simulator_truth() == {}
         seen = robot.external_view(160, 120, plan=lambda r: 1 / 0)  # a fixed view: no plan
         assert np.array_equal(seen, robot.render_external(160, 120, **view))
+        centres = np.array([np.mean(t.corners, axis=0) for t in scene.textures])
+        centres = np.column_stack([centres[:, :2], np.zeros(len(centres))])
+        uv = np.round(robot.project_external(centres, 160, 120, **view)).astype(int)
     with make_robot("arm", start, base_xy=(bx, by)) as bare:  # the same arm, no photographs
         unseen = bare.render_external(160, 120, **view)
-    assert (np.abs(seen.astype(int) - unseen).max(axis=2) > 40).mean() > 0.1
+    inside = (uv[:, 0] >= 0) & (uv[:, 0] < 160) & (uv[:, 1] >= 0) & (uv[:, 1] < 120)
+    changed = [np.abs(seen[v, u].astype(int) - unseen[v, u]).max() > 20 for u, v in uv[inside]]
+    assert inside.sum() >= len(uv) // 2 and np.mean(changed) > 0.5, changed
 
 
 def test_external_view_shows_the_photo_not_mirrored(arm, quadrant_photo):

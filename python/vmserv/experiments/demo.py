@@ -272,6 +272,7 @@ class _Ran:
     controller_params: dict[str, Any]
     replanner: Any
     final_wMc: np.ndarray
+    #: the largest value over the run of each of the robot's figures of the simulator's truth
     truth: dict[str, float]
     render_times: list[float] = field(default_factory=list)
 
@@ -319,7 +320,7 @@ def run_demo(
     out = Path(out_dir)
     prep = _prepare(robot, scene, out, fresh, progress, cache_dir, conditions, seed)
     ran = _run(prep, out, video, max_steps, seed, max_replans, progress)
-    _write_outputs(prep, ran, out)
+    _write_outputs(ran, out)
     _write_figures(prep, ran, out)
     summary = _summary(prep, ran, time.perf_counter() - t_start)
     with open(out / "summary.json", "w") as f:
@@ -468,7 +469,7 @@ class _PlanInset:
         return self._view.render(robot)
 
 
-def _write_outputs(prep: _Prepared, ran: _Ran, out: Path) -> None:
+def _write_outputs(ran: _Ran, out: Path) -> None:
     """The run's log (``run/``), its kept frames, tG_0 a step and the paths of its replans."""
     import cv2
 
