@@ -516,6 +516,19 @@ def _previous_selection(commit: str):
     return select
 
 
+class _MatchingWith:
+    """Runs a build's tasks in order, its pair tasks matching with ``match``."""
+
+    def __init__(self, match):
+        self.match = match
+
+    def map_unordered(self, fn, items):
+        from vmserv.memory.build import match_pairs_task
+
+        for item in items:
+            yield fn(*item, match=self.match) if fn is match_pairs_task else fn(*item)
+
+
 def pair_models(work: Path, scenes: list[str], against: str) -> dict:
     """Each scene's base built with today's defaults (all pairs up to 150 images, else the
     shortlist); every candidate pair is verified with today's selection and with the one of
@@ -547,7 +560,7 @@ def pair_models(work: Path, scenes: list[str], against: str) -> dict:
                             "--out", str(data), "--quiet"], check=True)  # fmt: skip
         mem = work / f"models_{scene}" / "memory"
         counts["previous"] = [0, 0]
-        build_memory(data, mem, _match=both)
+        build_memory(data, mem, runner=_MatchingWith(both))
         with MemoryStore(mem) as st:
             edges = st.edges(12)
             n_f = st.num_fundamental_edges(12)

@@ -16,20 +16,27 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from typing import Annotated, Any, TypeVar
+from typing import Annotated, Any, ClassVar, Self, TypeVar
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, ValidationError
 
 __all__ = [
     "FiniteFloat",
+    "Flag",
     "GreyLevel",
     "Model",
     "PositiveFloat",
     "PositiveInt",
+    "Settings",
+    "check_choice",
     "check_int",
     "check_registration",
     "check_number",
     "float_list",
+    "integer_in",
+    "nested_error",
+    "number_in",
+    "one_of",
     "validate",
 ]
 
@@ -140,6 +147,13 @@ def check_number(
     return float(value)
 
 
+def check_choice(value: Any, choices: tuple, name: str = "") -> Any:
+    """``value`` when it is one of ``choices``; ``ValueError`` naming ``name`` otherwise."""
+    if isinstance(value, bool) or value not in choices:
+        raise ValueError(_named(name, f"expected one of {choices}, got {value!r}"))
+    return value
+
+
 def check_registration(kind: Any, what: str, function: Any, role: str) -> str:
     """The one check of a registry's new entry (the robot, descriptor and detector kinds):
     ``kind`` a non-empty name without whitespace (a command-line choice), ``function`` callable;
@@ -151,7 +165,32 @@ def check_registration(kind: Any, what: str, function: Any, role: str) -> str:
     return kind
 
 
+def _flag(value: Any) -> bool:
+    if not isinstance(value, bool):
+        raise ValueError(f"expected true or false, got {value!r}")
+    return value
+
+
+def number_in(minimum: float | None = None, maximum: float | None = None, *, above: bool = False):
+    """The type of a finite number in range (``> minimum`` when ``above``), checked by
+    :func:`check_number`."""
+    return Annotated[
+        float, BeforeValidator(lambda v: check_number(v, "", minimum, maximum, above=above))
+    ]
+
+
+def integer_in(minimum: int | None = None, maximum: int | None = None):
+    """The type of an integer in ``[minimum, maximum]``, checked by :func:`check_int`."""
+    return Annotated[int, BeforeValidator(lambda v: check_int(v, "", minimum, maximum))]
+
+
+def one_of(*choices: Any):
+    """The type of one of ``choices``, checked by :func:`check_choice`."""
+    return Annotated[Any, BeforeValidator(lambda v: check_choice(v, choices))]
+
+
 FiniteFloat = Annotated[float, BeforeValidator(_number)]
+Flag = Annotated[bool, BeforeValidator(_flag)]
 PositiveFloat = Annotated[float, BeforeValidator(_positive)]
 PositiveInt = Annotated[int, BeforeValidator(_positive_int)]
 GreyLevel = Annotated[int, BeforeValidator(_grey_level)]
@@ -188,7 +227,7 @@ def _message(model: type[BaseModel], errors: list[dict], prefix: str, root: str)
     where = _where(prefix, e["loc"]) or root
     if e["type"] == "value_error":
         text = str(e["ctx"]["error"])
-        return f"{where}{text}" if text.startswith("[") else f"{where}: {text}"
+        return f"{where}{text}" if text.startswith(("[", ".")) else f"{where}: {text}"
     if e["type"] in ("model_type", "dict_type", "model_attributes_type"):
         return f"{where}: expected a mapping, got {e['input']!r}"
     return f"{where}: {e['msg'].lower()}, got {e['input']!r}"
@@ -242,3 +281,45 @@ def validate(
     except ValidationError as exc:
         errors = exc.errors(include_url=False)
         raise ValueError(_message(model, errors, where if prefixed else "", where)) from None
+
+
+def nested_error(model: type[BaseModel], exc: ValidationError) -> str:
+    """The message of a sub-record's ``ValidationError`` for a validator of the record that holds
+    it to raise: ``.field: problem`` (or ``[i]...``), which the holder's field path prefixes."""
+    text = _message(model, exc.errors(include_url=False), "", "")
+    if text.startswith(": "):
+        return text[2:]
+    return text if text.startswith("[") else f".{text}"
+
+
+class Settings(Model):
+    """The settings of a stage (features, matching, acquisition, a build): built by keyword or
+    read from a mapping, every value checked by pydantic; a wrong one raises one ``ValueError``
+    naming the field by its path, prefixed by the settings' name (:attr:`where`)::
+
+        match settings.ratio: expected a finite number > 0.0 and <= 1.0, got 0
+        feature settings.detector.quality: expected a finite number > 0.0 and <= 1.0, got 2
+    """
+
+    #: The name of the settings in messages.
+    where: ClassVar[str] = "settings"
+
+    def __init__(self, /, **values: Any) -> None:
+        try:
+            super().__init__(**values)
+        except ValidationError as exc:
+            errors = exc.errors(include_url=False)
+            raise ValueError(_message(type(self), errors, self.where, self.where)) from None
+
+    # Marked as pydantic's own constructor, so that validation (``model_validate``, a nested
+    # record) does not call it: its errors are reported once, by the outermost record.
+    __init__.__pydantic_base_init__ = True  # type: ignore[attr-defined]
+
+    @classmethod
+    def from_dict(cls, values: Any) -> Self:
+        """Settings from a mapping; ``ValueError`` naming the field."""
+        return validate(cls, values, cls.where)
+
+    def replace(self, **changes: Any) -> Self:
+        """A copy with some settings changed (checked as at construction)."""
+        return type(self)(**{**dict(self), **changes})

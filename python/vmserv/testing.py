@@ -17,7 +17,7 @@ import numpy as np
 
 from vmserv import _core
 from vmserv.geometry.camera import as_camera
-from vmserv.memory.features import FeatureSettings, detect_harris
+from vmserv.memory.features import FeatureSettings, HarrisSettings, detect_harris
 from vmserv.memory.image_path import ImagePath
 from vmserv.memory.path_structure import PathStructure
 
@@ -54,7 +54,8 @@ def ground_truth_path(
     K = np.array([[camera["px"], 0, camera["u0"]], [0, camera["py"], camera["v0"]], [0, 0, 1.0]])
     # Harris corners over the whole image (no border), as dense as the tests want them.
     harris = FeatureSettings(
-        max_points=max_points, min_distance_px=8.0, quality=0.01, block_size=5, border_px=0
+        max_points=max_points,
+        detector=HarrisSettings(min_distance_px=8.0, quality=0.01, block_size=5, border_px=0),
     )
     images = [render(P) for P in poses]
     world: list[np.ndarray] = []  # world xy of each id
@@ -120,7 +121,8 @@ def ground_truth_path_3d(
     are fitted to the matches as a local warp only, as for a fundamental edge.
     """
     harris = FeatureSettings(
-        max_points=max_points, min_distance_px=8.0, quality=0.01, block_size=5, border_px=8
+        max_points=max_points,
+        detector=HarrisSettings(min_distance_px=8.0, quality=0.01, block_size=5, border_px=8),
     )
     images = [scene.render(P) for P in poses]
     world: list[np.ndarray] = []

@@ -2,16 +2,33 @@
 
 from __future__ import annotations
 
+import functools
 import shutil
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from planar_views import default_scene, grid_poses, write_dataset
 
+from vmserv.memory.build import SerialRunner, match_pairs_task
 from vmserv.memory.features import FeatureSettings
 from vmserv.memory.store import MemoryStore
 
 FAST = FeatureSettings(max_points=300)
+
+
+class MatchingWith(SerialRunner):
+    """A serial runner whose pair tasks match with ``match`` (a test's double of
+    ``match_features``: one that fails, or counts)."""
+
+    def __init__(self, match: Callable[..., Any]) -> None:
+        self.match = match
+
+    def map_unordered(self, fn: Callable[..., Any], items: Iterable[tuple]) -> Iterator[Any]:
+        if fn is match_pairs_task:
+            fn = functools.partial(match_pairs_task, match=self.match)
+        return super().map_unordered(fn, items)
 
 
 def small_dataset(out: Path) -> tuple[Path, list[np.ndarray]]:

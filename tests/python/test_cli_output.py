@@ -164,10 +164,10 @@ def test_the_registry_does_not_load_pybullet():
 
 
 def test_descriptor_choices_come_from_the_registry(monkeypatch):
-    from vmserv.memory import features
+    from vmserv.memory import feature_settings, features
 
     assert descriptor_kinds()[:2] == ["sift", "invariants"]
-    monkeypatch.setattr(features, "_DESCRIBERS", dict(features._DESCRIBERS))
+    monkeypatch.setattr(feature_settings, "_DESCRIBERS", dict(feature_settings._DESCRIBERS))
     register_descriptor("raw", lambda img, pts, s: np.ones((len(pts), 2), np.float32))
     args = build_parser().parse_args(["memory", "build", "d", "--out", "m", "--descriptor", "raw"])
     assert args.descriptor == "raw"
@@ -175,7 +175,7 @@ def test_descriptor_choices_come_from_the_registry(monkeypatch):
     image[40:80, 50:110] = 255
     feats = features.extract_features(image, FeatureSettings(descriptor="raw"))
     assert len(feats) > 0 and feats.descriptors.shape == (len(feats), 2)
-    with pytest.raises(ValueError, match=r"descriptor must be one of \('sift', 'invariants'"):
+    with pytest.raises(ValueError, match=r"descriptor: expected one of \('sift', 'invariants'"):
         FeatureSettings(descriptor="surf")
 
 

@@ -9,6 +9,7 @@ import pytest
 from planar_views import default_scene, down_pose, image_from_plane
 
 from vmserv.memory.features import (
+    DogSettings,
     FeatureSettings,
     descriptor_kinds,
     detector_kinds,
@@ -60,12 +61,16 @@ def test_dog_features_have_the_store_layout_and_honour_the_cap(scene):
 def test_registry_and_settings_checks():
     assert detector_kinds()[:2] == ["harris", "dog"]
     assert "sift" in descriptor_kinds()
-    with pytest.raises(ValueError, match="detector must be one of"):
+    with pytest.raises(ValueError, match=r"feature settings.detector: expected one of \('harris'"):
         FeatureSettings(detector="fast")
     with pytest.raises(ValueError, match="'dog' detector describes its points with 'sift'"):
         FeatureSettings(detector="dog", descriptor="invariants")
-    with pytest.raises(ValueError, match="dog_contrast_threshold"):
-        FeatureSettings(detector="dog", dog_contrast_threshold=-1.0)
+    with pytest.raises(ValueError, match=r"feature settings.detector.contrast_threshold: expected"):
+        FeatureSettings(detector={"kind": "dog", "contrast_threshold": -1.0})
+    with pytest.raises(
+        ValueError, match=r"^dog detector.edge_threshold: expected a finite number > 1"
+    ):
+        DogSettings(edge_threshold=1.0)
     with pytest.raises(ValueError, match="detector kind"):
         register_detector("", lambda g, s: None)
 
@@ -88,14 +93,14 @@ def test_default_settings_are_stored_as_before_and_read_back():
 
 
 def test_the_pyramid_from_octave_0_finds_the_full_pyramid_s_points_where_it_puts_them(scene):
-    """A query described at scale (``dog_first_octave=0``: the pyramid from the image itself,
+    """A query described at scale (``first_octave=0``: the pyramid from the image itself,
     not doubled): its points are the full pyramid's own points (OpenCV's, from the doubled
     image) at the same pixels, and they match another view's full-pyramid points by the
     simulator's true homography."""
     wMa, wMb = down_pose(0.1, 0.05, 0.8, 0.3), down_pose(0.2, 0.0, 0.8, -0.2)
     a, b = scene.render(wMa, seed=1), scene.render(wMb, seed=2)
     full = extract_features(a, FeatureSettings(detector="dog", max_points=500))
-    quick_settings = FeatureSettings(detector="dog", max_points=200, dog_first_octave=0)
+    quick_settings = FeatureSettings(detector=DogSettings(first_octave=0), max_points=200)
     quick = extract_features(a, quick_settings)
     assert len(quick) == 200 and quick.descriptors.shape == (200, 128)
     # the same points: mutual nearest descriptors a few pixels apart, at the same position
@@ -110,8 +115,9 @@ def test_the_pyramid_from_octave_0_finds_the_full_pyramid_s_points_where_it_puts
     # the setting: -1 or 0, stored only when not the default
     assert "dog_first_octave" not in DOG.to_dict()
     assert FeatureSettings.from_dict(quick_settings.to_dict()) == quick_settings
-    with pytest.raises(ValueError, match="dog_first_octave must be -1 or 0"):
-        FeatureSettings(detector="dog", dog_first_octave=1)
+    assert quick_settings.to_dict()["dog_first_octave"] == 0
+    with pytest.raises(ValueError, match=r"detector.first_octave: expected one of \(-1, 0\)"):
+        FeatureSettings(detector={"kind": "dog", "first_octave": 1})
 
 
 def test_a_dog_memory_builds_stores_and_locates_a_view_from_half_the_altitude(small_base, tmp_path):

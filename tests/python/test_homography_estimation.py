@@ -115,9 +115,9 @@ def test_bad_input_is_refused_with_its_name():
     ]:
         with pytest.raises(ValueError, match=text):
             HomographySettings(**{field: value})
-    with pytest.raises(ValueError, match="match settings: estimator"):
+    with pytest.raises(ValueError, match="match settings.estimator: expected one of"):
         MatchSettings(estimator="ransac")
-    with pytest.raises(ValueError, match="match settings: threshold_px: expected a finite"):
+    with pytest.raises(ValueError, match="match settings.threshold_px: expected a finite"):
         MatchSettings(threshold_px=0.0)
 
 

@@ -9,6 +9,7 @@ from planar_views import default_scene, down_pose
 
 from vmserv.memory.features import (
     FeatureSettings,
+    HarrisSettings,
     describe,
     detect_harris,
     dominant_orientations,
@@ -24,7 +25,7 @@ def view() -> np.ndarray:
 
 
 def test_harris_points_respect_cap_distance_and_border(view):
-    s = FeatureSettings(max_points=200, min_distance_px=10.0, border_px=12)
+    s = FeatureSettings(max_points=200, detector=HarrisSettings(min_distance_px=10.0, border_px=12))
     pts = detect_harris(view, s)
     assert 150 <= len(pts) <= 200
     assert pts.dtype == np.float64 and pts.shape[1] == 2

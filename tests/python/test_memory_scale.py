@@ -3,7 +3,6 @@ store, locating several queries, routing a large graph, the large generated floo
 
 from __future__ import annotations
 
-import dataclasses
 import json
 
 import networkx as nx
@@ -365,11 +364,12 @@ def test_locating_at_scale_describes_a_query_image_at_its_strongest_points(compa
 
     img, _ = queries[0]
     with VisualMemory.open(compact) as mem:
-        assert mem.feature_settings.detector == "dog" and mem.locates_at_scale
+        fs = mem.feature_settings
+        assert fs.detector.kind == "dog" and mem.locates_at_scale
         full = mem.query_features(img)
         assert len(full.points) > SCALE_QUERY_POINTS
-        octave0 = dataclasses.replace(mem.feature_settings, dog_first_octave=0)
-        quick = extract_features(img, dataclasses.replace(octave0, max_points=SCALE_QUERY_POINTS))
+        octave0 = fs.replace(detector=fs.detector.replace(first_octave=0))
+        quick = extract_features(img, octave0.replace(max_points=SCALE_QUERY_POINTS))
         loc = mem.locate(img)
         np.testing.assert_array_equal(loc.features.points, quick.points)
         assert not np.array_equal(quick.points, full.points[:SCALE_QUERY_POINTS])

@@ -10,7 +10,14 @@ import textwrap
 from pathlib import Path
 
 import pytest
-from memory_fixtures import FAST, assert_same_memory, copy_dataset, small_dataset, snapshot
+from memory_fixtures import (
+    FAST,
+    MatchingWith,
+    assert_same_memory,
+    copy_dataset,
+    small_dataset,
+    snapshot,
+)
 
 from vmserv import cli
 from vmserv.memory.build import build_memory
@@ -92,7 +99,9 @@ def test_resume_after_an_exception_in_the_pair_loop(clean, dataset, tmp_path):
 
     mem = tmp_path / "mem"
     with pytest.raises(_Killed):
-        build_memory(dataset, mem, feature_settings=FAST, batch_size=5, _match=dying_match)
+        build_memory(
+            dataset, mem, feature_settings=FAST, batch_size=5, runner=MatchingWith(dying_match)
+        )
     with MemoryStore(mem) as s:  # opens; whole batches only
         assert len(s.image_names()) == 8
         assert s.num_pairs() == 10
@@ -110,7 +119,7 @@ def test_resume_after_a_killed_process(clean, dataset, tmp_path):
         f"""
         import os, signal, sys
         sys.path.insert(0, {str(Path(__file__).parent)!r})
-        from memory_fixtures import FAST
+        from memory_fixtures import FAST, MatchingWith
         from vmserv.memory.matching import match_features
         from vmserv.memory.build import build_memory
         n = [0]
@@ -120,7 +129,7 @@ def test_resume_after_a_killed_process(clean, dataset, tmp_path):
                 os.kill(os.getpid(), signal.SIGKILL)
             return match_features(*a, **k)
         build_memory({str(dataset)!r}, {str(mem)!r}, feature_settings=FAST, batch_size=4,
-                     _match=match)
+                     runner=MatchingWith(match))
         """
     )
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, timeout=120)

@@ -223,9 +223,9 @@ def test_reconstruction_inputs_are_checked():
         reconstruct_path_structure(
             [np.zeros((3, 2))] * 2, [np.arange(3)] * 2, [np.array([[0, 5]])], rv.camera()
         )
-    with pytest.raises(ValueError, match="min_points must be at least 6"):
+    with pytest.raises(ValueError, match=r"settings.min_points: expected an integer >= 6, got 3"):
         ReconstructionSettings(min_points=3)
-    with pytest.raises(ValueError, match="threshold_px must be positive"):
+    with pytest.raises(ValueError, match="settings.threshold_px: expected a finite number > 0"):
         ReconstructionSettings(threshold_px=float("nan"))
 
 

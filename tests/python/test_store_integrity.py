@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from memory_fixtures import FAST
+from memory_fixtures import FAST, MatchingWith
 
 from vmserv import cli
 from vmserv.memory import store as store_module
@@ -227,7 +227,9 @@ def test_an_interrupted_build_is_reported_as_incomplete(small_base, tmp_path, ca
         raise _Killed
 
     with pytest.raises(_Killed):
-        build_memory(small_base, mem, feature_settings=FAST, batch_size=4, _match=dying_match)
+        build_memory(
+            small_base, mem, feature_settings=FAST, batch_size=4, runner=MatchingWith(dying_match)
+        )
     with MemoryStore(mem) as s:
         state = s.build_state()
         assert state["complete"] is False

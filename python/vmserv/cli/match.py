@@ -7,13 +7,12 @@ import json
 from pathlib import Path
 
 from vmserv.cli.arguments import integer, number
+from vmserv.cli.settings_options import add_feature_options, add_match_options, feature_options
 from vmserv.geometry.camera import Camera
 from vmserv.image_files import check_image_format
-from vmserv.memory.features import FeatureSettings, descriptor_kinds, detector_kinds
-from vmserv.memory.homography_estimation import ESTIMATORS, MAX_THRESHOLD_PX
+from vmserv.memory.homography_estimation import MAX_THRESHOLD_PX
 from vmserv.memory.image_pair import PAIR_FEATURE_SETTINGS, PAIR_MATCH_SETTINGS, match_images
 from vmserv.memory.match_drawing import draw_matches
-from vmserv.memory.matching import MatchSettings
 from vmserv.sim.scene import load_grey_image
 
 __all__ = ["register"]
@@ -46,10 +45,8 @@ def _cmd_match(args: argparse.Namespace) -> int:
         _check_size(a, cam, args.a, args.camera)
         _check_size(b, cam, args.b, args.camera)
         intrinsics = cam.to_dict()
-    fs = FeatureSettings(
-        detector=args.detector, descriptor=args.descriptor, max_points=args.max_points
-    )
-    ms = MatchSettings(
+    fs = feature_options(args).apply(PAIR_FEATURE_SETTINGS)
+    ms = PAIR_MATCH_SETTINGS.replace(
         threshold_px=args.threshold,
         min_matches=args.min_matches,
         estimator=args.estimator,
@@ -95,30 +92,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="camera.json of both images (their size is checked; its intrinsics serve the "
         "cheirality test of a fundamental matrix, else a nominal camera is assumed)",
     )
-    p.add_argument(
-        "--detector",
-        choices=detector_kinds(),
-        default=PAIR_FEATURE_SETTINGS.detector,
-        help="interest points (default %(default)s)",
-    )
-    p.add_argument(
-        "--descriptor",
-        choices=descriptor_kinds(),
-        default=PAIR_FEATURE_SETTINGS.descriptor,
-        help="descriptor (default %(default)s; the dog detector takes sift only)",
-    )
-    p.add_argument(
-        "--max-points",
-        type=integer(1),
-        default=PAIR_FEATURE_SETTINGS.max_points,
-        help="points an image (default %(default)s)",
-    )
-    p.add_argument(
-        "--estimator",
-        choices=ESTIMATORS,
-        default=PAIR_MATCH_SETTINGS.estimator,
-        help="robust estimator (default %(default)s)",
-    )
+    add_feature_options(p, PAIR_FEATURE_SETTINGS, "interest points (default %(default)s)")
+    add_match_options(p, PAIR_MATCH_SETTINGS, "verified matches for a model (default %(default)s)")
     p.add_argument(
         "--no-refine", action="store_true", help="skip the refinement to the exact homography"
     )
@@ -127,12 +102,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=number(0.0, MAX_THRESHOLD_PX, above=True),
         default=PAIR_MATCH_SETTINGS.threshold_px,
         help="inlier threshold, pixels (default %(default)s)",
-    )
-    p.add_argument(
-        "--min-matches",
-        type=integer(4),
-        default=PAIR_MATCH_SETTINGS.min_matches,
-        help="verified matches for a model (default %(default)s)",
     )
     p.add_argument(
         "--model",

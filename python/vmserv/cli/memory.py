@@ -9,20 +9,21 @@ import time
 from pathlib import Path
 
 from vmserv.cli.arguments import integer, number
+from vmserv.cli.settings_options import add_feature_options, add_match_options, feature_options
 from vmserv.geometry.calibration import Calibration
 from vmserv.geometry.camera import Camera
-from vmserv.memory.build import (
+from vmserv.memory.build import build_memory
+from vmserv.memory.build_settings import (
     AUTO_COMPACT_ABOVE,
     AUTO_INDEX_ABOVE,
     AUTO_SHORTLIST_ABOVE,
     DEFAULT_FEATURE_SETTINGS,
     INDEX_KINDS,
-    build_memory,
+    PAIR_CHOICES,
+    BuildSettings,
 )
 from vmserv.memory.distributed_build import build_memory_distributed
-from vmserv.memory.features import descriptor_kinds, detector_kinds
 from vmserv.memory.graph_drawing import draw_graph
-from vmserv.memory.homography_estimation import ESTIMATORS
 from vmserv.memory.image_path import ImagePath
 from vmserv.memory.image_sources import DEFAULT_KEYFRAME_OVERLAP
 from vmserv.memory.matching import MatchSettings
@@ -35,35 +36,35 @@ __all__ = ["register"]
 
 _log = logging.getLogger(__name__)
 
+_BUILD_DEFAULTS = BuildSettings()
+
 _DESCRIPTION = (
     "The visual memory: offline construction of the base graph, and locating a query in it."
 )
 
 
-def _cmd_build(args: argparse.Namespace) -> int:
-    # the options given replace those of the build's default (DoG/SIFT) or of a resumed store
-    given = {
-        "detector": args.detector,
-        "descriptor": args.descriptor,
-        "max_points": args.max_points,
-    }
-    ms = MatchSettings(
-        min_matches=args.min_matches, estimator=args.estimator, refine=args.refine_homography
-    )
-    options = dict(
+def _build_settings(args: argparse.Namespace) -> BuildSettings:
+    """The build's settings from its options (the feature options given replace those of the
+    build's default, DoG/SIFT, or of a resumed store)."""
+    return BuildSettings(
         camera=args.camera,
         topic=args.topic,
         camera_info_topic=args.camera_info_topic,
         every=args.every,
         keyframe_overlap=args.keyframe_overlap,
-        feature_options={k: v for k, v in given.items() if v is not None},
-        match_settings=ms,
+        feature_options=feature_options(args),
+        match_settings=MatchSettings(
+            min_matches=args.min_matches, estimator=args.estimator, refine=args.refine_homography
+        ),
         pairs=args.pairs,
         shortlist_k=args.shortlist_k,
         descriptor_codec=args.descriptor_codec,
         index=args.index,
-        progress=not args.quiet,
     )
+
+
+def _cmd_build(args: argparse.Namespace) -> int:
+    options = {"settings": _build_settings(args), "progress": not args.quiet}
     if args.workers is not None or args.scheduler is not None:
         rep = build_memory_distributed(
             args.dir, args.out, workers=args.workers, scheduler=args.scheduler, **options
@@ -196,7 +197,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "memory", help="build, query and draw a visual memory", description=_DESCRIPTION
     )
     sub = p.add_subparsers(dest="memory_command", metavar="SUBCOMMAND", required=True)
+    _add_build(sub)
+    _add_locate(sub)
+    _add_show(sub)
 
+
+def _add_build(sub: argparse._SubParsersAction) -> None:
     b = sub.add_parser(
         "build",
         help="build (or resume) a memory from a folder of images or a video",
@@ -207,6 +213,38 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "Images are undistorted on reading when the calibration has distortion (docs/cameras.md). "
         "Re-running resumes.",
     )
+    _add_source_options(b)
+    add_feature_options(
+        b,
+        DEFAULT_FEATURE_SETTINGS,
+        "interest points: dog (scale-invariant, the default of a new memory) or harris "
+        "(one scale, the paper's); a resumed memory keeps its own (docs/perception.md)",
+        resumed=True,
+    )
+    add_match_options(
+        b, MatchSettings(), "verified matches for an edge (default %(default)s; the paper: 4)"
+    )
+    b.add_argument(
+        "--refine-homography",
+        action="store_true",
+        help="refine each pair's homography to the exact fit (LM, inliers re-selected)",
+    )
+    _add_storage_options(b)
+    cluster = b.add_mutually_exclusive_group()
+    cluster.add_argument(
+        "--workers",
+        type=integer(1, 256),
+        help="run the tasks on a local Dask cluster of this many worker processes",
+    )
+    cluster.add_argument(
+        "--scheduler", help="run the tasks on the running Dask cluster at this address"
+    )
+    b.add_argument("--quiet", action="store_true", help="no progress bars")
+    b.set_defaults(func=_cmd_build)
+
+
+def _add_source_options(b: argparse.ArgumentParser) -> None:
+    """The source, the memory folder, the camera and the images kept."""
     b.add_argument(
         "dir",
         metavar="SOURCE",
@@ -232,47 +270,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="keep key frames: a new one when the overlap with the last drops below this "
         f"fraction (a video's default: {DEFAULT_KEYFRAME_OVERLAP})",
     )
-    b.add_argument(
-        "--detector",
-        choices=detector_kinds(),
-        help="interest points: dog (scale-invariant, the default of a new memory) or harris "
-        "(one scale, the paper's); a resumed memory keeps its own (docs/perception.md)",
-    )
-    b.add_argument(
-        "--descriptor",
-        choices=descriptor_kinds(),
-        help=f"descriptor (default {DEFAULT_FEATURE_SETTINGS.descriptor})",
-    )
-    b.add_argument(
-        "--max-points",
-        type=integer(1),
-        help=f"points an image (default {DEFAULT_FEATURE_SETTINGS.max_points})",
-    )
-    b.add_argument(
-        "--min-matches",
-        type=integer(4),
-        default=MatchSettings.min_matches,
-        help="verified matches for an edge (default %(default)s; the paper: 4)",
-    )
-    b.add_argument(
-        "--estimator",
-        choices=ESTIMATORS,
-        default=MatchSettings.estimator,
-        help="robust homography estimator (default %(default)s)",
-    )
-    b.add_argument(
-        "--refine-homography",
-        action="store_true",
-        help="refine each pair's homography to the exact fit (LM, inliers re-selected)",
-    )
+
+
+def _add_storage_options(b: argparse.ArgumentParser) -> None:
+    """The pairs verified, how descriptors are stored, the retrieval index saved."""
     b.add_argument(
         "--pairs",
-        choices=("auto", "all", "shortlist"),
-        default="auto",
+        choices=PAIR_CHOICES,
+        default=_BUILD_DEFAULTS.pairs,
         help=f"pairs to match (auto: all up to {AUTO_SHORTLIST_ABOVE} images, else shortlist)",
     )
     b.add_argument(
-        "--shortlist-k", type=integer(1), default=10, help="candidates an image (shortlist)"
+        "--shortlist-k",
+        type=integer(1),
+        default=_BUILD_DEFAULTS.shortlist_k,
+        help="candidates an image (shortlist)",
     )
     b.add_argument(
         "--descriptor-codec",
@@ -288,18 +300,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help=f"retrieval index saved in the memory (auto: vocabulary above {AUTO_INDEX_ABOVE} "
         "images, else none: FLANN votes built when the memory is opened)",
     )
-    cluster = b.add_mutually_exclusive_group()
-    cluster.add_argument(
-        "--workers",
-        type=integer(1, 256),
-        help="run the tasks on a local Dask cluster of this many worker processes",
-    )
-    cluster.add_argument(
-        "--scheduler", help="run the tasks on the running Dask cluster at this address"
-    )
-    b.add_argument("--quiet", action="store_true", help="no progress bars")
-    b.set_defaults(func=_cmd_build)
 
+
+def _add_locate(sub: argparse._SubParsersAction) -> None:
     loc = sub.add_parser(
         "locate",
         help="rank the base images query images see (retrieval + robust check)",
@@ -326,6 +329,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     loc.add_argument("--top", type=integer(0), default=10, help="ranked images printed")
     loc.set_defaults(func=_cmd_locate)
 
+
+def _add_show(sub: argparse._SubParsersAction) -> None:
     s = sub.add_parser("show", help="draw the graph (and an image path) to a picture")
     s.add_argument("memory", help="memory folder")
     s.add_argument("--out", required=True, help="picture file (.png, .svg, .pdf)")

@@ -19,184 +19,61 @@ Each Harris point gets a descriptor, one of:
   orientation estimated here, so that it is rotation invariant too.
 
 ``docs/memory.md`` gives the measured comparison; SIFT is the default. The descriptor kinds are
-a registry (:func:`register_descriptor`, :func:`descriptor_kinds`): a new kind plugs in there and
-becomes a choice of ``vmserv memory build --descriptor``; so are the detector kinds
-(:func:`register_detector`, :func:`detector_kinds`, ``vmserv memory build --detector``). Whatever
-the kinds, an image's features are (n, 2) float64 pixels and (n, d) float32 descriptors.
+a registry (:func:`register_descriptor`, :func:`descriptor_kinds`): a new kind plugs in there,
+with the model of its settings, and becomes a choice of ``vmserv memory build --descriptor``; so
+are the detector kinds (:func:`register_detector`, :func:`detector_kinds`, ``vmserv memory build
+--detector``); the registries and the settings are :mod:`vmserv.memory.feature_settings`. This
+module registers the built-in kinds. Whatever the kinds, an image's features are (n, 2) float64
+pixels and (n, d) float32 descriptors.
 """
 
 from __future__ import annotations
 
-import dataclasses
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
-from vmserv.memory.scale_invariant_features import dog_sift_features
-from vmserv.schema import check_registration
-
-#: ``describer(grey (H, W) uint8, points (n, 2) pixels (u, v), settings) -> (n, d) float32``
-Describer = Callable[[np.ndarray, np.ndarray, "FeatureSettings"], np.ndarray]
-_DESCRIBERS: dict[str, Describer] = {}
-
-
-def register_descriptor(kind: str, describer: Describer) -> None:
-    """Make ``FeatureSettings(descriptor=kind)`` describe points with ``describer``.
-
-    Registering a kind again replaces it; the kinds keep their first registration order.
-    """
-    _DESCRIBERS[check_registration(kind, "descriptor kind", describer, "describer")] = describer
-
-
-def descriptor_kinds() -> list[str]:
-    """The registered descriptor kinds, in registration order (the default first)."""
-    return list(_DESCRIBERS)
-
-
-#: ``extractor(grey (H, W) uint8, settings) -> Features``
-Extractor = Callable[[np.ndarray, "FeatureSettings"], "Features"]
-_DETECTORS: dict[str, tuple[Extractor, tuple[str, ...] | None]] = {}
-
-
-def register_detector(
-    kind: str, extractor: Extractor, descriptors: tuple[str, ...] | None = None
-) -> None:
-    """Make ``FeatureSettings(detector=kind)`` extract features with ``extractor``.
-
-    Parameters
-    ----------
-    kind : str
-        The detector's name.
-    extractor : callable
-        ``extractor(grey, settings) -> Features``: points (n, 2) float64 pixels (u, v) and
-        descriptors (n, d) float32.
-    descriptors : tuple of str, optional
-        The descriptor kinds the detector works with (``FeatureSettings.descriptor`` must be
-        one of them); None: any registered descriptor (the extractor then describes its points
-        with :func:`describe`).
-    """
-    check_registration(kind, "detector kind", extractor, "extractor")
-    _DETECTORS[kind] = (extractor, None if descriptors is None else tuple(descriptors))
-
-
-def detector_kinds() -> list[str]:
-    """The registered detector kinds, in registration order (the default first)."""
-    return list(_DETECTORS)
-
-
-@dataclass(frozen=True)
-class FeatureSettings:
-    """How interest points are detected and described.
-
-    Attributes
-    ----------
-    descriptor : str
-        ``"sift"`` or ``"invariants"``.
-    max_points : int
-        Cap on the number of points an image (the strongest are kept).
-    min_distance_px : float
-        Minimum distance between two points, pixels.
-    quality : float
-        Harris response threshold, relative to the image's strongest response.
-    harris_k : float
-        Harris' k in det(M) - k trace(M)^2.
-    block_size : int
-        Window of the Harris structure tensor, pixels.
-    border_px : int
-        Points closer than this to the image border are dropped (their descriptors would read
-        outside the image).
-    sift_size_px : float
-        Keypoint diameter handed to SIFT.
-    invariant_scales : tuple of float
-        Gaussian scales sigma (pixels) of the local jet for the invariants.
-    detector : str
-        ``"harris"`` (one scale, the default) or ``"dog"`` (the SIFT detector's scale pyramid,
-        described by ``"sift"`` only).
-    dog_contrast_threshold : float
-        The DoG detector's contrast threshold (OpenCV's ``contrastThreshold``, divided by the
-        number of layers an octave).
-    dog_edge_threshold : float
-        The DoG detector's edge threshold (ratio of principal curvatures).
-    dog_octave_layers : int
-        Scale layers an octave of the DoG pyramid.
-    dog_first_octave : int
-        -1: the DoG pyramid starts from the image doubled (Lowe's, OpenCV's; a memory's images);
-        0: from the image itself, a quarter of the cost without the finest points (a query
-        located at scale, ``vmserv.memory.visual_memory``).
-    """
-
-    descriptor: str = "sift"
-    max_points: int = 500
-    min_distance_px: float = 7.0
-    quality: float = 0.005
-    harris_k: float = 0.04
-    block_size: int = 3
-    border_px: int = 12
-    sift_size_px: float = 12.0
-    invariant_scales: tuple[float, ...] = (1.5, 2.25, 3.4, 5.1, 7.6)
-    detector: str = "harris"
-    dog_contrast_threshold: float = 0.04
-    dog_edge_threshold: float = 10.0
-    dog_octave_layers: int = 3
-    dog_first_octave: int = -1
-
-    def __post_init__(self) -> None:
-        if self.descriptor not in _DESCRIBERS:
-            raise ValueError(
-                f"feature settings: descriptor must be one of {tuple(descriptor_kinds())}, "
-                f"got {self.descriptor!r}"
-            )
-        if self.detector not in _DETECTORS:
-            raise ValueError(
-                f"feature settings: detector must be one of {tuple(detector_kinds())}, "
-                f"got {self.detector!r}"
-            )
-        allowed = _DETECTORS[self.detector][1]
-        if allowed is not None and self.descriptor not in allowed:
-            raise ValueError(
-                f"feature settings: the {self.detector!r} detector describes its points with "
-                f"{' or '.join(repr(a) for a in allowed)}, not {self.descriptor!r}"
-            )
-        if self.max_points < 1:
-            raise ValueError("feature settings: max_points must be at least 1")
-        if not (np.isfinite(self.dog_contrast_threshold) and self.dog_contrast_threshold > 0):
-            raise ValueError("feature settings: dog_contrast_threshold must be positive")
-        if not (np.isfinite(self.dog_edge_threshold) and self.dog_edge_threshold > 1):
-            raise ValueError("feature settings: dog_edge_threshold must be above 1")
-        if not 1 <= int(self.dog_octave_layers) <= 10:
-            raise ValueError("feature settings: dog_octave_layers must lie in 1..10")
-        if isinstance(self.dog_first_octave, bool) or self.dog_first_octave not in (-1, 0):
-            raise ValueError("feature settings: dog_first_octave must be -1 or 0")
-
-    def to_dict(self) -> dict:
-        """The settings as stored in a memory; the fields added after the store's first version
-        are left out while at their defaults, so that a store built before them still resumes
-        and reads the same."""
-        d = dataclasses.asdict(self)
-        d["invariant_scales"] = list(self.invariant_scales)
-        for name in _LATER_FIELDS:
-            if d[name] == _DEFAULTS[name]:
-                del d[name]
-        return d
-
-    @classmethod
-    def from_dict(cls, d: dict) -> FeatureSettings:
-        d = dict(d)
-        if "invariant_scales" in d:
-            d["invariant_scales"] = tuple(float(s) for s in d["invariant_scales"])
-        return cls(**d)
-
-
-_LATER_FIELDS = (
-    "detector",
-    "dog_contrast_threshold",
-    "dog_edge_threshold",
-    "dog_octave_layers",
-    "dog_first_octave",
+from vmserv.memory.feature_settings import (
+    DescriptorSettings,
+    DetectorSettings,
+    DogSettings,
+    FeatureSettings,
+    HarrisSettings,
+    InvariantsSettings,
+    SiftSettings,
+    describer_of,
+    descriptor_kinds,
+    detector_kinds,
+    extractor_of,
+    register_descriptor,
+    register_detector,
 )
-_DEFAULTS = {f.name: f.default for f in dataclasses.fields(FeatureSettings)}
+from vmserv.memory.scale_invariant_features import dog_sift_features
+
+__all__ = [
+    "DescriptorSettings",
+    "DetectorSettings",
+    "DogSettings",
+    "FeatureSettings",
+    "Features",
+    "HarrisSettings",
+    "InvariantsSettings",
+    "SiftSettings",
+    "as_grey",
+    "describe",
+    "descriptor_kinds",
+    "detect_harris",
+    "detector_kinds",
+    "dominant_orientations",
+    "extract_features",
+    "local_jet",
+    "register_descriptor",
+    "register_detector",
+    "schmid_mohr_descriptors",
+    "schmid_mohr_invariants_at_scale",
+    "sift_descriptors",
+]
 
 
 @dataclass
@@ -239,14 +116,18 @@ def detect_harris(image: np.ndarray, settings: FeatureSettings | None = None) ->
     image : ndarray
         (H, W) uint8 grey image.
     settings : FeatureSettings, optional
-        Count cap, minimum distance, quality, Harris k, border.
+        ``max_points`` and a ``harris`` detector's settings (:class:`HarrisSettings`: minimum
+        distance, quality, Harris k, border).
 
     Returns
     -------
     ndarray
         (n, 2) float64 pixel coordinates (u, v), n <= ``settings.max_points``.
     """
-    s = settings or FeatureSettings()
+    settings = settings or FeatureSettings()
+    s = settings.detector
+    if not isinstance(s, HarrisSettings):
+        raise ValueError(f"detect_harris: expected a harris detector's settings, got {s.kind!r}")
     image = as_grey(image)
     h, w = image.shape
     b = s.border_px
@@ -254,13 +135,13 @@ def detect_harris(image: np.ndarray, settings: FeatureSettings | None = None) ->
     mask[b : h - b, b : w - b] = 255
     corners = cv2.goodFeaturesToTrack(
         image,
-        maxCorners=s.max_points,
+        maxCorners=settings.max_points,
         qualityLevel=s.quality,
         minDistance=s.min_distance_px,
         mask=mask,
         blockSize=s.block_size,
         useHarrisDetector=True,
-        k=s.harris_k,
+        k=s.k,
     )
     if corners is None:
         return np.zeros((0, 2))
@@ -542,7 +423,7 @@ def sift_descriptors(image: np.ndarray, points: np.ndarray, size_px: float = 12.
 
 def describe(image: np.ndarray, points: np.ndarray, settings: FeatureSettings) -> np.ndarray:
     """Descriptors of ``settings.descriptor`` at (n, 2) pixel points (u, v): (n, d) float32."""
-    return _DESCRIBERS[settings.descriptor](image, points, settings)
+    return describer_of(settings.descriptor.kind)(image, points, settings.descriptor)
 
 
 def extract_features(image: np.ndarray, settings: FeatureSettings | None = None) -> Features:
@@ -561,12 +442,12 @@ def extract_features(image: np.ndarray, settings: FeatureSettings | None = None)
     """
     s = settings or FeatureSettings()
     grey = as_grey(image)
-    feats = _DETECTORS[s.detector][0](grey, s)
+    feats = extractor_of(s.detector.kind)(grey, s)
     points = np.ascontiguousarray(feats.points, np.float64).reshape(-1, 2)
     desc = np.ascontiguousarray(feats.descriptors, np.float32)
     if desc.ndim != 2 or len(desc) != len(points):
         raise ValueError(
-            f"detector {s.detector!r}: expected one descriptor row a point, got "
+            f"detector {s.detector.kind!r}: expected one descriptor row a point, got "
             f"{desc.shape} descriptors for {len(points)} points"
         )
     return Features(points=points, descriptors=desc)
@@ -577,19 +458,22 @@ def _harris_features(grey: np.ndarray, s: FeatureSettings) -> Features:
     return Features(points=pts, descriptors=describe(grey, pts, s))
 
 
-register_detector("harris", _harris_features)
-register_descriptor("sift", lambda img, pts, s: sift_descriptors(img, pts, s.sift_size_px))
-register_descriptor(
-    "invariants", lambda img, pts, s: schmid_mohr_descriptors(img, pts, s.invariant_scales)
-)
-
-
 def _dog_features(grey: np.ndarray, s: FeatureSettings) -> Features:
+    d = s.detector
     pts, desc = dog_sift_features(
-        grey, s.max_points, s.dog_octave_layers, s.dog_contrast_threshold, s.dog_edge_threshold,
-        s.dog_first_octave,
+        grey, s.max_points, d.octave_layers, d.contrast_threshold, d.edge_threshold,
+        d.first_octave,
     )  # fmt: skip
     return Features(points=pts, descriptors=desc)
 
 
-register_detector("dog", _dog_features, descriptors=("sift",))
+register_detector("harris", _harris_features, settings=HarrisSettings)
+register_descriptor(
+    "sift", lambda img, pts, s: sift_descriptors(img, pts, s.size_px), settings=SiftSettings
+)
+register_descriptor(
+    "invariants",
+    lambda img, pts, s: schmid_mohr_descriptors(img, pts, s.scales),
+    settings=InvariantsSettings,
+)
+register_detector("dog", _dog_features, descriptors=("sift",), settings=DogSettings)

@@ -14,10 +14,10 @@ nothing. The default asks for 12 (see docs/memory.md); ``min_matches=4`` gives t
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import zlib
 from dataclasses import dataclass
+from typing import ClassVar
 
 import cv2
 import networkx as nx
@@ -27,10 +27,12 @@ from vmserv._core import homography_dlt
 from vmserv.memory.features import Features
 from vmserv.memory.homography_estimation import (
     ESTIMATORS,
+    MAX_THRESHOLD_PX,
     HomographySettings,
     estimate_homography,
     is_usable_homography,
 )
+from vmserv.memory.settings_record import without_later_defaults
 from vmserv.memory.two_view_geometry import (
     FUNDAMENTAL,
     camera_matrix,
@@ -38,16 +40,17 @@ from vmserv.memory.two_view_geometry import (
     fit_fundamental,
     select_model,
 )
+from vmserv.schema import Flag, Settings, integer_in, number_in, one_of
 
 
-@dataclass(frozen=True)
-class MatchSettings:
+class MatchSettings(Settings):
     """How two images are matched.
 
     Attributes
     ----------
     ratio : float
-        Lowe's ratio: nearest over second-nearest descriptor distance must be below it.
+        Lowe's ratio, in (0, 1]: nearest over second-nearest descriptor distance must be below
+        it.
     mutual : bool
         Keep only mutual nearest neighbours.
     threshold_px : float
@@ -55,7 +58,8 @@ class MatchSettings:
     max_iterations : int
         RANSAC iterations cap.
     min_matches : int
-        Verified matches for an edge of the graph (and for a query to be joined to it).
+        Verified matches for an edge of the graph (and for a query to be joined to it), at
+        least 4.
     seed : int
         Base seed; each pair's RANSAC seed is derived from it and the two image names, so that a
         pair's result does not depend on the order or the set of the other images.
@@ -65,33 +69,18 @@ class MatchSettings:
     refine : bool
         Refine the homography to the exact fit (refit on all inliers, Levenberg-Marquardt on the
         transfer error, inliers re-selected until stable). Off by default: the memories built
-        before it existed, and their paths, stay exactly as they were (docs/perception.md).
+        without it, and their paths, stay exactly as they are (docs/perception.md).
     """
 
-    ratio: float = 0.8
-    mutual: bool = True
-    threshold_px: float = 2.5
-    max_iterations: int = 2000
-    min_matches: int = 12
-    seed: int = 0
-    estimator: str = "msac"
-    refine: bool = False
-
-    def __post_init__(self) -> None:
-        if self.min_matches < 4:
-            raise ValueError("match settings: min_matches must be at least 4")
-        if not 0.0 < self.ratio <= 1.0:
-            raise ValueError("match settings: ratio must lie in (0, 1]")
-        if self.estimator not in ESTIMATORS:
-            raise ValueError(
-                f"match settings: estimator must be one of {ESTIMATORS}, got {self.estimator!r}"
-            )
-        if not isinstance(self.refine, bool):
-            raise ValueError(f"match settings: refine must be true or false, got {self.refine!r}")
-        try:
-            self.homography_settings()
-        except ValueError as exc:
-            raise ValueError(str(exc).replace("homography settings", "match settings")) from None
+    where: ClassVar[str] = "match settings"
+    ratio: number_in(0.0, 1.0, above=True) = 0.8
+    mutual: Flag = True
+    threshold_px: number_in(0.0, MAX_THRESHOLD_PX, above=True) = 2.5
+    max_iterations: integer_in(1) = 2000
+    min_matches: integer_in(4) = 12
+    seed: integer_in() = 0
+    estimator: one_of(*ESTIMATORS) = "msac"
+    refine: Flag = False
 
     def homography_settings(self) -> HomographySettings:
         """The settings of the homography these match settings verify with."""
@@ -104,22 +93,8 @@ class MatchSettings:
         )
 
     def to_dict(self) -> dict:
-        """The settings as stored in a memory; the fields added after the store's first version
-        are left out while at their defaults, so that a store built before them still resumes
-        and reads the same."""
-        d = dataclasses.asdict(self)
-        for name in _LATER_FIELDS:
-            if d[name] == _DEFAULTS[name]:
-                del d[name]
-        return d
-
-    @classmethod
-    def from_dict(cls, d: dict) -> MatchSettings:
-        return cls(**d)
-
-
-_LATER_FIELDS = ("estimator", "refine")
-_DEFAULTS = {f.name: f.default for f in dataclasses.fields(MatchSettings)}
+        """The settings as a store records them (``vmserv.memory.settings_record``)."""
+        return without_later_defaults("match_settings", dict(self), dict(MatchSettings()))
 
 
 @dataclass

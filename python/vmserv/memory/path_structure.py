@@ -14,9 +14,11 @@ edge (edge 0, between psi_0 and psi_1, unless that edge has too little parallax)
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Annotated, Any, ClassVar
 
 import cv2
 import numpy as np
+from pydantic import BeforeValidator
 
 from vmserv.geometry.poses import invert_pose
 from vmserv.memory.two_view_geometry import (
@@ -25,6 +27,7 @@ from vmserv.memory.two_view_geometry import (
     normalized,
     relative_pose,
 )
+from vmserv.schema import Settings, check_number, integer_in, number_in
 
 STATUS_OK = "ok"
 
@@ -183,8 +186,15 @@ class PathStructure:
         )
 
 
-@dataclass(frozen=True)
-class ReconstructionSettings:
+def _parallax(value: Any) -> float:
+    """A parallax angle in [0, 90) degrees."""
+    angle = check_number(value)
+    if not 0.0 <= angle < 90.0:
+        raise ValueError(f"expected an angle in [0, 90) degrees, got {value!r}")
+    return angle
+
+
+class ReconstructionSettings(Settings):
     """How a path's structure is reconstructed.
 
     Attributes
@@ -204,26 +214,13 @@ class ReconstructionSettings:
         RANSAC seed (OpenCV's ``cv2.setRNGSeed``), for repeatable results.
     """
 
-    threshold_px: float = 1.0
-    min_parallax_deg: float = 1.0
-    min_point_parallax_deg: float = 0.5
-    max_reprojection_px: float = 2.0
-    min_points: int = 12
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        for name in ("threshold_px", "max_reprojection_px"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"reconstruction settings: {name} must be positive, got {v}")
-        for name in ("min_parallax_deg", "min_point_parallax_deg"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and 0 <= v < 90):
-                raise ValueError(f"reconstruction settings: {name} must lie in [0, 90), got {v}")
-        if self.min_points < 6:
-            raise ValueError(
-                f"reconstruction settings: min_points must be at least 6, got {self.min_points}"
-            )
+    where: ClassVar[str] = "reconstruction settings"
+    threshold_px: number_in(0.0, above=True) = 1.0
+    min_parallax_deg: Annotated[float, BeforeValidator(_parallax)] = 1.0
+    min_point_parallax_deg: Annotated[float, BeforeValidator(_parallax)] = 0.5
+    max_reprojection_px: number_in(0.0, above=True) = 2.0
+    min_points: integer_in(6) = 12
+    seed: integer_in() = 0
 
 
 def _project(M: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

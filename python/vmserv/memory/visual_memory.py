@@ -8,7 +8,6 @@ A memory is a folder (see ``vmserv.memory.store``) written by ``vmserv.memory.bu
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 from collections.abc import Collection
 from dataclasses import dataclass, field
@@ -50,7 +49,7 @@ FEATURES_CACHED = 2048
 #: keep four times the matches an edge needs at the least, docs/memory.md).
 SCALE_QUERY_POINTS = 200
 #: Locating at scale with DoG points: the query's pyramid starts from the image itself, not from
-#: the image doubled (``FeatureSettings.dog_first_octave``): a quarter of the detector's cost,
+#: the image doubled (``DogSettings.first_octave``): a quarter of the detector's cost,
 #: which was 85% of a locate on the 1 681-image floor (docs/perception.md).
 SCALE_QUERY_FIRST_OCTAVE = 0
 #: A candidate with fewer than this share of the best candidate's putative matches is not
@@ -325,9 +324,10 @@ class VisualMemory:
         scale, a DoG pyramid from octave ``SCALE_QUERY_FIRST_OCTAVE``)."""
         settings = self.feature_settings
         if max_points is not None:
-            settings = dataclasses.replace(settings, max_points=int(max_points))
-        if at_scale and settings.detector == "dog":
-            settings = dataclasses.replace(settings, dog_first_octave=SCALE_QUERY_FIRST_OCTAVE)
+            settings = settings.replace(max_points=int(max_points))
+        if at_scale and settings.detector.kind == "dog":
+            octave0 = settings.detector.replace(first_octave=SCALE_QUERY_FIRST_OCTAVE)
+            settings = settings.replace(detector=octave0)
         return extract_features(as_grey(image), settings)
 
     @property

@@ -19,20 +19,21 @@ are taken in that order, none skipped, and the grid settings do not apply.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import logging
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, ClassVar
 
 import numpy as np
+from pydantic import BeforeValidator, model_validator
 
 from vmserv.geometry.camera import Camera
 from vmserv.geometry.poses import look_down_pose, pose_from_vector, vector_from_pose
 from vmserv.progress import track
+from vmserv.schema import Settings, integer_in, number_in, validate
 
 _log = logging.getLogger(__name__)
 
@@ -47,17 +48,15 @@ __all__ = [
 
 
 def _pose_list(poses: Any) -> tuple[tuple[float, ...], ...]:
-    """``poses`` as a tuple of 6-tuples of finite floats; ValueError naming the entry."""
+    """``poses`` as a tuple of 6-tuples of finite floats; ValueError naming the entry
+    (``[i]: ...``, which the field's name prefixes)."""
     if not isinstance(poses, (list, tuple)):
-        raise ValueError(f"acquisition.poses: expected a list of 6-vectors, got {poses!r:.80}")
+        raise ValueError(f"expected a list of 6-vectors, got {poses!r:.80}")
     if len(poses) > MAX_LISTED_POSES:
-        raise ValueError(
-            f"acquisition.poses: {len(poses)} poses listed (at most {MAX_LISTED_POSES}): split "
-            "the base"
-        )
+        raise ValueError(f"{len(poses)} poses listed (at most {MAX_LISTED_POSES}): split the base")
     out = []
     for i, p in enumerate(poses):
-        where = f"acquisition.poses[{i}]"
+        where = f"[{i}]"
         if not isinstance(p, (list, tuple, np.ndarray)) or len(p) != 6:
             raise ValueError(f"{where}: expected 6 numbers [tx, ty, tz, tux, tuy, tuz], got {p!r}")
         if any(isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) for v in p):
@@ -70,8 +69,15 @@ def _pose_list(poses: Any) -> tuple[tuple[float, ...], ...]:
     return tuple(out)
 
 
-@dataclass(frozen=True)
-class AcquisitionSettings:
+#: the largest length or coordinate of the settings [m] (a scene file's bound, as
+#: vmserv.sim.scene.MAX_SCENE_COORDINATE)
+MAX_COORDINATE = 1e5
+_Length = number_in(0.0, MAX_COORDINATE, above=True)
+_Spread = number_in(0.0, MAX_COORDINATE)
+_Angle = number_in(0.0)
+
+
+class AcquisitionSettings(Settings):
     """How the image base is taken (lengths in metres, angles in degrees).
 
     Attributes
@@ -90,73 +96,37 @@ class AcquisitionSettings:
         metres and theta-u radians); when given, they replace the grid.
     """
 
-    height: float = 0.8
-    spacing: float = 0.2
-    margin: float = 0.0
-    position_jitter: float = 0.02
-    height_jitter: float = 0.03
-    yaw_deg: float = 0.0
-    yaw_jitter_deg: float = 10.0
-    tilt_jitter_deg: float = 5.0
-    min_coverage: float = 0.15
-    seed: int = 0
-    poses: tuple[tuple[float, ...], ...] = ()
+    where: ClassVar[str] = "acquisition"
+    height: _Length = 0.8
+    spacing: _Length = 0.2
+    margin: number_in(-MAX_COORDINATE, MAX_COORDINATE) = 0.0
+    position_jitter: _Spread = 0.02
+    height_jitter: _Spread = 0.03
+    yaw_deg: number_in() = 0.0
+    yaw_jitter_deg: _Angle = 10.0
+    tilt_jitter_deg: _Angle = 5.0
+    min_coverage: number_in(0.0, 1.0) = 0.15
+    seed: integer_in(0) = 0
+    poses: Annotated[tuple[tuple[float, ...], ...], BeforeValidator(_pose_list)] = ()
 
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "poses", _pose_list(self.poses))
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if f.name == "poses":
-                continue
-            if f.name == "seed":
-                if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-                    raise ValueError(f"acquisition.seed: expected an integer >= 0, got {v!r}")
-                continue
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f"acquisition.{f.name}: expected a finite number, got {v!r}")
-        for name in ("height", "spacing", "margin", "position_jitter", "height_jitter"):
-            if abs(getattr(self, name)) > MAX_COORDINATE:
-                raise ValueError(
-                    f"acquisition.{name}: expected at most {MAX_COORDINATE:g} m, got "
-                    f"{getattr(self, name)}"
-                )
-        if self.height <= 0:
-            raise ValueError(f"acquisition.height: expected > 0 m, got {self.height}")
-        if self.spacing <= 0:
-            raise ValueError(f"acquisition.spacing: expected > 0 m, got {self.spacing}")
-        for name in ("position_jitter", "height_jitter", "yaw_jitter_deg", "tilt_jitter_deg"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"acquisition.{name}: expected >= 0, got {getattr(self, name)}")
+    @model_validator(mode="after")
+    def _jitter_below_height(self) -> AcquisitionSettings:
         if self.height_jitter >= self.height:
-            raise ValueError("acquisition.height_jitter: must be smaller than the height")
-        if not 0.0 <= self.min_coverage <= 1.0:
-            raise ValueError(
-                f"acquisition.min_coverage: expected a fraction in [0, 1], got {self.min_coverage}"
-            )
+            raise ValueError(".height_jitter: must be smaller than the height")
+        return self
 
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> AcquisitionSettings:
         """Settings from a mapping (a scene file's ``acquisition`` block); unknown keys fail."""
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(values) - names)
-        if unknown:
-            raise ValueError(
-                f"acquisition: unknown field(s) {', '.join(map(repr, unknown))}; "
-                f"allowed: {', '.join(sorted(names))}"
-            )
-        if "poses" in values and isinstance(values["poses"], (list, tuple)) and not values["poses"]:
+        if isinstance(values, Mapping) and values.get("poses", None) in ([], ()):
             raise ValueError(
                 "acquisition.poses: an empty list (list the poses, or drop the field for the grid)"
             )
-        return cls(**dict(values))
-
-    def replace(self, **changes: Any) -> AcquisitionSettings:
-        """A copy with some settings changed."""
-        return dataclasses.replace(self, **changes)
+        return validate(cls, values, cls.where)
 
     def to_dict(self) -> dict[str, Any]:
         """The settings as plain values (poses as lists), as JSON writes them."""
-        d = dataclasses.asdict(self)
+        d = dict(self)
         d["poses"] = [list(p) for p in self.poses]
         return d
 
@@ -192,9 +162,6 @@ MAX_VIEWS = 100_000
 #: so that a longer list is refused at its first pose too many: read whole, the 100 001 poses
 #: of a 4 MB file took 11-21 s of YAML parsing before the count could be checked.
 MAX_LISTED_POSES = 10_000
-#: the largest length or coordinate of the settings [m] (a scene file's bound, as
-#: vmserv.sim.scene.MAX_SCENE_COORDINATE)
-MAX_COORDINATE = 1e5
 
 
 def _grid_count(lo: float, hi: float, spacing: float) -> float:
