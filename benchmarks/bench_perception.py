@@ -614,7 +614,7 @@ def locate_floor(work: Path, side_m: float, n_queries: int, detector: str | None
         res["images"] = len(mem.store.image_names())
         res["fundamental_edges"] = mem.store.num_fundamental_edges(12)
         res["edges"] = len(mem.store.edges(12))
-        res["detector"] = mem.feature_settings.detector
+        res["detector"] = mem.feature_settings.detector.kind
         res["locates_at_scale"] = mem.locates_at_scale
         mem.locate(images[0])  # warm the index and the caches
         fundamental = mem.fundamental_images

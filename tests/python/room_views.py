@@ -15,7 +15,8 @@ from vmserv.geometry.camera import as_camera
 from vmserv.geometry.poses import invert_pose, rotation_angle
 from vmserv.memory.features import Features, extract_features
 from vmserv.memory.matching import MatchSettings, match_descriptors
-from vmserv.memory.two_view_geometry import camera_matrix, fit_fundamental
+from vmserv.memory.point_pairs import camera_matrix
+from vmserv.memory.two_view_geometry import fit_fundamental
 from vmserv.sim.acquisition import AcquisitionSettings, plan_views
 from vmserv.sim.scene import Scene
 

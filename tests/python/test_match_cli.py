@@ -95,7 +95,7 @@ def test_model_auto_gives_the_fundamental_matrix_of_a_non_planar_pair(tmp_path, 
     fundamental matrix whose epipolar lines pass through the true correspondences."""
     import room_views as rv
 
-    from vmserv.memory.two_view_geometry import camera_matrix
+    from vmserv.memory.point_pairs import camera_matrix
 
     poses = rv.base_poses()
     wMa, wMb = poses[0], poses[1]

@@ -185,7 +185,7 @@ def test_a_bag_gives_the_memory_its_images_give_from_a_folder(walk, scene, tmp_p
     bag = write_bag(tmp_path / "walk", frames, cam, encoding="bgr8")
     build_memory(folder, tmp_path / "from_folder", every=3, feature_settings=FAST)
     args = ["memory", "build", str(bag), "--topic", IMAGE_TOPIC, "--every", "3"]
-    args += ["--detector", FAST.detector, "--descriptor", FAST.descriptor]
+    args += ["--detector", FAST.detector.kind, "--descriptor", FAST.descriptor.kind]
     args += ["--max-points", str(FAST.max_points), "--out", str(tmp_path / "from_bag")]
     assert cli.main(args) == 0  # the calibration from the bag's camera_info
     a, b = snapshot(tmp_path / "from_folder"), snapshot(tmp_path / "from_bag")

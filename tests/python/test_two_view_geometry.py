@@ -15,15 +15,14 @@ import room_views as rv
 from vmserv.geometry.poses import look_down_pose, pose_from_vector, rotation_angle, se3_exp
 from vmserv.memory.features import extract_features
 from vmserv.memory.matching import MatchSettings, match_descriptors, verify_matches
-from vmserv.memory.store import MemoryStore
-from vmserv.memory.two_view_geometry import (
-    camera_matrix,
+from vmserv.memory.point_pairs import camera_matrix, normalized
+from vmserv.memory.relative_pose import (
     essential_from_fundamental,
-    gric,
-    normalized,
     relative_pose,
     sampson_residuals_essential,
 )
+from vmserv.memory.store import MemoryStore
+from vmserv.memory.two_view_geometry import gric
 
 MS = MatchSettings()
 

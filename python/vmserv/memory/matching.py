@@ -32,10 +32,10 @@ from vmserv.memory.homography_estimation import (
     estimate_homography,
     is_usable_homography,
 )
+from vmserv.memory.point_pairs import camera_matrix
 from vmserv.memory.settings_record import without_later_defaults
 from vmserv.memory.two_view_geometry import (
     FUNDAMENTAL,
-    camera_matrix,
     epipolar_distances,
     fit_fundamental,
     select_model,

@@ -21,12 +21,8 @@ import numpy as np
 from pydantic import BeforeValidator
 
 from vmserv.geometry.poses import invert_pose
-from vmserv.memory.two_view_geometry import (
-    RelativePose,
-    camera_matrix,
-    normalized,
-    relative_pose,
-)
+from vmserv.memory.point_pairs import camera_matrix, normalized
+from vmserv.memory.relative_pose import RelativePose, relative_pose
 from vmserv.schema import Settings, check_number, integer_in, number_in
 
 STATUS_OK = "ok"
@@ -460,7 +456,7 @@ def reconstruct_path_structure(
     """Local 3D along a path: the poses iM0 and the points' depths, up to one global scale.
 
     For each edge (i, i + 1) the relative pose comes from the essential matrix of its matches
-    (``two_view_geometry.relative_pose``: five-point RANSAC, cheirality, the parallax check).
+    (``relative_pose.relative_pose``: five-point RANSAC, cheirality, the parallax check).
     The first edge with enough parallax fixes the frame and the scale (its baseline is 1) and
     its matches are triangulated; each next edge's baseline is scaled by the points it shares
     with those already reconstructed (the median ratio of their depths in image i), and its

@@ -26,10 +26,7 @@ The noise sigma is measured on the pair itself, from the homography's inlier res
 (``noise_sigma``): a fixed sigma larger than the real noise would hide the parallax of points off
 the plane (their homography residuals would look like noise).
 
-Calibrated two-view poses (``relative_pose``) come from the essential matrix (OpenCV's
-five-point ``findEssentialMat`` in RANSAC, then ``recoverPose`` with its cheirality check,
-refined on all its inliers by ``refine_relative_pose``), with a parallax check that reports a
-pure rotation or a too-short baseline instead of a meaningless translation.
+The calibrated two-view pose from the essential matrix is :mod:`vmserv.memory.relative_pose`.
 """
 
 from __future__ import annotations
@@ -39,28 +36,13 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from vmserv.memory.point_pairs import check_point_pairs, homogeneous, normalized
+
 #: Inlier threshold over sigma: sqrt of the 95 % quantile of a 2-dof chi-square.
 THRESHOLD_OVER_SIGMA = float(np.sqrt(5.991))
 
 HOMOGRAPHY = "homography"
 FUNDAMENTAL = "fundamental"
-
-
-def _homogeneous(p: np.ndarray) -> np.ndarray:
-    return np.column_stack([p, np.ones(len(p))])
-
-
-def _check_points(pa: np.ndarray, pb: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray]:
-    pa = np.asarray(pa, dtype=np.float64)
-    pb = np.asarray(pb, dtype=np.float64)
-    if pa.ndim != 2 or pa.shape[1] != 2 or pb.shape != pa.shape:
-        raise ValueError(
-            f"{what}: points_a and points_b must both be (n, 2) arrays, got {pa.shape} and "
-            f"{pb.shape}"
-        )
-    if not (np.all(np.isfinite(pa)) and np.all(np.isfinite(pb))):
-        raise ValueError(f"{what}: non-finite point coordinates")
-    return pa, pb
 
 
 def homography_errors(G: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
@@ -72,9 +54,9 @@ def homography_errors(G: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarr
     """
     G = np.asarray(G, np.float64)
     with np.errstate(divide="ignore", invalid="ignore"):
-        qa = _homogeneous(pb) @ G.T
+        qa = homogeneous(pb) @ G.T
         da = np.sum((qa[:, :2] / qa[:, 2:] - pa) ** 2, axis=1)
-        qb = _homogeneous(pa) @ np.linalg.inv(G).T
+        qb = homogeneous(pa) @ np.linalg.inv(G).T
         db = np.sum((qb[:, :2] / qb[:, 2:] - pb) ** 2, axis=1)
     e2 = (da + db) / 4.0
     e2[~np.isfinite(e2)] = np.inf
@@ -84,7 +66,7 @@ def homography_errors(G: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarr
 def sampson_errors(F: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
     """(n,) Sampson distances squared (pixels^2) of correspondences to p_a^T F p_b = 0: the
     first-order squared distance to the epipolar variety in (p_a, p_b) space."""
-    ha, hb = _homogeneous(pa), _homogeneous(pb)
+    ha, hb = homogeneous(pa), homogeneous(pb)
     Fb = hb @ F.T  # epipolar lines in a
     Fa = ha @ F  # epipolar lines in b
     num = np.sum(ha * Fb, axis=1) ** 2
@@ -97,7 +79,7 @@ def sampson_errors(F: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
 
 def epipolar_distances(F: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.ndarray:
     """(n,) larger of the two point-to-epipolar-line distances (pixels) of p_a^T F p_b = 0."""
-    ha, hb = _homogeneous(pa), _homogeneous(pb)
+    ha, hb = homogeneous(pa), homogeneous(pb)
     Fb = hb @ F.T
     Fa = ha @ F
     alg = np.abs(np.sum(ha * Fb, axis=1))
@@ -167,7 +149,7 @@ def fit_fundamental(
     """RANSAC fundamental matrix (OpenCV's 7-point ``FM_RANSAC``) refined by the normalized
     8-point algorithm over its inliers (kept only if it loses none); None when no model with
     at least 8 inliers is found. Repeatable for a given seed (``cv2.setRNGSeed``)."""
-    pa, pb = _check_points(pa, pb, "fit_fundamental")
+    pa, pb = check_point_pairs(pa, pb, "fit_fundamental")
     if len(pa) < 8:
         return None
     cv2.setRNGSeed(int(seed) & 0x7FFFFFFF)
@@ -260,10 +242,10 @@ def epipolar_orientation(F: np.ndarray, pa: np.ndarray, pb: np.ndarray) -> np.nd
     others is the image of no point in front of both cameras (a wrong match), whatever the
     calibration: the uncalibrated form of the cheirality test.
     """
-    pa, pb = _check_points(pa, pb, "epipolar_orientation")
+    pa, pb = check_point_pairs(pa, pb, "epipolar_orientation")
     _, _, Vt = np.linalg.svd(np.asarray(F, np.float64).T)
     e_a = Vt[-1]
-    ha, hb = _homogeneous(pa), _homogeneous(pb)
+    ha, hb = homogeneous(pa), homogeneous(pb)
     return np.sign(np.sum(np.cross(np.broadcast_to(e_a, ha.shape), ha) * (hb @ F.T), axis=1))
 
 
@@ -303,7 +285,7 @@ def in_front_of_both(
     Each point is triangulated linearly (OpenCV's ``triangulatePoints``); no distance limit is
     applied (far points are kept, whatever their depth).
     """
-    pa, pb = _check_points(pa, pb, "in_front_of_both")
+    pa, pb = check_point_pairs(pa, pb, "in_front_of_both")
     E = K.T @ np.asarray(F, np.float64) @ K
     R1, R2, t = cv2.decomposeEssentialMat(E)
     xa, xb = normalized(pa, K), normalized(pb, K)
@@ -366,7 +348,7 @@ def select_model(
     K : ndarray, optional
         (3, 3) intrinsics of both views, for the cheirality test.
     """
-    pa, pb = _check_points(pa, pb, "select_model")
+    pa, pb = check_point_pairs(pa, pb, "select_model")
     if fit is None:
         return ModelChoice(HOMOGRAPHY, float("nan"), float("inf"), 0, 0)
     h_inl = np.zeros(len(pa), bool) if G is None else np.asarray(homography_inliers, bool)
@@ -391,235 +373,6 @@ def select_model(
     return ModelChoice(model, g_h, g_f, int(scored.sum()), off_plane, f_inl)
 
 
-def camera_matrix(camera: dict) -> np.ndarray:
-    """(3, 3) K of an intrinsics mapping ``{"px", "py", "u0", "v0", ...}``."""
-    for key in ("px", "py", "u0", "v0"):
-        if key not in camera:
-            raise ValueError(f"camera intrinsics lack '{key}'")
-    return np.array(
-        [
-            [float(camera["px"]), 0.0, float(camera["u0"])],
-            [0.0, float(camera["py"]), float(camera["v0"])],
-            [0.0, 0.0, 1.0],
-        ]
-    )
-
-
-def essential_from_fundamental(F: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """aEb = K^T aFb K, projected on the essential manifold (two equal singular values, one
-    zero), unit Frobenius norm: m_a^T aEb m_b = 0 for normalized coordinates m."""
-    E = K.T @ np.asarray(F, np.float64) @ K
-    U, _, Vt = np.linalg.svd(E)
-    E = U @ np.diag([1.0, 1.0, 0.0]) @ Vt
-    return E / np.linalg.norm(E)
-
-
-@dataclass
-class RelativePose:
-    """The calibrated relative pose of two views from their essential matrix.
-
-    Attributes
-    ----------
-    bMa : ndarray
-        (4, 4) pose of view a's camera frame in view b's camera frame; its translation is a
-        unit vector (the scale is unknown). When ``degenerate`` by too little parallax, the
-        rotation alone (translation zero: no direction can be told).
-    inliers : ndarray
-        (n,) bool: RANSAC inliers of E that pass the cheirality check (in front of both).
-    median_parallax_deg : float
-        Median over the inliers of the angle between the two rays of a point once the
-        rotation is compensated (zero for a pure rotation).
-    degenerate : bool
-        Too few inliers or too little parallax for a translation direction.
-    status : str
-        "ok" or a sentence saying why the pose is degenerate.
-    """
-
-    bMa: np.ndarray
-    inliers: np.ndarray
-    median_parallax_deg: float
-    degenerate: bool
-    status: str
-
-
-def normalized(points_px: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """(n, 2) normalized coordinates (x, y) of (n, 2) pixel coordinates (u, v)."""
-    p = np.asarray(points_px, np.float64).reshape(-1, 2)
-    return np.column_stack([(p[:, 0] - K[0, 2]) / K[0, 0], (p[:, 1] - K[1, 2]) / K[1, 1]])
-
-
-def rotation_compensated_parallax(R: np.ndarray, xa: np.ndarray, xb: np.ndarray) -> np.ndarray:
-    """(n,) angles (radians) between the ray of b and the rotated ray of a (bRa m_a): the
-    parallax a translation creates, zero for a pure rotation."""
-    ra = _homogeneous(xa) @ R.T
-    rb = _homogeneous(xb)
-    ra /= np.linalg.norm(ra, axis=1, keepdims=True)
-    rb /= np.linalg.norm(rb, axis=1, keepdims=True)
-    return np.arccos(np.clip(np.sum(ra * rb, axis=1), -1.0, 1.0))
-
-
-def sampson_residuals_essential(
-    R: np.ndarray, t: np.ndarray, xa: np.ndarray, xb: np.ndarray
-) -> np.ndarray:
-    """(n,) signed Sampson residuals (normalized units) of m_b^T [t]x R m_a = 0."""
-    tx = np.array([[0, -t[2], t[1]], [t[2], 0, -t[0]], [-t[1], t[0], 0]])
-    E = tx @ R
-    ha, hb = _homogeneous(xa), _homogeneous(xb)
-    Ea = ha @ E.T
-    Eb = hb @ E
-    num = np.sum(hb * Ea, axis=1)
-    den = np.sqrt(Ea[:, 0] ** 2 + Ea[:, 1] ** 2 + Eb[:, 0] ** 2 + Eb[:, 1] ** 2)
-    return num / np.maximum(den, 1e-15)
-
-
-def refine_relative_pose(
-    R: np.ndarray, t: np.ndarray, xa: np.ndarray, xb: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """bRa, unit bta minimizing the Sampson errors of inlier matches (normalized coordinates
-    m_a, m_b), from an initial pose: scipy's least squares (a robust Cauchy loss whose scale is
-    the residuals' robust standard deviation, 1.4826 MAD, estimated twice) on a
-    rotation increment and two tangent directions of the unit translation. The five-point
-    RANSAC's model is fitted to five points only; this uses them all."""
-    from scipy.optimize import least_squares
-    from scipy.spatial.transform import Rotation
-
-    t0 = np.ravel(t) / np.linalg.norm(t)
-    e1 = np.cross(t0, [1.0, 0.0, 0.0] if abs(t0[0]) < 0.9 else [0.0, 1.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(t0, e1)
-
-    def unpack(q):
-        Rq = R @ Rotation.from_rotvec(q[:3]).as_matrix()
-        tq = t0 + q[3] * e1 + q[4] * e2
-        return Rq, tq / np.linalg.norm(tq)
-
-    def residuals(q):
-        return sampson_residuals_essential(*unpack(q), xa, xb)
-
-    q = np.zeros(5)
-    for _ in range(2):  # the noise scale from the residuals, then again from the refined ones
-        scale = 1.4826 * float(np.median(np.abs(residuals(q)))) + 1e-9
-        sol = least_squares(residuals, q, loss="cauchy", f_scale=scale, method="trf")
-        if not (sol.success and np.all(np.isfinite(sol.x))):
-            break
-        q = sol.x
-    return unpack(q)
-
-
-def _rotation_only(
-    xa: np.ndarray, xb: np.ndarray, threshold: float, min_parallax_deg: float
-) -> tuple[np.ndarray, float, np.ndarray] | None:
-    """(bRa, median parallax, inliers) when a rotation alone explains the matches (normalized
-    coordinates) within ``min_parallax_deg``; else None. The rotation is the one nearest to a
-    RANSAC homography m_b ~ H m_a (for a pure rotation, H = bRa up to scale): E is undefined
-    there, and its RANSAC would return an arbitrary translation."""
-    try:
-        H, mask = cv2.findHomography(xa, xb, cv2.RANSAC, threshold)
-    except cv2.error:
-        return None
-    if H is None or not np.all(np.isfinite(H)):
-        return None
-    U, _, Vt = np.linalg.svd(H)
-    R = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
-    inl = mask.ravel() > 0
-    if inl.sum() < 0.5 * len(xa):
-        return None
-    par = np.degrees(rotation_compensated_parallax(R, xa[inl], xb[inl]))
-    med = float(np.median(par))
-    return (R, med, inl) if med < min_parallax_deg else None
-
-
-def relative_pose(
-    pa: np.ndarray,
-    pb: np.ndarray,
-    camera: dict,
-    *,
-    threshold_px: float = 1.0,
-    min_inliers: int = 12,
-    min_parallax_deg: float = 1.0,
-    seed: int = 0,
-) -> RelativePose:
-    """bMa of two calibrated views from matched pixels (OpenCV's five-point RANSAC essential
-    matrix, then ``recoverPose``'s cheirality check), with the degeneracy checks.
-
-    Parameters
-    ----------
-    pa, pb : ndarray
-        (n, 2) pixel coordinates of the matches in views a and b.
-    camera : dict
-        The intrinsics (``px``, ``py``, ``u0``, ``v0``) of both views.
-    threshold_px : float
-        RANSAC threshold (pixels, on the epipolar distance).
-    min_inliers : int
-        Fewer inliers in front of both cameras: degenerate.
-    min_parallax_deg : float
-        A median rotation-compensated parallax below it: degenerate (pure rotation or too
-        short a baseline).
-    seed : int
-        RANSAC seed (``cv2.setRNGSeed``).
-    """
-    pa, pb = _check_points(pa, pb, "relative_pose")
-    K = camera_matrix(camera)
-    n = len(pa)
-    nan_pose = np.full((4, 4), np.nan)
-    none = np.zeros(n, bool)
-    if n < max(5, min_inliers):
-        return RelativePose(
-            nan_pose, none, float("nan"), True, f"too few matches ({n} < {max(5, min_inliers)})"
-        )
-    cv2.setRNGSeed(int(seed) & 0x7FFFFFFF)
-    xa, xb = normalized(pa, K), normalized(pb, K)
-    rotation = _rotation_only(xa, xb, threshold_px / K[0, 0], min_parallax_deg)
-    if rotation is not None:
-        R_h, med, inl_h = rotation
-        bMa = np.eye(4)
-        bMa[:3, :3] = R_h
-        return RelativePose(
-            bMa, inl_h, med, True,
-            f"too little parallax (median {med:.2f} deg < {min_parallax_deg:g} deg once the "
-            "rotation is compensated): a pure rotation or too short a baseline for a "
-            "translation direction",
-        )  # fmt: skip
-    try:
-        E, mask = cv2.findEssentialMat(pa, pb, K, cv2.RANSAC, 0.999, float(threshold_px))
-    except cv2.error as exc:
-        return RelativePose(nan_pose, none, float("nan"), True, f"no essential matrix ({exc})")
-    if E is None or E.shape[0] < 3:
-        return RelativePose(nan_pose, none, float("nan"), True, "no essential matrix found")
-    E = E[:3]  # several solutions may be stacked: RANSAC's best comes first
-    mask = mask.ravel().astype(np.uint8)
-    try:
-        _, R, t, mask_pose = cv2.recoverPose(E, pa, pb, K, mask=mask.copy())
-    except cv2.error as exc:
-        return RelativePose(nan_pose, none, float("nan"), True, f"no pose from E ({exc})")
-    inl = mask_pose.ravel() > 0
-    if not (np.all(np.isfinite(R)) and np.isfinite(np.linalg.norm(t)) and np.linalg.norm(t) > 0):
-        return RelativePose(
-            nan_pose, none, float("nan"), True, "no pose from E (a zero translation)"
-        )
-    if inl.sum() >= 5:
-        R, t = refine_relative_pose(R, t.ravel(), xa[inl], xb[inl])
-    bMa = np.eye(4)
-    bMa[:3, :3] = R
-    bMa[:3, 3] = np.ravel(t) / np.linalg.norm(t)
-    if inl.sum() < min_inliers:
-        return RelativePose(
-            bMa, inl, float("nan"), True,
-            f"too few matches in front of both cameras ({int(inl.sum())} < {min_inliers})",
-        )  # fmt: skip
-    par = np.degrees(
-        rotation_compensated_parallax(R, normalized(pa[inl], K), normalized(pb[inl], K))
-    )
-    med = float(np.median(par))
-    if med < min_parallax_deg:
-        return RelativePose(
-            bMa, inl, med, True,
-            f"too little parallax (median {med:.2f} deg < {min_parallax_deg:g} deg): a pure "
-            "rotation or too short a baseline for a translation direction",
-        )  # fmt: skip
-    return RelativePose(bMa, inl, med, False, "ok")
-
-
 __all__ = [
     "FUNDAMENTAL",
     "HOMOGRAPHY",
@@ -630,21 +383,14 @@ __all__ = [
     "THRESHOLD_OVER_SIGMA",
     "FundamentalFit",
     "ModelChoice",
-    "RelativePose",
-    "camera_matrix",
     "epipolar_distances",
     "epipolar_orientation",
-    "essential_from_fundamental",
     "fit_fundamental",
     "gric",
     "homography_errors",
     "in_front_of_both",
     "noise_sigma",
-    "normalized",
     "oriented_inliers",
-    "refine_relative_pose",
-    "relative_pose",
-    "rotation_compensated_parallax",
     "sampson_errors",
     "select_model",
 ]
