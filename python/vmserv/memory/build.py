@@ -158,11 +158,11 @@ class _Build:
     codec: str = "float32"
     state: dict[str, Any] = field(default_factory=dict)
 
-    def set_state(self, **state: Any) -> None:
-        """Record how far the build went (``MemoryStore.set_build_state``), in a transaction."""
-        self.state.update(state)
+    def record_pairs_done(self, pairs_done: int) -> None:
+        """Record how far the build went (``MemoryStore.set_build_state``): its state and the
+        pairs done, in a transaction."""
         with self.store.transaction():
-            self.store.set_build_state(**self.state)
+            self.store.set_build_state(pairs_done=pairs_done, **self.state)
 
 
 def build_memory(
@@ -465,7 +465,8 @@ def _verification_stage(build: _Build, candidates: list[tuple[str, str]]) -> Non
     done = store.done_pairs()
     todo = [p for p in candidates if p not in done]
     pairs_done = len(candidates) - len(todo)
-    build.set_state(pairs_total=len(candidates), pairs_done=pairs_done)
+    build.state["pairs_total"] = len(candidates)
+    build.record_pairs_done(pairs_done)
     rows = store.image_rows()
     bar = track(range(len(todo)), desc="pairs", unit="pairs", enabled=build.progress, logger=_log)
     ticks = iter(bar)
@@ -479,15 +480,15 @@ def _verification_stage(build: _Build, candidates: list[tuple[str, str]]) -> Non
                     pm.fundamental,
                 )  # fmt: skip
             pairs_done += len(results)
-            build.state["pairs_done"] = pairs_done
-            store.set_build_state(**build.state)
+            store.set_build_state(pairs_done=pairs_done, **build.state)
         rep.new_pairs += len(results)
         for _ in results:
             next(ticks, None)
     for _ in ticks:  # close the progress bar
         pass
     rep.seconds["pairs"] = time.perf_counter() - clock
-    build.set_state(complete=True)
+    build.state["complete"] = True
+    build.record_pairs_done(pairs_done)
     rep.num_edges = len(store.edges(build.settings.match_settings.min_matches))
 
 
