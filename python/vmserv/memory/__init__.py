@@ -5,8 +5,9 @@ scene), below ``control`` (whose controller reads the :class:`ImagePath` made he
 one way through its modules:
 
 - :mod:`~vmserv.memory.features`: Harris (or DoG, :mod:`~vmserv.memory.scale_invariant_features`)
-  points and their descriptors; the registries of detector and descriptor kinds
-  (:func:`register_detector`, :func:`register_descriptor`).
+  points and their descriptors; :mod:`~vmserv.memory.feature_settings`: the registries of
+  detector and descriptor kinds (:func:`register_detector`, :func:`register_descriptor`) and
+  :class:`FeatureSettings`.
 - :mod:`~vmserv.memory.homography_estimation`: the robust (and optionally exact) homography.
 - :mod:`~vmserv.memory.matching`: robust pairwise matching (a homography) and the graph.
 - :mod:`~vmserv.memory.image_pair`, :mod:`~vmserv.memory.match_drawing`: two images matched
@@ -15,7 +16,8 @@ one way through its modules:
 - :mod:`~vmserv.memory.image_index`: the vocabulary-tree index of large memories, saved in the
   store.
 - :mod:`~vmserv.memory.store`: the memory folder (SQLite and grey image copies).
-- :mod:`~vmserv.memory.build`: :func:`build_memory`, the resumable offline construction.
+- :mod:`~vmserv.memory.build`: :func:`build_memory`, the resumable offline construction, and its
+  settings (:class:`BuildSettings`, :mod:`~vmserv.memory.build_settings`).
 - :mod:`~vmserv.memory.distributed_build`: the same build with its tasks on a Dask cluster.
 - :mod:`~vmserv.memory.visual_memory`: :class:`VisualMemory` opened for reading and
   :meth:`VisualMemory.locate`.
@@ -26,7 +28,7 @@ one way through its modules:
 
 from __future__ import annotations
 
-from vmserv.memory.build import BuildReport, build_memory
+from vmserv.memory.build import BuildReport, BuildSettings, build_memory
 from vmserv.memory.features import (
     Features,
     FeatureSettings,
@@ -47,6 +49,7 @@ from vmserv.memory.visual_memory import Location, NotLocatedError, VisualMemory
 
 __all__ = [
     "BuildReport",
+    "BuildSettings",
     "FeatureSettings",
     "Features",
     "ImagePath",
