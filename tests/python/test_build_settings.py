@@ -132,3 +132,36 @@ def test_a_build_given_the_settings_equals_one_given_their_fields(
     # fields given beside the settings replace theirs: here a resumed store refuses another
     with pytest.raises(ValueError, match="was built with another match_settings"):
         build_memory(small_base, tmp_path / "mem", settings, match_settings={"min_matches": 20})
+
+
+def test_a_registered_kind_s_settings_are_checked_and_recorded(monkeypatch):
+    import numpy as np
+
+    from vmserv.memory import feature_settings
+    from vmserv.memory.feature_settings import DescriptorSettings, register_descriptor
+    from vmserv.memory.features import extract_features
+    from vmserv.schema import integer_in
+
+    class PatchSettings(DescriptorSettings):
+        where = "patch descriptor"
+        kind: str = "patch"
+        side: integer_in(1, 15) = 3
+
+    def patches(img, pts, s):  # the grey levels of a side x side patch a point
+        r = s.side // 2
+        uv = np.clip(np.rint(pts).astype(int), r, [img.shape[1] - r - 1, img.shape[0] - r - 1])
+        rows = [img[v - r : v + r + 1, u - r : u + r + 1].ravel() for u, v in uv]
+        return np.asarray(rows, np.float32).reshape(len(pts), s.side**2)
+
+    monkeypatch.setattr(feature_settings, "_DESCRIBERS", dict(feature_settings._DESCRIBERS))
+    register_descriptor("patch", patches, settings=PatchSettings)
+    fs = FeatureSettings(descriptor={"kind": "patch", "side": 5}, max_points=50)
+    assert fs.descriptor == PatchSettings(side=5) and fs.to_dict()["patch_side"] == 5
+    assert FeatureSettings.from_dict(fs.to_dict()) == fs
+    image = np.zeros((120, 160), np.uint8)
+    image[40:80, 50:110] = 255
+    assert extract_features(image, fs).descriptors.shape[1] == 25
+    with pytest.raises(ValueError, match=r"^feature settings.descriptor.side: expected an integer"):
+        FeatureSettings(descriptor={"kind": "patch", "side": 16})
+    with pytest.raises(ValueError, match="the settings must be a DescriptorSettings"):
+        register_descriptor("other", patches, settings=dict)
