@@ -9,23 +9,28 @@ its settings; the result, ``PathStructure`` (its frames and scale), is the recor
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import Annotated, Any, ClassVar
 
 import cv2
 import numpy as np
+from pydantic import BeforeValidator
 
 from vmserv.geometry.poses import invert_pose
 from vmserv.memory.path_structure_record import STATUS_OK, PathStructure
-from vmserv.memory.two_view_geometry import (
-    RelativePose,
-    camera_matrix,
-    normalized,
-    relative_pose,
-)
+from vmserv.memory.point_pairs import camera_matrix, normalized
+from vmserv.memory.relative_pose import RelativePose, relative_pose
+from vmserv.schema import Settings, check_number, integer_in, number_in
 
 
-@dataclass(frozen=True)
-class ReconstructionSettings:
+def _parallax(value: Any) -> float:
+    """A parallax angle in [0, 90) degrees."""
+    angle = check_number(value)
+    if not 0.0 <= angle < 90.0:
+        raise ValueError(f"expected an angle in [0, 90) degrees, got {value!r}")
+    return angle
+
+
+class ReconstructionSettings(Settings):
     """How a path's structure is reconstructed.
 
     Attributes
@@ -45,26 +50,13 @@ class ReconstructionSettings:
         RANSAC seed (OpenCV's ``cv2.setRNGSeed``), for repeatable results.
     """
 
-    threshold_px: float = 1.0
-    min_parallax_deg: float = 1.0
-    min_point_parallax_deg: float = 0.5
-    max_reprojection_px: float = 2.0
-    min_points: int = 12
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        for name in ("threshold_px", "max_reprojection_px"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ValueError(f"reconstruction settings: {name} must be positive, got {v}")
-        for name in ("min_parallax_deg", "min_point_parallax_deg"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and 0 <= v < 90):
-                raise ValueError(f"reconstruction settings: {name} must lie in [0, 90), got {v}")
-        if self.min_points < 6:
-            raise ValueError(
-                f"reconstruction settings: min_points must be at least 6, got {self.min_points}"
-            )
+    where: ClassVar[str] = "reconstruction settings"
+    threshold_px: number_in(0.0, above=True) = 1.0
+    min_parallax_deg: Annotated[float, BeforeValidator(_parallax)] = 1.0
+    min_point_parallax_deg: Annotated[float, BeforeValidator(_parallax)] = 0.5
+    max_reprojection_px: number_in(0.0, above=True) = 2.0
+    min_points: integer_in(6) = 12
+    seed: integer_in() = 0
 
 
 def _project(M: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -304,7 +296,7 @@ def reconstruct_path_structure(
     """Local 3D along a path: the poses iM0 and the points' depths, up to one global scale.
 
     For each edge (i, i + 1) the relative pose comes from the essential matrix of its matches
-    (``two_view_geometry.relative_pose``: five-point RANSAC, cheirality, the parallax check).
+    (``relative_pose.relative_pose``: five-point RANSAC, cheirality, the parallax check).
     The first edge with enough parallax fixes the frame and the scale (its baseline is 1) and
     its matches are triangulated; each next edge's baseline is scaled by the points it shares
     with those already reconstructed (the median ratio of their depths in image i), and its
