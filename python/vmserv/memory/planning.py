@@ -23,7 +23,7 @@ all-homography path has no structure, and is exactly the planar path.
 from __future__ import annotations
 
 import time
-from collections.abc import Collection
+from collections.abc import Callable, Collection
 
 import networkx as nx
 import numpy as np
@@ -39,7 +39,7 @@ from vmserv.memory.matching import (
     pair_seed,
     verify_matches,
 )
-from vmserv.memory.path_structure import reconstruct_path_structure
+from vmserv.memory.path_structure import PathStructure, reconstruct_path_structure
 from vmserv.memory.two_view_geometry import fit_fundamental
 from vmserv.memory.visual_memory import PUTATIVE_SHARE, NotLocatedError, VisualMemory
 
@@ -161,110 +161,25 @@ def plan_path(
     NoPathError
         No route joins the two (the message names both images).
     """
-    if initial_name == desired_name:
-        raise ValueError("plan: the initial and desired names must differ")
-    for n in (initial_name, desired_name):
-        if n in memory.names:
-            raise ValueError(f"plan: query name {n!r} is also a base image name")
+    grey = _checked_queries(memory, initial_image, desired_image, initial_name, desired_name)
     memory.check_locate_options(k, candidates)
-    ms = memory.match_settings
-    grey = {initial_name: as_grey(initial_image), desired_name: as_grey(desired_image)}
-    memory.check_image_size(grey[initial_name], "plan: the initial image")
-    memory.check_image_size(grey[desired_name], "plan: the desired image")
-    unfinished = f"; {memory.incomplete}" if memory.incomplete else ""
     start = time.perf_counter()
-    times: dict[str, float] = {}
     feats: dict[str, Features] = {n: memory.query_features(img) for n, img in grey.items()}
-    joins: list[tuple[str, str, int]] = []  # edges joining the queries to the graph, in order
-    links: dict[tuple[str, str], PairMatch] = {}  # oriented (query, base)
-    locations = {}
-    for role, n in (("initial", initial_name), ("desired", desired_name)):
-        t = time.perf_counter()
-        # every verified candidate is a join: below the scale all are verified (the half-the-best
-        # rule of locate dropped joins that vmserv reproduce's default path goes through)
-        share = PUTATIVE_SHARE if memory.locates_at_scale else 0.0
-        loc = memory.locate(feats[n], k=k, candidates=candidates, seed_name=n, putative_share=share)
-        times[f"locate_{role}"] = 1e3 * (time.perf_counter() - t)
-        locations[n] = loc
-        if not loc.located:
-            top = ", ".join(f"{v.name} ({v.votes} votes)" for v in loc.ranked[:3]) or "none"
-            raise NotLocatedError(
-                f"plan: the {role} image {n!r} is not located in the memory: none of its "
-                f"{candidates} most voted base images ({top}) matches it robustly{unfinished}"
-            )
-        for base, pm in loc.verified.items():
-            joins.append((n, base, pm.num_matches))
-            links[(n, base)] = pm
-    direct = match_features(
-        feats[initial_name], feats[desired_name], ms, seed=pair_seed(initial_name, desired_name)
+    joins, links, locations, times = _join_queries(
+        memory, feats, initial_name, desired_name, k, candidates
     )
-    if direct.is_edge(ms.min_matches):
-        joins.append((initial_name, desired_name, direct.num_matches))
-        links[(initial_name, desired_name)] = direct
     t = time.perf_counter()
-    try:
-        route, route_weight = memory.shortest_route(
-            initial_name, desired_name, joins, excluded_edges
-        )
-    except nx.NetworkXNoPath:
-        without = f" ({len(excluded_edges)} edges excluded)" if excluded_edges else ""
-        if memory.incomplete:
-            raise NoPathError(
-                f"plan: no image path between the initial image {initial_name!r} and the "
-                f"desired image {desired_name!r} yet: {memory.incomplete}"
-            ) from None
-        raise NoPathError(
-            f"plan: no image path between the initial image {initial_name!r} and the desired "
-            f"image {desired_name!r}: they are joined to parts of the memory's graph that no "
-            f"chain of matched images connects{without}"
-        ) from None
+    route, route_weight = _route(memory, initial_name, desired_name, joins, excluded_edges)
     times["route"] = 1e3 * (time.perf_counter() - t)
 
     def features_of(n: str) -> Features:
         return feats[n] if n in feats else memory.features(n)
 
-    def stored(a: str, b: str) -> PairMatch:
-        if (a, b) in links:
-            return links[(a, b)]
-        if (b, a) in links:
-            return _flip(links[(b, a)])
-        pm = memory.pair(a, b)
-        if pm is None:  # cannot happen for a graph edge
-            raise RuntimeError(f"plan: edge {a} - {b} has no stored matches")
-        return pm
-
     points = [features_of(n).points for n in route]
-    matches, collineations, per_pair, edge_models = [], [], [], []
-    for i in range(len(route) - 1):
-        a, b = route[i], route[i + 1]
-        pm = stored(a, b)
-        re = verify_matches(points[i], points[i + 1], pm.pairs, ms, seed=pair_seed(a, b, 1))
-        if re.G is None:  # the re-estimate failed: keep the stored verified model
-            re = pm
-        matches.append(re.pairs)
-        collineations.append(re.G / re.G[2, 2] if abs(re.G[2, 2]) > 1e-12 else re.G)
-        edge_models.append(re.model)
-        per_pair.append(
-            {
-                "from": a,
-                "to": b,
-                "matches": re.num_matches,
-                "rms_error_px": re.rms_error_px,
-                "model": re.model,
-            }
-        )
-    nonplanar = any(m != "homography" for m in edge_models)
-    if nonplanar:  # the 3D structure wants every match off the plane too
-        for i in range(len(route) - 1):
-            matches[i] = _epipolar_matches(
-                features_of(route[i]), features_of(route[i + 1]), matches[i], ms,
-                seed=pair_seed(route[i], route[i + 1], 2),
-            )  # fmt: skip
-            per_pair[i]["structure_matches"] = len(matches[i])
-    ids = chain_point_ids([len(p) for p in points], matches)
-    structure = None
-    if nonplanar:
-        structure = reconstruct_path_structure(points, ids, matches, memory.camera, names=route)
+    matches, collineations, per_pair, edge_models = _route_edges(memory, route, points, links)
+    ids, structure = _route_points(
+        memory, route, points, features_of, matches, per_pair, edge_models
+    )
     images = []
     if include_images:
         images = [grey[n] if n in grey else memory.image(n) for n in route]
@@ -292,6 +207,163 @@ def plan_path(
         edge_models=edge_models,
         structure=structure,
     )
+
+
+def _checked_queries(
+    memory: VisualMemory,
+    initial_image: np.ndarray,
+    desired_image: np.ndarray,
+    initial_name: str,
+    desired_name: str,
+) -> dict[str, np.ndarray]:
+    """The two query images, grey, by name; ``ValueError`` for names or sizes that cannot be."""
+    if initial_name == desired_name:
+        raise ValueError("plan: the initial and desired names must differ")
+    for n in (initial_name, desired_name):
+        if n in memory.names:
+            raise ValueError(f"plan: query name {n!r} is also a base image name")
+    grey = {initial_name: as_grey(initial_image), desired_name: as_grey(desired_image)}
+    memory.check_image_size(grey[initial_name], "plan: the initial image")
+    memory.check_image_size(grey[desired_name], "plan: the desired image")
+    return grey
+
+
+def _join_queries(
+    memory: VisualMemory,
+    feats: dict[str, Features],
+    initial_name: str,
+    desired_name: str,
+    k: int,
+    candidates: int,
+) -> tuple[list[tuple[str, str, int]], dict[tuple[str, str], PairMatch], dict, dict[str, float]]:
+    """Each query located in the memory, and the two matched with each other: the edges joining
+    them to the graph (in order, with their matches), the oriented (query, base) pairs, the
+    locations and the locate times (ms). ``NotLocatedError`` when a query matches no base image."""
+    unfinished = f"; {memory.incomplete}" if memory.incomplete else ""
+    ms = memory.match_settings
+    times: dict[str, float] = {}
+    joins: list[tuple[str, str, int]] = []
+    links: dict[tuple[str, str], PairMatch] = {}
+    locations = {}
+    for role, n in (("initial", initial_name), ("desired", desired_name)):
+        t = time.perf_counter()
+        # every verified candidate is a join: below the scale all are verified (the half-the-best
+        # rule of locate dropped joins that vmserv reproduce's default path goes through)
+        share = PUTATIVE_SHARE if memory.locates_at_scale else 0.0
+        loc = memory.locate(feats[n], k=k, candidates=candidates, seed_name=n, putative_share=share)
+        times[f"locate_{role}"] = 1e3 * (time.perf_counter() - t)
+        locations[n] = loc
+        if not loc.located:
+            top = ", ".join(f"{v.name} ({v.votes} votes)" for v in loc.ranked[:3]) or "none"
+            raise NotLocatedError(
+                f"plan: the {role} image {n!r} is not located in the memory: none of its "
+                f"{candidates} most voted base images ({top}) matches it robustly{unfinished}"
+            )
+        for base, pm in loc.verified.items():
+            joins.append((n, base, pm.num_matches))
+            links[(n, base)] = pm
+    direct = match_features(
+        feats[initial_name], feats[desired_name], ms, seed=pair_seed(initial_name, desired_name)
+    )
+    if direct.is_edge(ms.min_matches):
+        joins.append((initial_name, desired_name, direct.num_matches))
+        links[(initial_name, desired_name)] = direct
+    return joins, links, locations, times
+
+
+def _route(
+    memory: VisualMemory,
+    initial_name: str,
+    desired_name: str,
+    joins: list[tuple[str, str, int]],
+    excluded_edges: Collection[tuple[str, str]],
+) -> tuple[list[str], float]:
+    """The shortest route between the two queries joined to the graph, and its weight;
+    ``NoPathError`` naming both when none joins them."""
+    try:
+        return memory.shortest_route(initial_name, desired_name, joins, excluded_edges)
+    except nx.NetworkXNoPath:
+        without = f" ({len(excluded_edges)} edges excluded)" if excluded_edges else ""
+        if memory.incomplete:
+            raise NoPathError(
+                f"plan: no image path between the initial image {initial_name!r} and the "
+                f"desired image {desired_name!r} yet: {memory.incomplete}"
+            ) from None
+        raise NoPathError(
+            f"plan: no image path between the initial image {initial_name!r} and the desired "
+            f"image {desired_name!r}: they are joined to parts of the memory's graph that no "
+            f"chain of matched images connects{without}"
+        ) from None
+
+
+def _route_edges(
+    memory: VisualMemory,
+    route: list[str],
+    points: list[np.ndarray],
+    links: dict[tuple[str, str], PairMatch],
+) -> tuple[list[np.ndarray], list[np.ndarray], list[dict], list[str]]:
+    """Each edge of the route re-verified on the path's points (the stored or the query's
+    verified model kept when the re-estimate fails): its matches, its collineation iG_{i+1}
+    (normalised), its summary and its model."""
+    ms = memory.match_settings
+
+    def stored(a: str, b: str) -> PairMatch:
+        if (a, b) in links:
+            return links[(a, b)]
+        if (b, a) in links:
+            return _flip(links[(b, a)])
+        pm = memory.pair(a, b)
+        if pm is None:  # cannot happen for a graph edge
+            raise RuntimeError(f"plan: edge {a} - {b} has no stored matches")
+        return pm
+
+    matches, collineations, per_pair, edge_models = [], [], [], []
+    for i in range(len(route) - 1):
+        a, b = route[i], route[i + 1]
+        pm = stored(a, b)
+        re = verify_matches(points[i], points[i + 1], pm.pairs, ms, seed=pair_seed(a, b, 1))
+        if re.G is None:  # the re-estimate failed: keep the stored verified model
+            re = pm
+        matches.append(re.pairs)
+        collineations.append(re.G / re.G[2, 2] if abs(re.G[2, 2]) > 1e-12 else re.G)
+        edge_models.append(re.model)
+        per_pair.append(
+            {
+                "from": a,
+                "to": b,
+                "matches": re.num_matches,
+                "rms_error_px": re.rms_error_px,
+                "model": re.model,
+            }
+        )
+    return matches, collineations, per_pair, edge_models
+
+
+def _route_points(
+    memory: VisualMemory,
+    route: list[str],
+    points: list[np.ndarray],
+    features_of: Callable[[str], Features],
+    matches: list[np.ndarray],
+    per_pair: list[dict],
+    edge_models: list[str],
+) -> tuple[np.ndarray, PathStructure | None]:
+    """The path's chained point ids and, on a route with a non-planar edge, its local 3D
+    structure (every match off the plane too: ``matches`` and ``per_pair`` gain them)."""
+    ms = memory.match_settings
+    nonplanar = any(m != "homography" for m in edge_models)
+    if nonplanar:  # the 3D structure wants every match off the plane too
+        for i in range(len(route) - 1):
+            matches[i] = _epipolar_matches(
+                features_of(route[i]), features_of(route[i + 1]), matches[i], ms,
+                seed=pair_seed(route[i], route[i + 1], 2),
+            )  # fmt: skip
+            per_pair[i]["structure_matches"] = len(matches[i])
+    ids = chain_point_ids([len(p) for p in points], matches)
+    structure = None
+    if nonplanar:
+        structure = reconstruct_path_structure(points, ids, matches, memory.camera, names=route)
+    return ids, structure
 
 
 def summary(path: ImagePath) -> str:

@@ -410,7 +410,6 @@ class VisualMemory:
         check_number(putative_share, "putative_share", 0.0, 1.0)
         if not isinstance(image, Features):
             self.check_image_size(image, "query image")
-        s = self.match_settings
         if self.locates_at_scale:
             if not isinstance(image, Features):
                 image = self.query_features(
@@ -420,20 +419,40 @@ class VisualMemory:
         else:
             if not isinstance(image, Features):
                 image = self.query_features(image, query_points)
-            feats = image
-            # FLANN votes rank every voted image; a vocabulary tree without its direct index
-            # (format 1) ranks thousands, of which the best few are kept.
-            index = self.index
-            top = None if isinstance(index, RetrievalIndex) else max(candidates, RANKED_KEPT)
-            ranked = index.rank(feats.descriptors, k=k, top=top)
-            putative = {
-                v.name: match_descriptors(
-                    feats.descriptors, self.features(v.name).descriptors, s.ratio, s.mutual
-                )
-                for v in ranked[:candidates]
-            }
+            feats, ranked, putative = image, *self._rank_by_votes(image, k, candidates)
         best = max((len(p) for p in putative.values()), default=0)
         putative = {n: p for n, p in putative.items() if len(p) >= putative_share * best}
+        verified = self._verified(feats, putative, seed_name)
+        w, h = int(self.camera["width"]), int(self.camera["height"])
+        overlap = {n: homography_overlap(pm.G, w, h) for n, pm in verified.items()}
+        return Location(ranked, verified, feats, overlap)
+
+    def _rank_by_votes(
+        self, feats: Features, k: int, candidates: int
+    ) -> tuple[list[Vote], dict[str, np.ndarray]]:
+        """The images ranked by the k-NN votes of the query's descriptors, and the putative
+        matches of the best ``candidates`` (all pairs of descriptors)."""
+        s = self.match_settings
+        # FLANN votes rank every voted image; a vocabulary tree without its direct index
+        # (format 1) ranks thousands, of which the best few are kept.
+        index = self.index
+        top = None if isinstance(index, RetrievalIndex) else max(candidates, RANKED_KEPT)
+        ranked = index.rank(feats.descriptors, k=k, top=top)
+        putative = {
+            v.name: match_descriptors(
+                feats.descriptors, self.features(v.name).descriptors, s.ratio, s.mutual
+            )
+            for v in ranked[:candidates]
+        }
+        return ranked, putative
+
+    def _verified(
+        self, feats: Features, putative: dict[str, np.ndarray], seed_name: str
+    ) -> dict[str, PairMatch]:
+        """The candidates whose putative matches are verified robustly into an edge: by a
+        homography, and a fundamental matrix beside it where the candidate has a
+        fundamental-matrix edge (:attr:`fundamental_images`)."""
+        s = self.match_settings
         fundamental = self.fundamental_images
         verified: dict[str, PairMatch] = {}
         for name, pairs in putative.items():
@@ -445,9 +464,7 @@ class VisualMemory:
             )  # fmt: skip
             if pm.is_edge(s.min_matches):
                 verified[name] = pm
-        w, h = int(self.camera["width"]), int(self.camera["height"])
-        overlap = {n: homography_overlap(pm.G, w, h) for n, pm in verified.items()}
-        return Location(ranked, verified, feats, overlap)
+        return verified
 
     def _rank_by_words(
         self, feats: Features, candidates: int
