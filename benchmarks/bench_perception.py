@@ -578,10 +578,12 @@ def pair_models(work: Path, scenes: list[str], against: str) -> dict:
 # --- locate time on a planar floor by memory size --------------------------------------------
 
 
-#: The rules of the ``locate`` section: today's; the query described from the image doubled,
-#: as before the octave-0 description (``SCALE_QUERY_FIRST_OCTAVE = -1``); and the rule before
-#: that for a memory with one fundamental edge anywhere (F beside H for every candidate).
-LOCATE_RULES = ("today", "full_pyramid", "f_everywhere")
+#: The rules of the ``locate`` section: today's; the query described from the pyramid's octave 0
+#: (``SCALE_QUERY_FIRST_OCTAVE = 0``); from the image doubled, as before the octave-0
+#: description (``-1``); and the rule before that for a memory with one fundamental edge
+#: anywhere (F beside H for every candidate, the query from the image doubled).
+LOCATE_RULES = ("today", "octave_0", "full_pyramid", "f_everywhere")
+_RULE_OCTAVE = {"octave_0": 0, "full_pyramid": -1, "f_everywhere": -1}
 
 
 def locate_floor(work: Path, side_m: float, n_queries: int, detector: str | None) -> dict:
@@ -623,9 +625,10 @@ def locate_floor(work: Path, side_m: float, n_queries: int, detector: str | None
                 for r in LOCATE_RULES}  # fmt: skip
         try:
             for i, (wMq, img) in enumerate(zip(queries, images)):
-                order = LOCATE_RULES[i % 3 :] + LOCATE_RULES[: i % 3]
+                turn = i % len(LOCATE_RULES)
+                order = LOCATE_RULES[turn:] + LOCATE_RULES[:turn]
                 for rule in order:
-                    vm.SCALE_QUERY_FIRST_OCTAVE = first_octave if rule == "today" else -1
+                    vm.SCALE_QUERY_FIRST_OCTAVE = _RULE_OCTAVE.get(rule, first_octave)
                     mem._fundamental_images = everything if rule == "f_everywhere" else fundamental
                     t, c = time.perf_counter(), time.process_time()
                     loc = mem.locate(img)

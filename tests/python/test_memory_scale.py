@@ -357,25 +357,41 @@ def test_locating_at_scale_finds_the_image_that_brute_force_matching_finds(compa
 @pytest.mark.slow
 def test_locating_at_scale_describes_a_query_image_at_its_strongest_points(compact, queries):
     """A query image located at scale is described at the SCALE_QUERY_POINTS strongest points
-    (strongest first) of a DoG pyramid from octave 0, not from the image doubled as the
-    memory's own images are; a memory with a fundamental-matrix edge is not planar."""
+    (strongest first) of a DoG pyramid from octave SCALE_QUERY_FIRST_OCTAVE, or from octave 0
+    when that one holds fewer, not from the image doubled as the memory's own images are; a
+    memory with a fundamental-matrix edge is not planar."""
     from vmserv.memory.features import extract_features
-    from vmserv.memory.visual_memory import SCALE_QUERY_POINTS
+    from vmserv.memory.visual_memory import SCALE_QUERY_FIRST_OCTAVE, SCALE_QUERY_POINTS
 
-    img, _ = queries[0]
     with VisualMemory.open(compact) as mem:
         fs = mem.feature_settings
         assert fs.detector.kind == "dog" and mem.locates_at_scale
+        assert SCALE_QUERY_FIRST_OCTAVE == 1
+
+        def at(octave: int, image: np.ndarray, n: int = SCALE_QUERY_POINTS):
+            detector = fs.detector.replace(first_octave=octave)
+            return extract_features(image, fs.replace(max_points=n, detector=detector))
+
+        # the queries of this scene's bare floor: some hold the points asked for in the image
+        # halved's octaves, others fewer (then described from the image itself)
+        by_kind = {}
+        for q, _ in queries:
+            by_kind.setdefault(len(at(1, q)) == SCALE_QUERY_POINTS, q)
+        assert set(by_kind) == {True, False}
+        rich = by_kind[True]
+        np.testing.assert_array_equal(mem.locate(rich).features.points, at(1, rich).points)
+        img = by_kind[False]
         full = mem.query_features(img)
         assert len(full.points) > SCALE_QUERY_POINTS
-        octave0 = fs.replace(detector=fs.detector.replace(first_octave=0))
-        quick = extract_features(img, octave0.replace(max_points=SCALE_QUERY_POINTS))
+        quick = at(0, img)
         loc = mem.locate(img)
         np.testing.assert_array_equal(loc.features.points, quick.points)
         assert not np.array_equal(quick.points, full.points[:SCALE_QUERY_POINTS])
         assert loc.located
         fewer = mem.locate(img, query_points=120)
-        np.testing.assert_array_equal(fewer.features.points, quick.points[:120])
+        coarse120 = at(1, img, 120)
+        expected = coarse120 if len(coarse120) == 120 else at(0, img, 120)
+        np.testing.assert_array_equal(fewer.features.points, expected.points)
         with pytest.raises(ValueError, match="query_points"):
             mem.locate(img, query_points=0)
     import shutil

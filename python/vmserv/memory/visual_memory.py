@@ -48,10 +48,15 @@ FEATURES_CACHED = 2048
 #: described at (on the 10 000-image memory: top-1 60 of 60 from 300 down to 150 points; 200
 #: keep four times the matches an edge needs at the least, docs/memory.md).
 SCALE_QUERY_POINTS = 200
-#: Locating at scale with DoG points: the query's pyramid starts from the image itself, not from
-#: the image doubled (``DogSettings.first_octave``): a quarter of the detector's cost,
-#: which was 85% of a locate on the 1 681-image floor (docs/perception.md).
-SCALE_QUERY_FIRST_OCTAVE = 0
+#: Locating at scale with DoG points: the query's pyramid starts from the image halved, not from
+#: the image doubled as the memory's own images' (``DogSettings.first_octave``): a sixteenth of
+#: the detector's cost, which was 85% of a locate; on the 1 681-image floor the same top-1 and
+#: the same best image as from the image doubled, 28 ms of CPU a locate instead of 47 from the
+#: image itself and 132 from the image doubled, and at 0.5x, 2x and 30 degrees of tilt as many
+#: located (docs/perception.md). A view whose coarser octaves hold fewer than the points asked
+#: for (the default scene's photographs on a bare floor: about 130 of 200) is described from the
+#: image itself (octave 0) instead.
+SCALE_QUERY_FIRST_OCTAVE = 1
 #: A candidate with fewer than this share of the best candidate's putative matches is not
 #: verified (:meth:`VisualMemory.locate`, at every size: it sees too little of the query to be
 #: the best).
@@ -321,14 +326,22 @@ class VisualMemory:
     ) -> Features:
         """Features of a query image, with the memory's settings (at most ``max_points``
         points, the strongest, when given; ``at_scale``: as :meth:`locate` describes a query at
-        scale, a DoG pyramid from octave ``SCALE_QUERY_FIRST_OCTAVE``)."""
+        scale, a DoG pyramid from octave ``SCALE_QUERY_FIRST_OCTAVE``, or from octave 0 when
+        that one finds fewer than the points asked for)."""
         settings = self.feature_settings
         if max_points is not None:
             settings = settings.replace(max_points=int(max_points))
+        grey = as_grey(image)
         if at_scale and settings.detector.kind == "dog":
-            octave0 = settings.detector.replace(first_octave=SCALE_QUERY_FIRST_OCTAVE)
-            settings = settings.replace(detector=octave0)
-        return extract_features(as_grey(image), settings)
+            # the coarser octaves first; from the image itself when they hold too few points
+            first = SCALE_QUERY_FIRST_OCTAVE
+            for octave in range(first, -1, -1) if first >= 0 else [first]:
+                coarse = settings.replace(detector=settings.detector.replace(first_octave=octave))
+                feats = extract_features(grey, coarse)
+                if len(feats) >= settings.max_points:
+                    break
+            return feats
+        return extract_features(grey, settings)
 
     @property
     def locates_at_scale(self) -> bool:
