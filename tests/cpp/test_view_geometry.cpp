@@ -157,3 +157,59 @@ TEST(HomographyViewGeometry, AViewPreparedAheadIsTheViewAndOtherwiseLeavesNoTrac
   ASSERT_TRUE(a && b);
   EXPECT_EQ(a->partialPose, b->partialPose);
 }
+
+TEST(HomographyViewGeometry, TracksSquashedTowardALineNeverThrow) {
+  // the tracks of image 1 squashed toward the line v = 240 by a factor down to 1e-12: the estimate
+  // is degenerate (a collineation of rank close to 2) well before the points are collinear; an
+  // update and the views to every image either succeed or fail with a reason, never throw
+  const test::SyntheticPath sp = makePath();
+  const TrackSet exact = sp.tracksAt(test::downPose(0.25, 0.0, 0.8), 1);
+  for (double squash = 1e-2; squash >= 1e-12; squash /= 10.0) {
+    TrackSet t = exact;
+    for (cv::Point2f &p : t.points)
+      p.y = static_cast<float>(240.0 + squash * (p.y - 240.0));
+    HomographyViewGeometry geometry(sp.path, {});
+    geometry.initializeAtStart();
+    GeometryUpdate g;
+    ASSERT_NO_THROW(g = geometry.update(t, 0, sp.path.last())) << "squash " << squash;
+    for (int i = 0; i < sp.path.numImages(); ++i) {
+      std::string why;
+      std::optional<ViewToImage> v;
+      ASSERT_NO_THROW(v = geometry.viewTo(i, why)) << "squash " << squash << ", image " << i;
+      EXPECT_TRUE(v.has_value() || !why.empty());
+      if (v)
+        EXPECT_TRUE(v->partialPose.allFinite());
+    }
+  }
+}
+
+TEST(HomographyViewGeometry, AlmostSingularCompositionsAreUnknownNotThrown) {
+  // a path whose collineations 0G1 = 1G2 squash the image by 1e-6: each is a collineation, and so
+  // is their product 0G2 (1.1e-12 of the largest singular value left), but composed with a current
+  // estimate, or in the metric form the decomposition reads, it is singular
+  const test::SyntheticPath sp = makePath();
+  std::vector<PathImage> images{sp.path.image(0), sp.path.image(1), sp.path.image(2)};
+  const Eigen::Matrix3d squash = Eigen::Vector3d(1.0, 1.0, std::sqrt(1.1e-12)).asDiagonal();
+  const ImagePathData path(images, {squash, squash}, sp.scene.cam);
+  HomographyViewGeometry geometry(path, {});
+  geometry.initializeAtStart();
+  std::string why;
+  std::optional<ViewToImage> v;
+  ASSERT_NO_THROW(v = geometry.viewTo(2, why));
+  EXPECT_TRUE(v.has_value() || !why.empty());
+  // tracks of image 0 from a turned and tilted camera: tG_0 direct, tG_1 and tG_2 composed
+  const TrackSet t = sp.tracksAt(test::downPose(0.05, 0.02, 0.8, 0.3, 0.05, 0.04), 0);
+  GeometryUpdate g;
+  ASSERT_NO_THROW(g = geometry.update(t, 0, 2));
+  EXPECT_GE(g.numDirect, 1);
+  EXPECT_TRUE(geometry.isDirect(0));
+  EXPECT_TRUE(geometry.known(1));
+  for (int i = 0; i < 3; ++i) {
+    why.clear();
+    ASSERT_NO_THROW(v = geometry.viewTo(i, why)) << "image " << i;
+    EXPECT_TRUE(v.has_value() || !why.empty()) << "image " << i;
+    if (v)
+      EXPECT_TRUE(v->partialPose.allFinite()) << "image " << i;
+  }
+  EXPECT_TRUE(geometry.viewTo(0, why).has_value()) << why;
+}

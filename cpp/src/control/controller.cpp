@@ -186,6 +186,27 @@ struct Controller::Impl {
       , noise(cp.seed) {}
 
   int numTracks() const { return static_cast<int>(tracks.size()); }
+
+  /** The stages of a step on a checked \p frame. */
+  StepResult stages(const cv::Mat &frame, StepResult res) {
+    TrackSet current;
+    if (!trackAndEstimate(frame, current, res)) // 1-2. tracking, view geometry
+      return res;
+    updateVisibility(frame, current, res); // 3. C_free, reprojection, V_i
+    res.iStar = selection.iStar(visible);  // 4. i*
+    LawContext ctx = context();
+    switch (params.method) {
+    case Method::Interpolation:
+      return interpolation.step(ctx, res);
+    case Method::Switching:
+      return switching.step(ctx, res);
+    case Method::Proposed:
+      break;
+    }
+    if (inFinalStage())
+      return finalApproach(ctx, res); // 7. hybrid servo on X
+    return potentialStage(ctx, res);  // 5-6. attracted set, visibility-potential law
+  }
   LawContext context() {
     return {
         path, params, geometry, visible, progress, finalServo, focus, numTracks(), robot ? &*robot : nullptr};
@@ -525,23 +546,14 @@ StepResult Controller::step(const unsigned char *data, int width, int height, st
                     s.numTracks());
   const cv::Mat frame(height, width, CV_8UC1, const_cast<unsigned char *>(data), rowStride);
   s.frameKept = false;
-  TrackSet current;
-  if (!s.trackAndEstimate(frame, current, res)) // 1-2. tracking, view geometry
-    return res;
-  s.updateVisibility(frame, current, res);  // 3. C_free, reprojection, V_i
-  res.iStar = s.selection.iStar(s.visible); // 4. i*
-  LawContext ctx = s.context();
-  switch (m_params.method) {
-  case Method::Interpolation:
-    return s.interpolation.step(ctx, res);
-  case Method::Switching:
-    return s.switching.step(ctx, res);
-  case Method::Proposed:
-    break;
+  try {
+    return s.stages(frame, res);
+  } catch (const InvalidInput &e) {
+    // the stages check what they compute from the frame's tracks; an estimate that fails a check
+    // is this frame's geometry failing, never the caller's error
+    return stopStep(res, ControllerStatus::CollineationFailed,
+                    std::string("the view geometry of this frame failed: ") + e.what(), s.numTracks());
   }
-  if (s.inFinalStage())
-    return s.finalApproach(ctx, res); // 7. hybrid servo on X
-  return s.potentialStage(ctx, res);  // 5-6. attracted set, visibility-potential law
 }
 
 } // namespace vmserv

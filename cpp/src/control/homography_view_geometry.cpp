@@ -94,13 +94,27 @@ bool HomographyViewGeometry::estimateDirect(int i, const TrackSet &tracks, Eigen
   try {
     const HomographyFit fit = estimateHomography(
         pb, pa, ransacOptions(m_params, m_params.seed + 7919u * static_cast<std::uint32_t>(i), m_params.nH));
-    G = normalizeCollineation(fit.aGb);
+    const std::optional<Eigen::Matrix3d> usable = usableCollineation(fit.aGb);
+    if (!usable)
+      return false; // a degenerate estimate: as if there were none
+    G = *usable;
     for (Eigen::Index k = 0; k < n; ++k)
       if (!fit.inliers[k])
         outlier[m_members[k]] = 1;
     return true;
   } catch (const InvalidInput &) {
     return false; // degenerate or no consensus for this image: it will be composed
+  }
+}
+
+std::optional<Eigen::Matrix3d> HomographyViewGeometry::usableCollineation(const Eigen::Matrix3d &G) const {
+  const CameraIntrinsics &cam = m_path.camera();
+  try {
+    const Eigen::Matrix3d out = normalizeCollineation(G);
+    normalizeCollineation(cam.Kinv() * out * cam.K()); // the form the decomposition reads
+    return out;
+  } catch (const InvalidInput &) {
+    return std::nullopt; // not finite, or singular in either form
   }
 }
 
@@ -159,7 +173,7 @@ GeometryUpdate HomographyViewGeometry::update(const TrackSet &tracks, int first,
       else if (i + d <= N && direct[i + d])
         best = i + d;
     }
-    tG[i] = normalizeCollineation(*tG[best] * between(best, i));
+    tG[i] = usableCollineation(*tG[best] * between(best, i)); // unknown when degenerate
   }
   m_tG = std::move(tG);
   m_direct = std::move(direct);
@@ -210,7 +224,9 @@ int HomographyViewGeometry::fallback(const TrackSet &tracks, std::vector<std::op
   try {
     const HomographyFit fit =
         estimateHomography(pb, pa, ransacOptions(m_params, m_params.seed + 104729u, m_params.minTracked));
-    tG[b] = normalizeCollineation(fit.aGb);
+    tG[b] = usableCollineation(fit.aGb);
+    if (!tG[b])
+      return 0; // a degenerate estimate: as if there were none
     direct[b] = 1;
     for (std::size_t k = 0; k < members.size(); ++k)
       if (!fit.inliers[k])
@@ -231,7 +247,6 @@ bool HomographyViewGeometry::predict(int i, int row, Eigen::Vector2d &pixel) con
 
 std::optional<PlanarMotion> HomographyViewGeometry::solveMotion(int i, std::string &why) const {
   const CameraIntrinsics &cam = m_path.camera();
-  const Eigen::Matrix3d H = normalizeCollineation(cam.Kinv() * (*m_tG[i]) * cam.K());
   const std::optional<PlanarMotion> &last = m_motion[i];
   DecompositionPrior prior;
   if (last)
@@ -239,6 +254,7 @@ std::optional<PlanarMotion> HomographyViewGeometry::solveMotion(int i, std::stri
   else
     prior.normal = Eigen::Vector3d(0.0, 0.0, 1.0);
   try {
+    const Eigen::Matrix3d H = normalizeCollineation(cam.Kinv() * (*m_tG[i]) * cam.K());
     PlanarMotion m;
     try {
       m = decomposeCollineation(H, prior);

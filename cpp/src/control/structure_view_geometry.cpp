@@ -28,10 +28,27 @@ Eigen::Vector3d transform(const Eigen::Matrix4d &aMb, const Eigen::Vector3d &Xb)
   return aMb.topLeftCorner<3, 3>() * Xb + aMb.topRightCorner<3, 1>();
 }
 
+// Whether the pixels \p p of the points \p rows span the image (the smaller principal spread of
+// their centred cloud at least 1e-6 of the larger, the bound the homography's estimation sets on
+// its points): points on one line or at one place do not determine a pose.
+bool spread(const std::vector<cv::Point2d> &p, const std::vector<int> &rows) {
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  for (int k : rows)
+    mean += Eigen::Vector2d(p[k].x, p[k].y);
+  mean /= static_cast<double>(rows.size());
+  Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
+  for (int k : rows) {
+    const Eigen::Vector2d d = Eigen::Vector2d(p[k].x, p[k].y) - mean;
+    cov += d * d.transpose();
+  }
+  const Eigen::Vector2d ev = Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(cov).eigenvalues();
+  return ev(1) > 0.0 && std::sqrt(std::max(0.0, ev(0)) / ev(1)) >= 1e-6;
+}
+
 // The pose cMo of the points X (frame o) seen at pixels p: OpenCV's RANSAC PnP (EPnP on minimal
 // samples; its sampler is seeded the same at every call, so runs repeat) for the consensus, then
 // ViSP's virtual visual servoing on the inliers for the pose. False when no consensus of at least
-// minInliers points is found.
+// minInliers points is found, or when the inliers' pixels do not span the image.
 bool robustPose(const std::vector<cv::Point3d> &X, const std::vector<cv::Point2d> &p,
                 const CameraIntrinsics &cam, double thresholdPx, int minInliers, Eigen::Matrix4d &cMo,
                 std::vector<int> &inliers) {
@@ -47,7 +64,7 @@ bool robustPose(const std::vector<cv::Point3d> &X, const std::vector<cv::Point2d
   } catch (const cv::Exception &) {
     return false; // degenerate configuration
   }
-  if (!ok || static_cast<int>(inliers.size()) < minInliers)
+  if (!ok || static_cast<int>(inliers.size()) < minInliers || !spread(p, inliers))
     return false;
   cv::Matx33d R;
   cv::Rodrigues(rvec, R);
@@ -251,9 +268,13 @@ std::optional<Eigen::Matrix3d> StructureViewGeometry::localWarp(int i, int row) 
 
 std::optional<Eigen::Matrix3d> StructureViewGeometry::collineation(int i) const {
   const std::optional<Eigen::Matrix3d> G = localWarp(i, -1);
-  if (!G || !(std::abs(G->determinant()) > 0.0))
+  if (!G)
     return std::nullopt;
-  return normalizeCollineation(*G);
+  try {
+    return normalizeCollineation(*G);
+  } catch (const InvalidInput &) {
+    return std::nullopt; // a degenerate pose (the plane seen edge-on): no homography
+  }
 }
 
 std::optional<ViewToImage> StructureViewGeometry::viewTo(int i, std::string &why) {

@@ -58,6 +58,9 @@ private:
   /** The direct estimate for the image with the most tracks, from every track transferred into it. */
   int fallback(const TrackSet &tracks, std::vector<std::optional<Eigen::Matrix3d>> &tG,
                std::vector<char> &direct, std::vector<char> &outlier);
+  /** \p G normalized (det > 0, middle singular value 1), or empty when it is degenerate: not
+   *  finite, or singular in pixels or in the metric form K^-1 G K the decomposition reads. */
+  std::optional<Eigen::Matrix3d> usableCollineation(const Eigen::Matrix3d &G) const;
   /** iG_k of the path, cached. */
   const Eigen::Matrix3d &between(int i, int k);
 
