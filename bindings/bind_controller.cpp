@@ -5,6 +5,7 @@
 
 #include "vmserv/control/controller.hpp"
 
+#include <pybind11/native_enum.h>
 #include <pybind11/stl.h>
 #include <pybind11/typing.h>
 
@@ -85,10 +86,10 @@ py::typing::Dict<py::str, py::object> resultDict(const StepResult &r) {
   d["num_added"] = r.numAdded;
   d["num_removed"] = r.numRemoved;
   d["num_lost"] = r.numLost;
-  d["num_outliers"] = r.numOutliers;
+  d["num_outliers"] = r.numGeometryOutliers;
   d["num_left"] = r.numLeft;
   d["num_rejected"] = r.numRejected;
-  d["num_direct"] = r.numDirect;
+  d["num_direct"] = r.numDirectImages;
   d["potential"] = r.potential;
   d["error_norm"] = r.errorNorm;
   d["condition_number"] = r.conditionNumber;
@@ -113,7 +114,9 @@ dict
     the speed limits; status (ControllerStatus); message (str, why the camera was stopped);
     step; i_star (-1 before the first selection); attracted (index of the attracted set);
     num_tracked, num_attracted, num_attracted_visible, num_added, num_removed, num_lost,
-    num_outliers, num_left, num_rejected, num_direct (counts); potential (V of the attracted set);
+    num_outliers (tracks disagreeing with the view geometry: the collineations, or the pose on a
+    path with structure), num_left, num_rejected, num_direct (path images whose geometry was
+    estimated from their own tracks) (counts); potential (V of the attracted set);
     error_norm (||X|| in the final stage); condition_number (cond(L)); saturation (scale applied
     to the twist, 1 when not saturated); visible_per_image (list of card(V_i)); robot_velocity
     ((k,) qdot with a robot Jacobian, twist = J qdot; (0,) without).
@@ -157,6 +160,13 @@ ValueError
 } // namespace
 
 void bindController(py::module_ &m) {
+  py::native_enum<RobotKind>(m, "RobotKind", "enum.Enum",
+                             "What a robot's velocities qdot are (Controller.set_robot_jacobian), which "
+                             "decides its laws.")
+      .value("GENERIC", RobotKind::Generic, "any eJe: the laws' camera twists are solved on qdot")
+      .value("UNICYCLE", RobotKind::Unicycle,
+             "a wheeled base, qdot = (v along x_e, omega about z_e): it drives, then turns in place")
+      .finalize();
   py::class_<Controller>(m, "Controller",
                          "The online controller of Section III.B: feed it every camera frame with step() and "
                          "apply the returned twist. Thread-safe: calls from several threads are serialized "
@@ -188,7 +198,7 @@ void bindController(py::module_ &m) {
            "Forget the motion: the next frame is the initial image again.")
       .def(
           "set_robot_jacobian",
-          [](Controller &c, ArrayLike cVe, ArrayLike eJe, ArrayLike qdotMax) {
+          [](Controller &c, ArrayLike cVe, ArrayLike eJe, ArrayLike qdotMax, RobotKind kind) {
             const py::array J = asNumericArray(eJe, "eJe");
             if (J.ndim() != 2 || J.shape(0) != 6)
               throw InvalidInput("eJe: expected shape (6, k), got " + shapeString(J));
@@ -197,14 +207,17 @@ void bindController(py::module_ &m) {
             for (py::ssize_t r = 0; r < 6; ++r)
               for (py::ssize_t k = 0; k < Jd.shape(1); ++k)
                 M(r, k) = Jd.at(r, k);
-            c.setRobotJacobian(toFixed<6, 6>(cVe, "cVe"), M, toVector(qdotMax, "qdot_max"));
+            c.setRobotJacobian(toFixed<6, 6>(cVe, "cVe"), M, toVector(qdotMax, "qdot_max"), kind);
           },
           py::arg("cVe"), py::arg("eJe"), py::arg("qdot_max"),
+          py::arg_v("kind", RobotKind::Generic, "RobotKind.GENERIC"),
           "Solve the laws on the robot's k velocities qdot (ViSP's L cVe eJe form): cVe (6, 6) the "
           "camera's velocity twist matrix from the robot frame e, eJe (6, k), qdot_max (k,) the "
-          "largest |qdot_i|. step() then returns robot_velocity (k,) and twist = cVe eJe qdot. A unicycle's "
-          "eJe (columns e_vx, e_wz) gets its own final stage. Only with the proposed method. Raises "
-          "ValueError for bad shapes, non-finite values or non-positive bounds.")
+          "largest |qdot_i|, kind (RobotKind) what the robot is. step() then returns robot_velocity (k,) "
+          "and twist = cVe eJe qdot. RobotKind.UNICYCLE (eJe the unicycle's, columns e_vx and e_wz) gets "
+          "its own final stage, and on a path with structure its own potential stage; RobotKind.GENERIC "
+          "solves the camera laws on qdot. Only with the proposed method. Raises ValueError for bad "
+          "shapes, non-finite values, non-positive bounds, or a unicycle's kind with another eJe.")
       .def("clear_robot_jacobian", &Controller::clearRobotJacobian,
            "Back to 6-DOF camera twists (robot_velocity empty).")
       .def(

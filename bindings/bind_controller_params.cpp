@@ -10,20 +10,27 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <initializer_list>
 #include <iomanip>
 #include <sstream>
 #include <string>
 #include <type_traits>
+#include <utility>
 
 namespace vmserv::bind {
 
 namespace {
 
-template <class E> void bindEnum(py::module_ &m) {
+/** The enumeration \p E, with other names \p aliases of some values (Python enum aliases: not
+ *  listed when iterating, found by name and by attribute). */
+template <class E>
+void bindEnum(py::module_ &m, std::initializer_list<std::pair<const char *, E>> aliases = {}) {
   using T = EnumTraits<E>;
   py::native_enum<E> e(m, T::name, "enum.Enum", T::doc);
   for (int i = 0; i < T::count; ++i)
     e.value(T::values[i].name, static_cast<E>(i), T::values[i].doc);
+  for (const auto &[name, value] : aliases)
+    e.value(name, value); // no doc: the value's own
   e.finalize();
 }
 
@@ -79,7 +86,9 @@ template <class T> std::string pythonType() {
 void bindControllerParams(py::module_ &m) {
   bindEnum<ControlMode>(m);
   bindEnum<Method>(m);
-  bindEnum<ControllerStatus>(m);
+#define VMSERV_ALIAS_(cpp, py) std::pair<const char *, ControllerStatus>{py, ControllerStatus::cpp},
+  bindEnum<ControllerStatus>(m, {VMSERV_CONTROLLER_STATUS_ALIASES(VMSERV_ALIAS_)});
+#undef VMSERV_ALIAS_
 
   py::class_<ControllerParams> p(
       m, "ControllerParams",

@@ -191,7 +191,7 @@ TEST(ControllerStatus, NamesAreUpperSnakeCase) {
       {ControllerStatus::FinalApproach, "FINAL_APPROACH"},
       {ControllerStatus::Converged, "CONVERGED"},
       {ControllerStatus::FeaturesLost, "FEATURES_LOST"},
-      {ControllerStatus::CollineationFailed, "COLLINEATION_FAILED"},
+      {ControllerStatus::GeometryFailed, "GEOMETRY_FAILED"},
       {ControllerStatus::NonPositiveDepth, "NON_POSITIVE_DEPTH"},
       {ControllerStatus::Stalled, "STALLED"},
       {ControllerStatus::NumericalFailure, "NUMERICAL_FAILURE"},

@@ -86,8 +86,17 @@ TEST(UnicycleBase, JacobianIsVispPioneers) {
   for (int r = 0; r < 6; ++r)
     for (int c = 0; c < 6; ++c)
       EXPECT_NEAR(mineV(r, c), V[r][c], 1e-12);
-  const RobotJacobian rj(mineV, mine, Eigen::Vector2d(1.0, 1.0));
-  EXPECT_TRUE(rj.isUnicycle());
+  // ViSP's Pioneer Jacobian is the unicycle's: accepted as one, its kind kept
+  const RobotJacobian rj(mineV, mine, Eigen::Vector2d(1.0, 1.0), RobotKind::Unicycle);
+  EXPECT_EQ(rj.kind(), RobotKind::Unicycle);
+  EXPECT_EQ(RobotJacobian(mineV, mine, Eigen::Vector2d(1.0, 1.0)).kind(), RobotKind::Generic);
+  // a unicycle's kind with another eJe (swapped columns, a third column) is refused
+  EXPECT_THROW(RobotJacobian(mineV, Eigen::MatrixXd(mine.rowwise().reverse()), Eigen::Vector2d(1.0, 1.0),
+                             RobotKind::Unicycle),
+               InvalidInput);
+  EXPECT_THROW(RobotJacobian(mineV, Eigen::MatrixXd::Identity(6, 3), Eigen::Vector3d(1.0, 1.0, 1.0),
+                             RobotKind::Unicycle),
+               InvalidInput);
   EXPECT_LT((rj.cMe() - fromVisp(pioneer.get_cMe())).cwiseAbs().maxCoeff(), 1e-12);
 }
 

@@ -3,6 +3,7 @@
 // exponential map moves the simulated camera).
 #include "synthetic_path.hpp"
 
+#include "vmserv/control/convergence_filter.hpp"
 #include "vmserv/control/final_servo.hpp"
 #include "vmserv/control/guided_matching.hpp"
 #include "vmserv/control/homography_view_geometry.hpp"
@@ -297,6 +298,7 @@ public:
   std::optional<Eigen::Matrix3d> localWarp(int, int) const override { return m_G; }
   std::optional<ViewToImage> viewTo(int, std::string &) override { return std::nullopt; }
   Eigen::VectorXd depthRatios(int, const std::vector<long> &, const Points2 &) override { return {}; }
+  std::optional<Eigen::Matrix3d> collineation(int) const override { return m_G; }
 
 private:
   Eigen::Matrix3d m_G;
@@ -460,15 +462,16 @@ TEST(VisibilityPotentialLaw, TwistLowersThePotentialAndPredictsThePointMotion) {
   }
 }
 
-TEST(FinalServo, ExponentialDecreaseToTheGoalAndConvergenceTest) {
+TEST(FinalServo, ExponentialDecreaseToTheGoalAndItsConvergenceFilter) {
   const vpHomogeneousMatrix goal = test::downPose(0.2, 0.1, 0.8, 0.3);
   vpHomogeneousMatrix cam = test::downPose(0.26, 0.06, 0.84, 0.42, 0.05, -0.03);
   FinalServoParams p;
   FinalServo servo(p);
+  ConvergenceFilter convergence;
   const double dt = 0.04;
   double previous = test::truePartialPose(cam, goal).norm();
   int steps = 0;
-  for (; steps < 1000 && !servo.converges(test::truePartialPose(cam, goal)); ++steps) {
+  for (; steps < 1000 && !convergence.converges(test::truePartialPose(cam, goal)); ++steps) {
     const Vector6 X = test::truePartialPose(cam, goal);
     cam = moved(cam, servo.twist(X), dt);
     const double now = test::truePartialPose(cam, goal).norm();
@@ -476,12 +479,12 @@ TEST(FinalServo, ExponentialDecreaseToTheGoalAndConvergenceTest) {
       EXPECT_NEAR(now / X.norm(), std::exp(-p.gain * dt), 0.01) << "step " << steps;
     previous = now;
   }
-  ASSERT_TRUE(servo.converged());
+  ASSERT_TRUE(convergence.converged());
   EXPECT_LT(steps, 1000);
   const vpHomogeneousMatrix err = goal.inverse() * cam;
   EXPECT_LT(err.getTranslationVector().frobeniusNorm(), 2e-3);
   // a single step below the thresholds is not convergence
-  FinalServo fresh(p);
+  ConvergenceFilter fresh;
   EXPECT_FALSE(fresh.converges(Vector6::Zero()));
   EXPECT_FALSE(fresh.converges(Vector6::Constant(0.1)));
 }

@@ -32,8 +32,8 @@ Pose forwardMount() {
 
 TEST(UnicycleFollowLaw, ReachesTheViewsHeadingAndDistanceAndShrinksTheOffset) {
   const Pose eMc = forwardMount();
-  const RobotJacobian rj(velocityTwistMatrix(eMc.inverse()), UnicycleBase::eJe(), Eigen::Vector2d(0.1, 0.4));
-  ASSERT_TRUE(rj.isUnicycle());
+  const RobotJacobian rj(velocityTwistMatrix(eMc.inverse()), UnicycleBase::eJe(), Eigen::Vector2d(0.1, 0.4),
+                         RobotKind::Unicycle);
   const double d = 0.8;
   const UnicycleFinalLaw law({1.0, d, 5e-4, 1e-3});
   // the view: 0.3 m ahead, 0.06 m to the left, turned 20 degrees left

@@ -120,13 +120,15 @@ def test_statuses_modes_and_methods_are_python_enums():
         "FINAL_APPROACH",
         "CONVERGED",
         "FEATURES_LOST",
-        "COLLINEATION_FAILED",
+        "GEOMETRY_FAILED",
         "NON_POSITIVE_DEPTH",
         "STALLED",
         "NUMERICAL_FAILURE",
         "INVALID_INPUT",
         "INITIAL_VIEW_MISMATCH",
     ]
+    # the status's other name, read back from logs and summaries that carry it
+    assert vmserv.ControllerStatus["COLLINEATION_FAILED"] is vmserv.ControllerStatus.GEOMETRY_FAILED
     assert [m.name for m in vmserv.Method] == ["PROPOSED", "INTERPOLATION", "SWITCHING"]
     assert [m.name for m in vmserv.ControlMode] == ["PAPER", "DEFAULT"]
     # A plain Enum: never equal to its name or its value, so a comparison with a string is caught.
@@ -183,6 +185,22 @@ def test_the_step_status_is_the_enum_and_index_arguments_are_checked():
             method(2)
     with pytest.raises(ValueError, match=r"image path: point_ids\[1\] must be one-dimensional"):
         _core.Controller([pts, pts], [ids, ids[None]], [np.eye(3)], cam, _core.ControllerParams())
+
+
+def test_the_robot_s_kind_is_said_with_its_jacobian_and_checked():
+    cam = vmserv.CameraIntrinsics()
+    pts = np.random.default_rng(3).uniform(50, 590, (40, 2))
+    ids = np.arange(40)
+    ctl = _core.Controller([pts, pts], [ids, ids], [np.eye(3)], cam, _core.ControllerParams())
+    unicycle = np.array(_core.UnicycleBase.eJe())
+    kind = _core.RobotKind.UNICYCLE
+    assert [k.name for k in _core.RobotKind] == ["GENERIC", "UNICYCLE"]
+    ctl.set_robot_jacobian(np.eye(6), unicycle, [0.5, 1.0], kind)
+    ctl.set_robot_jacobian(np.eye(6), unicycle, [0.5, 1.0])  # any eJe is a generic robot's
+    with pytest.raises(ValueError, match=r"a unicycle's eJe must be \[e_vx, e_wz\]"):
+        ctl.set_robot_jacobian(np.eye(6), unicycle[:, ::-1], [0.5, 1.0], kind=kind)
+    with pytest.raises(ValueError, match=r"a unicycle's eJe"):
+        ctl.set_robot_jacobian(np.eye(6), np.eye(6), np.ones(6), kind=kind)
 
 
 def test_tracker_potential_and_saturation_check_their_arguments():

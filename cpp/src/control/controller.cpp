@@ -1,20 +1,16 @@
 #include "vmserv/control/controller.hpp"
 
+#include "vmserv/control/convergence_filter.hpp"
 #include "vmserv/control/feature_tracker.hpp"
-#include "vmserv/control/final_servo.hpp"
 #include "vmserv/control/guided_matching.hpp"
 #include "vmserv/control/homography_view_geometry.hpp"
-#include "vmserv/control/interpolation_law.hpp"
 #include "vmserv/control/law_context.hpp"
 #include "vmserv/control/matching_set_selection.hpp"
+#include "vmserv/control/method_law.hpp"
 #include "vmserv/control/progress_monitor.hpp"
 #include "vmserv/control/step_outcome.hpp"
-#include "vmserv/control/structure_final_servo.hpp"
 #include "vmserv/control/structure_view_geometry.hpp"
-#include "vmserv/control/switching_law.hpp"
-#include "vmserv/control/unicycle_final_law.hpp"
 #include "vmserv/control/visibility.hpp"
-#include "vmserv/control/visibility_potential_law.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -86,20 +82,9 @@ VisibilityParams visibilityParams(const ControllerParams &p) {
   return {p.freeMarginPx, p.maxTracked, p.refineRadius, p.refineMinScore};
 }
 
-FinalServoParams finalServoParams(const ControllerParams &p) {
-  return {p.finalGain,      p.planeDistance,    p.convergedTranslation, p.convergedRotationDeg,
-          p.convergedSteps, p.convergenceFilter};
-}
-
-UnicycleFinalParams unicycleFinalParams(const ControllerParams &p) {
-  // the position is reached under half the tolerance; while the base turns in place its
-  // estimate wanders by a few millimetres (2 m under a ceiling): it drives again only beyond
-  // twice the tolerance, not to chatter between driving and turning
-  return {p.finalGain, p.planeDistance, 0.5 * p.convergedTranslation, 2.0 * p.convergedTranslation};
-}
-
-PotentialLawParams potentialLawParams(const ControllerParams &p) {
-  return {p.mode, p.eps, p.planeDistance, p.holdGain, p.potentialYaw};
+ConvergenceFilterParams convergenceParams(const ControllerParams &p) {
+  return {p.planeDistance, p.convergedTranslation, p.convergedRotationDeg, p.convergedSteps,
+          p.convergenceFilter};
 }
 
 // The sources of the tracks of \p t: those of the same ids in \p from (0 for an id it has not).
@@ -144,13 +129,8 @@ struct Controller::Impl {
   ViewGeometry &geometry;
   Visibility visibility;
   MatchingSetSelection selection;
-  VisibilityPotentialLaw potentialLaw;
-  FinalServo finalServo;
-  StructureFinalServo structureFinal;        // the final stage's law on a path with structure
-  const std::optional<RobotJacobian> &robot; // the laws solve on qdot when set
-  UnicycleFinalLaw unicycleFinal;
-  InterpolationLaw interpolation;
-  SwitchingLaw switching;
+  ConvergenceFilter convergence;
+  std::unique_ptr<MethodLaw> law; // the method's, chosen once (its robot-dependent parts on setRobot)
   ProgressMonitor progress;
   PerceptionFocus focus;
   TrackSet tracks;   // the tracks of lastImage
@@ -163,12 +143,11 @@ struct Controller::Impl {
   bool frameKept = false; // this step's frame is in frameBuffers[nextBuffer]
   VisibleSet visible;     // V_i of the last frame
   bool initialized = false;
-  bool finalStage = false; // the proposed law's final servo has started
   int step = 0;
   std::mt19937 noise; // fault injection of tracking noise
 
   Impl(const ImagePathData &p, const ControllerParams &cp, const VisibilityPotential &freeArea,
-       const std::optional<RobotJacobian> &rj)
+       const RobotJacobian *robot)
       : path(p)
       , params(cp)
       , tracker(trackerParams(cp))
@@ -176,13 +155,8 @@ struct Controller::Impl {
       , geometry(*geometryOwner)
       , visibility(p, freeArea, visibilityParams(cp))
       , selection(p, {cp.mode, cp.nM, cp.breakSteps})
-      , potentialLaw(freeArea, p.camera(), potentialLawParams(cp))
-      , finalServo(finalServoParams(cp))
-      , structureFinal({cp.finalGain, cp.planeDistance})
-      , robot(rj)
-      , unicycleFinal(unicycleFinalParams(cp))
-      , interpolation(p, cp)
-      , switching(p, cp)
+      , convergence(convergenceParams(cp))
+      , law(makeMethodLaw(p, cp, freeArea, selection, robot))
       , noise(cp.seed) {}
 
   int numTracks() const { return static_cast<int>(tracks.size()); }
@@ -194,22 +168,8 @@ struct Controller::Impl {
       return res;
     updateVisibility(frame, current, res); // 3. C_free, reprojection, V_i
     res.iStar = selection.iStar(visible);  // 4. i*
-    LawContext ctx = context();
-    switch (params.method) {
-    case Method::Interpolation:
-      return interpolation.step(ctx, res);
-    case Method::Switching:
-      return switching.step(ctx, res);
-    case Method::Proposed:
-      break;
-    }
-    if (inFinalStage())
-      return finalApproach(ctx, res); // 7. hybrid servo on X
-    return potentialStage(ctx, res);  // 5-6. attracted set, visibility-potential law
-  }
-  LawContext context() {
-    return {
-        path, params, geometry, visible, progress, finalServo, focus, numTracks(), robot ? &*robot : nullptr};
+    LawContext ctx{path, params, geometry, visible, progress, convergence, focus, numTracks()};
+    return law->step(ctx, res); // 5-7. the method's law
   }
 
   /** 1-2. KLT tracking (or the initial image psi_0) and the view geometry; the tracks that
@@ -246,14 +206,14 @@ struct Controller::Impl {
     if (remeasuresDesired() && params.trackingNoisePx > 0.0) // the noisy tracks, once drawn
       visibility.remeasure(path.last(), current, geometry, frame);
     const GeometryUpdate g = early.done ? std::move(early.update) : geometry.update(current, first, last);
-    res.numDirect = g.numDirect;
+    res.numDirectImages = g.numDirect;
     if (g.numDirect == 0) {
-      res = stopStep(res, ControllerStatus::CollineationFailed,
+      res = stopStep(res, ControllerStatus::GeometryFailed,
                      "no path image has a consistent set of tracked points: stopped", numTracks());
       return false;
     }
-    res.numOutliers = current.removeIf([&](std::size_t k) { return g.outlier[k] != 0; });
-    res.numRemoved += res.numOutliers;
+    res.numGeometryOutliers = current.removeIf([&](std::size_t k) { return g.outlier[k] != 0; });
+    res.numRemoved += res.numGeometryOutliers;
     return true;
   }
 
@@ -319,7 +279,7 @@ struct Controller::Impl {
         if (before) {
           early.update = geometry.update(measured, first, last);
           early.done = true;
-          if (params.method == Method::Proposed && !finalStage && early.update.numDirect > 0)
+          if (law->asksFocusView() && early.update.numDirect > 0)
             geometry.prepareView(focus.focus); // the reference image of the last step's law
         }
       }
@@ -378,74 +338,6 @@ struct Controller::Impl {
     visibility.measure(tracks, visible);
     res.visiblePerImage = visible.perImage;
   }
-
-  /** 7. Whether the final servo runs: enough points of the desired image are visible (at least
-   *  final_min_points, or all of M_{N-1} when that set is smaller); then for good. */
-  bool inFinalStage() {
-    const int N = path.last();
-    const int need =
-        std::min(params.finalMinPoints, std::max(4, static_cast<int>(path.matchingSet(N - 1).size())));
-    if (!finalStage && visible.perImage[N] >= need) {
-      finalStage = true;
-      focus.atDesired = true;
-    }
-    return finalStage;
-  }
-
-  /** 7. The hybrid servo on X = [t/d, theta u] to the desired image. */
-  StepResult finalApproach(LawContext &ctx, StepResult res) {
-    const int N = path.last();
-    std::string why;
-    const std::optional<ViewToImage> view = geometry.viewTo(N, why);
-    if (!view)
-      return stopStep(res, ControllerStatus::CollineationFailed, "final stage: " + why, numTracks());
-    const Vector6 &X = view->partialPose;
-    res.errorNorm = X.norm();
-    res.attracted = N;
-    focus = {N, N - 1, true};
-    if (finalServo.converges(X))
-      return stopStep(res, ControllerStatus::Converged, "", numTracks());
-    if (view->centroid) { // local 3D structure: 2.5D visual servoing
-      try {
-        res.twist = structureFinal.twist(X, *view->centroid);
-      } catch (const InvalidInput &e) {
-        return stopStep(res, ControllerStatus::NonPositiveDepth, std::string("final stage: ") + e.what(),
-                        numTracks());
-      }
-    } else {
-      res.twist = finalServo.twist(X);
-    }
-    if (robot) { // the robot's k DOF: a unicycle drives then turns; others take J^+ T
-      res.robotVelocity = robot->isUnicycle() ? unicycleFinal.velocity(X, *robot) : robot->project(res.twist);
-      res.saturation = robot->saturate(res.robotVelocity);
-      res.twist = robot->twist(res.robotVelocity);
-    }
-    if (robot && robot->isUnicycle()) {
-      // a unicycle's progress: the distance to the goal's position while it drives there (its
-      // heading error may grow meanwhile, and so may ||X||), then its heading error
-      const BaseGoal g = unicycleFinal.goal(X, robot->cMe());
-      if (unicycleFinal.turningInPlace())
-        progress.record(2 * N + 2, std::abs(g.heading), params.dt, params.stallTime);
-      else
-        progress.record(2 * N + 1, std::hypot(g.x, g.y), params.dt, params.stallTime);
-    } else {
-      progress.record(2 * N + 1, X.norm(), params.dt, params.stallTime);
-    }
-    res.conditionNumber = 1.0;
-    return finishStep(res, ControllerStatus::FinalApproach, ctx.params, progress.stalled, numTracks());
-  }
-
-  /** 5-6. The attracted set and the visibility-potential law, with the stall breaker. */
-  StepResult potentialStage(LawContext &ctx, StepResult res) {
-    const int a = selection.attracted(res.iStar);
-    focus = {a + 1, std::max(0, res.iStar), false};
-    if (!potentialLaw.compute(a, ctx, res))
-      return res;
-    if (params.mode == ControlMode::Default)
-      selection.recordPotential(a, res.potential, res.numAttractedVisible == res.numAttracted);
-    progress.record(2 * a, res.potential, params.dt, params.stallTime);
-    return finishStep(res, ControllerStatus::Running, params, progress.stalled, numTracks());
-  }
 };
 
 Controller::Controller(ImagePathData path, ControllerParams params)
@@ -468,20 +360,23 @@ Controller::~Controller() = default;
 
 void Controller::reset() {
   std::lock_guard<std::mutex> lock(m_mutex);
-  m_impl = std::make_unique<Impl>(m_path, m_params, m_potential, m_robot);
+  m_impl = std::make_unique<Impl>(m_path, m_params, m_potential, m_robot ? &*m_robot : nullptr);
 }
 
 void Controller::setRobotJacobian(const Eigen::Matrix<double, 6, 6> &cVe, const Eigen::MatrixXd &eJe,
-                                  const Eigen::VectorXd &qdotMax) {
+                                  const Eigen::VectorXd &qdotMax, RobotKind kind) {
   if (m_params.method != Method::Proposed)
     throw InvalidInput("robot Jacobian: only the proposed method solves its laws on the robot's velocities");
+  RobotJacobian robot(cVe, eJe, qdotMax, kind); // checked before anything changes
   std::lock_guard<std::mutex> lock(m_mutex);
-  m_robot.emplace(cVe, eJe, qdotMax);
+  m_robot = std::move(robot);
+  m_impl->law->setRobot(&*m_robot);
 }
 
 void Controller::clearRobotJacobian() {
   std::lock_guard<std::mutex> lock(m_mutex);
   m_robot.reset();
+  m_impl->law->setRobot(nullptr);
 }
 
 std::vector<TrackedPoint> Controller::trackedPoints() const {
@@ -517,16 +412,12 @@ bool Controller::isDirect(int i) const {
 
 std::optional<Eigen::Matrix3d> Controller::currentHomography(int i) const {
   std::lock_guard<std::mutex> lock(m_mutex);
-  if (const auto *h = dynamic_cast<const HomographyViewGeometry *>(&m_impl->geometry))
-    return h->collineation(i);
-  return static_cast<const StructureViewGeometry &>(m_impl->geometry).collineation(i);
+  return m_impl->geometry.collineation(i);
 }
 
 std::optional<Eigen::Matrix4d> Controller::currentPose(int i) const {
   std::lock_guard<std::mutex> lock(m_mutex);
-  if (const auto *s = dynamic_cast<const StructureViewGeometry *>(&m_impl->geometry))
-    return s->pose(i);
-  return std::nullopt;
+  return m_impl->geometry.pose(i);
 }
 
 StepResult Controller::step(const unsigned char *data, int width, int height, std::size_t rowStride) {
@@ -539,7 +430,7 @@ StepResult Controller::step(const unsigned char *data, int width, int height, st
   const std::string fault = frameFault(data, width, height, rowStride, m_path.camera());
   if (!fault.empty())
     return stopStep(res, ControllerStatus::InvalidInput, fault, s.numTracks());
-  if (s.finalServo.converged())
+  if (s.convergence.converged())
     return stopStep(res, ControllerStatus::Converged, "", s.numTracks());
   if (s.progress.stalled)
     return stopStep(res, ControllerStatus::Stalled, "no progress: stopped (reset to start again)",
@@ -551,7 +442,7 @@ StepResult Controller::step(const unsigned char *data, int width, int height, st
   } catch (const InvalidInput &e) {
     // the stages check what they compute from the frame's tracks; an estimate that fails a check
     // is this frame's geometry failing, never the caller's error
-    return stopStep(res, ControllerStatus::CollineationFailed,
+    return stopStep(res, ControllerStatus::GeometryFailed,
                     std::string("the view geometry of this frame failed: ") + e.what(), s.numTracks());
   }
 }

@@ -53,7 +53,7 @@ bool ImageBasedServo::compute(int k, const ServoFeatures &f, const Points2 &desi
   std::string why;
   const std::optional<ViewToImage> v = ctx.geometry.viewTo(k, why);
   if (!v) {
-    res = stopStep(res, ControllerStatus::CollineationFailed, "ibvs: " + why, ctx.numTracked);
+    res = stopStep(res, ControllerStatus::GeometryFailed, "ibvs: " + why, ctx.numTracked);
     return false;
   }
   view = *v;

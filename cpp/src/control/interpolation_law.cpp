@@ -53,7 +53,7 @@ StepResult InterpolationLaw::step(LawContext &ctx, StepResult res) {
       try {
         m_motion = decomposeCollineation(H, prior);
       } catch (const InvalidInput &e) {
-        return stopStep(res, ControllerStatus::CollineationFailed, std::string("interpolation: ") + e.what(),
+        return stopStep(res, ControllerStatus::GeometryFailed, std::string("interpolation: ") + e.what(),
                         ctx.numTracked);
       }
       const double duration = std::max(m_motion->tOverD.norm() * p.planeDistance / (0.8 * p.maxLinearSpeed),
@@ -74,7 +74,7 @@ StepResult InterpolationLaw::step(LawContext &ctx, StepResult res) {
   ControllerStatus status = ControllerStatus::Running;
   if (k == N && m_reachingTarget) {
     res.errorNorm = view.partialPose.norm();
-    if (ctx.finalServo.converges(view.partialPose))
+    if (ctx.convergence.converges(view.partialPose))
       return stopStep(res, ControllerStatus::Converged, "", ctx.numTracked);
     status = ControllerStatus::FinalApproach;
   } else if (m_reachingTarget && m_hold.held(res.potential, p.intermediateTolerancePx)) {

@@ -8,10 +8,11 @@
 namespace vmserv {
 
 RobotJacobian::RobotJacobian(const Eigen::Matrix<double, 6, 6> &cVe, const Eigen::MatrixXd &eJe,
-                             const Eigen::VectorXd &qdotMax)
+                             const Eigen::VectorXd &qdotMax, RobotKind kind)
     : m_cVe(cVe)
     , m_eJe(eJe)
-    , m_qdotMax(qdotMax) {
+    , m_qdotMax(qdotMax)
+    , m_kind(kind) {
   if (eJe.rows() != 6 || eJe.cols() < 1 || eJe.cols() > 6)
     throw InvalidInput("robot Jacobian: eJe must be 6 x k with 1 <= k <= 6");
   if (qdotMax.size() != eJe.cols())
@@ -25,6 +26,16 @@ RobotJacobian::RobotJacobian(const Eigen::Matrix<double, 6, 6> &cVe, const Eigen
       (cVe.bottomRightCorner<3, 3>() - R).cwiseAbs().maxCoeff() > 1e-9 ||
       cVe.bottomLeftCorner<3, 3>().cwiseAbs().maxCoeff() > 1e-9)
     throw InvalidInput("robot Jacobian: cVe must be a velocity twist matrix [R, [t]x R; 0, R]");
+  if (kind == RobotKind::Unicycle) {
+    Eigen::Matrix<double, 6, 2> unicycle = Eigen::Matrix<double, 6, 2>::Zero();
+    unicycle(0, 0) = 1.0;
+    unicycle(5, 1) = 1.0;
+    if (eJe.cols() != 2 || (eJe - unicycle).cwiseAbs().maxCoeff() > 1e-12)
+      throw InvalidInput("robot Jacobian: a unicycle's eJe must be [e_vx, e_wz], the 6 x 2 matrix with "
+                         "eJe(0, 0) = eJe(5, 1) = 1 and zeros elsewhere (qdot = (v, omega))");
+  } else if (kind != RobotKind::Generic) {
+    throw InvalidInput("robot Jacobian: unknown robot kind");
+  }
   m_J = cVe * eJe;
 }
 
@@ -35,15 +46,6 @@ Eigen::Matrix4d RobotJacobian::cMe() const {
   M.topLeftCorner<3, 3>() = R;
   M.topRightCorner<3, 1>() << tx(2, 1), tx(0, 2), tx(1, 0);
   return M;
-}
-
-bool RobotJacobian::isUnicycle() const {
-  if (m_eJe.cols() != 2)
-    return false;
-  Eigen::Matrix<double, 6, 2> u = Eigen::Matrix<double, 6, 2>::Zero();
-  u(0, 0) = 1.0;
-  u(5, 1) = 1.0;
-  return (m_eJe - u).cwiseAbs().maxCoeff() < 1e-12;
 }
 
 Eigen::VectorXd RobotJacobian::descend(const Eigen::MatrixXd &L, const Eigen::VectorXd &g, double eps,

@@ -28,7 +28,7 @@ StepResult SwitchingLaw::step(LawContext &ctx, StepResult res) {
   ControllerStatus status = ControllerStatus::Running;
   if (k == N) {
     res.errorNorm = view.partialPose.norm();
-    if (ctx.finalServo.converges(view.partialPose))
+    if (ctx.convergence.converges(view.partialPose))
       return stopStep(res, ControllerStatus::Converged, "", ctx.numTracked);
     status = ControllerStatus::FinalApproach;
   } else if (m_hold.held(res.potential, p.intermediateTolerancePx)) {

@@ -1,8 +1,8 @@
 #include "vmserv/control/visibility_potential_law.hpp"
 
 #include "vmserv/control/interaction.hpp"
+#include "vmserv/control/potential_drive.hpp"
 #include "vmserv/control/step_outcome.hpp"
-#include "vmserv/control/unicycle_final_law.hpp"
 
 namespace vmserv {
 
@@ -70,7 +70,8 @@ Vector6 VisibilityPotentialLaw::twist(const Eigen::MatrixXd &L, const Eigen::Vec
   return T;
 }
 
-bool VisibilityPotentialLaw::compute(int a, LawContext &ctx, StepResult &res) const {
+bool VisibilityPotentialLaw::compute(int a, LawContext &ctx, StepResult &res,
+                                     const PotentialDrive &drive) const {
   auto stop = [&](ControllerStatus status, const std::string &why) {
     res = stopStep(res, status, why, ctx.numTracked);
     return false;
@@ -91,7 +92,7 @@ bool VisibilityPotentialLaw::compute(int a, LawContext &ctx, StepResult &res) co
   std::string why;
   const std::optional<ViewToImage> view = ctx.geometry.viewTo(r, why);
   if (!view)
-    return stop(ControllerStatus::CollineationFailed, "potential stage: " + why);
+    return stop(ControllerStatus::GeometryFailed, "potential stage: " + why);
   const Points2 metric = m_cam.toMetric(f.pixels);
   Eigen::VectorXd rho;
   try {
@@ -100,24 +101,7 @@ bool VisibilityPotentialLaw::compute(int a, LawContext &ctx, StepResult &res) co
     return stop(ControllerStatus::NonPositiveDepth, e.what());
   }
   const Eigen::MatrixXd L = interactionMatrix(metric, rho, m_params.planeDistance);
-  if (ctx.robot && ctx.robot->isUnicycle() && view->centroid) {
-    // a unicycle on a path with structure (a forward-looking camera): the potential's gradient on
-    // (v, omega) would back it up or turn it away; it follows the reference image's view instead,
-    // each next image's points entering its view as it goes
-    const UnicycleFinalLaw follow({m_params.holdGain, m_params.planeDistance});
-    res.robotVelocity = follow.followVelocity(view->partialPose, *ctx.robot);
-    res.saturation = ctx.robot->saturate(res.robotVelocity);
-    res.twist = ctx.robot->twist(res.robotVelocity);
-    res.conditionNumber = 1.0;
-    return true;
-  }
-  if (ctx.robot) { // only the robot's k DOF: qdot = -eps (L J)^+ grad, saturated, twist = J qdot
-    res.robotVelocity = ctx.robot->descend(L, gradient, m_params.eps, res.conditionNumber);
-    res.saturation = ctx.robot->saturate(res.robotVelocity);
-    res.twist = ctx.robot->twist(res.robotVelocity);
-    return true;
-  }
-  res.twist = twist(L, gradient, *view, res.conditionNumber);
+  drive.drive(L, gradient, *view, res);
   return true;
 }
 

@@ -178,7 +178,12 @@ class LiveServo:
             if qmax.shape != (2,) or not np.all(np.isfinite(qmax)) or np.any(qmax <= 0):
                 raise ValueError(f"qdot_max: expected two positive numbers, got {qdot_max!r}")
             cVe = velocity_twist_matrix(np.linalg.inv(eMc))
-            self._jacobian = (cVe, np.array(_core.UnicycleBase.eJe()), qmax)
+            self._jacobian = (
+                cVe,
+                np.array(_core.UnicycleBase.eJe()),
+                qmax,
+                _core.RobotKind.UNICYCLE,
+            )
         self._max_holding = max_holding_frames
         self._tolerance = intrinsics_tolerance
         self._memory = VisualMemory.open(memory)

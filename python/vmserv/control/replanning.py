@@ -9,7 +9,7 @@ from the robot's current pose. At most ``max_replans`` times.
 What triggers a replan (the *reason* recorded):
 
 - ``STALLED``: the controller's own stall test (no progress for ``stall_time`` seconds);
-- a held status (``FEATURES_LOST``, ``COLLINEATION_FAILED``, ...) kept for more steps than the
+- a held status (``FEATURES_LOST``, ``GEOMETRY_FAILED``, ...) kept for more steps than the
   loop's holding limit, where the loop would otherwise stop;
 - ``PATH_LOST``: for :data:`LOST_TIME_S` seconds on end, more of the path's points that the
   controller's geometry places in the free area are not found there (the guided matching finds

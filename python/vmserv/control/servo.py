@@ -33,7 +33,7 @@ TERMINAL = frozenset({ControllerStatus.CONVERGED, ControllerStatus.STALLED})
 HOLDING = frozenset(
     {
         ControllerStatus.FEATURES_LOST,
-        ControllerStatus.COLLINEATION_FAILED,
+        ControllerStatus.GEOMETRY_FAILED,
         ControllerStatus.NON_POSITIVE_DEPTH,
         ControllerStatus.NUMERICAL_FAILURE,
         ControllerStatus.INVALID_INPUT,
@@ -148,8 +148,9 @@ def run_servo(
     on_replan
         Optional callback (step, new controller) after each replan that gave a new path.
 
-    A robot with ``robot_jacobian() -> (cVe, eJe, qdot_max)`` (a mobile base) has it passed to the
-    controller (``set_robot_jacobian``): every twist is then one the robot can execute.
+    A robot with ``robot_jacobian() -> (cVe, eJe, qdot_max, kind)`` (a mobile base: kind
+    ``RobotKind.UNICYCLE``) has it passed to the controller (``set_robot_jacobian``): every twist is
+    then one the robot can execute.
     """
     check_int(max_steps, "max_steps", 1)
     check_number(dt, "dt", 0.0, above=True)

@@ -182,9 +182,10 @@ class MobileBase(MobileExternalView):
         rw = WHEEL_RADIUS * self.max_wheel_speed
         return np.array([0.5 * rw, rw / TRACK_WIDTH])
 
-    def robot_jacobian(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(cVe (6, 6), eJe (6, 2), qdot_max (2,))`` for ``Controller.set_robot_jacobian``."""
-        return self.cVe, self.eJe, self.qdot_max
+    def robot_jacobian(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, _core.RobotKind]:
+        """``(cVe (6, 6), eJe (6, 2), qdot_max (2,), RobotKind.UNICYCLE)`` for
+        ``Controller.set_robot_jacobian``."""
+        return self.cVe, self.eJe, self.qdot_max, _core.RobotKind.UNICYCLE
 
     @staticmethod
     def wheel_speeds(qdot: np.ndarray) -> np.ndarray:

@@ -39,12 +39,12 @@ struct StepResult {
   int numAttracted = 0;             ///< points of M_a
   int numAttractedVisible = 0;      ///< points of M_a tracked inside C_free
   int numAdded = 0;                 ///< reprojected points added to the tracker
-  int numRemoved = 0;               ///< tracks removed (numLost + numOutliers + numLeft)
+  int numRemoved = 0;               ///< tracks removed (numLost + numGeometryOutliers + numLeft)
   int numLost = 0;                  ///< tracks lost by KLT or failing the photometric check
-  int numOutliers = 0;              ///< tracks disagreeing with the current collineations
+  int numGeometryOutliers = 0;      ///< tracks disagreeing with the view geometry (collineations or pose)
   int numLeft = 0;                  ///< tracks that left C_free, or that no upcoming image holds
   int numRejected = 0;              ///< reprojected points not added: their patch was not found
-  int numDirect = 0;                ///< path images with a direct collineation
+  int numDirectImages = 0;          ///< path images whose geometry was estimated from their own tracks
   double potential = 0.0;           ///< V of the attracted set
   double errorNorm = 0.0;           ///< ||X|| in the final stage
   double conditionNumber = 0.0;     ///< cond(L) of the law's matrix
@@ -87,16 +87,19 @@ public:
   /** \brief Whether tG_i was estimated directly (true) or composed (false) at the last step. */
   bool isDirect(int i) const;
   /** \brief tG_i (pixels) of the last step, if known; on a path with structure, the homography of
-   *  image i's fronto-parallel plane at its median depth. */
+   *  image i's fronto-parallel plane at its median depth (empty for a degenerate pose). */
   std::optional<Eigen::Matrix3d> currentHomography(int i) const;
   /** \brief On a path with structure: cMi, path image i's camera in the current one (the path's
    *  scale), of the last step; empty otherwise or when unknown. */
   std::optional<Eigen::Matrix4d> currentPose(int i) const;
   /** \brief Solve the laws on the robot's k velocities qdot (twist = J qdot, J = cVe eJe, ViSP's
-   *  L cVe eJe form), |qdot_i| <= qdotMax_i; see RobotJacobian. Without it (the default) the laws
-   *  give a 6-DOF camera twist. Takes effect at the next step. */
+   *  L cVe eJe form), |qdot_i| <= qdotMax_i; see RobotJacobian. The robot's \p kind chooses the
+   *  laws: a unicycle has its own final law (and, on a path with structure, its own potential
+   *  stage); any other robot solves the camera laws on qdot. Without it (the default) the laws
+   *  give a 6-DOF camera twist. Takes effect at the next step; throws InvalidInput for a bad
+   *  Jacobian (the controller unchanged) or a method other than the proposed one. */
   void setRobotJacobian(const Eigen::Matrix<double, 6, 6> &cVe, const Eigen::MatrixXd &eJe,
-                        const Eigen::VectorXd &qdotMax);
+                        const Eigen::VectorXd &qdotMax, RobotKind kind = RobotKind::Generic);
   /** \brief Back to 6-DOF camera twists. */
   void clearRobotJacobian();
   /** \brief The free area. */

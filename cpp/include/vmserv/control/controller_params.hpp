@@ -33,7 +33,9 @@ namespace vmserv {
   X(FinalApproach, "FINAL_APPROACH", "hybrid servo on X toward the desired image")                           \
   X(Converged, "CONVERGED", "at the desired pose (filtered X below the thresholds): zero twist")             \
   X(FeaturesLost, "FEATURES_LOST", "too few tracked points: zero twist until they are found again")          \
-  X(CollineationFailed, "COLLINEATION_FAILED", "no current collineation could be estimated: zero twist")     \
+  X(GeometryFailed, "GEOMETRY_FAILED",                                                                       \
+    "the view geometry (the current collineations, or the pose on a path with structure) could not be "      \
+    "estimated or used: zero twist")                                                                         \
   X(NonPositiveDepth, "NON_POSITIVE_DEPTH", "a depth ratio was not positive: zero twist")                    \
   X(Stalled, "STALLED", "no progress for too many steps: zero twist (terminal until reset)")                 \
   X(NumericalFailure, "NUMERICAL_FAILURE", "the law gave a non-finite twist: zero twist")                    \
@@ -41,6 +43,11 @@ namespace vmserv {
   X(InitialViewMismatch, "INITIAL_VIEW_MISMATCH",                                                            \
     "the first frame does not show the initial path image (too few of its points found): zero twist, "       \
     "not started")
+
+/** \brief Other names of ControllerStatus values, X(C++ enumerator, Python name): accepted where a
+ *  status is read back by name (ControllerStatus["COLLINEATION_FAILED"] in logs and summaries that
+ *  carry it), never given to a step's status. */
+#define VMSERV_CONTROLLER_STATUS_ALIASES(X) X(GeometryFailed, "COLLINEATION_FAILED")
 
 #define VMSERV_ENUMERATOR_(cpp, py, doc) cpp,
 

@@ -43,7 +43,7 @@ public:
   Eigen::VectorXd depthRatios(int i, const std::vector<long> &ids, const Points2 &metric) override;
 
   /** \brief tG_i (pixels) of the last frame, if known. */
-  const std::optional<Eigen::Matrix3d> &collineation(int i) const { return m_tG.at(i); }
+  std::optional<Eigen::Matrix3d> collineation(int i) const override { return m_tG.at(i); }
   /** \brief The decomposition of tG_i found by viewTo(i) this frame, if any. */
   const std::optional<PlanarMotion> &motion(int i) const { return m_motion.at(i); }
 

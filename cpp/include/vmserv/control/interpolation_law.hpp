@@ -6,6 +6,7 @@
  *  image of the path.
  */
 #include "vmserv/control/image_based_servo.hpp"
+#include "vmserv/control/method_law.hpp"
 #include "vmserv/geometry/collineation.hpp"
 
 #include <optional>
@@ -17,12 +18,12 @@ namespace vmserv {
 Points2 interpolatedFeatures(const PlanarMotion &m, double tau, const Points2 &pixK,
                              const CameraIntrinsics &cam);
 
-/** \brief The interpolation law; same shape as the other laws: one step() a frame. */
-class InterpolationLaw {
+/** \brief The interpolation law; one step() a frame. */
+class InterpolationLaw final : public MethodLaw {
 public:
   InterpolationLaw(const ImagePathData &path, const ControllerParams &params);
   /** \brief The step on the perception in \p ctx; res carries the step's figures so far. */
-  StepResult step(LawContext &ctx, StepResult res);
+  StepResult step(LawContext &ctx, StepResult res) override;
   /** \brief The image servoed on. */
   int target() const { return m_target; }
 

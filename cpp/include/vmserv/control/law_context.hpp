@@ -4,7 +4,7 @@
  *  book-keeping), and what it tells the perception of the next frame.
  */
 #include "vmserv/control/controller.hpp"
-#include "vmserv/control/final_servo.hpp"
+#include "vmserv/control/convergence_filter.hpp"
 #include "vmserv/control/progress_monitor.hpp"
 #include "vmserv/control/view_geometry.hpp"
 #include "vmserv/control/visibility.hpp"
@@ -25,10 +25,9 @@ struct LawContext {
   ViewGeometry &geometry;
   const VisibleSet &visible;
   ProgressMonitor &progress;
-  FinalServo &finalServo;
+  ConvergenceFilter &convergence; ///< the convergence test at the desired image, every law's
   PerceptionFocus &focus;
-  int numTracked;                       ///< tracks after the update, reported by stopped steps
-  const RobotJacobian *robot = nullptr; ///< the robot Jacobian, when the laws solve on qdot
+  int numTracked; ///< tracks after the update, reported by stopped steps
 };
 
 } // namespace vmserv

@@ -10,14 +10,21 @@
 
 namespace vmserv {
 
+/** \brief What a robot's velocities qdot are, which decides its laws. */
+enum class RobotKind {
+  Generic,  ///< any eJe: the laws' camera twists are solved on qdot
+  Unicycle, ///< a wheeled base, qdot = (v along x_e, omega about z_e): it drives, then turns in place
+};
+
 /** \brief J = cVe eJe, the velocity bounds of qdot, and the maps between qdot and camera twists. */
 class RobotJacobian {
 public:
   /** \brief From \p cVe (6 x 6, the camera's velocity twist matrix from the robot frame e),
-   *  \p eJe (6 x k, 1 <= k <= 6) and \p qdotMax (k, the largest |qdot_i|, positive). Throws
-   *  InvalidInput on bad sizes, non-finite values or a non-positive bound. */
+   *  \p eJe (6 x k, 1 <= k <= 6), \p qdotMax (k, the largest |qdot_i|, positive) and the robot's
+   *  \p kind. Throws InvalidInput on bad sizes, non-finite values, a non-positive bound, or a
+   *  unicycle whose eJe is not the unicycle's [e_vx, e_wz] (6 x 2). */
   RobotJacobian(const Eigen::Matrix<double, 6, 6> &cVe, const Eigen::MatrixXd &eJe,
-                const Eigen::VectorXd &qdotMax);
+                const Eigen::VectorXd &qdotMax, RobotKind kind = RobotKind::Generic);
 
   /** \brief The number k of controllable degrees of freedom. */
   int dof() const { return static_cast<int>(m_J.cols()); }
@@ -28,8 +35,8 @@ public:
   const Eigen::VectorXd &qdotMax() const { return m_qdotMax; }
   /** \brief cMe recovered from cVe = [R, [t]x R; 0, R]. */
   Eigen::Matrix4d cMe() const;
-  /** \brief Whether eJe is the unicycle's: qdot = (v along x_e, omega about z_e). */
-  bool isUnicycle() const;
+  /** \brief The robot's kind, as given. */
+  RobotKind kind() const { return m_kind; }
 
   /** \brief qdot = -eps (L J)^+ g for a law -eps L^+ g on features with interaction matrix
    *  \p L (m x 6) and gradient \p g (m); \p cond receives cond(L J). */
@@ -47,6 +54,7 @@ private:
   Eigen::MatrixXd m_eJe;
   Eigen::MatrixXd m_J;
   Eigen::VectorXd m_qdotMax;
+  RobotKind m_kind;
 };
 
 } // namespace vmserv

@@ -53,10 +53,10 @@ public:
   Eigen::VectorXd depthRatios(int i, const std::vector<long> &ids, const Points2 &metric) override;
 
   /** \brief cMi (the path's scale) of the last estimate, if any. */
-  std::optional<Eigen::Matrix4d> pose(int i) const;
+  std::optional<Eigen::Matrix4d> pose(int i) const override;
   /** \brief The homography of image i's fronto-parallel plane at d_i (pixels, image i to the
    *  current frame): a planar summary of the view, for figures; empty when unknown. */
-  std::optional<Eigen::Matrix3d> collineation(int i) const;
+  std::optional<Eigen::Matrix3d> collineation(int i) const override;
   /** \brief PnP inliers of the last successful estimate. */
   int numInliers() const { return m_inliers; }
 

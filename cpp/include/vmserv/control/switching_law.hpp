@@ -4,15 +4,16 @@
  *  following one as soon as N_h of its points are visible (or once the target is reached).
  */
 #include "vmserv/control/image_based_servo.hpp"
+#include "vmserv/control/method_law.hpp"
 
 namespace vmserv {
 
-/** \brief The switching law; same shape as the other laws: one step() a frame. */
-class SwitchingLaw {
+/** \brief The switching law; one step() a frame. */
+class SwitchingLaw final : public MethodLaw {
 public:
   SwitchingLaw(const ImagePathData &path, const ControllerParams &params);
   /** \brief The step on the perception in \p ctx; res carries the step's figures so far. */
-  StepResult step(LawContext &ctx, StepResult res);
+  StepResult step(LawContext &ctx, StepResult res) override;
   /** \brief The image servoed on. */
   int target() const { return m_target; }
 

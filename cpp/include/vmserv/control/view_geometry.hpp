@@ -75,6 +75,13 @@ public:
   /** \brief Computes viewTo(\p i)'s answer ahead (alongside other work), with no effect until
    *  viewTo(i) asks it this frame; forgotten at the next update(). */
   virtual void prepareView(int /*i*/) {}
+  /** \brief A homography of path image \p i's pixels into the current frame, for figures: tG_i on
+   *  a planar path, that of image i's fronto-parallel plane at its median depth on a path with
+   *  structure; empty when unknown or degenerate. */
+  virtual std::optional<Eigen::Matrix3d> collineation(int i) const = 0;
+  /** \brief cMi, path image \p i's camera in the current one (the path's scale), when the geometry
+   *  knows the scene's depths; empty otherwise or when unknown. */
+  virtual std::optional<Eigen::Matrix4d> pose(int /*i*/) const { return std::nullopt; }
   /** \brief Depth ratios rho_j = Z_j / d_i of the points \p ids at current-frame metric positions
    *  \p metric (N x 2), for the view to image \p i (viewTo(i) must have succeeded this frame).
    *  Throws InvalidInput when a depth is not positive. */

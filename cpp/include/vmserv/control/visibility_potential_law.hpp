@@ -31,6 +31,8 @@ struct AttractedFeatures {
   int numVisible = 0;    ///< how many of them are tracked inside C_free
 };
 
+class PotentialDrive;
+
 /** \brief The law. */
 class VisibilityPotentialLaw {
 public:
@@ -52,10 +54,11 @@ public:
   Vector6 twist(const Eigen::MatrixXd &L, const Eigen::VectorXd &gradient, const ViewToImage &view,
                 double &cond) const;
 
-  /** \brief The whole law on M_a: fills res (twist unsaturated, potential, condition number,
-   *  attracted counts). Returns false with res stopped (zero twist, status, reason) when it cannot
-   *  be computed. */
-  bool compute(int a, LawContext &ctx, StepResult &res) const;
+  /** \brief The whole law on M_a, its descent commanded by \p drive (potential_drive.hpp): fills
+   *  res (twist unsaturated, potential, condition number, attracted counts). Returns false with
+   *  res stopped (zero twist, status, reason) when it cannot be computed. */
+  bool compute(int a, LawContext &ctx, StepResult &res, const PotentialDrive &drive) const;
+  const PotentialLawParams &params() const { return m_params; }
 
 private:
   VisibilityPotential m_free;
