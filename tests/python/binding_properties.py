@@ -671,9 +671,27 @@ def image_paths(draw: st.DrawFn) -> tuple:
     return pts, ids, Gs, images, frames
 
 
+#: the robots a controller may solve on: none (a 6-DOF camera), a generic robot moving the camera
+#: in x, y and yaw, a unicycle base; with their velocity bounds
+ROBOTS = {
+    "camera": None,
+    "generic": (np.eye(6)[:, [0, 1, 5]], np.array([0.05, 0.05, 0.3]), _core.RobotKind.GENERIC),
+    "unicycle": (
+        np.array(_core.UnicycleBase.eJe()),
+        np.array([0.1, 0.4]),
+        _core.RobotKind.UNICYCLE,
+    ),
+}
+
+
 @SETTINGS
-@given(image_paths(), mostly(st.none(), cameras(64)), st.integers(-1, 3))
-def controller(path, cam, i):
+@given(
+    image_paths(),
+    mostly(st.none(), cameras(64)),
+    st.integers(-1, 3),
+    st.sampled_from(list(ROBOTS)),
+)
+def controller(path, cam, i, robot):
     pts, ids, Gs, images, frames = path
     cam = cam if cam is not None else _core.CameraIntrinsics(60.0, 60.0, 32.0, 32.0, 64, 64)
     params = _core.ControllerParams()
@@ -683,6 +701,9 @@ def controller(path, cam, i):
     ctl = call_checked(_core.Controller, pts, ids, Gs, cam, params, images)
     if ctl is None:
         return
+    if ROBOTS[robot] is not None:
+        eJe, qdot_max, kind = ROBOTS[robot]
+        ctl.set_robot_jacobian(np.eye(6), eJe, qdot_max, kind)
     for i_ids in ids:  # ids must be integers: NaN or 1.9 cast to some integer would merge points
         a = np.asarray(i_ids)
         if a.dtype.kind == "f":
@@ -699,6 +720,11 @@ def controller(path, cam, i):
                 _core.ControllerStatus.FINAL_APPROACH,
             )
             assert moving or not r["twist"].any(), r
+            if ROBOTS[robot] is not None:  # qdot within its bounds, and the twist it gives
+                qdot = r["robot_velocity"]
+                assert qdot.shape == (eJe.shape[1],), r
+                assert np.all(np.abs(qdot) <= qdot_max * (1 + 1e-9)), r
+                assert np.allclose(r["twist"], eJe @ qdot, atol=1e-12), r
     call_checked(ctl.tracked_points)
     call_checked(ctl.reprojected, i)
     call_checked(ctl.is_direct, i)
@@ -737,5 +763,5 @@ PROPERTIES: dict[str, tuple[Callable, tuple[str, ...]]] = {
     ),
     "scene3d_renderer": (scene3d_renderer, ("Scene3dRenderer", "texture_corners_from_pose")),
     "controller_params": (controller_params, ("ControllerParams", "Method", "ControlMode")),
-    "controller": (controller, ("Controller", "ControllerStatus")),
+    "controller": (controller, ("Controller", "ControllerStatus", "RobotKind")),
 }
