@@ -33,8 +33,8 @@ Visibility::Visibility(const ImagePathData &path, const VisibilityPotential &fre
     , m_free(freeArea)
     , m_params(params) {}
 
-std::vector<long> Visibility::remeasure(int image, TrackSet &tracks, const ViewGeometry &geometry,
-                                        const cv::Mat &frame) const {
+Remeasured Visibility::remeasure(int image, TrackSet &tracks, const ViewGeometry &geometry,
+                                 const cv::Mat &frame) const {
   const PathImage &im = m_path.image(image);
   if (im.grey.empty() || m_params.refineRadius <= 0)
     return {};
@@ -69,21 +69,46 @@ std::vector<long> Visibility::remeasure(int image, TrackSet &tracks, const ViewG
     cv::parallel_for_(all, search);
   else
     search(all);
-  std::vector<char> failed(tracks.size(), 0);
-  std::size_t numFailed = 0;
+  Remeasured out;
   for (const Job &job : jobs) {
+    out.searched.push_back(tracks.ids[job.track]);
     if (job.found)
       tracks.points[job.track] = job.at;
     else
-      numFailed += failed[job.track] = 1;
+      out.failed.push_back(tracks.ids[job.track]);
   }
-  std::vector<long> dropped;
-  if (jobs.empty() || static_cast<double>(numFailed) < kOccludedShare * static_cast<double>(jobs.size()))
-    return dropped;
-  for (std::size_t k = 0; k < tracks.size(); ++k)
-    if (failed[k])
-      dropped.push_back(tracks.ids[k]);
-  tracks.removeIf([&](std::size_t k) { return failed[k] != 0; });
+  std::sort(out.searched.begin(), out.searched.end());
+  std::sort(out.failed.begin(), out.failed.end());
+  return out;
+}
+
+int Visibility::dropHidden(std::vector<long> &ids, std::vector<cv::Point2f> &points,
+                           std::vector<int> *sources, const Remeasured &r) {
+  auto in = [](const std::vector<long> &sorted, long id) {
+    return std::binary_search(sorted.begin(), sorted.end(), id);
+  };
+  std::size_t searched = 0, failed = 0;
+  for (long id : ids) {
+    searched += in(r.searched, id) ? 1 : 0;
+    failed += in(r.failed, id) ? 1 : 0;
+  }
+  if (failed == 0 || static_cast<double>(failed) < kOccludedShare * static_cast<double>(searched))
+    return 0;
+  std::size_t kept = 0;
+  for (std::size_t k = 0; k < ids.size(); ++k) {
+    if (in(r.failed, ids[k]))
+      continue;
+    ids[kept] = ids[k];
+    points[kept] = points[k];
+    if (sources)
+      (*sources)[kept] = (*sources)[k];
+    ++kept;
+  }
+  const int dropped = static_cast<int>(ids.size() - kept);
+  ids.resize(kept);
+  points.resize(kept);
+  if (sources)
+    sources->resize(kept);
   return dropped;
 }
 

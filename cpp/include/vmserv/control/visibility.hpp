@@ -49,17 +49,26 @@ struct VisibilityChanges {
   int rejected = 0; ///< reprojected points whose patch was not found
 };
 
+/** \brief What a re-measurement searched and did not find, by track id (sorted). */
+struct Remeasured {
+  std::vector<long> searched, failed;
+};
+
 /** \brief The visibility stage of one frame. */
 class Visibility {
 public:
   Visibility(const ImagePathData &path, const VisibilityPotential &freeArea, const VisibilityParams &params);
 
   /** \brief Re-measures the tracks of path image \p image against the image itself (guided
-   *  matching from their tracked position, radius 3 px), so that tracking drift does not bias them.
-   *  When a tenth of them or more is not found there, something covers the view: those are
-   *  removed from \p tracks, and their ids returned (else none is removed). */
-  std::vector<long> remeasure(int image, TrackSet &tracks, const ViewGeometry &geometry,
-                              const cv::Mat &frame) const;
+   *  matching from their tracked position, radius 3 px), so that tracking drift does not bias them;
+   *  returns the ids searched and those not found (each sorted). */
+  Remeasured remeasure(int image, TrackSet &tracks, const ViewGeometry &geometry, const cv::Mat &frame) const;
+  /** \brief Of the tracks (\p ids, \p points and, when given, \p sources, in step), those
+   *  \p r did not find are removed when they are a tenth or more of those it searched among these
+   *  tracks: something covers the view (an occluder, whose edge the KLT may follow); fewer
+   *  misses are a patch's change of viewpoint, kept. Returns how many were removed. */
+  static int dropHidden(std::vector<long> &ids, std::vector<cv::Point2f> &points, std::vector<int> *sources,
+                        const Remeasured &r);
   /** \brief Removes the tracks outside C_free (hysteresis: half the margin) and, when the tracker is
    *  over 3/4 full, those of points no path image from \p behind on holds. */
   int removeLeaving(TrackSet &tracks, int behind) const;
