@@ -110,6 +110,59 @@ def _json_value(v: Any) -> Any:
     return v
 
 
+def _check_loop(controller: Any, dt: float, max_steps: int) -> None:
+    """``ValueError`` for a step count or a period out of range, or a period that is not the
+    controller's (its stall test counts seconds in steps of it)."""
+    check_int(max_steps, "max_steps", 1)
+    check_number(dt, "dt", 0.0, above=True)
+    ctl_dt = getattr(getattr(controller, "params", None), "dt", None)
+    if ctl_dt is not None and abs(ctl_dt - dt) > 1e-9 * dt:
+        raise ValueError(
+            f"dt: the loop's period {dt} s is not the controller's dt {ctl_dt} s (its stall test "
+            f"counts seconds in steps of it): make the controller with dt={dt}"
+        )
+
+
+def _recorded(
+    run: ServoRun,
+    k: int,
+    res: dict,
+    wMc: np.ndarray,
+    image: np.ndarray,
+    on_step: Callable[[int, dict, np.ndarray, np.ndarray], None] | None,
+    bar: Progress,
+) -> np.ndarray:
+    """The step's pose and result appended to the run, passed to ``on_step`` and shown on the
+    progress bar; its twist, checked finite."""
+    twist = np.asarray(res["twist"], dtype=float)
+    if not np.all(np.isfinite(twist)):  # the controller guarantees this; check anyway
+        raise RuntimeError(f"step {k}: non-finite twist {twist}")
+    run.poses.append(np.array(wMc))
+    run.steps.append(dict(res))
+    if on_step is not None:
+        on_step(k, res, wMc, image)
+    bar.update(1)
+    bar.set_postfix_str(f"{res['status'].name} a={res['attracted']} tracked={res['num_tracked']}")
+    return twist
+
+
+def _replanned(
+    replanner: Replanner,
+    k: int,
+    image: np.ndarray,
+    controller: Any,
+    res: dict,
+    reason: str,
+    robot_jacobian: Callable[[], tuple] | None,
+) -> Any | None:
+    """The controller of a new plan from this frame (the robot's Jacobian passed to it), or
+    None when the replan gave no path."""
+    new = replanner.replan(k, image, controller, res, reason)
+    if new is not None and robot_jacobian is not None:
+        new.set_robot_jacobian(*robot_jacobian())
+    return new
+
+
 def run_servo(
     controller: Any,
     robot: Robot,
@@ -132,7 +185,9 @@ def run_servo(
     controller
         A bound ``vmserv._core.Controller`` (or anything with ``step(image) -> dict``).
     robot
-        The robot; its ``pose()`` is the ground truth logged.
+        The robot; its ``pose()`` is the ground truth logged. One with ``robot_jacobian() ->
+        (cVe, eJe, qdot_max, kind)`` (a mobile base: ``RobotKind.UNICYCLE``) has it passed to
+        the controller (``set_robot_jacobian``): every twist is one the robot can execute.
     render
         wMc (4, 4) -> (H, W) uint8 camera image.
     frame_filter
@@ -147,61 +202,33 @@ def run_servo(
         applied). Without one, or with none left, the loop is exactly the loop without.
     on_replan
         Optional callback (step, new controller) after each replan that gave a new path.
-
-    A robot with ``robot_jacobian() -> (cVe, eJe, qdot_max, kind)`` (a mobile base: kind
-    ``RobotKind.UNICYCLE``) has it passed to the controller (``set_robot_jacobian``): every twist is
-    then one the robot can execute.
     """
-    check_int(max_steps, "max_steps", 1)
-    check_number(dt, "dt", 0.0, above=True)
-    ctl_dt = getattr(getattr(controller, "params", None), "dt", None)
-    if ctl_dt is not None and abs(ctl_dt - dt) > 1e-9 * dt:
-        raise ValueError(
-            f"dt: the loop's period {dt} s is not the controller's dt {ctl_dt} s (its stall test "
-            f"counts seconds in steps of it): make the controller with dt={dt}"
-        )
+    _check_loop(controller, dt, max_steps)
     robot_jacobian = getattr(robot, "robot_jacobian", None)
     if robot_jacobian is not None:
         controller.set_robot_jacobian(*robot_jacobian())
-    run = ServoRun(status="RUNNING", goal=goal)
-    holding = 0
-    lost = 0  # steps on end of a lost path (with a replanner)
+    run = ServoRun(status="MAX_STEPS", goal=goal)  # until the loop stops
+    holding = lost = 0  # steps on end of a hold, of a lost path (with a replanner)
     t0 = time.perf_counter()
     bar = Progress(max_steps, "servo", "steps", enabled=progress, logger=_log)
     try:
         for k in range(max_steps):
             wMc = robot.pose()
-            image = render(wMc)
-            if frame_filter is not None:
-                image = frame_filter(k, image)
+            image = render(wMc) if frame_filter is None else frame_filter(k, render(wMc))
             res = controller.step(image)
-            twist = np.asarray(res["twist"], dtype=float)
-            if not np.all(np.isfinite(twist)):  # the controller guarantees this; check anyway
-                raise RuntimeError(f"step {k}: non-finite twist {twist}")
-            run.poses.append(np.array(wMc))
-            run.steps.append(dict(res))
-            if on_step is not None:
-                on_step(k, res, wMc, image)
+            twist = _recorded(run, k, res, wMc, image, on_step, bar)
             status = res["status"]
-            bar.update(1)
-            bar.set_postfix_str(f"{status.name} a={res['attracted']} tracked={res['num_tracked']}")
-            if replanner is not None:
-                lost = lost + 1 if replanner.observe(res) else 0
-            stop = status in TERMINAL
-            if not stop:
-                holding = holding + 1 if status in HOLDING else 0
-                stop = holding > max_holding_steps
+            lost = lost + 1 if replanner is not None and replanner.observe(res) else 0
+            holding = holding + 1 if status in HOLDING else 0
+            stop = status in TERMINAL or holding > max_holding_steps
             lost_path = replanner is not None and lost >= replanner.lost_steps
             if status != ControllerStatus.CONVERGED and (stop or lost_path):
                 if replanner is not None and replanner.can_replan:
                     reason = status.name if stop else PATH_LOST
-                    new = replanner.replan(k, image, controller, res, reason)
+                    new = _replanned(replanner, k, image, controller, res, reason, robot_jacobian)
                     lost = 0
                     if new is not None:
-                        controller = new
-                        if robot_jacobian is not None:
-                            controller.set_robot_jacobian(*robot_jacobian())
-                        holding = 0
+                        controller, holding = new, 0
                         if on_replan is not None:
                             on_replan(k, controller)
                         continue  # the next frame from the same pose, to the new controller
@@ -209,8 +236,6 @@ def run_servo(
                 run.status = status.name
                 break
             robot.apply_twist(twist, dt)
-        else:
-            run.status = "MAX_STEPS"
     finally:
         bar.close()
         if replanner is not None:

@@ -109,8 +109,8 @@ class DogSettings(DetectorSettings):
         Scale layers an octave, 1 to 10.
     first_octave : int
         -1: the pyramid starts from the image doubled (Lowe's, OpenCV's; a memory's images);
-        0: from the image itself, a quarter of the cost without the finest points (a query
-        located at scale, ``vmserv.memory.visual_memory``).
+        0: from the image itself, a quarter of the cost without the finest points; 1: from the
+        image halved, a sixteenth (a query located at scale, ``vmserv.memory.visual_memory``).
     """
 
     where: ClassVar[str] = "dog detector"

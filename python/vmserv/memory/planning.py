@@ -183,19 +183,8 @@ def plan_path(
     images = []
     if include_images:
         images = [grey[n] if n in grey else memory.image(n) for n in route]
-    meta = {
-        "memory": str(memory.folder),
-        "route_weight": route_weight,
-        "pairs": per_pair,
-        "votes": {
-            n: [[v.name, v.votes] for v in locations[n].ranked[:candidates]] for n in locations
-        },
-        "links": {n: sorted(locations[n].verified) for n in locations},
-        # Milliseconds: each query's locate, the route (Dijkstra), the whole plan.
-        "time_ms": {**times, "total": 1e3 * (time.perf_counter() - start)},
-    }
-    if excluded_edges:
-        meta["excluded_edges"] = sorted(sorted(e) for e in excluded_edges)
+    times["total"] = 1e3 * (time.perf_counter() - start)
+    meta = _plan_meta(memory, route_weight, per_pair, locations, candidates, times, excluded_edges)
     return ImagePath(
         names=list(route),
         points=points,
@@ -207,6 +196,33 @@ def plan_path(
         edge_models=edge_models,
         structure=structure,
     )
+
+
+def _plan_meta(
+    memory: VisualMemory,
+    route_weight: float,
+    per_pair: list[dict],
+    locations: dict,
+    candidates: int,
+    times: dict[str, float],
+    excluded_edges: Collection[tuple[str, str]],
+) -> dict:
+    """The plan's record: the memory, the route's weight and edges, each query's votes and
+    verified images, the times, and the edges the route could not take."""
+    meta = {
+        "memory": str(memory.folder),
+        "route_weight": route_weight,
+        "pairs": per_pair,
+        "votes": {
+            n: [[v.name, v.votes] for v in locations[n].ranked[:candidates]] for n in locations
+        },
+        "links": {n: sorted(locations[n].verified) for n in locations},
+        # Milliseconds: each query's locate, the route (Dijkstra), the whole plan.
+        "time_ms": times,
+    }
+    if excluded_edges:
+        meta["excluded_edges"] = sorted(sorted(e) for e in excluded_edges)
+    return meta
 
 
 def _checked_queries(
