@@ -27,7 +27,8 @@ Run (about 30 minutes on a shared 2-core machine; ``--sections`` picks some):
 5. **Locate time on the generated planar floor** (``locate``; 1 681 or 10 201 views, built with
    the defaults unless ``--detector``): today's rule against the query described from the image
    doubled and against F beside H for every candidate, the rules in turn on each query; asserts
-   that today's top-1 is no lower than the full-pyramid query's.
+   that today's top-1 is no lower than the full-pyramid query's; ``locate_scales``: the same
+   floor's views at 0.5x, 2x and 30 degrees located from the query's octave 1, 0 and -1.
 6. **The half-the-best rule below the scale** (``share``): the default scene's memory, queries
    at 0.5x, 1x, 2x and 30 degrees, every candidate verified against the rule.
 """
@@ -661,6 +662,46 @@ def locate_floor(work: Path, side_m: float, n_queries: int, detector: str | None
     return res
 
 
+def locate_floor_scales(work: Path, side_m: float, n_queries: int) -> dict:
+    """The default-built floor of :func:`locate_floor` (built there first): views at 0.5x and 2x
+    the base's altitude and at 30 degrees of tilt, located with the query's pyramid from octave
+    1 (today's), 0 and -1 (the image doubled): located, the best image overlapping the view
+    (simulator truth), and the CPU time (median)."""
+    from vmserv.memory import visual_memory as vm
+    from vmserv.sim.acquisition import load_poses
+    from vmserv.sim.large_floor import large_floor_scene
+
+    scene = large_floor_scene(side_m)
+    poses = load_poses(work / f"floor{side_m:g}" / "base" / "poses.json")
+    rng = np.random.default_rng(11)
+    first_octave, out = vm.SCALE_QUERY_FIRST_OCTAVE, {}
+    with VisualMemory.open(work / f"floor{side_m:g}" / "memory_default") as mem:
+        try:
+            for name, h, tilt in (("0.5x", 0.5 * BASE_HEIGHT, 0.0), ("2x", 2 * BASE_HEIGHT, 0.0),
+                                  ("30deg", BASE_HEIGHT, 30.0)):  # fmt: skip
+                queries = random_queries(scene, rng, n_queries, h, tilt)
+                images = [scene.render(q) for q in queries]
+                for octave in (first_octave, 0, -1):
+                    vm.SCALE_QUERY_FIRST_OCTAVE = octave
+                    located = overlapping = 0
+                    cpu = []
+                    for wMq, img in zip(queries, images):
+                        c = time.process_time()
+                        loc = mem.locate(img)
+                        cpu.append(time.process_time() - c)
+                        located += loc.located
+                        overlapping += loc.located and footprint_overlap(wMq, poses[loc.best()]) > 0
+                    r = {"located": located, "overlapping": overlapping, "queries": n_queries,
+                         "cpu_ms": float(np.median(cpu) * 1e3)}  # fmt: skip
+                    out[f"{name} octave {octave}"] = r
+                    print(f"  {name}, query from octave {octave}: located {located}/{n_queries}, "
+                          f"the best image overlapping {overlapping}, CPU median "
+                          f"{r['cpu_ms']:.0f} ms", flush=True)  # fmt: skip
+        finally:
+            vm.SCALE_QUERY_FIRST_OCTAVE = first_octave
+    return out
+
+
 def putative_share(n_queries: int) -> dict:
     """The half-the-best rule below the scale: the default scene's default memory (the demo's,
     cached), held-out queries at 0.5x, 1x and 2x the base's altitude and at 30 degrees of tilt,
@@ -747,6 +788,9 @@ def main() -> None:
         print("locate time on the generated planar floor:")
         out["locate"] = [locate_floor(work, side, args.queries, args.detector)
                          for side in (float(x) for x in args.floor_sides.split(","))]  # fmt: skip
+    if "locate_scales" in sections:
+        print("locate at other altitudes and tilt on the generated planar floor:")
+        out["locate_scales"] = locate_floor_scales(work, 6.9, args.queries)
     if "share" in sections:
         print("the half-the-best rule on the default scene's memory:")
         out["share"] = putative_share(args.queries)
