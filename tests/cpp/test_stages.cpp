@@ -306,15 +306,11 @@ private:
 
 } // namespace
 
-TEST(Visibility, RemeasureMovesEveryTrackOfTheImageOntoItsTruePixel) {
-  // a textured path image with 120 points; the frame is the texture shifted by (2.6, -1.3) px
-  cv::RNG rng(5);
-  const cv::Mat grey = blurredNoise(rng, 2.0);
-  cv::Mat frame;
-  const double sx = 2.6, sy = -1.3;
-  const cv::Mat shift = (cv::Mat_<double>(2, 3) << 1, 0, sx, 0, 1, sy);
-  cv::warpAffine(grey, frame, shift, grey.size(), cv::INTER_LINEAR);
-  const int n = 120;
+namespace {
+
+// Two path images of the same n points spread over the image (ids firstId, firstId + 1, ...),
+// the second with the grey image \p grey.
+std::vector<PathImage> twoImagesOfPoints(int n, long firstId, const cv::Mat &grey) {
   std::vector<PathImage> images(2);
   for (PathImage &im : images) {
     im.pixels.resize(n, 2);
@@ -324,10 +320,25 @@ TEST(Visibility, RemeasureMovesEveryTrackOfTheImageOntoItsTruePixel) {
     const double u = 40.0 + 560.0 * ((k * 37) % n) / n, v = 40.0 + 400.0 * ((k * 53) % n) / n;
     for (PathImage &im : images) {
       im.pixels.row(k) << u, v;
-      im.ids[k] = 1000 + k;
+      im.ids[k] = firstId + k;
     }
   }
   images[1].grey = grey;
+  return images;
+}
+
+} // namespace
+
+TEST(Visibility, RemeasureMovesEveryTrackOfTheImageOntoItsTruePixel) {
+  // a textured path image with 120 points; the frame is the texture shifted by (2.6, -1.3) px
+  cv::RNG rng(5);
+  const cv::Mat grey = blurredNoise(rng, 2.0);
+  cv::Mat frame;
+  const double sx = 2.6, sy = -1.3;
+  const cv::Mat shift = (cv::Mat_<double>(2, 3) << 1, 0, sx, 0, 1, sy);
+  cv::warpAffine(grey, frame, shift, grey.size(), cv::INTER_LINEAR);
+  const int n = 120;
+  std::vector<PathImage> images = twoImagesOfPoints(n, 1000, grey);
   const ImagePathData path(images, {Eigen::Matrix3d::Identity()}, test::PlanarScene{}.cam);
   const VisibilityPotential free = VisibilityPotential::freeArea(640, 480, 20.0);
   VisibilityParams p;
@@ -378,19 +389,7 @@ TEST(Visibility, RemeasureDropsTheTracksAnOccluderHidesOnlyWhenItHidesMany) {
   const double sx = 1.4, sy = 0.8;
   const cv::Mat shift = (cv::Mat_<double>(2, 3) << 1, 0, sx, 0, 1, sy);
   const int n = 100;
-  std::vector<PathImage> images(2);
-  for (PathImage &im : images) {
-    im.pixels.resize(n, 2);
-    im.ids.resize(n);
-  }
-  for (int k = 0; k < n; ++k) {
-    const double u = 40.0 + 560.0 * ((k * 37) % n) / n, v = 40.0 + 400.0 * ((k * 53) % n) / n;
-    for (PathImage &im : images) {
-      im.pixels.row(k) << u, v;
-      im.ids[k] = 500 + k;
-    }
-  }
-  images[1].grey = grey;
+  std::vector<PathImage> images = twoImagesOfPoints(n, 500, grey);
   const ImagePathData path(images, {Eigen::Matrix3d::Identity()}, test::PlanarScene{}.cam);
   const Visibility vis(path, VisibilityPotential::freeArea(640, 480, 20.0), VisibilityParams{});
   Eigen::Matrix3d G = Eigen::Matrix3d::Identity();
