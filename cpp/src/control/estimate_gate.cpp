@@ -17,18 +17,21 @@ bool EstimateGate::accept(const Vector6 &X) {
   if (m_params.margin <= 0.0 || !m_haveReference)
     return anchor(X);
   m_lastJump = (X - m_reference).norm();
-  m_lastBound = m_params.margin * (1.0 + kRelative * m_reference.norm() / m_params.margin) + 2.0 * m_motion;
+  m_lastBound = noise(m_reference) + 2.0 * m_motion;
   if (m_lastJump <= m_lastBound)
     return anchor(X);
   // refused; estimates that agree among themselves while the camera holds still, for a while,
   // say that the reference was the wrong one
-  const bool agrees = m_refused > 0 && (X - m_lastRefused).norm() <=
-                                           m_params.margin * (1.0 + kRelative * X.norm() / m_params.margin);
+  const bool agrees = m_refused > 0 && (X - m_lastRefused).norm() <= noise(X);
   m_refused = agrees ? m_refused + 1 : 1;
   m_lastRefused = X;
   if (m_refused >= kAgreeingSteps)
     return anchor(X);
   return false;
+}
+
+double EstimateGate::noise(const Vector6 &X) const {
+  return m_params.margin + kRelative * X.norm();
 }
 
 bool EstimateGate::anchor(const Vector6 &X) {

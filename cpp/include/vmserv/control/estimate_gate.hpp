@@ -42,6 +42,8 @@ private:
   Vector6 m_lastRefused = Vector6::Zero();
   int m_refused = 0; ///< refused estimates in a row, each agreeing with the one before
 
+  /** The estimation noise allowed about an estimate \p X: the margin and a share of |X|. */
+  double noise(const Vector6 &X) const;
   bool anchor(const Vector6 &X);
 };
 
