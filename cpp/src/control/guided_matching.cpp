@@ -109,15 +109,10 @@ SearchBuffers &searchBuffers(int side, int positions) {
   return buffers;
 }
 
-} // namespace
-
-bool refineByGuidedMatching(const cv::Mat &pathGrey, const Eigen::Matrix3d &warp, const Eigen::Vector2d &m,
-                            cv::Point2f &p, const cv::Mat &frame, int radius, double minScore) {
-  constexpr int half = kHalf, side = kSide;
-  const int cx = static_cast<int>(std::lround(p.x)), cy = static_cast<int>(std::lround(p.y));
-  const int x0 = cx - half - radius, y0 = cy - half - radius, roi = side + 2 * radius;
-  if (x0 < 0 || y0 < 0 || x0 + roi > frame.cols || y0 + roi > frame.rows)
-    return false;
+// The map from a template pixel to a path image pixel: the template is centred on the current
+// frame's pixel (cx, cy), onto which warp(m) is moved. False when warp(m) is at or behind infinity.
+bool templateToPath(const Eigen::Matrix3d &warp, const Eigen::Vector2d &m, int cx, int cy,
+                    Eigen::Matrix3d &M) {
   const Eigen::Vector3d q = warp * Eigen::Vector3d(m.x(), m.y(), 1.0);
   if (!(q.z() > 1e-12))
     return false;
@@ -125,40 +120,35 @@ bool refineByGuidedMatching(const cv::Mat &pathGrey, const Eigen::Matrix3d &warp
   anchor(0, 2) = cx - q.x() / q.z();
   anchor(1, 2) = cy - q.y() / q.z();
   Eigen::Matrix3d shift = Eigen::Matrix3d::Identity(); // template pixel -> current frame pixel
-  shift(0, 2) = cx - half;
-  shift(1, 2) = cy - half;
-  const Eigen::Matrix3d M = (anchor * warp).inverse() * shift; // template pixel -> path image pixel
-  // The template: the path image sampled bilinearly through M (pixels outside it are 0), as
-  // warpPerspective(WARP_INVERSE_MAP, INTER_LINEAR) would; the score: zero-mean NCC at every
-  // offset of the search window, as matchTemplate(TM_CCOEFF_NORMED). Both written here on fixed-size
-  // buffers: through OpenCV, the per-call set-up of these 15 x 15 problems cost several times the
-  // arithmetic (measured: the final stage re-measures every tracked point of the desired image
-  // each step).
-  constexpr int n = side * side;
-  Eigen::Matrix<double, side, side> templ; // (x, y): column-major, as the window below
-  for (int y = 0; y < side; ++y) {
-    // s = M (x, y, 1) a row at a time: s_i = (M_i0 x + M_i1 y) + M_i2, the positions first (the
-    // divisions side by side), then the samples
+  shift(0, 2) = cx - kHalf;
+  shift(1, 2) = cy - kHalf;
+  M = (anchor * warp).inverse() * shift;
+  return true;
+}
+
+using Template = Eigen::Matrix<double, kSide, kSide>; // (x, y): column-major, as the window
+
+// The template: the path image sampled bilinearly through M (pixels outside it are 0), as
+// warpPerspective(WARP_INVERSE_MAP, INTER_LINEAR) would. s = M (x, y, 1) a row at a time:
+// s_i = (M_i0 x + M_i1 y) + M_i2, the positions first (the divisions side by side), then the samples.
+void sampleTemplate(const cv::Mat &pathGrey, const Eigen::Matrix3d &M, Template &templ) {
+  for (int y = 0; y < kSide; ++y) {
     const double ry0 = M(0, 1) * y, ry1 = M(1, 1) * y, ry2 = M(2, 1) * y;
-    double u[side], v[side], w[side];
-    for (int x = 0; x < side; ++x) {
+    double u[kSide], v[kSide], w[kSide];
+    for (int x = 0; x < kSide; ++x) {
       w[x] = (M(2, 0) * x + ry2) + M(2, 2);
       const double z = w[x] > 1e-12 ? w[x] : 1.0; // at or behind infinity: no sample
       u[x] = ((M(0, 0) * x + ry0) + M(0, 2)) / z;
       v[x] = ((M(1, 0) * x + ry1) + M(1, 2)) / z;
     }
-    for (int x = 0; x < side; ++x)
+    for (int x = 0; x < kSide; ++x)
       templ(x, y) = w[x] > 1e-12 ? sampleBilinear(pathGrey, u[x], v[x]) : 0.0;
   }
-  const double mean = templ.mean();
-  templ.array() -= mean;
-  const double normT = templ.squaredNorm();
-  if (!(normT >= 4.0 * n)) // standard deviation under 2 grey levels: a flat patch
-    return false;
-  // The search window as doubles, (x, y), with the integral images of I and I^2 for the window
-  // sums; the cross terms sum(T' I), a chunk of offsets at a time.
-  const int positions = 2 * radius + 1, stride = ((positions + kChunk - 1) / kChunk) * kChunk;
-  SearchBuffers &buffers = searchBuffers(roi, positions);
+}
+
+// The search window of the frame from (x0, y0) on, as doubles (x, y), with the integral images
+// of I and I^2 for the window sums.
+void fillWindow(const cv::Mat &frame, int x0, int y0, int roi, SearchBuffers &buffers) {
   Eigen::MatrixXd &window = buffers.window, &integral = buffers.integral, &integral2 = buffers.integral2;
   for (int y = 0; y < roi; ++y) {
     const unsigned char *row = frame.ptr<unsigned char>(y0 + y) + x0;
@@ -172,12 +162,25 @@ bool refineByGuidedMatching(const cv::Mat &pathGrey, const Eigen::Matrix3d &warp
       integral2(x + 1, y + 1) = integral2(x + 1, y) + line2;
     }
   }
+}
+
+struct Peak {
+  double score = -2.0;
+  int x = 0, y = 0;
+};
+
+// The zero-mean NCC of the (zero-mean) template at every offset of the search window, as
+// matchTemplate(TM_CCOEFF_NORMED), left in buffers.score ((ox, oy) at oy * stride + ox); the
+// cross terms sum(T' I) a chunk of offsets at a time. \return the best offset.
+Peak scoreOffsets(const Template &templ, double normT, int positions, int stride, SearchBuffers &buffers) {
+  constexpr int n = kSide * kSide;
+  const Eigen::MatrixXd &window = buffers.window, &integral = buffers.integral,
+                        &integral2 = buffers.integral2;
   auto boxSum = [&](const Eigen::MatrixXd &S, int x, int y) {
-    return S(x + side, y + side) - S(x, y + side) - S(x + side, y) + S(x, y);
+    return S(x + kSide, y + kSide) - S(x, y + kSide) - S(x + kSide, y) + S(x, y);
   };
-  double *score = buffers.score.data(); // (ox, oy) at oy * stride + ox
-  double best = -2.0;
-  int atX = 0, atY = 0;
+  double *score = buffers.score.data();
+  Peak best;
   for (int oy = 0; oy < positions; ++oy) {
     double *cross = score + oy * stride;
     for (int ox = 0; ox < positions; ox += kChunk)
@@ -187,27 +190,60 @@ bool refineByGuidedMatching(const cv::Mat &pathGrey, const Eigen::Matrix3d &warp
       const double varI = sumI2 - sumI * sumI / n;
       const double ncc = varI > 1e-9 * n ? cross[ox] / std::sqrt(normT * varI) : 0.0;
       cross[ox] = ncc;
-      if (ncc > best) {
-        best = ncc;
-        atX = ox;
-        atY = oy;
+      if (ncc > best.score) {
+        best.score = ncc;
+        best.x = ox;
+        best.y = oy;
       }
     }
   }
-  if (!(best >= minScore))
-    return false;
+  return best;
+}
+
+// The sub-pixel offset of the peak: a parabola through the scores beside it, on each axis.
+Eigen::Vector2d subpixelOffset(const double *score, int stride, int positions, const Peak &best) {
   auto peak = [](double a, double b, double c) {
     const double den = a - 2.0 * b + c;
     return std::abs(den) > 1e-6 ? std::clamp(0.5 * (a - c) / den, -0.5, 0.5) : 0.0;
   };
   auto at = [&](int x, int y) { return score[y * stride + x]; };
   double dx = 0.0, dy = 0.0;
-  if (atX > 0 && atX < positions - 1)
-    dx = peak(at(atX - 1, atY), at(atX, atY), at(atX + 1, atY));
-  if (atY > 0 && atY < positions - 1)
-    dy = peak(at(atX, atY - 1), at(atX, atY), at(atX, atY + 1));
-  p.x = static_cast<float>(cx + atX - radius + dx);
-  p.y = static_cast<float>(cy + atY - radius + dy);
+  if (best.x > 0 && best.x < positions - 1)
+    dx = peak(at(best.x - 1, best.y), at(best.x, best.y), at(best.x + 1, best.y));
+  if (best.y > 0 && best.y < positions - 1)
+    dy = peak(at(best.x, best.y - 1), at(best.x, best.y), at(best.x, best.y + 1));
+  return {dx, dy};
+}
+
+} // namespace
+
+// The template and the NCC search are written here on fixed-size buffers: through OpenCV, the
+// per-call set-up of these 15 x 15 problems cost several times the arithmetic (measured: the final
+// stage re-measures every tracked point of the desired image each step).
+bool refineByGuidedMatching(const cv::Mat &pathGrey, const Eigen::Matrix3d &warp, const Eigen::Vector2d &m,
+                            cv::Point2f &p, const cv::Mat &frame, int radius, double minScore) {
+  const int cx = static_cast<int>(std::lround(p.x)), cy = static_cast<int>(std::lround(p.y));
+  const int x0 = cx - kHalf - radius, y0 = cy - kHalf - radius, roi = kSide + 2 * radius;
+  if (x0 < 0 || y0 < 0 || x0 + roi > frame.cols || y0 + roi > frame.rows)
+    return false;
+  Eigen::Matrix3d M; // template pixel -> path image pixel
+  if (!templateToPath(warp, m, cx, cy, M))
+    return false;
+  Template templ;
+  sampleTemplate(pathGrey, M, templ);
+  templ.array() -= templ.mean();
+  const double normT = templ.squaredNorm();
+  if (!(normT >= 4.0 * kSide * kSide)) // standard deviation under 2 grey levels: a flat patch
+    return false;
+  const int positions = 2 * radius + 1, stride = ((positions + kChunk - 1) / kChunk) * kChunk;
+  SearchBuffers &buffers = searchBuffers(roi, positions);
+  fillWindow(frame, x0, y0, roi, buffers);
+  const Peak best = scoreOffsets(templ, normT, positions, stride, buffers);
+  if (!(best.score >= minScore))
+    return false;
+  const Eigen::Vector2d d = subpixelOffset(buffers.score.data(), stride, positions, best);
+  p.x = static_cast<float>(cx + best.x - radius + d.x());
+  p.y = static_cast<float>(cy + best.y - radius + d.y());
   return true;
 }
 

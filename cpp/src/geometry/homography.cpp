@@ -188,78 +188,103 @@ Eigen::VectorXd transferErrors(const Eigen::Matrix3d &aGb, const Points2 &pb, co
   return e;
 }
 
-HomographyFit estimateHomography(const Points2 &pb, const Points2 &pa, const RansacOptions &opt) {
+namespace {
+
+void checkRansacOptions(const RansacOptions &opt) {
   if (!(opt.thresholdPx > 0.0) || !std::isfinite(opt.thresholdPx))
     throw InvalidInput("ransac options: threshold_px must be a positive finite number");
   if (opt.maxIterations < 1)
     throw InvalidInput("ransac options: max_iterations must be at least 1");
   if (!(opt.confidence > 0.0 && opt.confidence < 1.0))
     throw InvalidInput("ransac options: confidence must lie in (0, 1)");
-  checkCorrespondences(pb, pa, std::max(4, opt.minInliers));
+}
+
+// Four distinct indices drawn uniformly from 0 .. n - 1 (a repeat is drawn again).
+void drawFour(std::mt19937 &rng, std::uniform_int_distribution<int> &pick, int idx[4]) {
+  for (int k = 0; k < 4; ++k) {
+    bool fresh;
+    do {
+      idx[k] = pick(rng);
+      fresh = true;
+      for (int j = 0; j < k; ++j)
+        fresh = fresh && idx[j] != idx[k];
+    } while (!fresh);
+  }
+}
+
+// The MSAC cost (the truncated quadratic) of transfer errors \p e at squared threshold \p t2,
+// with the indices of the errors within it.
+double msacScore(const Eigen::VectorXd &e, double t2, std::vector<int> &in) {
+  double score = 0.0;
+  for (Eigen::Index i = 0; i < e.size(); ++i) {
+    const double e2 = e(i) * e(i);
+    if (e2 <= t2) {
+      in.push_back(static_cast<int>(i));
+      score += e2;
+    } else {
+      score += t2;
+    }
+  }
+  return score;
+}
+
+// The number of samples after which an all-inlier sample has been drawn with the confidence asked,
+// for a consensus of \p inliers of \p n found at \p iteration, bounded by maxIterations: one more
+// than \p iteration when the consensus holds (nearly) every point, \p current when it holds none.
+int samplesNeeded(std::size_t inliers, int n, int iteration, int current, const RansacOptions &opt) {
+  const double w = static_cast<double>(inliers) / n;
+  const double pOk = std::pow(w, 4);
+  if (pOk >= 1.0 - 1e-12)
+    return iteration + 1;
+  if (pOk > 0.0) {
+    // in double, bounded before the cast: with 4 inliers of 600 it is about 2.3e9 samples
+    const double k = std::ceil(std::log(1.0 - opt.confidence) / std::log(1.0 - pOk));
+    return k < opt.maxIterations ? static_cast<int>(k) : opt.maxIterations;
+  }
+  return current;
+}
+
+// RANSAC over minimal samples of four, scored by MSAC, the number of samples adapted to the best
+// consensus so far. \return the best consensus; \p iterations the samples drawn.
+std::vector<int> ransacConsensus(const Points2 &pb, const Points2 &pa, const RansacOptions &opt,
+                                 int &iterations) {
   const int n = static_cast<int>(pb.rows());
   std::mt19937 rng(opt.seed);
   std::uniform_int_distribution<int> pick(0, n - 1);
-
   std::vector<int> best;
   double bestScore = std::numeric_limits<double>::infinity();
-  int iterations = 0, needed = opt.maxIterations;
+  int needed = opt.maxIterations;
   const double t2 = opt.thresholdPx * opt.thresholdPx;
-  for (; iterations < needed && iterations < opt.maxIterations; ++iterations) {
+  for (iterations = 0; iterations < needed && iterations < opt.maxIterations; ++iterations) {
     int idx[4];
-    for (int k = 0; k < 4; ++k) {
-      bool fresh;
-      do {
-        idx[k] = pick(rng);
-        fresh = true;
-        for (int j = 0; j < k; ++j)
-          fresh = fresh && idx[j] != idx[k];
-      } while (!fresh);
-    }
+    drawFour(rng, pick, idx);
     if (sampleDegenerate(pb, idx) || sampleDegenerate(pa, idx))
       continue;
     const Eigen::Matrix3d G = fitFour(pb, pa, idx);
     if (G.isZero())
       continue;
-    const Eigen::VectorXd e = transferErrors(G, pb, pa);
     std::vector<int> in;
-    double score = 0.0; // MSAC: truncated quadratic cost
-    for (int i = 0; i < n; ++i) {
-      const double e2 = e(i) * e(i);
-      if (e2 <= t2) {
-        in.push_back(i);
-        score += e2;
-      } else {
-        score += t2;
-      }
-    }
+    const double score = msacScore(transferErrors(G, pb, pa), t2, in);
     if (score < bestScore) {
       bestScore = score;
       best = std::move(in);
-      const double w = static_cast<double>(best.size()) / n;
-      const double pOk = std::pow(w, 4);
-      if (pOk >= 1.0 - 1e-12)
-        needed = iterations + 1;
-      else if (pOk > 0.0) {
-        // in double, bounded before the cast: with 4 inliers of 600 it is about 2.3e9 samples
-        const double k = std::ceil(std::log(1.0 - opt.confidence) / std::log(1.0 - pOk));
-        needed = k < opt.maxIterations ? static_cast<int>(k) : opt.maxIterations;
-      }
+      needed = samplesNeeded(best.size(), n, iterations, needed, opt);
     }
   }
-  if (static_cast<int>(best.size()) < std::max(4, opt.minInliers)) {
-    std::ostringstream os;
-    os << "homography: no consensus, only " << best.size() << " of " << n << " correspondences agree within "
-       << opt.thresholdPx << " px";
-    throw InvalidInput(os.str());
-  }
-  // Refit on the consensus until the inlier set no longer changes.
-  Eigen::Matrix3d G = fitDLT(pb, pa, best);
-  std::vector<int> in = best;
+  return best;
+}
+
+// The DLT refitted on the consensus until the inlier set no longer changes (at most ten rounds);
+// \p in the last set fitted.
+Eigen::Matrix3d refitOnConsensus(const Points2 &pb, const Points2 &pa, double thresholdPx,
+                                 std::vector<int> &in) {
+  const int n = static_cast<int>(pb.rows());
+  Eigen::Matrix3d G = fitDLT(pb, pa, in);
   for (int round = 0; round < 10 && !G.isZero(); ++round) {
     const Eigen::VectorXd e = transferErrors(G, pb, pa);
     std::vector<int> next;
     for (int i = 0; i < n; ++i)
-      if (e(i) <= opt.thresholdPx)
+      if (e(i) <= thresholdPx)
         next.push_back(i);
     if (next == in)
       break;
@@ -268,32 +293,57 @@ HomographyFit estimateHomography(const Points2 &pb, const Points2 &pa, const Ran
     in = std::move(next);
     G = fitDLT(pb, pa, in);
   }
-  if (G.isZero() || static_cast<int>(in.size()) < std::max(4, opt.minInliers)) {
-    std::ostringstream os;
-    os << "homography: no consensus after refinement (" << in.size() << " of " << n << " inliers)";
-    throw InvalidInput(os.str());
-  }
-  // Post-check: the reported inliers are exactly those within the threshold of the returned model.
+  return G;
+}
+
+// The fit reported for model G: its inliers are exactly the correspondences within the threshold.
+HomographyFit reportFit(const Eigen::Matrix3d &G, const Points2 &pb, const Points2 &pa, double thresholdPx) {
+  const int n = static_cast<int>(pb.rows());
   const Eigen::VectorXd e = transferErrors(G, pb, pa);
   HomographyFit fit;
   fit.aGb = G;
   fit.inliers.assign(n, false);
   double sum2 = 0.0;
   for (int i = 0; i < n; ++i) {
-    if (e(i) <= opt.thresholdPx) {
+    if (e(i) <= thresholdPx) {
       fit.inliers[i] = true;
       ++fit.numInliers;
       sum2 += e(i) * e(i);
       fit.maxErrorPx = std::max(fit.maxErrorPx, e(i));
     }
   }
-  if (fit.numInliers < std::max(4, opt.minInliers)) {
+  fit.rmsErrorPx = fit.numInliers > 0 ? std::sqrt(sum2 / fit.numInliers) : 0.0;
+  return fit;
+}
+
+} // namespace
+
+HomographyFit estimateHomography(const Points2 &pb, const Points2 &pa, const RansacOptions &opt) {
+  checkRansacOptions(opt);
+  const int minInliers = std::max(4, opt.minInliers);
+  checkCorrespondences(pb, pa, minInliers);
+  const int n = static_cast<int>(pb.rows());
+  int iterations = 0;
+  std::vector<int> in = ransacConsensus(pb, pa, opt, iterations);
+  if (static_cast<int>(in.size()) < minInliers) {
+    std::ostringstream os;
+    os << "homography: no consensus, only " << in.size() << " of " << n << " correspondences agree within "
+       << opt.thresholdPx << " px";
+    throw InvalidInput(os.str());
+  }
+  const Eigen::Matrix3d G = refitOnConsensus(pb, pa, opt.thresholdPx, in);
+  if (G.isZero() || static_cast<int>(in.size()) < minInliers) {
+    std::ostringstream os;
+    os << "homography: no consensus after refinement (" << in.size() << " of " << n << " inliers)";
+    throw InvalidInput(os.str());
+  }
+  HomographyFit fit = reportFit(G, pb, pa, opt.thresholdPx);
+  if (fit.numInliers < minInliers) {
     std::ostringstream os;
     os << "homography: no consensus, only " << fit.numInliers << " of " << n
        << " correspondences within the threshold of the refined model";
     throw InvalidInput(os.str());
   }
-  fit.rmsErrorPx = std::sqrt(sum2 / fit.numInliers);
   fit.iterations = iterations;
   return fit;
 }

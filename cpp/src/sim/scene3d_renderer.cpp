@@ -9,12 +9,9 @@
 namespace vmserv {
 
 struct Scene3dRenderer::Texture {
-  TextureCorners corners; // outer corners, as given
-  // Texel coordinates of a plane point P: column c = (P - tl).Eu - 1/2, row r = (P - tl).Ev - 1/2,
-  // so that texel (r, c) of the image has its centre at integer (r, c).
-  Eigen::Vector3d tl, Eu, Ev;
+  TextureCorners corners;            // outer corners, as given
+  TexelFrame frame;                  // the plane's texel coordinates
   Eigen::Vector3d normal;            // unit, toward the side from which the texture is seen
-  double w = 0.0, h = 0.0;           // texels
   int stride = 0;                    // row length of the padded texture
   std::vector<unsigned char> padded; // the image with kPadTexels replicated texels on every side
   bool hidden = false;               // setTextureHidden(): neither drawn nor labelled
@@ -22,13 +19,26 @@ struct Scene3dRenderer::Texture {
   /** Places the texture at \p cornersWorld (already checked). */
   void place(const TextureCorners &cornersWorld) {
     corners = cornersWorld;
-    tl = cornersWorld.row(0).transpose();
-    const Eigen::Vector3d eu = (cornersWorld.row(1) - cornersWorld.row(0)).transpose() / w;
-    const Eigen::Vector3d ev = (cornersWorld.row(3) - cornersWorld.row(0)).transpose() / h;
-    Eu = eu / eu.squaredNorm();
-    Ev = ev / ev.squaredNorm();
+    frame.tl = cornersWorld.row(0).transpose();
+    const Eigen::Vector3d eu = (cornersWorld.row(1) - cornersWorld.row(0)).transpose() / frame.w;
+    const Eigen::Vector3d ev = (cornersWorld.row(3) - cornersWorld.row(0)).transpose() / frame.h;
+    frame.Eu = eu / eu.squaredNorm();
+    frame.Ev = ev / ev.squaredNorm();
     normal = ev.cross(eu).normalized();
   }
+};
+
+/** The world rays of a view's pixels: pixel (j, i)'s is e0 + i ey + j ex (camera z component 1),
+ *  from the camera's centre. Along a row, every dot product of it is affine in j. */
+struct Scene3dRenderer::ViewRays {
+  Eigen::Vector3d centre, e0, ex, ey;
+};
+
+/** Rows i0 .. i1 of a texture's projection, and where each row's centre line enters (lo) and
+ *  leaves (hi) it; lo > hi on a row it does not cross. */
+struct Scene3dRenderer::RowSpans {
+  int i0 = 0, i1 = -1;
+  std::vector<double> lo, hi;
 };
 
 namespace {
@@ -78,6 +88,29 @@ Polygon clipNear(const Polygon &in) {
   return out;
 }
 
+// The outline of a texture (its outer corners, w x h texels) grown by one texel (its antialiased
+// border), in the frame of a camera at \p centre with rotation \p R, clipped where it passes behind
+// the camera, then projected. Empty when the texture lies entirely behind the camera.
+std::vector<Eigen::Vector2d> projectedOutline(const TextureCorners &corners, double w, double h,
+                                              const Eigen::Matrix3d &R, const Eigen::Vector3d &centre,
+                                              const CameraIntrinsics &cam) {
+  const Eigen::Vector3d du = (corners.row(1) - corners.row(0)).transpose() / w;
+  const Eigen::Vector3d dv = (corners.row(3) - corners.row(0)).transpose() / h;
+  Polygon outline;
+  for (int q = 0; q < 4; ++q) {
+    const double su = (q == 1 || q == 2) ? 1.0 : -1.0, sv = (q >= 2) ? 1.0 : -1.0;
+    const Eigen::Vector3d P = corners.row(q).transpose() + su * du + sv * dv;
+    outline.push_back(R.transpose() * (P - centre));
+  }
+  outline = clipNear(outline);
+  std::vector<Eigen::Vector2d> poly;
+  if (outline.size() < 3)
+    return poly;
+  for (const auto &X : outline)
+    poly.emplace_back(cam.px * X.x() / X.z() + cam.u0, cam.py * X.y() / X.z() + cam.v0);
+  return poly;
+}
+
 } // namespace
 
 TextureCorners textureCornersFromPose(const Pose &wMt, double width, double height) {
@@ -119,8 +152,8 @@ std::size_t Scene3dRenderer::addTexture(const vpImage<unsigned char> &image,
   checkCorners(cornersWorld);
   const int w = static_cast<int>(image.getWidth()), h = static_cast<int>(image.getHeight()), p = kPadTexels;
   auto tex = std::make_unique<Texture>();
-  tex->w = w;
-  tex->h = h;
+  tex->frame.w = w;
+  tex->frame.h = h;
   tex->place(cornersWorld);
   tex->stride = w + 2 * p;
   tex->padded.resize(static_cast<std::size_t>(tex->stride) * (h + 2 * p));
@@ -220,120 +253,118 @@ void Scene3dRenderer::renderDepthTested(const Pose &M, const CameraIntrinsics &c
   m_inverseDepth.assign(static_cast<std::size_t>(W) * H, 0.0f);
 
   const Eigen::Matrix3d R = M.topLeftCorner<3, 3>();
-  const Eigen::Vector3d centre = M.topRightCorner<3, 1>();
-  // The world ray of pixel (j, i) is e0 + i ey + j ex (camera z component 1): along a row, every
-  // dot product of it is affine in j.
-  const Eigen::Vector3d ex = R.col(0) / cam.px, ey = R.col(1) / cam.py;
-  const Eigen::Vector3d e0 = R.col(2) - cam.u0 * ex - cam.v0 * ey;
-  std::vector<double> spanLo(static_cast<std::size_t>(H)), spanHi(static_cast<std::size_t>(H));
-
+  ViewRays rays;
+  rays.centre = M.topRightCorner<3, 1>();
+  rays.ex = R.col(0) / cam.px;
+  rays.ey = R.col(1) / cam.py;
+  rays.e0 = R.col(2) - cam.u0 * rays.ex - cam.v0 * rays.ey;
+  RowSpans spans;
+  spans.lo.resize(static_cast<std::size_t>(H));
+  spans.hi.resize(static_cast<std::size_t>(H));
   for (std::size_t k = 0; k < m_textures.size(); ++k) {
     const Texture &tex = *m_textures[k];
     if (tex.hidden)
       continue;
     // Signed distance of the camera centre from the plane: its back (or its edge) faces us.
-    const double dist = tex.normal.dot(centre - tex.tl);
+    const double dist = tex.normal.dot(rays.centre - tex.frame.tl);
     if (!(dist > kPlaneTolerance))
       continue;
-    // The texture's outline grown by one texel (its antialiased border), in the camera frame,
-    // clipped where it passes behind the camera, then projected.
-    const Eigen::Vector3d du = (tex.corners.row(1) - tex.corners.row(0)).transpose() / tex.w;
-    const Eigen::Vector3d dv = (tex.corners.row(3) - tex.corners.row(0)).transpose() / tex.h;
-    Polygon outline;
-    for (int q = 0; q < 4; ++q) {
-      const double su = (q == 1 || q == 2) ? 1.0 : -1.0, sv = (q >= 2) ? 1.0 : -1.0;
-      const Eigen::Vector3d P = tex.corners.row(q).transpose() + su * du + sv * dv;
-      outline.push_back(R.transpose() * (P - centre));
-    }
-    outline = clipNear(outline);
-    if (outline.size() < 3)
-      continue; // entirely behind the camera
-    std::vector<Eigen::Vector2d> poly;
-    double vmin = 1e300, vmax = -1e300;
-    for (const auto &X : outline) {
-      poly.emplace_back(cam.px * X.x() / X.z() + cam.u0, cam.py * X.y() / X.z() + cam.v0);
-      vmin = std::min(vmin, poly.back().y()), vmax = std::max(vmax, poly.back().y());
-    }
-    const int i0 = static_cast<int>(std::max(0.0, std::floor(vmin) - 1.0));
-    const int i1 = static_cast<int>(std::min(H - 1.0, std::ceil(vmax) + 1.0));
-    if (i0 > i1)
+    const std::vector<Eigen::Vector2d> poly =
+        projectedOutline(tex.corners, tex.frame.w, tex.frame.h, R, rays.centre, cam);
+    if (poly.empty() || !rowSpans(poly, H, spans))
       continue;
-    // Span of each row: where the row's centre line crosses the (convex) projected outline.
-    for (int i = i0; i <= i1; ++i)
-      spanLo[i] = 1e300, spanHi[i] = -1e300;
-    for (std::size_t e = 0; e < poly.size(); ++e) {
-      const Eigen::Vector2d &a = poly[e], &b = poly[(e + 1) % poly.size()];
-      const double ya = std::min(a.y(), b.y()), yb = std::max(a.y(), b.y());
-      const int r0 = static_cast<int>(std::max<double>(i0, std::ceil(ya - 1.0)));
-      const int r1 = static_cast<int>(std::min<double>(i1, std::floor(yb + 1.0)));
-      for (int i = r0; i <= r1; ++i) {
-        const double y = std::clamp(static_cast<double>(i), ya, yb);
-        const double x = (b.y() == a.y()) ? a.x() : a.x() + (y - a.y()) / (b.y() - a.y()) * (b.x() - a.x());
-        const double xl = (b.y() == a.y()) ? std::min(a.x(), b.x()) : x;
-        const double xr = (b.y() == a.y()) ? std::max(a.x(), b.x()) : x;
-        spanLo[i] = std::min(spanLo[i], xl), spanHi[i] = std::max(spanHi[i], xr);
-      }
-    }
+    drawTexture(tex, static_cast<int>(k), dist, rays, spans, W, out, labels);
+  }
+}
 
-    const double c0 = (centre - tex.tl).dot(tex.Eu) - 0.5, r0 = (centre - tex.tl).dot(tex.Ev) - 0.5;
-    const double exn = ex.dot(tex.normal), exu = ex.dot(tex.Eu), exv = ex.dot(tex.Ev);
-    const double w = tex.w, h = tex.h, invDist = 1.0 / dist;
-    const unsigned char *texels = tex.padded.data();
-    const int stride = tex.stride, p = kPadTexels;
-    const int label = static_cast<int>(k);
-    // The gradient's g.p at the pixel (j, i) is gc + lambda (gRow + j gx), p = centre + lambda ray.
-    const bool lit = m_lit, graded = m_graded;
-    const double gc = m_gradient.dot(centre), gx = m_gradient.dot(ex);
-    for (int i = i0; i <= i1; ++i) {
-      if (!(spanLo[i] <= spanHi[i]))
+bool Scene3dRenderer::rowSpans(const std::vector<Eigen::Vector2d> &poly, int H, RowSpans &spans) {
+  double vmin = 1e300, vmax = -1e300;
+  for (const auto &x : poly)
+    vmin = std::min(vmin, x.y()), vmax = std::max(vmax, x.y());
+  const int i0 = static_cast<int>(std::max(0.0, std::floor(vmin) - 1.0));
+  const int i1 = static_cast<int>(std::min(H - 1.0, std::ceil(vmax) + 1.0));
+  spans.i0 = i0;
+  spans.i1 = i1;
+  if (i0 > i1)
+    return false;
+  // Where each row's centre line crosses the (convex) projected outline.
+  for (int i = i0; i <= i1; ++i)
+    spans.lo[i] = 1e300, spans.hi[i] = -1e300;
+  for (std::size_t e = 0; e < poly.size(); ++e) {
+    const Eigen::Vector2d &a = poly[e], &b = poly[(e + 1) % poly.size()];
+    const double ya = std::min(a.y(), b.y()), yb = std::max(a.y(), b.y());
+    const int r0 = static_cast<int>(std::max<double>(i0, std::ceil(ya - 1.0)));
+    const int r1 = static_cast<int>(std::min<double>(i1, std::floor(yb + 1.0)));
+    for (int i = r0; i <= r1; ++i) {
+      const double y = std::clamp(static_cast<double>(i), ya, yb);
+      const double x = (b.y() == a.y()) ? a.x() : a.x() + (y - a.y()) / (b.y() - a.y()) * (b.x() - a.x());
+      const double xl = (b.y() == a.y()) ? std::min(a.x(), b.x()) : x;
+      const double xr = (b.y() == a.y()) ? std::max(a.x(), b.x()) : x;
+      spans.lo[i] = std::min(spans.lo[i], xl), spans.hi[i] = std::max(spans.hi[i], xr);
+    }
+  }
+  return true;
+}
+
+void Scene3dRenderer::drawTexture(const Texture &tex, int label, double dist, const ViewRays &rays,
+                                  const RowSpans &spans, int W, vpImage<unsigned char> &out,
+                                  vpImage<int> *labels) const {
+  const TexelFrame &f = tex.frame;
+  const Eigen::Vector3d &centre = rays.centre, &ex = rays.ex;
+  const double c0 = (centre - f.tl).dot(f.Eu) - 0.5, r0 = (centre - f.tl).dot(f.Ev) - 0.5;
+  const double exn = ex.dot(tex.normal), exu = ex.dot(f.Eu), exv = ex.dot(f.Ev);
+  const double invDist = 1.0 / dist;
+  const unsigned char *texels = tex.padded.data();
+  const int stride = tex.stride, p = kPadTexels;
+  // The gradient's g.p at the pixel (j, i) is gc + lambda (gRow + j gx), p = centre + lambda ray.
+  const bool lit = m_lit, graded = m_graded;
+  const double gc = m_gradient.dot(centre), gx = m_gradient.dot(ex);
+  for (int i = spans.i0; i <= spans.i1; ++i) {
+    if (!(spans.lo[i] <= spans.hi[i]))
+      continue;
+    const int j0 = static_cast<int>(std::max(0.0, std::floor(spans.lo[i]) - 1.0));
+    const int j1 = static_cast<int>(std::min(W - 1.0, std::ceil(spans.hi[i]) + 1.0));
+    const Eigen::Vector3d rowRay = rays.e0 + i * rays.ey;
+    const double rn = rowRay.dot(tex.normal), ru = rowRay.dot(f.Eu), rv = rowRay.dot(f.Ev);
+    const double gRow = m_gradient.dot(rowRay);
+    unsigned char *o = out[i];
+    float *zb = m_inverseDepth.data() + static_cast<std::size_t>(i) * W;
+    int *lab = labels ? (*labels)[i] : nullptr;
+    for (int j = j0; j <= j1; ++j) {
+      const double nd = rn + j * exn;
+      if (!(nd < 0.0))
+        continue; // the ray meets the plane behind the camera, or not at all
+      const float invDepth = static_cast<float>(-nd * invDist);
+      if (invDepth < zb[j] * (1.0f - kSameDepth))
+        continue; // hidden by a nearer surface
+      const double lambda = -dist / nd;
+      const double c = c0 + lambda * (ru + j * exu), r = r0 + lambda * (rv + j * exv);
+      const double a = texelCoverage(c, r, f.w, f.h);
+      if (!(a > 0.0))
         continue;
-      const int j0 = static_cast<int>(std::max(0.0, std::floor(spanLo[i]) - 1.0));
-      const int j1 = static_cast<int>(std::min(W - 1.0, std::ceil(spanHi[i]) + 1.0));
-      const Eigen::Vector3d rowRay = e0 + i * ey;
-      const double rn = rowRay.dot(tex.normal), ru = rowRay.dot(tex.Eu), rv = rowRay.dot(tex.Ev);
-      const double gRow = m_gradient.dot(rowRay);
-      unsigned char *o = out[i];
-      float *zb = m_inverseDepth.data() + static_cast<std::size_t>(i) * W;
-      int *lab = labels ? (*labels)[i] : nullptr;
-      for (int j = j0; j <= j1; ++j) {
-        const double nd = rn + j * exn;
-        if (!(nd < 0.0))
-          continue; // the ray meets the plane behind the camera, or not at all
-        const float invDepth = static_cast<float>(-nd * invDist);
-        if (invDepth < zb[j] * (1.0f - kSameDepth))
-          continue; // hidden by a nearer surface
-        const double lambda = -dist / nd;
-        const double c = c0 + lambda * (ru + j * exu), r = r0 + lambda * (rv + j * exv);
-        // Coverage: the bilinear interpolation of 1 on the texels and 0 around them.
-        const double fc = std::min(std::clamp(c + 1.0, 0.0, 1.0), std::clamp(w - c, 0.0, 1.0));
-        const double fr = std::min(std::clamp(r + 1.0, 0.0, 1.0), std::clamp(h - r, 0.0, 1.0));
-        const double a = fc * fr;
-        if (!(a > 0.0))
-          continue;
-        const double x = c + p, y = r + p; // in the padded texture, within [p - 1, w + p]
-        const int xi = static_cast<int>(x), yi = static_cast<int>(y);
-        const float ax = static_cast<float>(x - xi), ay = static_cast<float>(y - yi);
-        const unsigned char *t0 = texels + static_cast<std::ptrdiff_t>(yi) * stride + xi, *t1 = t0 + stride;
-        const float t00 = t0[0], t01 = t0[1], t10 = t1[0], t11 = t1[1];
-        const float top = t00 + ax * (t01 - t00), bottom = t10 + ax * (t11 - t10);
-        float value = top + ay * (bottom - top);
-        if (lit) {
-          const int l = std::min(static_cast<int>(value), 254);
-          value = m_lighting[l] + (value - l) * (m_lighting[l + 1] - m_lighting[l]);
-        }
-        if (graded) {
-          const double falloff = std::clamp(1.0 + gc + lambda * (gRow + j * gx), 0.2, 2.0);
-          value = static_cast<float>(std::min(255.0, value * falloff));
-        }
-        if (a >= 1.0)
-          o[j] = static_cast<unsigned char>(value + 0.5f);
-        else
-          o[j] = static_cast<unsigned char>(a * value + (1.0 - a) * o[j] + 0.5);
-        if (a >= 0.5) {
-          zb[j] = invDepth;
-          if (lab)
-            lab[j] = label;
-        }
+      const double x = c + p, y = r + p; // in the padded texture, within [p - 1, w + p]
+      const int xi = static_cast<int>(x), yi = static_cast<int>(y);
+      const float ax = static_cast<float>(x - xi), ay = static_cast<float>(y - yi);
+      const unsigned char *t0 = texels + static_cast<std::ptrdiff_t>(yi) * stride + xi, *t1 = t0 + stride;
+      const float t00 = t0[0], t01 = t0[1], t10 = t1[0], t11 = t1[1];
+      const float top = t00 + ax * (t01 - t00), bottom = t10 + ax * (t11 - t10);
+      float value = top + ay * (bottom - top);
+      if (lit) {
+        const int l = std::min(static_cast<int>(value), 254);
+        value = m_lighting[l] + (value - l) * (m_lighting[l + 1] - m_lighting[l]);
+      }
+      if (graded) {
+        const double falloff = std::clamp(1.0 + gc + lambda * (gRow + j * gx), 0.2, 2.0);
+        value = static_cast<float>(std::min(255.0, value * falloff));
+      }
+      if (a >= 1.0)
+        o[j] = static_cast<unsigned char>(value + 0.5f);
+      else
+        o[j] = static_cast<unsigned char>(a * value + (1.0 - a) * o[j] + 0.5);
+      if (a >= 0.5) {
+        zb[j] = invDepth;
+        if (lab)
+          lab[j] = label;
       }
     }
   }

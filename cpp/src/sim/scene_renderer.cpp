@@ -14,10 +14,7 @@ namespace vmserv {
 struct SceneRenderer::Texture {
   TextureCorners corners;       // outer corners, as given
   TextureCorners paddedCentres; // centres of the corner texels of the padded texture (ViSP's corners)
-  // Texel coordinates of a plane point P: column c = (P - tl).Eu - 1/2, row r = (P - tl).Ev - 1/2,
-  // so that texel (r, c) of the image has its centre at integer (r, c).
-  Eigen::Vector3d tl, Eu, Ev;
-  double w = 0.0, h = 0.0; // texels
+  TexelFrame frame;
   std::unique_ptr<vpImageSimulator> sim;
 };
 
@@ -108,11 +105,11 @@ std::size_t SceneRenderer::addTexture(const vpImage<unsigned char> &image,
   tex->paddedCentres.row(1) = tl + c1 * eu + r0 * ev;
   tex->paddedCentres.row(2) = tl + c1 * eu + r1 * ev;
   tex->paddedCentres.row(3) = tl + c0 * eu + r1 * ev;
-  tex->tl = tl.transpose();
-  tex->Eu = eu.transpose() / eu.squaredNorm();
-  tex->Ev = ev.transpose() / ev.squaredNorm();
-  tex->w = w;
-  tex->h = h;
+  tex->frame.tl = tl.transpose();
+  tex->frame.Eu = eu.transpose() / eu.squaredNorm();
+  tex->frame.Ev = ev.transpose() / ev.squaredNorm();
+  tex->frame.w = w;
+  tex->frame.h = h;
 
   vpColVector X[4];
   for (int k = 0; k < 4; ++k) {
@@ -136,6 +133,84 @@ vpImage<unsigned char> SceneRenderer::render(const Pose &wMc, const CameraIntrin
   return renderedImage(*this, wMc, cam);
 }
 
+namespace {
+
+/** Rows i0 .. i1 and columns j0 .. j1 of the image. */
+struct PixelBox {
+  int i0, i1, j0, j1;
+};
+
+// The pixels a texture (its padded texture's corner centres) may cover in a W x H view from cMw:
+// the bounding box of its projection, or the whole image when a corner is behind the camera.
+// False when nothing of it can be seen: entirely behind (or nearly in the plane of) the camera, or
+// outside the image. vpImageSimulator would crash on the first (its near-clipped polygon is empty).
+bool projectedBox(const TextureCorners &paddedCentres, const Pose &cMw, const CameraIntrinsics &cam,
+                  PixelBox &box) {
+  const int W = cam.width, H = cam.height;
+  box = {0, H - 1, 0, W - 1};
+  bool inFront = true;
+  double zmax = -1e300, umin = 1e300, umax = -1e300, vmin = 1e300, vmax = -1e300;
+  for (int k = 0; k < 4; ++k) {
+    const Eigen::Vector3d Xc =
+        cMw.topLeftCorner<3, 3>() * paddedCentres.row(k).transpose() + cMw.topRightCorner<3, 1>();
+    zmax = std::max(zmax, Xc.z());
+    if (!(Xc.z() > kNearDepth)) {
+      inFront = false;
+      continue;
+    }
+    const double u = cam.px * Xc.x() / Xc.z() + cam.u0, v = cam.py * Xc.y() / Xc.z() + cam.v0;
+    umin = std::min(umin, u), umax = std::max(umax, u), vmin = std::min(vmin, v), vmax = std::max(vmax, v);
+  }
+  if (!(zmax > kMinVisibleDepth))
+    return false;
+  if (inFront) {
+    if (umax < -1.0 || vmax < -1.0 || umin > W || vmin > H)
+      return false;
+    // clamped before the cast: a corner far outside the image (1e300 px) is no int
+    auto pixel = [](double x, int size) { return static_cast<int>(std::clamp(x, -2.0, size + 2.0)); };
+    box.j0 = std::max(0, pixel(std::floor(umin), W) - 1);
+    box.j1 = std::min(W - 1, pixel(std::ceil(umax), W) + 1);
+    box.i0 = std::max(0, pixel(std::floor(vmin), H) - 1);
+    box.i1 = std::min(H - 1, pixel(std::ceil(vmax), H) + 1);
+  }
+  return true;
+}
+
+// Composites the simulator's image \p drawn of a texture onto \p out over \p box, weighted by each
+// pixel's coverage (texelCoverage) where the pixel's ray meets the floor, computed exactly from
+// the ray. The camera at \p centre (above the floor), rotation \p R (camera in world).
+void compositeCovered(const TexelFrame &frame, const Eigen::Vector3d &centre, const Eigen::Matrix3d &R,
+                      const CameraIntrinsics &cam, const PixelBox &box, const vpImage<unsigned char> &drawn,
+                      vpImage<unsigned char> &out) {
+  const double c0 = (centre - frame.tl).dot(frame.Eu) - 0.5, r0 = (centre - frame.tl).dot(frame.Ev) - 0.5;
+  const Eigen::Vector3d ex = R.col(0) / cam.px, ey = R.col(1) / cam.py;
+  const Eigen::Vector3d e0 = R.col(2) - cam.u0 * ex - cam.v0 * ey; // ray of pixel (0, 0)
+  // Along a row the ray d = e0 + i ey + j ex, hence its z and its dot products with Eu and Ev,
+  // are affine in j.
+  const double exz = ex.z(), exu = ex.dot(frame.Eu), exv = ex.dot(frame.Ev);
+  const double cz = centre.z();
+  for (int i = box.i0; i <= box.i1; ++i) {
+    const unsigned char *s = drawn[i];
+    unsigned char *o = out[i];
+    const Eigen::Vector3d rowRay = e0 + i * ey;
+    const double rz = rowRay.z(), ru = rowRay.dot(frame.Eu), rv = rowRay.dot(frame.Ev);
+    for (int j = box.j0; j <= box.j1; ++j) {
+      const double dz = rz + j * exz;
+      if (!(dz < 0.0))
+        continue; // the ray does not meet the plane in front of the camera
+      const double lambda = -cz / dz;
+      const double c = c0 + lambda * (ru + j * exu), r = r0 + lambda * (rv + j * exv);
+      const double a = texelCoverage(c, r, frame.w, frame.h);
+      if (a >= 1.0)
+        o[j] = s[j];
+      else if (a > 0.0)
+        o[j] = static_cast<unsigned char>(a * s[j] + (1.0 - a) * o[j] + 0.5);
+    }
+  }
+}
+
+} // namespace
+
 void SceneRenderer::render(const Pose &wMc, const CameraIntrinsics &cam, vpImage<unsigned char> &out) const {
   cam.validate();
   const vpHomogeneousMatrix wMcV = toVisp(wMc, "wMc");
@@ -156,74 +231,16 @@ void SceneRenderer::render(const Pose &wMc, const CameraIntrinsics &cam, vpImage
     m_scratch.resize(static_cast<unsigned int>(H + 1), static_cast<unsigned int>(W + 1));
   const vpCameraParameters vcam(cam.px, cam.py, cam.u0, cam.v0);
   const Eigen::Matrix3d R = M.topLeftCorner<3, 3>();
-
   for (const auto &tex : m_textures) {
-    // Region of interest: the bounding box of the padded texture's projection, or the whole image
-    // when a corner is behind the camera.
-    int i0 = 0, i1 = H - 1, j0 = 0, j1 = W - 1;
-    bool inFront = true;
-    double zmax = -1e300, umin = 1e300, umax = -1e300, vmin = 1e300, vmax = -1e300;
-    for (int k = 0; k < 4; ++k) {
-      const Eigen::Vector3d Xc =
-          cMwE.topLeftCorner<3, 3>() * tex->paddedCentres.row(k).transpose() + cMwE.topRightCorner<3, 1>();
-      zmax = std::max(zmax, Xc.z());
-      if (!(Xc.z() > kNearDepth)) {
-        inFront = false;
-        continue;
-      }
-      const double u = cam.px * Xc.x() / Xc.z() + cam.u0, v = cam.py * Xc.y() / Xc.z() + cam.v0;
-      umin = std::min(umin, u), umax = std::max(umax, u), vmin = std::min(vmin, v), vmax = std::max(vmax, v);
-    }
-    // Entirely behind (or nearly in the plane of) the camera: nothing to draw. vpImageSimulator
-    // would crash here (its near-clipped polygon is empty).
-    if (!(zmax > kMinVisibleDepth))
+    PixelBox box;
+    if (!projectedBox(tex->paddedCentres, cMwE, cam, box))
       continue;
-    if (inFront) {
-      if (umax < -1.0 || vmax < -1.0 || umin > W || vmin > H)
-        continue;
-      // clamped before the cast: a corner far outside the image (1e300 px) is no int
-      auto pixel = [](double x, int size) { return static_cast<int>(std::clamp(x, -2.0, size + 2.0)); };
-      j0 = std::max(0, pixel(std::floor(umin), W) - 1);
-      j1 = std::min(W - 1, pixel(std::ceil(umax), W) + 1);
-      i0 = std::max(0, pixel(std::floor(vmin), H) - 1);
-      i1 = std::min(H - 1, pixel(std::ceil(vmax), H) + 1);
-    }
-    // Where the simulator leaves a pixel unwritten, the composite below then keeps what is there.
-    for (int i = i0; i <= i1; ++i)
-      std::copy(out[i] + j0, out[i] + j1 + 1, m_scratch[i] + j0);
-
+    // Where the simulator leaves a pixel unwritten, the composite then keeps what is there.
+    for (int i = box.i0; i <= box.i1; ++i)
+      std::copy(out[i] + box.j0, out[i] + box.j1 + 1, m_scratch[i] + box.j0);
     tex->sim->setCameraPosition(cMw);
     tex->sim->getImage(m_scratch, vcam);
-
-    // Coverage of each pixel: the bilinear interpolation of "1 on the image's texels, 0 on the
-    // padding" at the point where the pixel's ray meets the plane, computed exactly from the ray.
-    const double c0 = (centre - tex->tl).dot(tex->Eu) - 0.5, r0 = (centre - tex->tl).dot(tex->Ev) - 0.5;
-    const Eigen::Vector3d ex = R.col(0) / cam.px, ey = R.col(1) / cam.py;
-    const Eigen::Vector3d e0 = R.col(2) - cam.u0 * ex - cam.v0 * ey; // ray of pixel (0, 0)
-    // Along a row the ray d = e0 + i ey + j ex, hence its z and its dot products with Eu and Ev,
-    // are affine in j.
-    const double exz = ex.z(), exu = ex.dot(tex->Eu), exv = ex.dot(tex->Ev);
-    const double w = tex->w, h = tex->h, cz = centre.z();
-    for (int i = i0; i <= i1; ++i) {
-      const unsigned char *s = m_scratch[i];
-      unsigned char *o = out[i];
-      const Eigen::Vector3d rowRay = e0 + i * ey;
-      const double rz = rowRay.z(), ru = rowRay.dot(tex->Eu), rv = rowRay.dot(tex->Ev);
-      for (int j = j0; j <= j1; ++j) {
-        const double dz = rz + j * exz;
-        if (!(dz < 0.0))
-          continue; // the ray does not meet the plane in front of the camera
-        const double lambda = -cz / dz;
-        const double c = c0 + lambda * (ru + j * exu), r = r0 + lambda * (rv + j * exv);
-        const double fc = std::min(std::clamp(c + 1.0, 0.0, 1.0), std::clamp(w - c, 0.0, 1.0));
-        const double fr = std::min(std::clamp(r + 1.0, 0.0, 1.0), std::clamp(h - r, 0.0, 1.0));
-        const double a = fc * fr;
-        if (a >= 1.0)
-          o[j] = s[j];
-        else if (a > 0.0)
-          o[j] = static_cast<unsigned char>(a * s[j] + (1.0 - a) * o[j] + 0.5);
-      }
-    }
+    compositeCovered(tex->frame, centre, R, cam, box, m_scratch, out);
   }
 }
 

@@ -78,6 +78,12 @@ public:
   const RouteFollowingParams &params() const { return m_params; }
 
 private:
+  /** On the end: turn in place to the end's heading, then stop (arrived). */
+  void settle(double theta, double endHeading, RouteFollowingCommand &out) const;
+  /** Pure pursuit of \p target: the arc through it, slowed to the approach speed and to the
+   *  largest turn rate; a turn in place when it lies too far to a side. */
+  void pursue(const BasePose2 &pose, const Eigen::Vector2d &target, RouteFollowingCommand &out) const;
+
   RouteFollowingParams m_params;
 };
 

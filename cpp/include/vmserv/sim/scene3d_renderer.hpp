@@ -103,8 +103,17 @@ public:
 
 private:
   struct Texture;
+  struct ViewRays;
+  struct RowSpans;
   void renderDepthTested(const Pose &wMc, const CameraIntrinsics &cam, vpImage<unsigned char> &out,
                          vpImage<int> *labels) const;
+  /** The rows a texture's projected outline \p poly covers in an image of \p H rows, and each
+   *  row's span; false when it covers none. */
+  static bool rowSpans(const std::vector<Eigen::Vector2d> &poly, int H, RowSpans &spans);
+  /** Draws texture \p tex (index \p label, its plane at \p dist from the camera) over \p spans,
+   *  depth-tested against m_inverseDepth. */
+  void drawTexture(const Texture &tex, int label, double dist, const ViewRays &rays, const RowSpans &spans,
+                   int W, vpImage<unsigned char> &out, vpImage<int> *labels) const;
 
   std::vector<std::unique_ptr<Texture>> m_textures;
   std::size_t m_planarCount = 0;
