@@ -3,6 +3,8 @@
 #   bash scripts/run_tests.sh            every test (what CI runs)
 #   bash scripts/run_tests.sh --fast     lint, ctest and the Python tests not marked slow
 # Other arguments go to pytest (bash scripts/run_tests.sh --fast -k store).
+# pytest runs on VMSERV_TEST_WORKERS processes (pytest-xdist, a test file a worker at a time);
+# the default is the machine's cores, at most 4; 1 runs it in this process.
 set -euo pipefail
 fast=()
 if [[ ${1:-} == --fast ]]; then
@@ -21,5 +23,10 @@ find cpp bindings tests/cpp -name '*.cpp' -o -name '*.hpp' | sort | xargs clang-
 echo "== C++ tests (ctest)"
 build_dir=build/py  # pyproject.toml: tool.scikit-build.build-dir
 ctest --test-dir "$build_dir" --output-on-failure -j2
-echo "== Python tests (pytest)"
-python -m pytest -q "${fast[@]}" "$@"
+workers=${VMSERV_TEST_WORKERS:-$(( $(nproc) < 4 ? $(nproc) : 4 ))}
+parallel=()
+if (( workers > 1 )); then
+  parallel=(-n "$workers" --dist loadfile)
+fi
+echo "== Python tests (pytest, $workers process(es))"
+python -m pytest -q "${parallel[@]}" "${fast[@]}" "$@"
