@@ -3,6 +3,7 @@
 // potential), and the unicycle's final law in closed loop on exact kinematics.
 #include "vmserv/control/interaction.hpp"
 #include "vmserv/control/potential.hpp"
+#include "vmserv/control/progress_monitor.hpp"
 #include "vmserv/control/robot_jacobian.hpp"
 #include "vmserv/control/unicycle_final_law.hpp"
 #include "vmserv/control/visibility_potential_law.hpp"
@@ -226,4 +227,61 @@ TEST(UnicycleFinalLaw, DrivesABaseToItsGoalIncludingOneBehindIt) {
     EXPECT_LT(std::abs(std::atan2(std::sin(base.theta()), std::cos(base.theta()))), 1e-3)
         << start.transpose();
   }
+}
+
+// A base nearly on its goal's heading is pushed 3 cm sideways (as an estimate moved by an occluder
+// crossing the goal view would): it drives back and turns again, 90 degrees and then the slow
+// exponential tail, longer than the 6 s stall time from the earlier turn's best heading error.
+// Judged on that best, the stall test stopped it; as a later stage, it reaches its goal.
+TEST(UnicycleFinalLaw, APushedBaseDrivesBackWithoutStallingThenItsVisitsStopCounting) {
+  const Pose eMc = upwardMount();
+  const RobotJacobian rj(velocityTwistMatrix(eMc.inverse()), UnicycleBase::eJe(), Eigen::Vector2d(0.3, 0.6));
+  const double d = 2.1, dt = 0.04, stallTime = 6.0;
+  const UnicycleBase goal(0.0, 0.0, 0.0);
+  UnicycleBase base(0.3, 0.2, 0.5);
+  UnicycleFinalLaw law({1.0, d, 5e-4, 1e-3});
+  ProgressMonitor monitor, stageBlind; // the stage as the law numbers it / without its visits
+  int pushes = 0;
+  for (int k = 0; k < 4000; ++k) {
+    const Pose cMcd = (base.pose() * eMc).inverse() * (goal.pose() * eMc);
+    Vector6 X;
+    X.head<3>() = -cMcd.topRightCorner<3, 1>() / d;
+    X.tail<3>() = -thetaU(cMcd.topLeftCorner<3, 3>());
+    Eigen::VectorXd q = law.velocity(X, rj);
+    const BaseGoal g = law.goal(X, rj.cMe());
+    const double metric = law.turningInPlace() ? std::abs(g.heading) : std::hypot(g.x, g.y);
+    if (pushes == 1 && std::hypot(g.x, g.y) < 1e-3 && std::abs(g.heading) < 1e-3)
+      break; // arrived again
+    monitor.record(law.stage(), metric, dt, stallTime);
+    stageBlind.record(law.turningInPlace() ? 1 : 0, metric, dt, stallTime);
+    ASSERT_FALSE(monitor.stalled) << "step " << k << ", push " << pushes;
+    if (law.turningInPlace() && std::abs(g.heading) < 1e-3 && pushes < 1) {
+      base = UnicycleBase(base.x() - 0.03 * std::sin(base.theta()), base.y() + 0.03 * std::cos(base.theta()),
+                          base.theta());
+      ++pushes;
+      continue;
+    }
+    rj.saturate(q);
+    base.applyVelocity(q(0), q(1), dt);
+  }
+  EXPECT_EQ(pushes, 1);
+  EXPECT_EQ(law.stage(), 3);       // the second turn in place
+  EXPECT_TRUE(stageBlind.stalled); // the earlier rule would have stopped the base on its way back
+  EXPECT_LT(std::hypot(base.x(), base.y()), 1e-3);
+  EXPECT_LT(std::abs(base.theta()), 1e-3);
+
+  // Pushed again and again, the visits stop counting at kFreshVisits.
+  for (int push = 0; push < 6; ++push) {
+    for (int k = 0; k < 600; ++k) {
+      const Pose cMcd = (base.pose() * eMc).inverse() * (goal.pose() * eMc);
+      Vector6 X;
+      X.head<3>() = -cMcd.topRightCorner<3, 1>() / d;
+      X.tail<3>() = -thetaU(cMcd.topLeftCorner<3, 3>());
+      Eigen::VectorXd q = law.velocity(X, rj);
+      rj.saturate(q);
+      base.applyVelocity(q(0), q(1), dt);
+    }
+    base = UnicycleBase(base.x() + 0.02, base.y(), base.theta());
+  }
+  EXPECT_EQ(law.stage() / 2, UnicycleFinalLaw::kFreshVisits);
 }

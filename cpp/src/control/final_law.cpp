@@ -74,7 +74,8 @@ private:
 
 // A unicycle drives to the goal's position, then turns in place to its heading. Its progress:
 // the distance to the goal's position while it drives there (its heading error may grow
-// meanwhile, and so may ||X||), then its heading error.
+// meanwhile, and so may ||X||), then its heading error; a drive and a turn after the position was
+// left again are later stages (UnicycleFinalLaw::stage).
 class UnicycleFinal final : public FinalLaw {
 public:
   UnicycleFinal(const UnicycleFinalParams &p, const RobotJacobian &robot)
@@ -86,8 +87,7 @@ public:
     res.saturation = m_robot.saturate(res.robotVelocity);
     res.twist = m_robot.twist(res.robotVelocity);
     const BaseGoal g = m_law.goal(X, m_robot.cMe());
-    progress = m_law.turningInPlace() ? FinalProgress{1, std::abs(g.heading)}
-                                      : FinalProgress{0, std::hypot(g.x, g.y)};
+    progress = {m_law.stage(), m_law.turningInPlace() ? std::abs(g.heading) : std::hypot(g.x, g.y)};
     return true;
   }
 

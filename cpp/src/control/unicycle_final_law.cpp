@@ -1,5 +1,6 @@
 #include "vmserv/control/unicycle_final_law.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 namespace vmserv {
@@ -31,10 +32,12 @@ BaseGoal UnicycleFinalLaw::goal(const Vector6 &X, const Eigen::Matrix4d &cMe) co
 Eigen::VectorXd UnicycleFinalLaw::velocity(const Vector6 &X, const RobotJacobian &robot) {
   const BaseGoal g = goal(X, robot.cMe());
   const double rho = std::hypot(g.x, g.y);
-  if (!m_reached && rho < m_params.reachedRadius)
+  if (!m_reached && rho < m_params.reachedRadius) {
     m_reached = true;
-  else if (m_reached && rho > m_params.leaveRadius)
+  } else if (m_reached && rho > m_params.leaveRadius) {
     m_reached = false;
+    m_visits = std::min(m_visits + 1, kFreshVisits);
+  }
   const double k = m_params.gain;
   Eigen::VectorXd qdot(2);
   if (m_reached) {

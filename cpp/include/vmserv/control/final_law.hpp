@@ -14,7 +14,8 @@
 namespace vmserv {
 
 /** \brief Where a final law is: its stage (0 toward the goal, 1 a last motion such as turning in
- *  place) and the metric that decreases within that stage (lower is better). */
+ *  place; a law that goes back to an earlier motion may number the later visits on) and the
+ *  metric that decreases within that stage (lower is better). */
 struct FinalProgress {
   int stage = 0;
   double metric = 0.0;

@@ -42,10 +42,18 @@ public:
   Eigen::VectorXd followVelocity(const Vector6 &X, const RobotJacobian &robot) const;
   /** \brief Whether the position is reached and the base turns in place. */
   bool turningInPlace() const { return m_reached; }
+  /** \brief The law's stage, for the stall test (a later stage is progress): 2 k while the base
+   *  drives to the goal's position, 2 k + 1 while it turns in place, where k counts the times the
+   *  position was left again after it was reached (an estimate moved by an occluder crossing the
+   *  goal view, a push), up to kFreshVisits. Each new visit is judged on its own metric, not on
+   *  the best of an earlier one; after kFreshVisits the visits share their best. */
+  int stage() const { return 2 * m_visits + (m_reached ? 1 : 0); }
+  static constexpr int kFreshVisits = 3;
 
 private:
   UnicycleFinalParams m_params;
   bool m_reached = false;
+  int m_visits = 0;
 };
 
 } // namespace vmserv
