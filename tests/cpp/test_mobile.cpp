@@ -31,6 +31,15 @@ Pose upwardMount() {
   return eMc;
 }
 
+// X = [t/d, theta u] from a camera on \p base to the same camera on \p goal (exact kinematics).
+Vector6 visualError(const UnicycleBase &base, const UnicycleBase &goal, const Pose &eMc, double d) {
+  const Pose cMcd = (base.pose() * eMc).inverse() * (goal.pose() * eMc);
+  Vector6 X;
+  X.head<3>() = -cMcd.topRightCorner<3, 1>() / d;
+  X.tail<3>() = -thetaU(cMcd.topLeftCorner<3, 3>());
+  return X;
+}
+
 Pose expmap(const Vector6 &v, double dt) {
   vpColVector vv(6);
   for (int i = 0; i < 6; ++i)
@@ -190,12 +199,8 @@ TEST(RobotJacobian, UnicycleTwistIsFeasibleAndLowersThePotential) {
 TEST(UnicycleFinalLaw, GoalFromTheVisualError) {
   const Pose eMc = upwardMount(), cMe = eMc.inverse();
   const UnicycleBase cur(1.0, 2.0, 0.3), goal(1.4, 1.7, 1.2);
-  const Pose wMc = cur.pose() * eMc, wMcd = goal.pose() * eMc;
-  const Pose cMcd = wMc.inverse() * wMcd;
   const double d = 2.1;
-  Vector6 X;
-  X.head<3>() = -cMcd.topRightCorner<3, 1>() / d;
-  X.tail<3>() = -thetaU(cMcd.topLeftCorner<3, 3>());
+  const Vector6 X = visualError(cur, goal, eMc, d);
   const UnicycleFinalLaw law({1.0, d, 5e-3, 1e-2});
   const BaseGoal g = law.goal(X, cMe);
   const Pose eMed = cur.pose().inverse() * goal.pose();
@@ -214,10 +219,7 @@ TEST(UnicycleFinalLaw, DrivesABaseToItsGoalIncludingOneBehindIt) {
     const UnicycleBase goal(0.0, 0.0, 0.0);
     UnicycleFinalLaw law({1.0, d, 5e-4, 1e-3});
     for (int k = 0; k < 3000; ++k) {
-      const Pose cMcd = (base.pose() * eMc).inverse() * (goal.pose() * eMc);
-      Vector6 X;
-      X.head<3>() = -cMcd.topRightCorner<3, 1>() / d;
-      X.tail<3>() = -thetaU(cMcd.topLeftCorner<3, 3>());
+      const Vector6 X = visualError(base, goal, eMc, d);
       Eigen::VectorXd q = law.velocity(X, rj);
       ASSERT_TRUE(q.allFinite());
       rj.saturate(q);
@@ -243,10 +245,7 @@ TEST(UnicycleFinalLaw, APushedBaseDrivesBackWithoutStallingThenItsVisitsStopCoun
   ProgressMonitor monitor, stageBlind; // the stage as the law numbers it / without its visits
   int pushes = 0;
   for (int k = 0; k < 4000; ++k) {
-    const Pose cMcd = (base.pose() * eMc).inverse() * (goal.pose() * eMc);
-    Vector6 X;
-    X.head<3>() = -cMcd.topRightCorner<3, 1>() / d;
-    X.tail<3>() = -thetaU(cMcd.topLeftCorner<3, 3>());
+    const Vector6 X = visualError(base, goal, eMc, d);
     Eigen::VectorXd q = law.velocity(X, rj);
     const BaseGoal g = law.goal(X, rj.cMe());
     const double metric = law.turningInPlace() ? std::abs(g.heading) : std::hypot(g.x, g.y);
@@ -273,10 +272,7 @@ TEST(UnicycleFinalLaw, APushedBaseDrivesBackWithoutStallingThenItsVisitsStopCoun
   // Pushed again and again, the visits stop counting at kFreshVisits.
   for (int push = 0; push < 6; ++push) {
     for (int k = 0; k < 600; ++k) {
-      const Pose cMcd = (base.pose() * eMc).inverse() * (goal.pose() * eMc);
-      Vector6 X;
-      X.head<3>() = -cMcd.topRightCorner<3, 1>() / d;
-      X.tail<3>() = -thetaU(cMcd.topLeftCorner<3, 3>());
+      const Vector6 X = visualError(base, goal, eMc, d);
       Eigen::VectorXd q = law.velocity(X, rj);
       rj.saturate(q);
       base.applyVelocity(q(0), q(1), dt);
