@@ -41,14 +41,15 @@ def key(stamp) -> int:
 class Probe(Node):
     """Records every cmd_vel, status and (optionally) image, with its arrival time."""
 
-    def __init__(self, images: bool = False) -> None:
+    def __init__(self, images: bool = False, node: str = "vmserv_servo") -> None:
         super().__init__("probe")
+        self.node_name = node
         self.t0 = time.monotonic()
         self.cmds: list[dict] = []
         self.statuses: list[dict] = []
         self.images: list[int] = []
         self.create_subscription(TwistStamped, "cmd_vel", self._cmd, RELIABLE)
-        self.create_subscription(String, "/vmserv_servo/status", self._status, RELIABLE)
+        self.create_subscription(String, f"/{node}/status", self._status, RELIABLE)
         if images:
             self.create_subscription(
                 Image, "camera/image_raw", lambda m: self.images.append(key(m.header.stamp)), 100
@@ -76,7 +77,8 @@ class Probe(Node):
         found = self.spin_for(
             seconds,
             until=lambda: (
-                self.count_publishers("cmd_vel") and self.count_publishers("/vmserv_servo/status")
+                self.count_publishers("cmd_vel")
+                and self.count_publishers(f"/{self.node_name}/status")
             ),
         )
         if not found:
@@ -132,6 +134,26 @@ def closed_loop(a: dict) -> dict:
     codes = {"sim": stop(sim, probe)}
     probe.spin_for(0.5)  # the answers to the sim's last images
     codes["servo"] = stop(servo, probe)
+    return {"images": probe.images, "cmds": probe.cmds, "statuses": probe.statuses,
+            "returncodes": codes}  # fmt: skip
+
+
+def repeat_loop(a: dict) -> dict:
+    """The sim node (lockstep, the mobile base, its odometry) and the repeat node on a taught
+    route until the repeat stops."""
+    rclpy.init()
+    probe = Probe(images=True, node="vmserv_repeat")
+    repeat = start(VMSERV + ["ros", "repeat", a["teach"], "--ros-args", *a.get("ros", [])])
+    probe.wait_for_servo()
+    sim = start(
+        VMSERV + ["ros", "sim", a["scene"], "--start", a["start"], "--robot", "mobile"]
+        + ["--lockstep", "--max-steps", str(a["max_steps"]), "--out", a["out"]]
+    )  # fmt: skip
+    probe.spin_for(a["wait_s"], until=lambda: probe.statuses and probe.statuses[-1]["stopped"])
+    probe.spin_for(0.5)
+    codes = {"sim": stop(sim, probe)}
+    probe.spin_for(0.5)
+    codes["repeat"] = stop(repeat, probe)
     return {"images": probe.images, "cmds": probe.cmds, "statuses": probe.statuses,
             "returncodes": codes}  # fmt: skip
 
@@ -212,10 +234,15 @@ def servo_alone(a: dict) -> dict:
 
 
 def bad_parameters(a: dict) -> dict:
-    """The servo node started with each set of bad parameters: its exit status and last line."""
+    """The servo node (the repeat node when ``teach`` is given) started with each set of bad
+    parameters: its exit status and last line."""
     out = []
     for params in a["cases"]:
-        argv = servo_command(a, *sum((["-p", p] for p in params), []))
+        ros = sum((["-p", p] for p in params), [])
+        if "teach" in a:
+            argv = VMSERV + ["ros", "repeat", a["teach"], "--ros-args", *ros]
+        else:
+            argv = servo_command(a, *ros)
         res = subprocess.run(argv, capture_output=True, text=True, timeout=60)
         lines = res.stderr.strip().splitlines()
         out.append({"params": params, "code": res.returncode, "last": lines[-1] if lines else ""})
@@ -224,6 +251,7 @@ def bad_parameters(a: dict) -> dict:
 
 SCENARIOS = {
     "closed_loop": closed_loop,
+    "repeat_loop": repeat_loop,
     "servo_alone": servo_alone,
     "bad_parameters": bad_parameters,
 }

@@ -10,12 +10,18 @@ import math
 
 import numpy as np
 import pytest
+from ros_harness import run_scenario
 
 from vmserv import cli
+from vmserv.control.live_repeat import LiveRepeat
 from vmserv.control.repeat import repeat_route
+from vmserv.control.replay import memory_calibration
 from vmserv.control.teach import teach
-from vmserv.geometry.poses import vector_from_pose
-from vmserv.memory.taught_route import TaughtRoute
+from vmserv.geometry.calibration import Calibration
+from vmserv.geometry.camera import Camera
+from vmserv.geometry.poses import format_pose, vector_from_pose
+from vmserv.memory.taught_route import TaughtRoute, base_pose
+from vmserv.robots.registry import make_robot
 from vmserv.sim.conditions import Conditions
 from vmserv.sim.route import Route, distance_to_polyline
 from vmserv.sim.scene import Scene
@@ -190,3 +196,93 @@ def test_teach_from_a_bag_of_the_drive_gives_the_same_route(taught, tmp_path):
     assert np.allclose(again.eMc, taught.eMc, atol=1e-9)
     argv = ["teach", "--bag", str(bag), "--topic", IMAGE_TOPIC, "--odom-topic", "/nothing"]
     assert cli.main([*argv, "--mount", mount, "--out", str(tmp_path / "t2")]) == 2
+
+
+def _live_repeat_run(route: TaughtRoute, live, building, max_steps: int = 2000) -> list[dict]:
+    """The repeat as repeat_route runs it (the mobile base, exact odometry), each frame answered
+    by ``live``; the answers' records."""
+    robot = make_robot("mobile", base_pose(*route.keyframes[0].odometry) @ route.eMc)
+    J = robot.cVe @ robot.eJe
+    calibration = memory_calibration(live._memory)
+    records = []
+    try:
+        for _ in range(max_steps):
+            a = live.frame(building.render(robot.pose()), calibration)
+            records.append({**a.record(), "command": a.command.tolist()})
+            if a.stopped:
+                break
+            robot.apply_twist(J @ a.command, 0.04)
+            live.odometry = tuple(float(u) for u in robot.last_step.executed)
+    finally:
+        robot.close()
+    return records
+
+
+@pytest.mark.slow
+def test_live_repeat_answers_as_the_repeat_steps_and_stops_safely(taught, building, tmp_path):
+    s = repeat_route(taught.folder, building, out=tmp_path / "run")
+    steps = [json.loads(line) for line in (tmp_path / "run" / "steps.jsonl").open()]
+    live = LiveRepeat(taught.folder)
+    try:
+        calibration = memory_calibration(live._memory)
+        camera = live._memory.camera
+        # a frame of another camera, a blank frame (not on the route): zero commands, said why
+        wrong = Calibration.pinhole_camera(Camera.from_dict({**camera, "px": camera["px"] * 0.8}))
+        start_view = building.render(base_pose(*taught.keyframes[0].odometry) @ taught.eMc)
+        other = live.frame(start_view, wrong)
+        assert other.status == "ERROR" and "does not match the route's camera: px" in other.reason
+        blank = live.frame(np.full(start_view.shape, 128, np.uint8), calibration)
+        assert blank.status == "ERROR" and "cannot start the repeat" in blank.reason
+        for a in (other, blank):
+            assert not a.stopped and np.array_equal(a.command, [0.0, 0.0])
+        assert live.timeout(0.7).status == "IMAGE_TIMEOUT"
+        records = _live_repeat_run(taught, live, building)
+    finally:
+        live.close()
+    # answer for answer the in-process repeat's commands, then ARRIVED for good
+    assert [r["status"] for r in records][:-1] == [a["status"] for a in steps][:-1]
+    assert [r["command"] for r in records] == [[a["v"], a["omega"]] for a in steps]
+    assert [r["keyframe"] for r in records] == [a["keyframe"] for a in steps]
+    assert records[-1]["status"] == "ARRIVED" and records[-1]["stopped"]
+    assert len(records) == s["steps"]
+    # the final answer stands: every later frame, a timeout and a shutdown give it again
+    assert live.timeout(1.0).status == "ARRIVED" and live.shutdown().status == "ARRIVED"
+
+
+@pytest.mark.slow
+def test_the_repeat_node_drives_the_taught_route_over_ros(taught, tmp_path):
+    start = base_pose(*taught.keyframes[0].odometry) @ taught.eMc
+    res = run_scenario(
+        "repeat_loop",
+        teach=str(taught.folder),
+        scene="building",
+        start=format_pose(start, digits=17),
+        max_steps=2000,
+        out=str(tmp_path / "sim"),
+        wait_s=300.0,
+    )
+    assert res["returncodes"] == {"sim": 0, "repeat": 0}
+    final = [s for s in res["statuses"] if s["stopped"]]
+    assert final and final[0]["status"] == "ARRIVED"
+    # one command an image, stamped as the image, the base's (v, omega) in base_link
+    images = res["images"]
+    answered = [c for c in res["cmds"] if c["stamp"] in set(images)]
+    assert len(images) > 100 and sorted(c["stamp"] for c in answered) == sorted(images)
+    assert {c["frame_id"] for c in answered} == {"base_link"}
+    assert all(c["twist"][1:5] == [0.0] * 4 for c in answered)  # linear.y, z, angular.x, y
+    # the simulator's truth: on the last key frame's pose, as the in-process repeat
+    poses = np.load(tmp_path / "sim" / "poses.npy")
+    goal = _truth(taught)[taught.keyframes[-1].frame]
+    assert np.linalg.norm(poses[-1][:2, 3] - goal[:2, 3]) < 0.05
+    heading = math.atan2(poses[-1][1, 2], poses[-1][0, 2]) - math.atan2(goal[1, 2], goal[0, 2])
+    assert abs(math.degrees(math.remainder(heading, 2 * math.pi))) < 2.0
+
+
+@pytest.mark.slow
+def test_bad_ros_parameters_stop_the_repeat_node_at_start_naming_them(taught):
+    cases = [["no_such:=1"], ["odom_timeout_s:=0.0"], ["max_base_speed:=-1.0"]]
+    cases.append(["image_reliability:=x"])
+    res = run_scenario("bad_parameters", teach=str(taught.folder), cases=cases)
+    named = ["'no_such'", "odom_timeout_s", "qdot_max", "image_reliability"]
+    for case, name in zip(res["cases"], named, strict=True):
+        assert case["code"] == 2 and name in case["last"], case

@@ -1,4 +1,4 @@
-"""``vmserv ros servo|sim|demo``: vmserv as ROS 2 nodes (docs/ros.md).
+"""``vmserv ros servo|repeat|sim|demo``: vmserv as ROS 2 nodes (docs/ros.md).
 
 Arguments after ``--ros-args`` go to ROS (remapping ``-r``, parameters ``-p``, namespaces).
 """
@@ -27,6 +27,19 @@ def _cmd_servo(args: argparse.Namespace) -> int:
         LiveServo, args.memory, desired, robot=args.robot, mode=args.mode, method=args.method
     )
     return run_servo_node(make, args.ros_args)
+
+
+def _cmd_repeat(args: argparse.Namespace) -> int:
+    from vmserv.control.live_repeat import LiveRepeat
+    from vmserv.memory.taught_route import TaughtRoute
+    from vmserv.ros.repeat_node import RepeatNode
+    from vmserv.ros.servo_node import run_servo_node
+
+    route = TaughtRoute.load(args.teach)  # a missing or damaged teach folder: said before ROS
+    if args.to is not None and args.to >= len(route):
+        raise ValueError(f"--to: key frame {args.to} does not exist ({len(route)} key frames)")
+    make = partial(LiveRepeat, args.teach, to=args.to, speed=args.speed)
+    return run_servo_node(make, args.ros_args, node_class=RepeatNode)
 
 
 def _cmd_sim(args: argparse.Namespace) -> int:
@@ -58,16 +71,22 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``vmserv ros servo|sim|demo``."""
-    from vmserv.control.controller import METHODS, MODES
-    from vmserv.control.live_servo import ROBOT_KINDS
-
+    """Add ``vmserv ros servo|repeat|sim|demo``."""
     p = subparsers.add_parser(
         "ros",
         help="vmserv as ROS 2 nodes: the servo between a camera and a robot, the simulator",
         description="ROS 2 nodes (docs/ros.md). Arguments after --ros-args go to ROS.",
     )
     sub = p.add_subparsers(dest="ros_command", metavar="SUBCOMMAND", required=True)
+    _add_servo(sub)
+    _add_repeat(sub)
+    _add_sim(sub)
+    _add_demo(sub)
+
+
+def _add_servo(sub: argparse._SubParsersAction) -> None:
+    from vmserv.control.controller import METHODS, MODES
+    from vmserv.control.live_servo import ROBOT_KINDS
 
     s = sub.add_parser(
         "servo",
@@ -91,6 +110,28 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     s.add_argument("--method", default="proposed", choices=list(METHODS))
     s.set_defaults(func=_cmd_servo)
 
+
+def _add_repeat(sub: argparse._SubParsersAction) -> None:
+    r = sub.add_parser(
+        "repeat",
+        help="the repeat node vmserv_repeat: a taught route driven again from camera images",
+        description="Subscribe camera/image_raw, camera/camera_info and (optional) odom "
+        "(nav_msgs/Odometry), locate the first image on the route taught in TEACH, and answer "
+        "every image with one geometry_msgs/TwistStamped on cmd_vel (linear.x, angular.z; the "
+        "image's stamp) and a JSON status on ~/status, until the route's end (ARRIVED). Runs "
+        "until SIGINT or SIGTERM (then a zero twist, exit 0).",
+    )
+    r.add_argument("teach", help="the teach folder (vmserv teach)")
+    r.add_argument("--to", type=integer(1), help="the key frame to stop on (default: the last)")
+    r.add_argument(
+        "--speed",
+        type=number(0.0, 2.0, above=True),
+        help="forward speed (m/s; default: the route's, capped by -p max_base_speed)",
+    )
+    r.set_defaults(func=_cmd_repeat)
+
+
+def _add_sim(sub: argparse._SubParsersAction) -> None:
     m = sub.add_parser(
         "sim",
         help="the simulator node vmserv_sim: a scene's camera on a robot driven by cmd_vel",
@@ -113,6 +154,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     m.add_argument("--out", help="folder to write poses.npy, commands.npy, sim.json at the end")
     m.set_defaults(func=_cmd_sim)
 
+
+def _add_demo(sub: argparse._SubParsersAction) -> None:
     d = sub.add_parser(
         "demo",
         help="the simulator and the servo as two ROS 2 nodes on the default scene",

@@ -84,6 +84,8 @@ class Answer:
         Whether the servo has stopped for good (every later answer is this one).
     step_ms : float or None
         The controller step's time on this frame (ms), when it stepped.
+    extra : dict or None
+        Fields of the status beyond these (the repeat's key frame and place on the route).
     """
 
     command: np.ndarray
@@ -95,6 +97,7 @@ class Answer:
     reason: str | None = None
     stopped: bool = False
     step_ms: float | None = None
+    extra: dict[str, Any] | None = None
 
     def record(self) -> dict[str, Any]:
         """The status as a JSON object's fields (``reason`` only when there is one)."""
@@ -110,6 +113,8 @@ class Answer:
             out["reason"] = self.reason
         if self.step_ms is not None:
             out["step_ms"] = self.step_ms
+        if self.extra:
+            out.update(self.extra)
         return out
 
 

@@ -91,22 +91,23 @@ def _stamp_key(stamp: Any) -> tuple[int, int]:
 
 
 class ServoNode:
-    """The node around a :class:`LiveServo` (see the module). Built by :func:`run_servo_node`."""
+    """The node around a :class:`LiveServo` (see the module). Built by :func:`run_servo_node`.
+
+    What differs in another node around a live controller (:mod:`vmserv.ros.repeat_node`): its
+    :attr:`NAME`, its own :attr:`PARAMETERS`, the options it builds from them
+    (:meth:`_options`) and the names of the parameters those read beyond them
+    (:meth:`_option_names`)."""
+
+    NAME = NODE_NAME
+    PARAMETERS = NODE_PARAMETERS
 
     def __init__(self, node: Node, make_servo: Any) -> None:
         self.node = node
-        p = {name: self._declare(name, default) for name, (default, _) in NODE_PARAMETERS.items()}
-        defaults = _core.ControllerParams()
-        overrides = {}
-        for name in controller_parameter_names():
-            value = self._declare(name, getattr(defaults, name))
-            if value != getattr(defaults, name):
-                overrides[name] = value
-        unknown = sorted(
-            set(self._given()) - set(NODE_PARAMETERS) - set(controller_parameter_names())
-        )
+        p = {name: self._declare(name, default) for name, (default, _) in self.PARAMETERS.items()}
+        options = self._options(p)
+        unknown = sorted(set(self._given()) - set(self.PARAMETERS) - set(self._option_names()))
         if unknown:
-            raise ValueError(f"ROS parameter {unknown[0]!r}: not a parameter of {NODE_NAME}")
+            raise ValueError(f"ROS parameter {unknown[0]!r}: not a parameter of {self.NAME}")
         self.timeout_s = float(p["image_timeout_s"])
         if not np.isfinite(self.timeout_s) or self.timeout_s <= 0:
             raise ValueError(f"ROS parameter image_timeout_s: must be > 0, got {self.timeout_s}")
@@ -115,38 +116,51 @@ class ServoNode:
                 "ROS parameter image_reliability: expected best_effort or reliable, got "
                 f"{p['image_reliability']!r}"
             )
-        mount = None
-        if p["camera_mount"]:
-            mount = parse_pose(p["camera_mount"], "ROS parameter camera_mount")
         self.base_frame = str(p["base_frame"])
-        self.servo: LiveServo = make_servo(
-            mount=mount,
-            qdot_max=(p["max_base_speed"], p["max_base_turn_rate"]),
-            max_holding_frames=p["max_holding_frames"],
-            intrinsics_tolerance=p["intrinsics_tolerance"],
-            **overrides,
-        )
+        self.servo: LiveServo = make_servo(**options)
         reliability = (
             ReliabilityPolicy.RELIABLE
             if p["image_reliability"] == "reliable"
             else ReliabilityPolicy.BEST_EFFORT
         )
-        sensor_qos = QoSProfile(depth=1, reliability=reliability)
+        self.sensor_qos = QoSProfile(depth=1, reliability=reliability)
         self._infos: dict[tuple[int, int], Any] = {}
         self._latest_info: Any = None
         self._qos_problem: str | None = None
         events = SubscriptionEventCallbacks(incompatible_qos=self._on_incompatible_qos)
         node.create_subscription(
-            CameraInfo, "camera/camera_info", self._on_info, sensor_qos, event_callbacks=events
+            CameraInfo, "camera/camera_info", self._on_info, self.sensor_qos, event_callbacks=events
         )
         node.create_subscription(
-            Image, "camera/image_raw", self._on_image, sensor_qos, event_callbacks=events
+            Image, "camera/image_raw", self._on_image, self.sensor_qos, event_callbacks=events
         )
         self.cmd_pub = node.create_publisher(TwistStamped, "cmd_vel", 10)
         self.status_pub = node.create_publisher(String, "~/status", 10)
         self._last_image = time.monotonic()
         self._last_timeout = 0.0
         node.create_timer(min(0.05, self.timeout_s / 5.0), self._watchdog)
+
+    def _options(self, p: dict[str, Any]) -> dict[str, Any]:
+        """The live servo's options from the node's parameters ``p`` and the controller's."""
+        defaults = _core.ControllerParams()
+        overrides = {}
+        for name in controller_parameter_names():
+            value = self._declare(name, getattr(defaults, name))
+            if value != getattr(defaults, name):
+                overrides[name] = value
+        mount = None
+        if p["camera_mount"]:
+            mount = parse_pose(p["camera_mount"], "ROS parameter camera_mount")
+        return {
+            "mount": mount,
+            "qdot_max": (p["max_base_speed"], p["max_base_turn_rate"]),
+            "max_holding_frames": p["max_holding_frames"],
+            "intrinsics_tolerance": p["intrinsics_tolerance"],
+            **overrides,
+        }
+
+    def _option_names(self) -> list[str]:
+        return controller_parameter_names()
 
     # ------------------------------------------------------------------ parameters
     def _declare(self, name: str, default: Any) -> Any:
@@ -252,11 +266,11 @@ class ServoNode:
             pub.wait_for_all_acked(Duration(seconds=1.0))
 
 
-def run_servo_node(make_servo: Any, ros_args: list[str]) -> int:
+def run_servo_node(make_servo: Any, ros_args: list[str], node_class: type = ServoNode) -> int:
     """Run the node until SIGINT or SIGTERM (then a zero twist, exit status 0).
 
     ``make_servo(**node_options) -> LiveServo`` builds the servo once the node's parameters are
-    read.
+    read; ``node_class`` is :class:`ServoNode` or another node around a live controller.
     """
     stop: list[str] = []
 
@@ -265,16 +279,15 @@ def run_servo_node(make_servo: Any, ros_args: list[str]) -> int:
 
     rclpy.init(args=["vmserv", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    node = Node(NODE_NAME, automatically_declare_parameters_from_overrides=False)
+    name = node_class.NAME
+    node = Node(name, automatically_declare_parameters_from_overrides=False)
     servo_node = None
     try:
-        servo_node = ServoNode(node, make_servo)
-        _log.info(
-            "%s: waiting for images on %s", NODE_NAME, node.resolve_topic_name("camera/image_raw")
-        )
+        servo_node = node_class(node, make_servo)
+        _log.info("%s: waiting for images on %s", name, node.resolve_topic_name("camera/image_raw"))
         while not stop:
             rclpy.spin_once(node, timeout_sec=0.05)
-        _log.info("%s: %s, stopping", NODE_NAME, stop[0])
+        _log.info("%s: %s, stopping", name, stop[0])
         servo_node.shutdown(f"received {stop[0]}")
         return 0
     finally:

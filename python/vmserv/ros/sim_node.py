@@ -3,9 +3,11 @@
 Publishes ``camera/image_raw`` (``sensor_msgs/Image``, mono8), ``camera/camera_info`` (the
 scene's pinhole camera, ``frame_id`` ``camera_optical_frame``: REP 103's optical frame, z
 forward, x right, y down) and ``~/pose`` (``geometry_msgs/PoseStamped``, the true camera pose
-wMc in ``map``, for evaluation only); applies ``cmd_vel`` (``geometry_msgs/TwistStamped``: a
-camera twist for ``camera``, the base's ``linear.x`` and ``angular.z`` for ``mobile``) to the
-robot. Stamps are the simulation's time, ``(k + 1) dt`` for the k-th image.
+wMc in ``map``, for evaluation only), and for ``mobile`` ``odom`` (``nav_msgs/Odometry``: the
+base's pose and the (v, omega) its wheels executed over the last step); applies ``cmd_vel``
+(``geometry_msgs/TwistStamped``: a camera twist for ``camera``, the base's ``linear.x`` and
+``angular.z`` for ``mobile``) to the robot. Stamps are the simulation's time, ``(k + 1) dt`` for
+the k-th image.
 
 - ``lockstep``: the first image waits for a subscriber, and the next image is published only
   when the command for the last one (a ``cmd_vel`` with its stamp) has come, or after
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import signal
 import time
 from pathlib import Path
@@ -31,6 +34,7 @@ from typing import Any
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped, TwistStamped
+from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import CameraInfo, Image
@@ -80,8 +84,8 @@ class SimNode:
         self.node, self.scene, self.kind = node, scene, robot
         self.robot = make_robot(robot, start)
         self._J = None
-        if hasattr(self.robot, "robot_jacobian"):
-            cVe, eJe, _ = self.robot.robot_jacobian()
+        if robot == "mobile":  # cmd_vel is the base's (v, omega): the camera twist is J qdot
+            cVe, eJe = self.robot.robot_jacobian()[:2]
             self._J = cVe @ eJe
         self.dt, self.lockstep, self.timeout_s = 1.0 / rate, lockstep, timeout_s
         c = scene.camera
@@ -89,6 +93,7 @@ class SimNode:
         self.image_pub = node.create_publisher(Image, "camera/image_raw", 1)
         self.info_pub = node.create_publisher(CameraInfo, "camera/camera_info", 1)
         self.pose_pub = node.create_publisher(PoseStamped, "~/pose", 10)
+        self.odom_pub = node.create_publisher(Odometry, "odom", 10) if robot == "mobile" else None
         node.create_subscription(TwistStamped, "cmd_vel", self._on_cmd, 10)
         self.k = 0
         self._cmd: tuple[tuple[int, int], np.ndarray, float] | None = None
@@ -138,6 +143,22 @@ class SimNode:
         self.commands.append(np.array(twist))
         self.robot.apply_twist(twist, self.dt)
         self.k += 1
+        if self.odom_pub is not None:
+            self.publish_odometry()
+
+    def publish_odometry(self) -> None:
+        """The base's odometry after a step (REP 105: ``odom`` -> ``base_link``): its (x, y,
+        theta) and the (v, omega) its wheels executed, stamped with the next image's time."""
+        x, y, theta = self.robot.base_state
+        v, w = (float(u) for u in self.robot.last_step.executed)
+        msg = Odometry()
+        msg.header.stamp, msg.header.frame_id = self.stamp(self.k), "odom"
+        msg.child_frame_id = "base_link"
+        msg.pose.pose.position.x, msg.pose.pose.position.y = float(x), float(y)
+        msg.pose.pose.orientation.z = math.sin(0.5 * theta)
+        msg.pose.pose.orientation.w = math.cos(0.5 * theta)
+        msg.twist.twist.linear.x, msg.twist.twist.angular.z = v, w
+        self.odom_pub.publish(msg)
 
     def wait_for_peers(self, stop: list) -> None:
         """Wait until the image has a subscriber and cmd_vel a publisher (lockstep: the first
