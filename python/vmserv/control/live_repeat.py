@@ -2,7 +2,7 @@
 
 :class:`LiveRepeat` answers every frame with exactly one (v, omega) command and a status, as
 :class:`vmserv.control.live_servo.LiveServo` does for the servo, and with the same answers
-(:class:`~vmserv.control.live_servo.Answer`): it is the transport-independent half of the ROS
+(:class:`~vmserv.control.live_answers.Answer`): it is the transport-independent half of the ROS
 node :mod:`vmserv.ros.repeat_node`. The first good frame is located in the route's memory and
 the base's pose measured against its key frames (:meth:`RouteFollower.start`); the route
 follower then steps on every frame, with the base's odometry when the transport has it.
@@ -28,12 +28,11 @@ from typing import Any
 
 import numpy as np
 
-from vmserv.control.live_servo import Answer
+from vmserv.control.live_answers import Answer, LiveAnswers
 from vmserv.control.replay import memory_calibration
 from vmserv.control.route_follower import FollowerAnswer, FollowerStatus, RouteFollower
 from vmserv.geometry.calibration import Calibration
 from vmserv.geometry.camera import Camera
-from vmserv.geometry.camera_info import same_intrinsics
 from vmserv.memory.taught_route import TaughtRoute
 from vmserv.memory.visual_memory import VisualMemory
 from vmserv.schema import check_int, check_number
@@ -43,7 +42,7 @@ __all__ = ["LiveRepeat"]
 _log = logging.getLogger(__name__)
 
 
-class LiveRepeat:
+class LiveRepeat(LiveAnswers):
     """The route follower on frames from outside (see the module).
 
     Parameters
@@ -116,71 +115,13 @@ class LiveRepeat:
         self._last = Answer(self.zero(), "WAITING")
         self._stopped: Answer | None = None
 
-    # ------------------------------------------------------------------ state
-    def zero(self) -> np.ndarray:
-        """The zero command: (v, omega)."""
-        return np.zeros(2)
-
-    @property
-    def stopped(self) -> Answer | None:
-        """The final answer once the repeat has stopped, else None."""
-        return self._stopped
-
-    @property
-    def last(self) -> Answer:
-        return self._last
-
-    def close(self) -> None:
-        """Close the route's memory."""
-        self._memory.close()
-
-    # ------------------------------------------------------------------ answers
-    def _hold(self, status: str, reason: str, stopped: bool = False) -> Answer:
-        a = self._last
-        return Answer(
-            self.zero(), status, a.step, a.tracked, a.i_star, None, reason, stopped, extra=a.extra
-        )
-
-    def _stop(self, status: str, reason: str) -> Answer:
-        self._stopped = self._hold(status, reason, stopped=True)
-        _log.info("live repeat stopped: %s (%s)", status, reason)
-        return self._stopped
-
-    def timeout(self, seconds: float) -> Answer:
-        """The answer when no frame has come for ``seconds``: a zero command."""
-        if self._stopped is not None:
-            return self._stopped
-        return self._hold("IMAGE_TIMEOUT", f"no image for {seconds:.3g} s")
-
-    def shutdown(self, reason: str = "shut down") -> Answer:
-        """Stop for good (a signal, the transport closing): the final zero command."""
-        if self._stopped is None:
-            self._stop("SHUTDOWN", reason)
-        return self._stopped
-
-    def waiting(self, reason: str) -> Answer:
-        """The answer to a frame that cannot be used yet (its calibration has not come)."""
-        if self._stopped is not None:
-            return self._stopped
-        return self._hold("WAITING", reason)
-
-    def error(self, reason: str) -> Answer:
-        """The answer to a frame that could not be read (the transport's own checks)."""
-        if self._stopped is not None:
-            return self._stopped
-        return self._hold("ERROR", reason)
-
     def frame(self, image: np.ndarray, calibration: Calibration, what: str = "image") -> Answer:
         """Answer one frame: (H, W) uint8 grey, taken by a camera of ``calibration``."""
         if self._stopped is not None:
             return self._stopped
-        mismatch = same_intrinsics(calibration, self.calibration, self._tolerance)
-        if mismatch is not None:
-            return self._hold("ERROR", f"camera_info does not match the route's camera: {mismatch}")
-        try:
-            grey = self._undistort.image(image, what)
-        except ValueError as exc:
-            return self._hold("ERROR", str(exc))
+        grey = self._grey(image, calibration, what, "the route's")
+        if isinstance(grey, Answer):
+            return grey
         odometry, self.odometry = self.odometry, None
         if self.stamp is not None and self._last_stamp is not None:
             period = self.stamp - self._last_stamp

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -35,11 +34,11 @@ import numpy as np
 
 from vmserv import _core
 from vmserv.control.controller import controller_params, make_controller
+from vmserv.control.live_answers import Answer, LiveAnswers
 from vmserv.control.replay import memory_calibration
 from vmserv.control.servo import HOLDING, TERMINAL
 from vmserv.geometry.calibration import Calibration
 from vmserv.geometry.camera import Camera
-from vmserv.geometry.camera_info import same_intrinsics
 from vmserv.geometry.poses import velocity_twist_matrix
 from vmserv.memory.planning import plan_path
 from vmserv.memory.visual_memory import VisualMemory
@@ -60,65 +59,7 @@ ROBOT_KINDS = {
 STATUSES = ("WAITING", "ERROR", "IMAGE_TIMEOUT", "SHUTDOWN")
 
 
-@dataclass(frozen=True)
-class Answer:
-    """A live servo's answer to one frame (or to a timeout, a shutdown).
-
-    Attributes
-    ----------
-    command : ndarray
-        (6,) camera twist or (2,) base (v, omega); finite; zeros when stopped or waiting.
-    status : str
-        A ``ControllerStatus`` name or one of :data:`STATUSES`.
-    step : int
-        The controller's steps so far.
-    tracked : int
-        Points tracked in the last step.
-    i_star : int
-        The path image attracted (-1 before the first step).
-    error_estimate : float or None
-        The controller's norm of its error (its own estimate, not a ground truth).
-    reason : str or None
-        Why the command is zero (an error, a stop), else None.
-    stopped : bool
-        Whether the servo has stopped for good (every later answer is this one).
-    step_ms : float or None
-        The controller step's time on this frame (ms), when it stepped.
-    extra : dict or None
-        Fields of the status beyond these (the repeat's key frame and place on the route).
-    """
-
-    command: np.ndarray
-    status: str
-    step: int = 0
-    tracked: int = 0
-    i_star: int = -1
-    error_estimate: float | None = None
-    reason: str | None = None
-    stopped: bool = False
-    step_ms: float | None = None
-    extra: dict[str, Any] | None = None
-
-    def record(self) -> dict[str, Any]:
-        """The status as a JSON object's fields (``reason`` only when there is one)."""
-        out: dict[str, Any] = {
-            "status": self.status,
-            "step": self.step,
-            "tracked": self.tracked,
-            "i_star": self.i_star,
-            "error_estimate": self.error_estimate,
-            "stopped": self.stopped,
-        }
-        if self.reason is not None:
-            out["reason"] = self.reason
-        if self.step_ms is not None:
-            out["step_ms"] = self.step_ms
-        if self.extra:
-            out.update(self.extra)
-        return out
-
-
-class LiveServo:
+class LiveServo(LiveAnswers):
     """The controller on frames from outside (see the module).
 
     Parameters
@@ -207,73 +148,13 @@ class LiveServo:
         self._stopped: Answer | None = None
         self._holding = 0
 
-    # ------------------------------------------------------------------ state
-    def zero(self) -> np.ndarray:
-        """The zero command of this robot."""
-        return np.zeros(2 if self.robot == "mobile" else 6)
-
-    @property
-    def stopped(self) -> Answer | None:
-        """The final answer once the servo has stopped, else None."""
-        return self._stopped
-
-    @property
-    def last(self) -> Answer:
-        return self._last
-
-    def close(self) -> None:
-        """Close the memory."""
-        self._memory.close()
-
-    # ------------------------------------------------------------------ answers
-    def _hold(self, status: str, reason: str, stopped: bool = False) -> Answer:
-        """A zero command with the last step's figures."""
-        a = self._last
-        z = self.zero()
-        return Answer(z, status, a.step, a.tracked, a.i_star, a.error_estimate, reason, stopped)
-
-    def _stop(self, status: str, reason: str) -> Answer:
-        self._stopped = self._hold(status, reason, stopped=True)
-        _log.info("live servo stopped: %s (%s)", status, reason)
-        return self._stopped
-
-    def timeout(self, seconds: float) -> Answer:
-        """The answer when no frame has come for ``seconds``: a zero command."""
-        if self._stopped is not None:
-            return self._stopped
-        return self._hold("IMAGE_TIMEOUT", f"no image for {seconds:.3g} s")
-
-    def shutdown(self, reason: str = "shut down") -> Answer:
-        """Stop for good (a signal, the transport closing): the final zero command."""
-        if self._stopped is None:
-            self._stop("SHUTDOWN", reason)
-        return self._stopped
-
-    def waiting(self, reason: str) -> Answer:
-        """The answer to a frame that cannot be used yet (its calibration has not come)."""
-        if self._stopped is not None:
-            return self._stopped
-        return self._hold("WAITING", reason)
-
-    def error(self, reason: str) -> Answer:
-        """The answer to a frame that could not be read (the transport's own checks)."""
-        if self._stopped is not None:
-            return self._stopped
-        return self._hold("ERROR", reason)
-
     def frame(self, image: np.ndarray, calibration: Calibration, what: str = "image") -> Answer:
         """Answer one frame: (H, W) uint8 grey, taken by a camera of ``calibration``."""
         if self._stopped is not None:
             return self._stopped
-        mismatch = same_intrinsics(calibration, self.calibration, self._tolerance)
-        if mismatch is not None:
-            return self._hold(
-                "ERROR", f"camera_info does not match the memory's camera: {mismatch}"
-            )
-        try:
-            grey = self._undistort.image(image, what)
-        except ValueError as exc:
-            return self._hold("ERROR", str(exc))
+        grey = self._grey(image, calibration, what, "the memory's")
+        if isinstance(grey, Answer):
+            return grey
         if self._controller is None:
             try:
                 self._start(grey)
