@@ -18,14 +18,14 @@ import numpy as np
 
 from vmserv.geometry.camera_info import same_intrinsics
 
-__all__ = ["Answer", "LiveAnswers"]
+__all__ = ["Answer", "LiveAnswers", "check_qdot_max"]
 
 _log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
 class Answer:
-    """A live servo's answer to one frame (or to a timeout, a shutdown).
+    """A live controller's answer to one frame (or to a timeout, a shutdown).
 
     Attributes
     ----------
@@ -44,7 +44,7 @@ class Answer:
     reason : str or None
         Why the command is zero (an error, a stop), else None.
     stopped : bool
-        Whether the servo has stopped for good (every later answer is this one).
+        Whether the controller has stopped for good (every later answer is this one).
     step_ms : float or None
         The controller step's time on this frame (ms), when it stepped.
     extra : dict or None
@@ -79,6 +79,15 @@ class Answer:
         if self.extra:
             out.update(self.extra)
         return out
+
+
+def check_qdot_max(qdot_max: Any) -> np.ndarray:
+    """A mobile base's bounds of |v| (m/s) and |omega| (rad/s), (2,); ValueError unless two
+    positive finite numbers."""
+    qmax = np.asarray(qdot_max, dtype=float)
+    if qmax.shape != (2,) or not np.all(np.isfinite(qmax)) or np.any(qmax <= 0):
+        raise ValueError(f"qdot_max: expected two positive numbers, got {qdot_max!r}")
+    return qmax
 
 
 class LiveAnswers:

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from vmserv.control.live_answers import Answer, LiveAnswers
+from vmserv.control.live_answers import Answer, LiveAnswers, check_qdot_max
 from vmserv.control.replay import memory_calibration
 from vmserv.control.route_follower import FollowerAnswer, FollowerStatus, RouteFollower
 from vmserv.geometry.calibration import Calibration
@@ -78,9 +78,7 @@ class LiveRepeat(LiveAnswers):
         intrinsics_tolerance: float = 0.01,
         max_lost_frames: int = 125,
     ) -> None:
-        qmax = np.asarray(qdot_max, dtype=float)
-        if qmax.shape != (2,) or not np.all(np.isfinite(qmax)) or np.any(qmax <= 0):
-            raise ValueError(f"qdot_max: expected two positive numbers, got {qdot_max!r}")
+        qmax = check_qdot_max(qdot_max)
         self._tolerance = check_number(
             intrinsics_tolerance, "intrinsics_tolerance", 0.0, above=True
         )

@@ -34,7 +34,7 @@ import numpy as np
 
 from vmserv import _core
 from vmserv.control.controller import controller_params, make_controller
-from vmserv.control.live_answers import Answer, LiveAnswers
+from vmserv.control.live_answers import Answer, LiveAnswers, check_qdot_max
 from vmserv.control.replay import memory_calibration
 from vmserv.control.servo import HOLDING, TERMINAL
 from vmserv.geometry.calibration import Calibration
@@ -120,9 +120,7 @@ class LiveServo(LiveAnswers):
                     "base frame)"
                 )
             eMc = check_pose(mount, "mount")
-            qmax = np.asarray(qdot_max, dtype=float)
-            if qmax.shape != (2,) or not np.all(np.isfinite(qmax)) or np.any(qmax <= 0):
-                raise ValueError(f"qdot_max: expected two positive numbers, got {qdot_max!r}")
+            qmax = check_qdot_max(qdot_max)
             cVe = velocity_twist_matrix(np.linalg.inv(eMc))
             self._jacobian = (
                 cVe,

@@ -13,7 +13,7 @@ Publishes ``cmd_vel`` (``geometry_msgs/TwistStamped``: ``linear.x`` and ``angula
 ``base_frame``, REP 105's ``base_link`` by default), exactly one for every image, stamped with the
 image's stamp, zero on every stop, when no image has come for ``image_timeout_s`` and on SIGINT
 or SIGTERM; and ``~/status`` (``std_msgs/String``), a JSON object after every answer: the fields
-of :meth:`vmserv.control.live_servo.Answer.record` with the key frame the base is at, its
+of :meth:`vmserv.control.live_answers.Answer.record` with the key frame the base is at, its
 lateral and heading error to the taught path and the route still to go.
 
 The frames are answered by :class:`vmserv.control.live_repeat.LiveRepeat`: every rule of what is
@@ -60,14 +60,13 @@ class RepeatNode(ServoNode):
     def __init__(self, node: Node, make_repeat: Any) -> None:
         self._odom: tuple[float, float, float] | None = None  # v, omega, arrival (monotonic)
         super().__init__(node, make_repeat)
-        self.odom_timeout_s = float(self._odom_timeout)
         node.create_subscription(Odometry, "odom", self._on_odom, 10)
 
     def _options(self, p: dict[str, Any]) -> dict[str, Any]:
         timeout = p["odom_timeout_s"]
         if not (timeout > 0 and timeout < float("inf")):
             raise ValueError(f"ROS parameter odom_timeout_s: must be > 0, got {timeout}")
-        self._odom_timeout = timeout
+        self.odom_timeout_s = float(timeout)
         return {
             "qdot_max": (p["max_base_speed"], p["max_base_turn_rate"]),
             "max_lost_frames": p["max_lost_frames"],

@@ -15,7 +15,7 @@ Publishes:
   when no image has come for ``image_timeout_s`` (then again every ``image_timeout_s``), and on
   SIGINT or SIGTERM before the node exits with status 0;
 - ``~/status`` (``std_msgs/String``): a JSON object after every answer (fields of
-  :meth:`vmserv.control.live_servo.Answer.record`, ``stamp_ns``, the stamp of the twist it goes
+  :meth:`vmserv.control.live_answers.Answer.record`, ``stamp_ns``, the stamp of the twist it goes
   with, and for an image ``latency_ms``, the time from its arrival to its twist's publication).
 
 The frames are answered by :class:`vmserv.control.live_servo.LiveServo`, which holds every rule
